@@ -1,0 +1,8 @@
+"""Types shared by the diagram path and the learning path: workspace, gripper, grasp.
+
+Pure numpy: nothing here imports Drake or torch.
+"""
+
+from miscgrasp_drake.geometry.types import GripperSpec, Grasp, Workspace
+
+__all__ = ["GripperSpec", "Grasp", "Workspace"]
