@@ -1,0 +1,81 @@
+# The simulated UR5 + Robotiq 2F-85 station (miscgrasp_drake.station.make_station).
+# Swap the !Sim... drivers for the hardware ones (hardware_ur5_robotiq.yaml) to run the same
+# diagram on the real robot; the station's port names do not change.
+random_seed: 0
+simulation_duration: 5.0
+plant_config:
+  time_step: 0.005
+  contact_model: hydroelastic_with_fallback
+  discrete_contact_approximation: lagged
+simulator_config:
+  target_realtime_rate: 0.0
+  publish_every_time_step: false
+directives:
+- add_model:
+    name: table
+    file: package://miscgrasp_models/table/table.sdf
+- add_weld:
+    parent: world
+    child: table::top
+- add_model:
+    name: ur5
+    file: package://miscgrasp_models/ur5/ur5.sdf
+    default_joint_positions:
+      shoulder_pan_joint: [3.14159265]
+      shoulder_lift_joint: [-1.5707963]
+      elbow_joint: [1.5707963]
+      wrist_1_joint: [-1.5707963]
+      wrist_2_joint: [-1.5707963]
+      wrist_3_joint: [0.0]
+- add_weld:
+    parent: world
+    child: ur5::base_link
+- add_model:
+    name: gripper
+    file: package://miscgrasp_models/robotiq_2f85/robotiq_2f85.sdf
+- add_weld:
+    parent: ur5::tool0
+    child: gripper::base
+- add_model:
+    name: wrist_camera
+    file: package://miscgrasp_models/realsense_d435/d435.sdf
+- add_weld:
+    parent: gripper::base
+    child: wrist_camera::base
+    X_PC:
+      translation: [-0.042, 0.0, 0.06]
+      rotation: !Rpy { deg: [0.0, 0.0, 90.0] }
+cameras:
+  wrist_camera:
+    name: wrist_camera
+    width: 640
+    height: 480
+    focal: !FocalLength { x: 386.0, y: 386.0 }
+    clipping_near: 0.05
+    clipping_far: 10.0
+    z_near: 0.1
+    z_far: 10.0
+    X_PB:
+      base_frame: wrist_camera::optical
+    renderer_class: !RenderEngineVtkParams {}
+  scene_camera:
+    name: scene_camera
+    width: 640
+    height: 480
+    focal: !FocalLength { x: 386.0, y: 386.0 }
+    clipping_near: 0.05
+    clipping_far: 10.0
+    z_near: 0.1
+    z_far: 10.0
+    X_PB:
+      base_frame: world
+      translation: [1.05, 0.0, 0.55]
+      rotation: !Rpy { deg: [-129.2894, 0.0, 90.0] }
+    renderer_class: !RenderEngineVtkParams {}
+model_drivers:
+  ur5: !SimUr5Driver {}
+  gripper: !SimGripperDriver {}
+workspace:
+  frame: table::workspace
+  size: 0.4
+  resolution: 40

@@ -1,0 +1,190 @@
+"""Checkpoints that describe themselves, written atomically and read without pickled code.
+
+Layout under ``RUN_DIR/checkpoints/``:
+
+* ``step_00001000.safetensors``: the network weights; the safetensors header metadata holds
+  ``format``, ``net_config`` and ``train_config`` (JSON) and ``step``. ``load_network`` needs
+  only this file.
+* ``step_00001000.state.pt``: the training state (optimizer, scheduler, grad scaler,
+  contrastive head and memory bank, RNG states, step), a plain container of tensors and
+  numbers read back with ``torch.load(weights_only=True)``.
+* ``latest.json``: names the newest complete pair; it is replaced last, so a run killed while
+  writing still resumes from the previous checkpoint.
+
+A ``.pt`` file holding ``{"format", "net_config", "state_dict"}`` is also accepted by
+:func:`load_network` (for interchange); anything that needs unpickling of code is refused.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import torch
+from safetensors import SafetensorError, safe_open
+from safetensors.torch import save_file
+
+from miscgrasp_drake.learning.base import GraspNetwork
+from miscgrasp_drake.learning.config import NetConfig
+from miscgrasp_drake.learning.networks import build_network
+
+log = logging.getLogger(__name__)
+
+FORMAT = "miscgrasp-checkpoint/1"
+CHECKPOINT_DIR = "checkpoints"
+LATEST = "latest.json"
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint that is malformed, does not match its config, or is not allowed."""
+
+
+def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
+    """Write through a temporary file in the same directory, fsync, then rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    try:
+        write(tmp)
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def save_checkpoint(run_dir: str | Path, net: GraspNetwork, *, step: int,
+                    train_config: dict[str, Any] | None = None,
+                    training_state: dict[str, Any] | None = None,
+                    keep_last: int | None = 3) -> Path:
+    """Write weights (+ training state) for ``step`` and point ``latest.json`` at them.
+
+    Returns the path of the weights file. Older checkpoints beyond ``keep_last`` are removed.
+    """
+    ckpt_dir = Path(run_dir) / CHECKPOINT_DIR
+    stem = f"step_{step:08d}"
+    weights = ckpt_dir / f"{stem}.safetensors"
+    tensors = {k: v.detach().cpu().contiguous() for k, v in net.state_dict().items()}
+    metadata = {
+        "format": FORMAT,
+        "net_config": json.dumps(net.config.to_dict()),
+        "train_config": json.dumps(train_config or {}),
+        "step": str(step),
+    }
+    atomic_write(weights, lambda p: save_file(tensors, str(p), metadata=metadata))
+    entry = {"step": step, "weights": weights.name}
+    if training_state is not None:
+        state = ckpt_dir / f"{stem}.state.pt"
+        atomic_write(state, lambda p: torch.save(training_state, p))
+        entry["state"] = state.name
+    atomic_write(ckpt_dir / LATEST, lambda p: p.write_text(json.dumps(entry)))
+    if keep_last:
+        _prune(ckpt_dir, keep_last)
+    log.info("saved checkpoint %s", weights)
+    return weights
+
+
+def _prune(ckpt_dir: Path, keep_last: int) -> None:
+    stems = sorted({p.name.split(".")[0] for p in ckpt_dir.glob("step_*.safetensors")})
+    for stem in stems[:-keep_last]:
+        for p in ckpt_dir.glob(f"{stem}.*"):
+            p.unlink()
+
+
+def latest_checkpoint(run_dir: str | Path) -> dict[str, Any] | None:
+    """``{"step", "weights": Path, "state": Path | None}`` of the newest checkpoint, if any."""
+    ckpt_dir = Path(run_dir) / CHECKPOINT_DIR
+    latest = ckpt_dir / LATEST
+    if not latest.is_file():
+        return None
+    try:
+        entry = json.loads(latest.read_text())
+        out = {"step": int(entry["step"]), "weights": ckpt_dir / entry["weights"],
+               "state": ckpt_dir / entry["state"] if "state" in entry else None}
+    except (ValueError, KeyError, TypeError) as e:
+        raise CheckpointError(f"{latest} is malformed: {e}") from e
+    return out
+
+
+def _resolve(path: str | Path) -> Path:
+    path = Path(path)
+    if path.is_dir():
+        entry = latest_checkpoint(path)
+        if entry is None:
+            raise CheckpointError(f"{path} holds no checkpoint ({CHECKPOINT_DIR}/{LATEST})")
+        return entry["weights"]
+    if not path.is_file():
+        raise CheckpointError(f"no checkpoint at {path}")
+    return path
+
+
+def read_checkpoint(path: str | Path) -> tuple[NetConfig, dict[str, Any], int,
+                                               dict[str, torch.Tensor]]:
+    """``(net_config, train_config, step, state_dict)`` of a checkpoint file or run dir."""
+    path = _resolve(path)
+    if path.suffix == ".safetensors":
+        try:
+            with safe_open(str(path), framework="pt", device="cpu") as f:
+                meta = f.metadata() or {}
+                tensors = {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118
+        except (SafetensorError, OSError, ValueError) as e:
+            raise CheckpointError(f"{path} is not a readable safetensors file: {e}") from e
+        if meta.get("format") != FORMAT:
+            raise CheckpointError(f"{path}: unknown checkpoint format {meta.get('format')!r}")
+        try:
+            net_dict = json.loads(meta["net_config"])
+            train_config = json.loads(meta.get("train_config", "{}"))
+            step = int(meta.get("step", 0))
+        except (KeyError, ValueError) as e:
+            raise CheckpointError(f"{path}: malformed metadata: {e}") from e
+    else:
+        try:
+            obj = torch.load(path, map_location="cpu", weights_only=True)
+        except Exception as e:  # UnpicklingError for code, others for garbage
+            raise CheckpointError(
+                f"{path} refused: not a plain tensor/number container loadable with "
+                f"weights_only=True (pickled code or a corrupt file): {e}") from e
+        if not isinstance(obj, dict) or obj.get("format") != FORMAT or "state_dict" not in obj:
+            raise CheckpointError(f"{path}: not a {FORMAT} checkpoint")
+        net_dict, tensors = obj.get("net_config"), obj["state_dict"]
+        train_config, step = obj.get("train_config", {}), int(obj.get("step", 0))
+    try:
+        config = NetConfig.from_dict(net_dict)
+    except (TypeError, ValueError) as e:
+        raise CheckpointError(f"{path}: invalid net_config: {e}") from e
+    return config, train_config, step, tensors
+
+
+def load_state_checked(net: torch.nn.Module, tensors: dict[str, torch.Tensor],
+                       source: str = "checkpoint") -> None:
+    """Load a state dict after checking names and shapes, with one clear error."""
+    expected = net.state_dict()
+    missing = sorted(set(expected) - set(tensors))
+    unexpected = sorted(set(tensors) - set(expected))
+    shapes = [f"{k}: {tuple(tensors[k].shape)} vs {tuple(v.shape)}"
+              for k, v in expected.items() if k in tensors and tensors[k].shape != v.shape]
+    if missing or unexpected or shapes:
+        raise CheckpointError(
+            f"{source} does not match its network config: missing {missing[:5]}, "
+            f"unexpected {unexpected[:5]}, shape mismatches {shapes[:5]}")
+    net.load_state_dict(tensors)
+
+
+def load_network(path: str | Path, device: str | torch.device = "cpu") -> GraspNetwork:
+    """Rebuild a network from a checkpoint (file or run dir) alone, in eval mode."""
+    config, _, _, tensors = read_checkpoint(path)
+    net = build_network(config)
+    load_state_checked(net, tensors, str(path))
+    return net.to(device).eval()
+
+
+def load_training_state(path: str | Path) -> dict[str, Any]:
+    """The training-state file written next to a checkpoint (plain containers only)."""
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:
+        raise CheckpointError(f"training state {path} refused or corrupt: {e}") from e

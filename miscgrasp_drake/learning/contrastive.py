@@ -1,0 +1,147 @@
+"""Contrastive feature enhancement (paper §III-D) and its ablations.
+
+* ``nn`` (paper): embeddings of positive grasps, trilinearly interpolated from all FPN levels
+  (32 + 64 + 128 = 224 channels) and projected by a 3-layer MLP to 128-D, are pulled towards
+  their nearest neighbour in a FIFO memory bank of past positives (NNCLR-style):
+  ``L = −mean cos(z, NN(z))``. The bank is updated after each step with the step's positive
+  embeddings (detached, L2-normalised).
+* ``infonce`` ("w/ negative samples"): InfoNCE with NN(z) as the positive key and the
+  embeddings of the step's negative grasps as negatives.
+* ``intra-scene`` ("w/ intra-scene similarity"): no bank; the nearest other positive of the
+  same scene is the target.
+* ``contrast_levels="top"`` ("w/o multi-scale features"): embeddings from the top level only.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from miscgrasp_drake.learning.base import sample_trilinear
+from miscgrasp_drake.learning.config import NetConfig
+
+
+class NNMemoryBank(nn.Module):
+    """A FIFO bank of L2-normalised embeddings with exact cosine nearest-neighbour lookup.
+
+    Starts from random unit vectors (as NNCLR), so lookups are defined from the first step;
+    ``filled`` counts how many real embeddings have been written.
+    """
+
+    def __init__(self, size: int, dim: int, seed: int = 0):
+        super().__init__()
+        g = torch.Generator().manual_seed(seed)
+        self.register_buffer("bank", F.normalize(torch.randn(size, dim, generator=g), dim=1))
+        self.register_buffer("ptr", torch.zeros((), dtype=torch.long))
+        self.register_buffer("filled", torch.zeros((), dtype=torch.long))
+
+    @property
+    def size(self) -> int:
+        return self.bank.shape[0]
+
+    @torch.no_grad()
+    def update(self, z: torch.Tensor) -> None:
+        """Write ``z`` (M, D) over the oldest entries (wrapping around)."""
+        z = F.normalize(z.detach().to(self.bank.dtype), dim=1)
+        if z.shape[0] >= self.size:
+            z = z[-self.size:]
+        m = z.shape[0]
+        idx = (self.ptr + torch.arange(m, device=self.bank.device)) % self.size
+        self.bank[idx] = z
+        self.ptr.copy_((self.ptr + m) % self.size)
+        self.filled.copy_(torch.clamp(self.filled + m, max=self.size))
+
+    @torch.no_grad()
+    def nearest(self, z: torch.Tensor) -> torch.Tensor:
+        """The bank entry with the highest cosine similarity to each row of ``z`` (M, D)."""
+        sim = F.normalize(z.detach().to(self.bank.dtype), dim=1) @ self.bank.T
+        return self.bank[sim.argmax(dim=1)]
+
+
+class ProjectionHead(nn.Sequential):
+    """Three-layer MLP (hidden and output ``dim``); LayerNorm tolerates a single positive."""
+
+    def __init__(self, cin: int, dim: int):
+        super().__init__(
+            nn.Linear(cin, dim), nn.LayerNorm(dim), nn.ReLU(inplace=True),
+            nn.Linear(dim, dim), nn.LayerNorm(dim), nn.ReLU(inplace=True),
+            nn.Linear(dim, dim),
+        )
+
+
+class ContrastiveModule(nn.Module):
+    """Projection head, memory bank and loss for one :class:`NetConfig` contrast mode.
+
+    Args:
+        config: the network config (``contrast``, ``contrast_levels``, ``embed_dim`` ...).
+        feature_channels: channels of the network's ``features`` list, finest first.
+    """
+
+    def __init__(self, config: NetConfig, feature_channels: list[int], seed: int = 0):
+        super().__init__()
+        if config.contrast == "none":
+            raise ValueError("ContrastiveModule built for a config without contrast")
+        self.mode = config.contrast
+        self.levels = list(range(len(feature_channels)))
+        if config.contrast_levels == "top":
+            self.levels = self.levels[-1:]
+        self.resolution = config.resolution
+        self.temperature = config.infonce_temperature
+        cin = sum(feature_channels[i] for i in self.levels)
+        self.head = ProjectionHead(cin, config.embed_dim)
+        self.bank = (NNMemoryBank(config.bank_size, config.embed_dim, seed)
+                     if self.mode in ("nn", "infonce") else None)
+
+    def embed(self, features: list[torch.Tensor], points: torch.Tensor) -> torch.Tensor:
+        """Projected embeddings (B, M, D) at points (B, M, 3) in full-resolution voxels."""
+        x = torch.cat([sample_trilinear(features[i], points, self.resolution)
+                       for i in self.levels], dim=-1)
+        return self.head(x.float())
+
+    def loss(self, features: list[torch.Tensor], points: torch.Tensor, labels: torch.Tensor,
+             valid: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """The contrastive loss and the positive embeddings to enqueue after the step.
+
+        Args:
+            features: the network's feature volumes.
+            points: grasp positions (B, M, 3), voxel coordinates.
+            labels: (B, M), 1 for positive grasps.
+            valid: optional (B, M) mask of real (not padding) grasps.
+        """
+        mask_valid = torch.ones_like(labels, dtype=torch.bool) if valid is None else valid.bool()
+        pos = (labels > 0.5) & mask_valid
+        z_all = self.embed(features, points)  # (B, M, D)
+        z = z_all[pos]
+        zero = z_all.sum() * 0.0  # keeps the graph (and DDP) happy when there are no positives
+        if z.shape[0] == 0:
+            return zero, z.detach()
+        if self.mode == "nn":
+            target = self.bank.nearest(z)
+            loss = -F.cosine_similarity(z, target, dim=1).mean()
+        elif self.mode == "infonce":
+            neg = F.normalize(z_all[~pos & mask_valid], dim=1)
+            zn = F.normalize(z, dim=1)
+            target = self.bank.nearest(z)
+            logits = torch.cat([(zn * target).sum(1, keepdim=True), zn @ neg.T], dim=1)
+            logits = logits / self.temperature
+            loss = F.cross_entropy(logits, torch.zeros(len(z), dtype=torch.long,
+                                                       device=z.device))
+        else:  # intra-scene: nearest other positive of the same scene
+            losses = []
+            for b in range(z_all.shape[0]):
+                zb = F.normalize(z_all[b][pos[b]], dim=1)
+                if zb.shape[0] < 2:
+                    continue
+                sim = zb @ zb.T
+                sim.fill_diagonal_(-2.0)
+                nn_idx = sim.detach().argmax(dim=1)
+                losses.append(-(zb * zb[nn_idx].detach()).sum(1))
+            loss = torch.cat(losses).mean() if losses else zero
+        return loss, z.detach()
+
+    @torch.no_grad()
+    def update(self, z_pos: torch.Tensor) -> None:
+        """Enqueue the step's positive embeddings (call after the optimiser step)."""
+        if self.bank is not None and z_pos.shape[0] > 0:
+            self.bank.update(z_pos)

@@ -1,0 +1,365 @@
+"""Reading grasp datasets and sampling training batches.
+
+Two on-disk layouts are read:
+
+* **project** (written by ``datagen``): ``DIR/metadata.yaml`` with ``workspace_size`` (m) and
+  ``resolution`` (or a ``workspace: {size, resolution}`` mapping; optional
+  ``tsdf_convention``), ``DIR/grasps.csv`` with columns ``scene_id,qx,qy,qz,qw,x,y,z,width,
+  label`` first (extra columns after them are ignored), and ``DIR/scenes/<scene_id>.npz``
+  holding ``tsdf`` (N³ float32, ``[i, j, k] = [x, y, z]``) and optionally
+  ``occupancy_points`` (P×3, m) with ``occupancy`` (P,) for GIGA.
+* **vgn** (VGN's raw generator output): ``DIR/setup.json`` (``size``, ``intrinsic``), the same
+  ``grasps.csv``, and ``scenes/<scene_id>.npz`` with ``depth_imgs`` (n×H×W, m) and
+  ``extrinsics`` (n×7: quaternion xyzw then translation of the workspace→camera transform).
+  No grid is stored, so a ``fuse`` callable must be given (see :data:`FuseFn` and
+  :func:`perception_fuse`); without one, reading a scene raises :class:`FusionRequiredError`.
+
+Positions and widths are in metres in the workspace frame on disk and converted here to
+continuous voxel coordinates (``Workspace.world_to_voxel``: voxel centres at integers) and
+widths in voxels. Batches are drawn by :meth:`GraspDataset.sample` from an explicit
+``numpy.random.Generator``, so a trainer that derives the generator from the step number is
+reproducible and resumable without saving sampler state.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import math
+from collections import OrderedDict
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import yaml
+from scipy.spatial.transform import Rotation
+
+from miscgrasp_drake.geometry.types import Workspace
+
+log = logging.getLogger(__name__)
+
+CSV_COLUMNS = ("scene_id", "qx", "qy", "qz", "qw", "x", "y", "z", "width", "label")
+
+#: ``fuse(depth_imgs (n, H, W) m, intrinsic (setup.json's mapping), X_TC (n, 4, 4), workspace)
+#: -> grid (N, N, N)``: fuses depth images into a TSDF grid in the workspace frame ``T``.
+FuseFn = Callable[[np.ndarray, dict, np.ndarray, Workspace], np.ndarray]
+
+
+class DatasetError(RuntimeError):
+    """A dataset directory that cannot be read."""
+
+
+class FusionRequiredError(DatasetError):
+    """A scene stores only depth images and no ``fuse`` callable was given."""
+
+
+@dataclass(frozen=True)
+class SceneGrasps:
+    """All labelled grasps of one scene, in voxel units of its dataset's grid."""
+
+    points: np.ndarray  # (M, 3) voxel coordinates
+    rotations: np.ndarray  # (M, 4) xyzw
+    widths: np.ndarray  # (M,) voxels
+    labels: np.ndarray  # (M,) 0/1
+
+
+@dataclass(frozen=True)
+class DatasetInfo:
+    root: Path
+    layout: str  # "project" or "vgn"
+    workspace: Workspace
+    tsdf_convention: str
+    intrinsic: dict | None = None
+
+
+def read_grasps_csv(path: Path) -> dict[str, np.ndarray]:
+    """Grasp rows grouped by scene: ``{scene_id: (M, 9) [qx..qw, x, y, z, width, label]}``."""
+    rows: dict[str, list[list[float]]] = {}
+    with open(path, newline="") as f:
+        reader = csv.reader(f)
+        header = next(reader, None)
+        if header is None or tuple(h.strip() for h in header[: len(CSV_COLUMNS)]) != CSV_COLUMNS:
+            raise DatasetError(f"{path}: the first columns must be {','.join(CSV_COLUMNS)}, "
+                               f"got {header}")
+        for n, row in enumerate(reader, start=2):
+            try:
+                rows.setdefault(row[0], []).append([float(v) for v in row[1:10]])
+            except (ValueError, IndexError) as e:
+                raise DatasetError(f"{path}:{n}: malformed row {row!r}") from e
+    return {k: np.asarray(v, dtype=np.float64) for k, v in rows.items()}
+
+
+def read_dataset_info(root: Path, resolution: int | None = None) -> DatasetInfo:
+    """The layout and workspace of a dataset directory.
+
+    ``resolution`` is required for the VGN layout (its raw data has no grid) and, for the
+    project layout, must match ``metadata.yaml`` when given.
+    """
+    root = Path(root)
+    meta_path, setup_path = root / "metadata.yaml", root / "setup.json"
+    if meta_path.is_file():
+        meta = yaml.safe_load(meta_path.read_text()) or {}
+        ws = meta.get("workspace", {}) if isinstance(meta.get("workspace"), dict) else {}
+        size = meta.get("workspace_size", ws.get("size"))
+        res = meta.get("resolution", ws.get("resolution"))
+        if size is None or res is None:
+            raise DatasetError(f"{meta_path} needs workspace_size and resolution")
+        if resolution is not None and int(res) != int(resolution):
+            raise DatasetError(f"{root}: grid resolution {res} ≠ requested {resolution}")
+        return DatasetInfo(root, "project", Workspace(size=float(size), resolution=int(res)),
+                           str(meta.get("tsdf_convention", "unit")))
+    if setup_path.is_file():
+        setup = json.loads(setup_path.read_text())
+        res = 40 if resolution is None else int(resolution)  # VGN's grid
+        return DatasetInfo(root, "vgn", Workspace(size=float(setup["size"]), resolution=res),
+                           "unit", setup.get("intrinsic"))
+    raise DatasetError(f"{root}: neither metadata.yaml (project layout) nor setup.json (VGN)")
+
+
+def perception_fuse(backend: str = "torch", truncation_voxels: float = 4.0) -> FuseFn:
+    """A :data:`FuseFn` backed by ``miscgrasp_drake.perception.tsdf.make_tsdf_fuser``.
+
+    Imported lazily: the perception module is optional for the learning package.
+    """
+
+    def fuse(depth_imgs, intrinsic, X_TC, workspace):
+        from miscgrasp_drake.perception.tsdf import make_tsdf_fuser  # lazy, optional
+
+        fuser = make_tsdf_fuser(backend, workspace, truncation_voxels)
+        for depth, X in zip(depth_imgs, X_TC, strict=True):
+            fuser.integrate(depth, intrinsic, X)
+        return np.asarray(fuser.grid())
+
+    return fuse
+
+
+def vgn_extrinsics_to_X_TC(extrinsics: np.ndarray) -> np.ndarray:
+    """VGN's (n, 7) workspace→camera transforms to camera poses X_TC (n, 4, 4)."""
+    ext = np.asarray(extrinsics, dtype=np.float64).reshape(-1, 7)
+    X_CT = np.tile(np.eye(4), (len(ext), 1, 1))
+    X_CT[:, :3, :3] = Rotation.from_quat(ext[:, :4]).as_matrix()
+    X_CT[:, :3, 3] = ext[:, 4:]
+    return np.linalg.inv(X_CT)
+
+
+def rotate_z90(grid: np.ndarray, points: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rotate a grid (N, N, N, …) and voxel points (…, 3) by k·90° about the grid's z axis.
+
+    ``np.rot90`` over axes (x, y) maps voxel p to ``R_z(k·90°)(p − c) + c`` with
+    ``c = (N − 1)/2``, so points transform with the same rotation.
+    """
+    n = grid.shape[0]
+    c = (n - 1) / 2.0
+    R = Rotation.from_euler("z", k * np.pi / 2).as_matrix()
+    p = (points - c) @ R.T + c
+    return np.ascontiguousarray(np.rot90(grid, k, axes=(0, 1))), p
+
+
+def shift_z(grid: np.ndarray, dz: int, fill: float) -> np.ndarray:
+    """Shift a grid by ``dz`` voxels along z (content moves up for dz > 0)."""
+    if dz == 0:
+        return grid
+    out = np.full_like(grid, fill)
+    if dz > 0:
+        out[:, :, dz:] = grid[:, :, :-dz]
+    else:
+        out[:, :, :dz] = grid[:, :, -dz:]
+    return out
+
+
+class GraspDataset:
+    """Scenes of one or more dataset directories, split by scene into train/validation.
+
+    Args:
+        roots: dataset directories (all must share workspace size and resolution).
+        split: ``"train"``, ``"val"`` or ``"all"``.
+        val_fraction: fraction of scenes held out (by scene, seeded permutation).
+        seed: seed of the split.
+        resolution: grid resolution (required for the VGN layout; checked otherwise).
+        fuse: fuses VGN-layout depth images (see :data:`FuseFn`).
+        cache_size: scene grids kept in memory.
+    """
+
+    def __init__(self, roots: Sequence[str | Path], *, split: str = "train",
+                 val_fraction: float = 0.02, seed: int = 0, resolution: int | None = None,
+                 fuse: FuseFn | None = None, cache_size: int = 64):
+        if split not in ("train", "val", "all"):
+            raise ValueError(f"split must be train, val or all, got {split!r}")
+        self.infos = [read_dataset_info(Path(r), resolution) for r in roots]
+        if not self.infos:
+            raise DatasetError("no dataset directories given")
+        ws0 = self.infos[0].workspace
+        for info in self.infos[1:]:
+            if (info.workspace.size, info.workspace.resolution) != (ws0.size, ws0.resolution):
+                raise DatasetError(f"{info.root}: workspace {info.workspace} differs from "
+                                   f"{self.infos[0].root}: {ws0}")
+        conventions = {i.tsdf_convention for i in self.infos}
+        if len(conventions) > 1:
+            raise DatasetError(f"mixed tsdf conventions {conventions}")
+        self.tsdf_convention = conventions.pop()
+        self.workspace = ws0
+        self.fuse = fuse
+        self._cache: OrderedDict[tuple[int, str], np.ndarray] = OrderedDict()
+        self._cache_size = cache_size
+
+        scenes: list[tuple[int, str, SceneGrasps]] = []
+        for d, info in enumerate(self.infos):
+            for scene_id, rows in read_grasps_csv(info.root / "grasps.csv").items():
+                scenes.append((d, scene_id, self._to_voxels(rows, info.workspace)))
+        scenes.sort(key=lambda s: (s[0], s[1]))
+        n_val = 0
+        if split != "all" and val_fraction > 0 and len(scenes) > 1:
+            n_val = min(len(scenes) - 1, max(1, math.ceil(val_fraction * len(scenes))))
+        order = np.random.default_rng(seed).permutation(len(scenes))
+        chosen = {"train": order[n_val:], "val": order[:n_val], "all": order}[split]
+        self.scenes = [scenes[i] for i in sorted(chosen)]
+        log.info("%s split: %d scenes, %d grasps", split, len(self.scenes),
+                 sum(len(s[2].labels) for s in self.scenes))
+
+    @staticmethod
+    def _to_voxels(rows: np.ndarray, ws: Workspace) -> SceneGrasps:
+        # Positions are in the workspace frame, so world_to_voxel with a zero origin applies.
+        return SceneGrasps(
+            points=ws.world_to_voxel(rows[:, 4:7]).astype(np.float32),
+            rotations=(rows[:, 0:4] / np.linalg.norm(rows[:, 0:4], axis=1, keepdims=True))
+            .astype(np.float32),
+            widths=(rows[:, 7] / ws.voxel_size).astype(np.float32),
+            labels=(rows[:, 8] > 0.5).astype(np.float32),
+        )
+
+    def __len__(self) -> int:
+        return len(self.scenes)
+
+    @property
+    def resolution(self) -> int:
+        return self.workspace.resolution
+
+    @property
+    def fill_value(self) -> float:
+        """Grid value of unobserved space (shift augmentation fill)."""
+        return 0.0 if self.tsdf_convention == "unit" else -1.0
+
+    def scene_id(self, index: int) -> str:
+        return self.scenes[index][1]
+
+    def grasps(self, index: int) -> SceneGrasps:
+        return self.scenes[index][2]
+
+    def _npz(self, index: int):
+        d, scene_id, _ = self.scenes[index]
+        path = self.infos[d].root / "scenes" / f"{scene_id}.npz"
+        if not path.is_file():
+            raise DatasetError(f"missing scene file {path}")
+        return np.load(path, allow_pickle=False)
+
+    def tsdf(self, index: int) -> np.ndarray:
+        """The scene's TSDF grid (N, N, N) float32 (fused on first use for the VGN layout)."""
+        d, scene_id, _ = self.scenes[index]
+        key = (d, scene_id)
+        if key in self._cache:
+            self._cache.move_to_end(key)
+            return self._cache[key]
+        info = self.infos[d]
+        with self._npz(index) as z:
+            if "tsdf" in z.files:
+                grid = np.asarray(z["tsdf"], dtype=np.float32)
+            elif "depth_imgs" in z.files:
+                if self.fuse is None:
+                    raise FusionRequiredError(
+                        f"{info.root}/scenes/{scene_id}.npz stores only depth images "
+                        "(VGN raw layout): pass fuse=perception_fuse(...) or another FuseFn "
+                        "to fuse them into a TSDF grid")
+                grid = np.asarray(self.fuse(z["depth_imgs"], info.intrinsic,
+                                            vgn_extrinsics_to_X_TC(z["extrinsics"]),
+                                            info.workspace), dtype=np.float32)
+            else:
+                raise DatasetError(f"{scene_id}.npz has neither tsdf nor depth_imgs")
+        n = info.workspace.resolution
+        if grid.shape != (n, n, n):
+            raise DatasetError(f"{scene_id}: tsdf shape {grid.shape} ≠ ({n}, {n}, {n})")
+        self._cache[key] = grid
+        if len(self._cache) > self._cache_size:
+            self._cache.popitem(last=False)
+        return grid
+
+    def occupancy(self, index: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """Occupancy query points (P, 3) in voxel coordinates and labels, if stored."""
+        d = self.scenes[index][0]
+        with self._npz(index) as z:
+            if "occupancy_points" not in z.files:
+                return None
+            pts = self.infos[d].workspace.world_to_voxel(z["occupancy_points"])
+            return pts.astype(np.float32), np.asarray(z["occupancy"], dtype=np.float32)
+
+    def sample(self, index: int, rng: np.random.Generator, *, positives: int = 8,
+               negatives: int = 16, augment: bool = True,
+               occupancy_points: int = 0) -> dict[str, np.ndarray]:
+        """One scene with ``positives + negatives`` grasps (with replacement when short).
+
+        A scene lacking positives (negatives) fills those slots with the other label.
+        Augmentation (VGN): a random k·90° rotation about z and an integer z shift that keeps
+        the chosen grasps within [0.15, 0.85] of the height, applied to the grid, the grasp
+        positions and orientations, and the occupancy points alike.
+        """
+        g = self.grasps(index)
+        pos_idx, neg_idx = np.flatnonzero(g.labels > 0.5), np.flatnonzero(g.labels <= 0.5)
+        if len(pos_idx) == 0:
+            pos_idx = neg_idx
+        if len(neg_idx) == 0:
+            neg_idx = pos_idx
+
+        def pick(idx: np.ndarray, n: int) -> np.ndarray:
+            return rng.choice(idx, size=n, replace=len(idx) < n)
+
+        sel = np.concatenate([pick(pos_idx, positives), pick(neg_idx, negatives)])
+        grid = self.tsdf(index)
+        points, rot = g.points[sel].astype(np.float64), g.rotations[sel].astype(np.float64)
+        out: dict[str, np.ndarray] = {}
+        occ = self.occupancy(index) if occupancy_points > 0 else None
+        if occ is not None:
+            oi = rng.choice(len(occ[1]), size=occupancy_points,
+                            replace=len(occ[1]) < occupancy_points)
+            occ_pts, occ_lab = occ[0][oi].astype(np.float64), occ[1][oi]
+        if augment:
+            k = int(rng.integers(4))
+            n = grid.shape[0]
+            both = np.concatenate([points, occ_pts]) if occ is not None else points
+            grid, both = rotate_z90(grid, both, k)
+            R = Rotation.from_euler("z", k * np.pi / 2)
+            rot = (R * Rotation.from_quat(rot)).as_quat()
+            lo = math.ceil(0.15 * n - points[:, 2].min())
+            hi = math.floor(0.85 * n - points[:, 2].max())
+            dz = int(rng.integers(lo, hi + 1)) if lo <= hi else 0
+            grid = shift_z(grid, dz, self.fill_value)
+            both[:, 2] += dz
+            points = both[: len(points)]
+            if occ is not None:
+                occ_pts = both[len(points):]
+        out["tsdf"] = grid[None].astype(np.float32)
+        out["points"] = points.astype(np.float32)
+        out["rotations"] = rot.astype(np.float32)
+        out["widths"] = g.widths[sel]
+        out["labels"] = g.labels[sel]
+        out["valid"] = np.ones(len(sel), dtype=np.float32)
+        if occ is not None:
+            out["occupancy_points"] = occ_pts.astype(np.float32)
+            out["occupancy"] = occ_lab.astype(np.float32)
+        return out
+
+    def scene_batch(self, index: int) -> dict[str, torch.Tensor]:
+        """All grasps of one scene, unaugmented, as a batch of one (validation)."""
+        g = self.grasps(index)
+        return collate([{
+            "tsdf": self.tsdf(index)[None], "points": g.points, "rotations": g.rotations,
+            "widths": g.widths, "labels": g.labels,
+            "valid": np.ones(len(g.labels), dtype=np.float32),
+        }])
+
+
+def collate(samples: Sequence[dict[str, np.ndarray]]) -> dict[str, torch.Tensor]:
+    """Stack per-scene samples into batch tensors (keys present in every sample)."""
+    keys = set.intersection(*(set(s) for s in samples))
+    return {k: torch.from_numpy(np.stack([s[k] for s in samples])) for k in sorted(keys)}

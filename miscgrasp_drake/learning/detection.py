@@ -1,0 +1,165 @@
+"""Grasp detection from per-voxel network outputs, as VGN: ``predict → process → select``.
+
+Pure numpy/scipy (no torch, no Drake): the network is an injected callable.
+
+Inputs are three volumes over the workspace grid (N³): quality ``q ∈ [0, 1]``, orientation
+quaternions ``(4, N, N, N)`` stored ``(x, y, z, w)``, and opening width **in metres**. The
+workspace frame is axis-aligned with the world, so a rotation in the volume is ``R_WG``.
+
+Resolution scaling (VGN's numbers are for 40³ over 0.3 m, i.e. 7.5 mm voxels):
+
+* width limits: VGN keeps widths in [1.33, 9.33] voxels; here they are fixed in metres,
+  ``[1.33, 9.33] × 7.5 mm = [10.0, 70.0] mm``, so they do not change with resolution. Pass
+  ``max_width=gripper.max_opening`` to use a wider gripper's full range.
+* NMS window: ``round(N / 10)`` voxels (4 at 40³, 8 at 80³ as in the MISCGrasp authors' code),
+  i.e. a fixed fraction of the workspace.
+* the valid band (``tsdf_band_mask``): VGN dilates the outside-band region by 2 voxels at 40³;
+  here ``round(N / 20)`` voxels.
+* the Gaussian smoothing of quality stays σ = 1 voxel, as in both codebases.
+
+Positions: a grasp at voxel ``(i, j, k)`` is placed at the voxel centre
+``Workspace.voxel_to_world((i, j, k))`` = ``(index + 0.5)·voxel + origin``. (VGN multiplies the
+index by the voxel size without the half-voxel offset, although its Open3D grid has voxel
+centres at ``index + 0.5``; we follow the grid.)
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+
+import numpy as np
+from scipy import ndimage
+from scipy.spatial.transform import Rotation
+
+from miscgrasp_drake.geometry.types import Grasp, Workspace
+
+logger = logging.getLogger(__name__)
+
+#: VGN's width limits (1.33 and 9.33 voxels of 7.5 mm), in metres.
+MIN_WIDTH = 1.33 * 0.3 / 40
+MAX_WIDTH = 9.33 * 0.3 / 40
+
+Volumes = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+def nms_size_for(resolution: int) -> int:
+    """VGN's NMS window scaled to the resolution: 4 at 40³, 8 at 80³."""
+    return max(1, int(round(resolution / 10)))
+
+
+def band_dilation_for(resolution: int) -> int:
+    """VGN's 2-voxel dilation of the valid band at 40³, scaled to the resolution."""
+    return max(1, int(round(resolution / 20)))
+
+
+def _check_volumes(qual, rot, width) -> Volumes:
+    q = np.asarray(qual, dtype=np.float64)
+    r = np.asarray(rot, dtype=np.float64)
+    w = np.asarray(width, dtype=np.float64)
+    if q.ndim != 3 or len(set(q.shape)) != 1:
+        raise ValueError(f"quality volume must be (N, N, N), got {q.shape}")
+    if r.shape != (4, *q.shape):
+        raise ValueError(f"rotation volume must be (4, {q.shape[0]}, …), got {r.shape}")
+    if w.shape != q.shape:
+        raise ValueError(f"width volume shape {w.shape} does not match quality {q.shape}")
+    return q, r, w
+
+
+def predict(tsdf: np.ndarray, network_fn: Callable[[np.ndarray], Volumes]) -> Volumes:
+    """Run an injected network on a VGN-convention TSDF grid (N³) and check its output.
+
+    ``network_fn(tsdf)`` must return ``(quality, rotation, width)`` numpy volumes with quality
+    in [0, 1] (apply the sigmoid first), quaternions ``(4, N, N, N)`` xyzw and widths in
+    metres. Quaternions are L2-normalised here.
+    """
+    qual, rot, width = _check_volumes(*network_fn(np.asarray(tsdf)))
+    if qual.shape != np.shape(tsdf):
+        raise ValueError(f"network output {qual.shape} does not match the TSDF {np.shape(tsdf)}")
+    n = np.linalg.norm(rot, axis=0, keepdims=True)
+    rot = rot / np.maximum(n, 1e-12)
+    return qual, rot, width
+
+
+def tsdf_band_mask(tsdf: np.ndarray, *, dilation: int | None = None) -> np.ndarray:
+    """VGN's valid-voxel mask: the outside band (grid > 0.5) grown by ``dilation`` voxels into
+    unobserved/free space, never into the inside band (0.001 < grid < 0.5)."""
+    g = np.asarray(tsdf)
+    dilation = band_dilation_for(g.shape[0]) if dilation is None else int(dilation)
+    outside = g > 0.5
+    inside = (g > 1e-3) & (g < 0.5)
+    if dilation <= 0:
+        return outside
+    return ndimage.binary_dilation(outside, iterations=dilation, mask=~inside)
+
+
+def process(qual: np.ndarray, rot: np.ndarray, width: np.ndarray, *,
+            tsdf: np.ndarray | None = None, sigma: float = 1.0, min_width: float = MIN_WIDTH,
+            max_width: float = MAX_WIDTH, band_dilation: int | None = None) -> Volumes:
+    """Smooth quality, mask voxels outside the valid band (when ``tsdf`` is given) and voxels
+    with widths outside ``[min_width, max_width]`` (m). Returns new arrays; inputs untouched.
+    """
+    q, r, w = _check_volumes(qual, rot, width)
+    q = ndimage.gaussian_filter(q, sigma=sigma, mode="nearest") if sigma > 0 else q.copy()
+    if tsdf is not None:
+        if np.shape(tsdf) != q.shape:
+            raise ValueError(f"tsdf shape {np.shape(tsdf)} does not match quality {q.shape}")
+        q[~tsdf_band_mask(tsdf, dilation=band_dilation)] = 0.0
+    q[(w < min_width) | (w > max_width)] = 0.0
+    return q, r.copy(), w.copy()
+
+
+def select(qual: np.ndarray, rot: np.ndarray, width: np.ndarray, *, workspace: Workspace,
+           threshold: float = 0.9, nms_size: int | None = None,
+           max_grasps: int | None = None) -> list[Grasp]:
+    """Threshold, non-maximum suppression and ranking: world-frame grasps, best first.
+
+    Args:
+        workspace: the volumes' placement (its resolution must match).
+        threshold: keep voxels with quality ≥ this (VGN: 0.9).
+        nms_size: maximum-filter window (voxels); ``None`` → ``nms_size_for(N)``.
+        max_grasps: keep at most this many.
+    """
+    q, r, w = _check_volumes(qual, rot, width)
+    n = q.shape[0]
+    if n != workspace.resolution:
+        raise ValueError(f"volumes are {n}³ but the workspace resolution is "
+                         f"{workspace.resolution}")
+    q = np.where(q < threshold, 0.0, q)
+    size = nms_size_for(n) if nms_size is None else int(nms_size)
+    q = np.where(q == ndimage.maximum_filter(q, size=size), q, 0.0)
+    idx = np.argwhere(q > 0)
+    if len(idx) == 0:
+        return []
+    scores = q[tuple(idx.T)]
+    # Stable sort on −score, so equal scores keep index order (deterministic).
+    order = np.argsort(-scores, kind="stable")
+    if max_grasps is not None:
+        order = order[:max_grasps]
+    idx, scores = idx[order], scores[order]
+    quats = r[:, idx[:, 0], idx[:, 1], idx[:, 2]].T
+    norms = np.linalg.norm(quats, axis=1)
+    good = np.isfinite(norms) & (norms > 1e-9)
+    if not np.all(good):
+        logger.warning("dropping %d grasp(s) with a zero or non-finite quaternion",
+                       int((~good).sum()))
+    idx, scores, quats = idx[good], scores[good], quats[good] / norms[good, None]
+    positions = workspace.voxel_to_world(idx.astype(float))
+    rotations = Rotation.from_quat(quats).as_matrix()
+    return [
+        Grasp(rotations[m], positions[m], float(w[tuple(idx[m])]), float(scores[m]),
+              {"voxel": tuple(int(i) for i in idx[m])})
+        for m in range(len(idx))
+    ]
+
+
+def detect_grasps(qual: np.ndarray, rot: np.ndarray, width: np.ndarray, *,
+                  workspace: Workspace, tsdf: np.ndarray | None = None, sigma: float = 1.0,
+                  min_width: float = MIN_WIDTH, max_width: float = MAX_WIDTH,
+                  band_dilation: int | None = None, threshold: float = 0.9,
+                  nms_size: int | None = None, max_grasps: int | None = None) -> list[Grasp]:
+    """``process`` then ``select`` with the same keyword defaults."""
+    q, r, w = process(qual, rot, width, tsdf=tsdf, sigma=sigma, min_width=min_width,
+                      max_width=max_width, band_dilation=band_dilation)
+    return select(q, r, w, workspace=workspace, threshold=threshold, nms_size=nms_size,
+                  max_grasps=max_grasps)

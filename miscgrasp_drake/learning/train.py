@@ -1,0 +1,478 @@
+"""Training loop: configs, optimisation, validation, logging, checkpoints and resume.
+
+``train(TrainConfig(...))`` trains one registered network on one or more dataset dirs and
+writes into ``out``: ``config.yaml``, ``log.csv`` (training and validation rows),
+``training.png`` (loss and metric curves) and ``checkpoints/`` (see ``checkpoint.py``).
+Re-running with the same ``out`` resumes from the latest checkpoint: weights, optimizer,
+scheduler, grad scaler, contrastive head and memory bank, RNG and step. Batches are drawn
+from a generator seeded by ``(seed, step, rank)``, so a resumed run sees the same batches
+as an uninterrupted one.
+
+Multi-GPU: launched by ``torchrun`` (``WORLD_SIZE > 1``) the network is wrapped in
+DistributedDataParallel (NCCL on CUDA, gloo on CPU); each rank draws its own scenes, the
+memory bank is updated with the positives of all ranks, rank 0 validates and writes.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import logging
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.distributed as dist
+import yaml
+from torch import nn
+from tqdm import tqdm
+
+from miscgrasp_drake.learning.checkpoint import (
+    CheckpointError,
+    atomic_write,
+    latest_checkpoint,
+    load_state_checked,
+    load_training_state,
+    read_checkpoint,
+    save_checkpoint,
+)
+from miscgrasp_drake.learning.config import NetConfig, to_network_input
+from miscgrasp_drake.learning.contrastive import ContrastiveModule
+from miscgrasp_drake.learning.dataset import FuseFn, GraspDataset, collate
+from miscgrasp_drake.learning.losses import grasp_losses, rotation_error_deg
+from miscgrasp_drake.learning.networks import build_network, net_config
+
+log = logging.getLogger(__name__)
+
+LOG_COLUMNS = [
+    "step", "lr", "loss", "loss_grasp", "loss_quality", "loss_rotation", "loss_width",
+    "loss_occupancy", "loss_contrast", "val_loss", "val_accuracy", "val_precision",
+    "val_recall", "val_rotation_error_deg", "val_width_error_vox", "val_width_error_mm",
+    "elapsed_s",
+]
+
+
+@dataclass
+class TrainConfig:
+    """Training settings; YAML files hold the same keys (unknown keys raise).
+
+    Args:
+        model: registry name of the network (``networks.available_networks()``).
+        data: dataset directories.
+        out: run directory (logs, plots, checkpoints).
+        net: overrides of the registered ``NetConfig`` fields (resolution and workspace size
+            come from the data unless given here).
+        steps: optimisation steps; if None, ``epochs`` passes over the training scenes.
+        epochs: used when ``steps`` is None (paper: about 100).
+        scenes_per_batch, positives_per_scene, negatives_per_scene: batch shape (paper 4, 8, 16).
+        occupancy_points: occupancy queries per scene for networks with an occupancy head.
+        lr_initial, lr_max, pct_start: one-cycle schedule (paper 4e-5 → 4e-4).
+        contrast_weight: weight of the contrastive loss (paper 0.5).
+        val_fraction: scenes held out for validation (paper 100 of 5,100).
+        val_every, val_max_scenes: validation period (steps) and size.
+        checkpoint_every, keep_checkpoints: checkpoint period (steps) and how many to keep.
+        log_every: steps averaged per training row of ``log.csv``.
+        augment: VGN's rotation/shift augmentation.
+        seed: seeds the split, the initial weights, batches and dropout.
+        device: ``auto`` (CUDA if available), ``cpu``, ``cuda``, ``cuda:1`` ...
+        amp: mixed precision on CUDA (bf16 where supported, else fp16 with loss scaling).
+        num_threads: torch CPU threads (None leaves torch's default).
+        resume: continue from ``out``'s latest checkpoint when there is one.
+        progress: show a tqdm progress bar.
+        grad_clip: max gradient norm (None: no clipping).
+    """
+
+    model: str = "miscgrasp"
+    data: list[str] = field(default_factory=list)
+    out: str = "runs/miscgrasp"
+    net: dict[str, Any] = field(default_factory=dict)
+    steps: int | None = None
+    epochs: float | None = 100.0
+    scenes_per_batch: int = 4
+    positives_per_scene: int = 8
+    negatives_per_scene: int = 16
+    occupancy_points: int = 2048
+    lr_initial: float = 4e-5
+    lr_max: float = 4e-4
+    pct_start: float = 0.3
+    contrast_weight: float = 0.5
+    val_fraction: float = 0.02
+    val_every: int = 1000
+    val_max_scenes: int = 100
+    checkpoint_every: int = 1000
+    keep_checkpoints: int = 3
+    log_every: int = 10
+    augment: bool = True
+    seed: int = 0
+    device: str = "auto"
+    amp: bool = True
+    num_threads: int | None = None
+    resume: bool = True
+    progress: bool = True
+    grad_clip: float | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(d) - names
+        if unknown:
+            raise ValueError(f"unknown TrainConfig keys: {sorted(unknown)}")
+        d = dict(d)
+        if isinstance(d.get("data"), str):
+            d["data"] = [s for s in d["data"].split(",") if s]
+        return cls(**d)
+
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> TrainConfig:
+        return cls.from_dict(yaml.safe_load(Path(path).read_text()) or {})
+
+
+@dataclass
+class TrainResult:
+    run_dir: Path
+    step: int
+    start_step: int
+    checkpoint: Path | None
+    last_losses: dict[str, float]
+    val_metrics: dict[str, float]
+
+
+class TrainModule(nn.Module):
+    """Network + contrastive module, so one DDP wrapper covers both."""
+
+    def __init__(self, net: nn.Module, contrast: ContrastiveModule | None, contrast_weight: float):
+        super().__init__()
+        self.net = net
+        self.contrast = contrast
+        self.contrast_weight = contrast_weight
+
+    def forward(self, batch: dict[str, torch.Tensor]):
+        x = to_network_input(batch["tsdf"], self.net.config.input_convention)
+        occ = batch.get("occupancy_points")
+        pred = self.net.forward_at(x, batch["points"], occ)
+        losses = grasp_losses(pred, batch)
+        z_pos = None
+        total = losses["loss_grasp"]
+        if self.contrast is not None:
+            lc, z_pos = self.contrast.loss(pred["features"], batch["points"], batch["labels"],
+                                           batch["valid"])
+            losses["loss_contrast"] = lc
+            total = total + self.contrast_weight * lc
+        losses["loss"] = total
+        return losses, z_pos
+
+
+def _device(spec: str, local_rank: int) -> torch.device:
+    if spec == "auto":
+        spec = "cuda" if torch.cuda.is_available() else "cpu"
+    if spec == "cuda":
+        spec = f"cuda:{local_rank}"
+    return torch.device(spec)
+
+
+def _resolve_net_config(cfg: TrainConfig, data: GraspDataset) -> NetConfig:
+    overrides = dict(cfg.net)
+    overrides.setdefault("resolution", data.resolution)
+    overrides.setdefault("workspace_size", data.workspace.size)
+    overrides.setdefault("input_convention", data.tsdf_convention)
+    if overrides["resolution"] != data.resolution:
+        raise ValueError(f"net resolution {overrides['resolution']} ≠ data {data.resolution}")
+    if overrides["input_convention"] != data.tsdf_convention:
+        raise ValueError(f"net input_convention {overrides['input_convention']} ≠ data "
+                         f"tsdf_convention {data.tsdf_convention}")
+    return net_config(cfg.model, **overrides)
+
+
+def validate(net: nn.Module, data: GraspDataset, device: torch.device,
+             max_scenes: int = 100) -> dict[str, float]:
+    """Quality accuracy/precision/recall (threshold 0.5), rotation (deg) and width errors."""
+    was_training = net.training
+    net.eval()
+    tp = fp = tn = fn = 0
+    rot_err, width_err, losses = [], [], []
+    with torch.no_grad():
+        for i in range(min(len(data), max_scenes)):
+            batch = {k: v.to(device) for k, v in data.scene_batch(i).items()}
+            x = to_network_input(batch["tsdf"], net.config.input_convention)
+            pred = net.forward_at(x, batch["points"])
+            losses.append(float(grasp_losses(pred, batch)["loss_grasp"]))
+            y = batch["labels"] > 0.5
+            p = pred["quality"] > 0.0  # sigmoid > 0.5
+            tp += int((p & y).sum())
+            fp += int((p & ~y).sum())
+            tn += int((~p & ~y).sum())
+            fn += int((~p & y).sum())
+            if y.any():
+                rot_err.append(rotation_error_deg(pred["rotation"][y].float(),
+                                                  batch["rotations"][y].float()))
+                width_err.append((pred["width"][y] - batch["widths"][y]).abs().float())
+    net.train(was_training)
+    n = tp + fp + tn + fn
+    rot = torch.cat(rot_err) if rot_err else torch.zeros(0)
+    wid = torch.cat(width_err) if width_err else torch.zeros(0)
+    nan = float("nan")
+    return {
+        "val_loss": float(np.mean(losses)) if losses else nan,
+        "val_accuracy": (tp + tn) / n if n else nan,
+        "val_precision": tp / (tp + fp) if tp + fp else nan,
+        "val_recall": tp / (tp + fn) if tp + fn else nan,
+        "val_rotation_error_deg": float(rot.mean()) if len(rot) else nan,
+        "val_width_error_vox": float(wid.mean()) if len(wid) else nan,
+        "val_width_error_mm": float(wid.mean()) * data.workspace.voxel_size * 1e3
+        if len(wid) else nan,
+    }
+
+
+def _read_log(path: Path) -> list[dict[str, str]]:
+    if not path.is_file():
+        return []
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _write_log(path: Path, rows: list[dict[str, Any]]) -> None:
+    def write(p: Path) -> None:
+        with open(p, "w", newline="") as f:
+            w = csv.DictWriter(f, LOG_COLUMNS)
+            w.writeheader()
+            w.writerows(rows)
+
+    atomic_write(path, write)
+
+
+def _append_log(path: Path, row: dict[str, Any]) -> None:
+    new = not path.is_file()
+    with open(path, "a", newline="") as f:
+        w = csv.DictWriter(f, LOG_COLUMNS)
+        if new:
+            w.writeheader()
+        w.writerow({k: row.get(k, "") for k in LOG_COLUMNS})
+
+
+def plot_log(log_path: Path, png_path: Path) -> None:
+    """Loss curves and validation metrics of ``log.csv`` as a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = _read_log(log_path)
+    if not rows:
+        return
+
+    def series(key):
+        pts = [(int(r["step"]), float(r[key])) for r in rows if r.get(key) not in ("", None)]
+        return zip(*pts, strict=True) if pts else ((), ())
+
+    fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(11, 4))
+    for key in ("loss", "loss_quality", "loss_rotation", "loss_width", "loss_contrast",
+                "loss_occupancy", "val_loss"):
+        s, v = series(key)
+        if s:
+            ax0.plot(s, v, label=key, marker="o" if key == "val_loss" else None)
+    ax0.set_xlabel("step")
+    ax0.set_ylabel("loss")
+    ax0.legend(fontsize=7)
+    for key in ("val_accuracy", "val_precision", "val_recall"):
+        s, v = series(key)
+        if s:
+            ax1.plot(s, v, marker="o", label=key)
+    ax1.set_xlabel("step")
+    ax1.set_ylim(0, 1.02)
+    ax1.legend(fontsize=7, loc="lower left")
+    ax2 = ax1.twinx()
+    s, v = series("val_rotation_error_deg")
+    if s:
+        ax2.plot(s, v, "k--", marker="x", label="rotation error (deg)")
+        ax2.set_ylabel("rotation error (deg)")
+    fig.tight_layout()
+    atomic_write(png_path, lambda p: fig.savefig(p, format="png", dpi=100))
+    plt.close(fig)
+
+
+def _gather_positives(z: torch.Tensor | None, dim: int, max_rows: int,
+                      device: torch.device) -> torch.Tensor:
+    """All ranks' positive embeddings (fixed-size all_gather with a count)."""
+    z = torch.zeros(0, dim, device=device) if z is None else z.float()
+    if not (dist.is_available() and dist.is_initialized()):
+        return z
+    buf = torch.zeros(max_rows, dim, device=device)
+    buf[: len(z)] = z
+    count = torch.tensor([len(z)], device=device)
+    bufs = [torch.zeros_like(buf) for _ in range(dist.get_world_size())]
+    counts = [torch.zeros_like(count) for _ in range(dist.get_world_size())]
+    dist.all_gather(bufs, buf)
+    dist.all_gather(counts, count)
+    return torch.cat([b[: int(c)] for b, c in zip(bufs, counts, strict=True)])
+
+
+def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
+          step_callback: Callable[[int, dict[str, float]], None] | None = None) -> TrainResult:
+    """Train (or resume) ``cfg.model`` on ``cfg.data`` into ``cfg.out``.
+
+    Args:
+        cfg: the training configuration.
+        fuse: TSDF fusion for VGN-layout data (see ``dataset.FuseFn``).
+        step_callback: called after each step with ``(step, losses)``; may raise to stop.
+    """
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    rank = int(os.environ.get("RANK", "0"))
+    local_rank = int(os.environ.get("LOCAL_RANK", "0"))
+    device = _device(cfg.device, local_rank)
+    distributed = world > 1
+    if distributed and not dist.is_initialized():
+        dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
+    if device.type == "cuda":
+        torch.cuda.set_device(device)
+    if cfg.num_threads:
+        torch.set_num_threads(cfg.num_threads)
+    is_main = rank == 0
+    run_dir = Path(cfg.out)
+
+    train_data = GraspDataset(cfg.data, split="train", val_fraction=cfg.val_fraction,
+                              seed=cfg.seed, resolution=cfg.net.get("resolution"), fuse=fuse)
+    val_data = GraspDataset(cfg.data, split="val", val_fraction=cfg.val_fraction, seed=cfg.seed,
+                            resolution=cfg.net.get("resolution"), fuse=fuse)
+    config = _resolve_net_config(cfg, train_data)
+    steps = cfg.steps
+    if steps is None:
+        if cfg.epochs is None:
+            raise ValueError("TrainConfig needs steps or epochs")
+        per_epoch = math.ceil(len(train_data) / (cfg.scenes_per_batch * world))
+        steps = max(1, int(round(cfg.epochs * per_epoch)))
+
+    torch.manual_seed(cfg.seed)
+    net = build_network(config).to(device)
+    contrast = (ContrastiveModule(config, net.feature_channels, cfg.seed).to(device)
+                if config.contrast != "none" else None)
+    module = TrainModule(net, contrast, cfg.contrast_weight)
+    optimizer = torch.optim.Adam(module.parameters(), lr=cfg.lr_initial)
+    scheduler = torch.optim.lr_scheduler.OneCycleLR(
+        optimizer, max_lr=cfg.lr_max, total_steps=steps, pct_start=cfg.pct_start,
+        div_factor=cfg.lr_max / cfg.lr_initial)
+    use_amp = cfg.amp and device.type == "cuda"
+    amp_dtype = (torch.bfloat16 if use_amp and torch.cuda.is_bf16_supported() else torch.float16)
+    scaler = torch.amp.GradScaler("cuda", enabled=use_amp and amp_dtype == torch.float16)
+
+    start_step = 0
+    latest = latest_checkpoint(run_dir) if cfg.resume else None
+    if latest is not None:
+        saved_config, _, saved_step, tensors = read_checkpoint(latest["weights"])
+        if saved_config != config:
+            raise CheckpointError(
+                f"{run_dir} holds a checkpoint of a different network ({saved_config.name}, "
+                f"resolution {saved_config.resolution}); use another --out or resume=False")
+        load_state_checked(net, tensors, str(latest["weights"]))
+        if latest["state"] is None:
+            raise CheckpointError(f"{latest['weights']} has no training state to resume from")
+        state = load_training_state(latest["state"])
+        optimizer.load_state_dict(state["optimizer"])
+        scheduler.load_state_dict(state["scheduler"])
+        scaler.load_state_dict(state["scaler"])
+        if contrast is not None:
+            contrast.load_state_dict(state["contrast"])
+        torch.set_rng_state(state["torch_rng"])
+        if device.type == "cuda" and "cuda_rng" in state:
+            torch.cuda.set_rng_state(state["cuda_rng"], device)
+        start_step = saved_step
+        log.info("resumed %s from step %d", run_dir, start_step)
+    if is_main:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        cfg_text = yaml.safe_dump({"train_config": cfg.to_dict(), "net_config": config.to_dict(),
+                                   "steps": steps}, sort_keys=False)
+        atomic_write(run_dir / "config.yaml", lambda p: p.write_text(cfg_text))
+        # Rows logged after the checkpoint we resumed from are re-run: drop them.
+        log_path = run_dir / "log.csv"
+        rows = [r for r in _read_log(log_path) if int(r["step"]) <= start_step]
+        _write_log(log_path, rows)
+
+    ddp = (nn.parallel.DistributedDataParallel(
+        module, device_ids=[device.index] if device.type == "cuda" else None,
+        find_unused_parameters=True) if distributed else module)
+
+    def training_state(step: int) -> dict[str, Any]:
+        state = {"step": step, "optimizer": optimizer.state_dict(),
+                 "scheduler": scheduler.state_dict(), "scaler": scaler.state_dict(),
+                 "torch_rng": torch.get_rng_state()}
+        if contrast is not None:
+            state["contrast"] = contrast.state_dict()
+        if device.type == "cuda":
+            state["cuda_rng"] = torch.cuda.get_rng_state(device)
+        return state
+
+    t0 = time.time()
+    acc: dict[str, list[float]] = {}
+    metrics: dict[str, float] = {}
+    last: dict[str, float] = {}
+    ckpt_path: Path | None = latest["weights"] if latest else None
+    occ_points = cfg.occupancy_points if config.architecture == "giga" else 0
+    max_rows = cfg.scenes_per_batch * (cfg.positives_per_scene + cfg.negatives_per_scene)
+    bar = tqdm(total=steps, initial=start_step, disable=not (cfg.progress and is_main),
+               desc=config.name, dynamic_ncols=True)
+    module.train()
+    step = start_step
+    try:
+        while step < steps:
+            rng = np.random.default_rng([cfg.seed, step, rank])
+            scenes = rng.integers(len(train_data), size=cfg.scenes_per_batch)
+            batch = collate([train_data.sample(
+                int(i), rng, positives=cfg.positives_per_scene,
+                negatives=cfg.negatives_per_scene, augment=cfg.augment,
+                occupancy_points=occ_points) for i in scenes])
+            batch = {k: v.to(device, non_blocking=True) for k, v in batch.items()}
+            with torch.autocast(device.type, dtype=amp_dtype, enabled=use_amp):
+                losses, z_pos = ddp(batch)
+            optimizer.zero_grad(set_to_none=True)
+            scaler.scale(losses["loss"]).backward()
+            if cfg.grad_clip:
+                scaler.unscale_(optimizer)
+                nn.utils.clip_grad_norm_(module.parameters(), cfg.grad_clip)
+            scaler.step(optimizer)
+            scaler.update()
+            lr = scheduler.get_last_lr()[0]
+            scheduler.step()
+            if contrast is not None:
+                contrast.update(_gather_positives(z_pos, config.embed_dim, max_rows, device))
+            step += 1
+
+            last = {k: float(v.detach()) for k, v in losses.items()}
+            for k, v in last.items():
+                acc.setdefault(k, []).append(v)
+            bar.update(1)
+            bar.set_postfix(loss=f"{last['loss']:.3f}", refresh=False)
+            if is_main and (step % cfg.log_every == 0 or step == steps):
+                row = {k: f"{np.mean(v):.6g}" for k, v in acc.items()}
+                _append_log(run_dir / "log.csv", {**row, "step": step, "lr": f"{lr:.6g}",
+                                                  "elapsed_s": f"{time.time() - t0:.1f}"})
+                acc = {}
+            if step % cfg.val_every == 0 or step == steps:
+                if is_main and len(val_data):
+                    metrics = validate(net, val_data, device, cfg.val_max_scenes)
+                    _append_log(run_dir / "log.csv",
+                                {**{k: f"{v:.6g}" for k, v in metrics.items()}, "step": step,
+                                 "elapsed_s": f"{time.time() - t0:.1f}"})
+                    log.info("step %d: %s", step, metrics)
+                if is_main:
+                    plot_log(run_dir / "log.csv", run_dir / "training.png")
+            if step % cfg.checkpoint_every == 0 or step == steps:
+                if is_main:
+                    ckpt_path = save_checkpoint(run_dir, net, step=step,
+                                                train_config=cfg.to_dict(),
+                                                training_state=training_state(step),
+                                                keep_last=cfg.keep_checkpoints)
+                if distributed:
+                    dist.barrier()
+            if step_callback is not None:
+                step_callback(step, last)
+    finally:
+        bar.close()
+    return TrainResult(run_dir, step, start_step, ckpt_path, last, metrics)

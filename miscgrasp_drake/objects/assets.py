@@ -1,0 +1,649 @@
+"""Import one object (URDF or bare mesh) into a cached, simulation-ready asset.
+
+An imported object is a directory in the cache holding
+
+* ``visual.obj``: the render/TSDF mesh, in metres, translated so that the origin is the centre
+  of mass (COM) at uniform density;
+* ``collision_NNN.obj``: convex pieces in the same frame (each is its own convex hull);
+* ``asset.json``: mass properties per unit density at scale 1 and import metadata.
+
+Collision pieces come from an existing convex decomposition when the input has one (VGN
+``*_collision.obj`` files and the Berkeley adversarial meshes hold several ``o convex_N`` groups
+in one OBJ), from URDF primitives, or else from CoACD. Mass properties come from a watertight
+mesh: the visual mesh as given, a repaired copy, the union of the convex pieces, or (last
+resort, with a warning) the convex hull.
+
+The cache key is a SHA-256 over the input file bytes, the ``units`` argument and the
+decomposition parameters (computed without parsing any mesh, so a cache hit is cheap); density is *not* part of the key because the cache stores quantities per unit
+density. Entries are written into a temporary directory and renamed into place, so a reader sees
+either a complete entry or none.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import logging
+import os
+import shutil
+import tempfile
+import time
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+log = logging.getLogger(__name__)
+
+#: Default density (kg/m³). VGN's own URDF masses imply 200–700 kg/m³ for its meshes (closed
+#: surfaces of hollow boxes, bottles and toys); 500 gives 0.05–0.5 kg for typical 5–12 cm
+#: household objects, about what a 2F-85 lifts in practice.
+DEFAULT_DENSITY = 500.0
+#: Static and dynamic Coulomb friction for object surfaces (rubber pads on plastic/cardboard).
+DEFAULT_FRICTION = 0.8
+#: Bump when the cache layout or the import algorithm changes; it is part of the cache key.
+CACHE_VERSION = 1
+#: Meshes whose largest extent exceeds this (in file units) are taken as millimetres by
+#: ``units="auto"``: no graspable object is 5 m long, and none of the mm meshes is under 5 mm.
+_AUTO_MM_THRESHOLD = 5.0
+#: A given piece counts as convex when its volume is within this fraction of its hull's.
+_CONVEX_TOLERANCE = 0.05
+_MIN_VOLUME = 1e-9  # m³ (1 mm³): anything smaller is a degenerate mesh, not an object
+
+_MESH_SUFFIXES = {".obj", ".stl", ".ply", ".off", ".glb", ".gltf"}
+
+
+class ObjectImportError(RuntimeError):
+    """An object could not be imported; the message names the offending file."""
+
+    def __init__(self, path: Path | str, reason: str):
+        self.path = Path(path)
+        self.reason = reason
+        super().__init__(f"{path}: {reason}")
+
+
+@dataclass(frozen=True)
+class DecompositionParams:
+    """CoACD settings, used only for meshes without a given convex decomposition.
+
+    The reduced search (fewer MCTS iterations, coarser voxelisation than CoACD's defaults) is
+    about 3× faster on EGAD meshes (≈7 s instead of ≈20 s) at the same piece count.
+    """
+
+    threshold: float = 0.05  # concavity threshold (fraction of the bounding-box diagonal)
+    max_pieces: int = 16
+    seed: int = 0
+    resolution: int = 1000
+    preprocess_resolution: int = 40
+    mcts_iterations: int = 60
+    mcts_max_depth: int = 2
+
+
+@dataclass(frozen=True)
+class ObjectAsset:
+    """A cached, imported object. Geometry is in metres with the origin at the COM.
+
+    Args:
+        name: object name (file stem, or a registry entry name).
+        set_name: name of the object set it came from ("" when imported directly).
+        source_path: the URDF or mesh file that was imported.
+        visual_mesh: cached OBJ for rendering (watertight unless ``mass_source`` says otherwise).
+        collision_pieces: cached convex OBJ pieces.
+        volume: m³ at scale 1 (= mass per unit density).
+        com_source: COM in the source file's frame, in metres; the cached meshes are the source
+            translated by ``-com_source``.
+        inertia_unit: 3×3 inertia about the COM per unit density at scale 1 (m⁵).
+        extents: axis-aligned bounding-box extents of the visual mesh (m).
+        is_watertight: whether the source mass mesh was watertight as given (before repair).
+        mass_source: how the volume was obtained: "mesh", "repaired", "collision_union",
+            "convex_hull".
+        decomposition: where the pieces came from: "given", "primitive", "coacd".
+        density: kg/m³ used by :attr:`mass` and as the default of :meth:`to_sdf`.
+        content_hash: the cache key.
+        cache_path: the cache directory of this asset.
+        from_cache: whether this import was served from the cache.
+    """
+
+    name: str
+    set_name: str
+    source_path: Path
+    visual_mesh: Path
+    collision_pieces: tuple[Path, ...]
+    volume: float
+    com_source: tuple[float, float, float]
+    inertia_unit: tuple[tuple[float, float, float], ...]
+    extents: tuple[float, float, float]
+    is_watertight: bool
+    mass_source: str
+    decomposition: str
+    density: float
+    content_hash: str
+    cache_path: Path
+    from_cache: bool = field(default=False, compare=False)
+
+    @property
+    def mass(self) -> float:
+        """Mass (kg) at scale 1 and :attr:`density`."""
+        return self.density * self.volume
+
+    def mass_properties(
+        self, scale: float = 1.0, *, mass: float | None = None, density: float | None = None
+    ) -> tuple[float, np.ndarray]:
+        """Mass (kg) and inertia about the COM (kg·m²) at a uniform ``scale``.
+
+        At fixed density mass grows as s³ and inertia as s⁵; when ``mass`` is given the inertia
+        is that of a uniform body of that mass (∝ mass·s²).
+        """
+        if not scale > 0:
+            raise ValueError(f"scale must be positive, got {scale}")
+        rho = self.density if density is None else density
+        if mass is None:
+            mass = rho * self.volume * scale**3
+        inertia = np.asarray(self.inertia_unit) * (mass / self.volume) * scale**2
+        return float(mass), inertia
+
+    def with_set(self, name: str, set_name: str) -> ObjectAsset:
+        return dataclasses.replace(self, name=name, set_name=set_name)
+
+    def to_sdf(
+        self,
+        scale: float = 1.0,
+        model_name: str | None = None,
+        *,
+        mass: float | None = None,
+        density: float | None = None,
+        friction: float = DEFAULT_FRICTION,
+        hydroelastic: bool = True,
+    ) -> str:
+        """SDFormat text for one free body, loadable with ``Parser.AddModelsFromString(s, "sdf")``.
+
+        The body frame is the COM. Each convex piece is a ``<mesh>`` with
+        ``<drake:declare_convex/>``; with ``hydroelastic`` the pieces are
+        ``drake:rigid_hydroelastic``, so they touch the compliant gripper pads hydroelastically,
+        while object–object and object–table pairs (rigid–rigid) fall back to point contact under
+        the plant's ``hydroelastic_with_fallback`` model. Mesh URIs are absolute ``file://``
+        URIs (Drake rejects plain paths in string-parsed SDFormat).
+
+        Args:
+            scale: uniform scale of the geometry.
+            model_name: SDF model name (default: the asset name).
+            mass: override the mass (kg); otherwise density·volume·scale³.
+            density: override :attr:`density` (kg/m³).
+            friction: static = dynamic Coulomb friction.
+            hydroelastic: declare the pieces rigid hydroelastic.
+        """
+        m, inertia = self.mass_properties(scale, mass=mass, density=density)
+        name = model_name or self.name
+        s = f"{scale:.9g}"
+        scale_xml = f"<scale>{s} {s} {s}</scale>"
+        hydro = "\n          <drake:rigid_hydroelastic/>" if hydroelastic else ""
+        collisions = "".join(
+            f"""
+      <collision name="collision_{i:03d}">
+        <geometry><mesh><uri>file://{p}</uri>{scale_xml}<drake:declare_convex/></mesh></geometry>
+        <drake:proximity_properties>{hydro}
+          <drake:mu_static>{friction:.6g}</drake:mu_static>
+          <drake:mu_dynamic>{friction:.6g}</drake:mu_dynamic>
+        </drake:proximity_properties>
+      </collision>"""
+            for i, p in enumerate(self.collision_pieces)
+        )
+        ix = {k: f"{inertia[a, b]:.9g}" for k, (a, b) in _INERTIA_KEYS.items()}
+        return f"""<?xml version="1.0"?>
+<sdf version="1.9" xmlns:drake="http://drake.mit.edu">
+  <model name="{_xml_escape(name)}">
+    <link name="body">
+      <inertial>
+        <mass>{m:.9g}</mass>
+        <inertia>
+          <ixx>{ix["ixx"]}</ixx><iyy>{ix["iyy"]}</iyy><izz>{ix["izz"]}</izz>
+          <ixy>{ix["ixy"]}</ixy><ixz>{ix["ixz"]}</ixz><iyz>{ix["iyz"]}</iyz>
+        </inertia>
+      </inertial>
+      <visual name="visual">
+        <geometry><mesh><uri>file://{self.visual_mesh}</uri>{scale_xml}</mesh></geometry>
+      </visual>{collisions}
+    </link>
+  </model>
+</sdf>
+"""
+
+
+_INERTIA_KEYS = {
+    "ixx": (0, 0), "iyy": (1, 1), "izz": (2, 2), "ixy": (0, 1), "ixz": (0, 2), "iyz": (1, 2),
+}  # fmt: skip
+
+
+def _xml_escape(s: str) -> str:
+    return s.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;").replace('"', "&quot;")
+
+
+def default_cache_dir() -> Path:
+    """``$MISCGRASP_CACHE_DIR/objects`` or ``~/.cache/miscgrasp_drake/objects``."""
+    env = os.environ.get("MISCGRASP_CACHE_DIR")
+    base = Path(env).expanduser() if env else Path.home() / ".cache" / "miscgrasp_drake"
+    return base / "objects"
+
+
+# ----------------------------------------------------------------------------- reading inputs
+
+
+def read_obj_groups(path: Path) -> list[trimesh.Trimesh]:
+    """Meshes of the ``o``/``g`` groups of an OBJ file (the whole file if it has no groups).
+
+    Only ``v`` and ``f`` records are used; polygons are fan-triangulated, face indices may be
+    ``v/vt/vn`` and negative. Duplicate vertices are merged, so texture seams do not break
+    watertightness.
+    """
+    verts: list[list[float]] = []
+    groups: list[list[list[int]]] = [[]]
+    try:
+        text = path.read_text(errors="replace")
+    except OSError as e:
+        raise ObjectImportError(path, f"cannot read ({e})") from e
+    for line in text.splitlines():
+        if line.startswith("v "):
+            verts.append([float(x) for x in line.split()[1:4]])
+        elif line.startswith(("o ", "g ")):
+            if groups[-1]:
+                groups.append([])
+        elif line.startswith("f "):
+            idx = []
+            for tok in line.split()[1:]:
+                i = int(tok.split("/")[0])
+                idx.append(i - 1 if i > 0 else len(verts) + i)
+            groups[-1].extend([idx[0], idx[k], idx[k + 1]] for k in range(1, len(idx) - 1))
+    if not verts or not any(groups):
+        raise ObjectImportError(path, "no vertices or faces")
+    v = np.asarray(verts, dtype=float)
+    meshes = []
+    for faces in groups:
+        if not faces:
+            continue
+        f = np.asarray(faces, dtype=np.int64)
+        if f.min() < 0 or f.max() >= len(v):
+            raise ObjectImportError(path, "face index out of range")
+        used, inv = np.unique(f, return_inverse=True)
+        meshes.append(trimesh.Trimesh(v[used], inv.reshape(-1, 3), process=True))
+    return meshes
+
+
+def _load_mesh_pieces(path: Path) -> list[trimesh.Trimesh]:
+    if not path.is_file():
+        raise ObjectImportError(path, "file not found")
+    if path.suffix.lower() == ".obj":
+        return read_obj_groups(path)
+    try:
+        m = trimesh.load(path, force="mesh", process=True)
+    except Exception as e:  # trimesh raises many types for bad files
+        raise ObjectImportError(path, f"cannot load mesh ({e})") from e
+    if len(m.faces) == 0:
+        raise ObjectImportError(path, "no faces")
+    return [m]
+
+
+@dataclass
+class _Inputs:
+    """What an input file resolves to, before any processing."""
+
+    files: list[Path]  # every file whose bytes define the object (for the cache key)
+    visual: list[trimesh.Trimesh]  # pieces whose concatenation is the visual surface
+    pieces: list[trimesh.Trimesh] | None  # given convex decomposition, if any
+    decomposition: str
+    visual_is_pieces: bool  # the visual *is* the decomposition (overlapping pieces)
+
+
+def _origin_matrix(elem: ET.Element | None) -> np.ndarray:
+    T = np.eye(4)
+    if elem is None:
+        return T
+    xyz = [float(x) for x in elem.get("xyz", "0 0 0").split()]
+    rpy = [float(x) for x in elem.get("rpy", "0 0 0").split()]
+    T = trimesh.transformations.euler_matrix(*rpy, axes="sxyz")
+    T[:3, 3] = xyz
+    return T
+
+
+def _urdf_geometry(
+    urdf: Path, elem: ET.Element, files: list[Path]
+) -> tuple[list[trimesh.Trimesh], str]:
+    """Meshes of one ``<visual>`` or ``<collision>`` element and their kind."""
+    geom = elem.find("geometry")
+    if geom is None or len(geom) == 0:
+        raise ObjectImportError(urdf, f"<{elem.tag}> without <geometry>")
+    g = geom[0]
+    T = _origin_matrix(elem.find("origin"))
+    try:
+        if g.tag == "mesh":
+            fn = g.get("filename", "")
+            if fn.startswith("package://") or not fn:
+                raise ObjectImportError(urdf, f"unsupported mesh filename {fn!r}")
+            p = (urdf.parent / fn.removeprefix("file://")).resolve()
+            files.append(p)
+            meshes = _load_mesh_pieces(p)
+            if g.get("scale"):
+                S = np.diag([*(float(x) for x in g.get("scale").split()), 1.0])
+                meshes = [m.copy().apply_transform(S) for m in meshes]
+            kind = "mesh"
+        elif g.tag == "box":
+            meshes = [trimesh.creation.box([float(x) for x in g.get("size").split()])]
+            kind = "primitive"
+        elif g.tag == "cylinder":
+            r, h = float(g.get("radius")), float(g.get("length"))
+            meshes = [trimesh.creation.cylinder(radius=r, height=h, sections=48)]
+            kind = "primitive"
+        elif g.tag == "sphere":
+            meshes = [trimesh.creation.icosphere(subdivisions=3, radius=float(g.get("radius")))]
+            kind = "primitive"
+        else:
+            raise ObjectImportError(urdf, f"unsupported geometry <{g.tag}>")
+    except (TypeError, ValueError, AttributeError) as e:
+        raise ObjectImportError(urdf, f"bad <{g.tag}> attributes ({e})") from e
+    return [m.copy().apply_transform(T) for m in meshes], kind
+
+
+def _read_urdf(path: Path) -> _Inputs:
+    try:
+        root = ET.parse(path).getroot()
+    except (ET.ParseError, OSError) as e:
+        raise ObjectImportError(path, f"broken URDF ({e})") from e
+    links = [ln for ln in root.iter("link") if ln.find("visual") is not None]
+    if root.tag != "robot" or len(links) != 1:
+        raise ObjectImportError(path, "expected a <robot> with exactly one link with <visual>")
+    files = [path]
+    visual: list[trimesh.Trimesh] = []
+    for v in links[0].findall("visual"):
+        visual += _urdf_geometry(path, v, files)[0]
+    pieces: list[trimesh.Trimesh] = []
+    kinds = set()
+    for c in links[0].findall("collision"):
+        ms, kind = _urdf_geometry(path, c, files)
+        pieces += ms
+        kinds.add(kind)
+    decomposition = "primitive" if kinds == {"primitive"} else "given"
+    return _Inputs(files, visual, pieces or None, decomposition, visual_is_pieces=False)
+
+
+def _read_inputs(path: Path) -> _Inputs:
+    suffix = path.suffix.lower()
+    if suffix == ".urdf":
+        if not path.is_file():
+            raise ObjectImportError(path, "file not found")
+        return _read_urdf(path)
+    if suffix not in _MESH_SUFFIXES:
+        raise ObjectImportError(path, f"unsupported file type {suffix!r}")
+    groups = _load_mesh_pieces(path)
+    # Several groups that are each convex = a given decomposition (Berkeley adversarial set).
+    given = len(groups) > 1 and all(_convexity_excess(g) <= _CONVEX_TOLERANCE for g in groups)
+    return _Inputs([path], groups, groups if given else None, "given" if given else "coacd", given)
+
+
+# ----------------------------------------------------------------------------- processing
+
+
+def _convexity_excess(m: trimesh.Trimesh) -> float:
+    """1 − V(mesh)/V(hull) for a closed piece (0 = convex); ∞ for open or degenerate pieces."""
+    try:
+        hv = m.convex_hull.volume
+    except Exception:  # qhull fails on flat point sets
+        return float("inf")
+    if not m.is_watertight or hv <= 0:
+        return float("inf")
+    return 1.0 - abs(m.volume) / hv
+
+
+def _hull(m: trimesh.Trimesh) -> trimesh.Trimesh | None:
+    try:
+        h = m.convex_hull
+    except Exception:
+        return None
+    return h if h.volume > _MIN_VOLUME * 1e-3 else None
+
+
+def _union(meshes: list[trimesh.Trimesh]) -> trimesh.Trimesh | None:
+    """Watertight boolean union (manifold3d), or None if it fails."""
+    try:
+        u = meshes[0] if len(meshes) == 1 else trimesh.boolean.union(meshes, engine="manifold")
+    except Exception as e:
+        log.debug("union failed: %s", e)
+        return None
+    return u if u.is_watertight and u.volume > 0 else None
+
+
+def _repair(m: trimesh.Trimesh) -> trimesh.Trimesh | None:
+    m = m.copy()
+    m.merge_vertices(merge_tex=True, merge_norm=True)
+    m.update_faces(m.nondegenerate_faces())
+    m.remove_unreferenced_vertices()
+    trimesh.repair.fix_normals(m)
+    trimesh.repair.fill_holes(m)
+    if m.is_watertight and abs(m.volume) > 0:
+        if m.volume < 0:
+            m.invert()
+        return m
+    return None
+
+
+def _coacd(mesh: trimesh.Trimesh, params: DecompositionParams, path: Path) -> list[trimesh.Trimesh]:
+    import coacd  # heavy; only needed for meshes without a decomposition
+
+    coacd.set_log_level("error")
+    t = time.perf_counter()
+    parts = coacd.run_coacd(
+        coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)),
+        threshold=params.threshold,
+        max_convex_hull=params.max_pieces,
+        seed=params.seed,
+        resolution=params.resolution,
+        preprocess_resolution=params.preprocess_resolution,
+        mcts_iterations=params.mcts_iterations,
+        mcts_max_depth=params.mcts_max_depth,
+    )
+    pieces = [h for v, f in parts if (h := _hull(trimesh.Trimesh(v, f))) is not None]
+    log.info("CoACD %s: %d pieces in %.1f s", path.name, len(pieces), time.perf_counter() - t)
+    if not pieces:
+        raise ObjectImportError(path, "CoACD produced no pieces")
+    return pieces
+
+
+def _input_files(path: Path) -> list[Path]:
+    """Every file whose bytes define the object, found without parsing any mesh (cheap)."""
+    if not path.is_file():
+        raise ObjectImportError(path, "file not found")
+    if path.suffix.lower() != ".urdf":
+        return [path]
+    try:
+        root = ET.parse(path).getroot()
+    except (ET.ParseError, OSError) as e:
+        raise ObjectImportError(path, f"broken URDF ({e})") from e
+    files = [path]
+    for m in root.iter("mesh"):
+        p = (path.parent / m.get("filename", "").removeprefix("file://")).resolve()
+        if not p.is_file():
+            raise ObjectImportError(path, f"mesh file not found: {p}")
+        files.append(p)
+    return files
+
+
+def _content_hash(files: list[Path], units: str, params: DecompositionParams) -> str:
+    h = hashlib.sha256(f"miscgrasp-object-v{CACHE_VERSION}|units={units}".encode())
+    h.update(repr(dataclasses.astuple(params)).encode())
+    for f in files:
+        h.update(f.name.encode() + b"\0")
+        h.update(hashlib.sha256(f.read_bytes()).digest())
+    return h.hexdigest()
+
+
+def _unit_factor(path: Path, units: str, inputs: _Inputs) -> float:
+    if units == "m":
+        return 1.0
+    if units == "mm":
+        return 1e-3
+    if units != "auto":
+        raise ValueError(f"units must be 'auto', 'm' or 'mm', got {units!r}")
+    if path.suffix.lower() == ".urdf":
+        return 1.0  # URDF is SI by definition
+    extent = float(np.ptp(np.vstack([m.vertices for m in inputs.visual]), axis=0).max())
+    if extent > _AUTO_MM_THRESHOLD:
+        log.info("%s: largest extent %.3g > %g, reading as millimetres", path, extent,
+                 _AUTO_MM_THRESHOLD)  # fmt: skip
+        return 1e-3
+    return 1.0
+
+
+def _build(path: Path, inputs: _Inputs, unit: float, params: DecompositionParams, out: Path):
+    """Process the inputs and write the cache files into ``out``; return the metadata dict."""
+    S = np.diag([unit, unit, unit, 1.0])
+    visual = trimesh.util.concatenate([m.copy().apply_transform(S) for m in inputs.visual])
+    pieces = [m.copy().apply_transform(S) for m in inputs.pieces] if inputs.pieces else None
+    if pieces is not None:
+        hulls = []
+        for i, p in enumerate(pieces):
+            excess = _convexity_excess(p)
+            if excess > _CONVEX_TOLERANCE:
+                log.warning("%s: given collision piece %d is not convex (%.0f%% below its hull "
+                            "volume); using its hull", path, i, 100 * min(excess, 1.0))  # fmt: skip
+            if (h := _hull(p)) is not None:
+                hulls.append(h)
+        if not hulls:
+            raise ObjectImportError(path, "all collision pieces are degenerate (zero volume)")
+        pieces = hulls
+
+    # Mass mesh: the watertight visual, a repaired one, the union of pieces, or the hull.
+    watertight = bool(visual.is_watertight) and not inputs.visual_is_pieces
+    mass_mesh, mass_source = None, "mesh"
+    if inputs.visual_is_pieces:
+        mass_mesh, mass_source = _union(pieces), "collision_union"
+    elif watertight:
+        mass_mesh = visual
+        if mass_mesh.volume < 0:
+            mass_mesh.invert()
+    else:
+        mass_mesh, mass_source = _repair(visual), "repaired"
+    if mass_mesh is None or abs(mass_mesh.volume) < _MIN_VOLUME:
+        if float(visual.extents.min()) < 1e-6 or _hull(visual) is None:
+            raise ObjectImportError(path, "zero-volume mesh (flat or degenerate)")
+    if pieces is None:
+        # CoACD wants a closed manifold: the mass mesh when we have one.
+        pieces = _coacd(mass_mesh if mass_mesh is not None else visual, params, path)
+    if mass_mesh is None:
+        mass_mesh, mass_source = _union(pieces), "collision_union"
+    if mass_mesh is None:
+        mass_mesh, mass_source = _hull(visual), "convex_hull"
+        log.warning("%s: not watertight and not repairable; mass from its convex hull", path)
+    if mass_mesh is None or mass_mesh.volume < _MIN_VOLUME:
+        raise ObjectImportError(path, "zero-volume mesh")
+    if mass_source != "mesh":
+        log.info("%s: mass properties from %s", path, mass_source)
+    if inputs.visual_is_pieces:
+        visual = mass_mesh  # a clean surface renders better than overlapping pieces
+
+    mass_mesh.density = 1.0
+    com = np.asarray(mass_mesh.center_mass, dtype=float)
+    inertia = np.asarray(mass_mesh.moment_inertia, dtype=float)  # about the COM
+    T = trimesh.transformations.translation_matrix(-com)
+    visual = visual.copy().apply_transform(T)
+    visual.export(out / "visual.obj", include_normals=False, include_texture=False)
+    names = []
+    for i, p in enumerate(pieces):
+        names.append(f"collision_{i:03d}.obj")
+        p.copy().apply_transform(T).export(out / names[-1], include_normals=False)
+    return {
+        "cache_version": CACHE_VERSION,
+        "source_path": str(path),
+        "unit": unit,
+        "volume": float(mass_mesh.volume),
+        "com_source": com.tolist(),
+        "inertia_unit": inertia.tolist(),
+        "extents": [float(x) for x in visual.extents],
+        "is_watertight": watertight,
+        "mass_source": mass_source,
+        "decomposition": inputs.decomposition,
+        "collision_pieces": names,
+    }
+
+
+def _write_atomically(final: Path, write) -> None:
+    """Call ``write(tmp_dir)`` then rename ``tmp_dir`` to ``final``; clean up on any failure."""
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{final.name}-", dir=final.parent))
+    try:
+        write(tmp)
+        try:
+            os.rename(tmp, final)
+        except OSError:
+            if not (final / "asset.json").is_file():  # not a concurrent writer's finished entry
+                raise
+            shutil.rmtree(tmp, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def import_object(
+    source_path: str | Path,
+    *,
+    units: str = "auto",
+    density: float = DEFAULT_DENSITY,
+    cache_dir: str | Path | None = None,
+    name: str | None = None,
+    set_name: str = "",
+    decomposition: DecompositionParams | None = None,
+) -> ObjectAsset:
+    """Import a URDF (VGN layout or primitives) or a bare mesh, using the cache when possible.
+
+    Args:
+        source_path: ``NAME.urdf`` or a mesh file (``.obj``, ``.stl``, ``.ply``, ...).
+        units: "m", "mm", or "auto" (URDF: m; mesh: mm when its largest extent exceeds 5).
+        density: kg/m³ (not part of the cache key).
+        cache_dir: cache root (default :func:`default_cache_dir`).
+        name: asset name (default: the file stem).
+        set_name: name of the set the object belongs to.
+        decomposition: CoACD settings for meshes without a convex decomposition.
+
+    Raises:
+        ObjectImportError: unreadable/broken input, degenerate or zero-volume mesh.
+    """
+    path = Path(source_path).expanduser().resolve()
+    if not density > 0:
+        raise ValueError(f"density must be positive, got {density}")
+    params = decomposition or DecompositionParams()
+    if units not in ("auto", "m", "mm"):
+        raise ValueError(f"units must be 'auto', 'm' or 'mm', got {units!r}")
+    key = _content_hash(_input_files(path), units, params)
+    root = Path(cache_dir).expanduser() if cache_dir is not None else default_cache_dir()
+    entry = root / f"{path.stem}-{key[:16]}"
+    meta_file = entry / "asset.json"
+    from_cache = meta_file.is_file()
+    if not from_cache:
+
+        def write(tmp: Path) -> None:
+            inputs = _read_inputs(path)
+            unit = _unit_factor(path, units, inputs)
+            meta = _build(path, inputs, unit, params, tmp)
+            meta["content_hash"] = key
+            (tmp / "asset.json").write_text(json.dumps(meta, indent=1))  # written last
+
+        _write_atomically(entry, write)
+    meta = json.loads(meta_file.read_text())
+    return ObjectAsset(
+        name=name or path.stem,
+        set_name=set_name,
+        source_path=path,
+        visual_mesh=entry / "visual.obj",
+        collision_pieces=tuple(entry / n for n in meta["collision_pieces"]),
+        volume=meta["volume"],
+        com_source=tuple(meta["com_source"]),
+        inertia_unit=tuple(tuple(r) for r in meta["inertia_unit"]),
+        extents=tuple(meta["extents"]),
+        is_watertight=meta["is_watertight"],
+        mass_source=meta["mass_source"],
+        decomposition=meta["decomposition"],
+        density=density,
+        content_hash=key,
+        cache_path=entry,
+        from_cache=from_cache,
+    )
