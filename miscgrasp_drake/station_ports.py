@@ -68,7 +68,11 @@ def expected_ports(
     outputs = STATION_OUTPUT_PORTS + (STATION_MODEL_OUTPUT_PORTS if include_model_ports else ())
     for direction, specs in ((INPUT, STATION_INPUT_PORTS), (OUTPUT, outputs)):
         for spec in specs:
-            names = [spec.name.format(camera=c) for c in cameras] if "{camera}" in spec.name else [spec.name]
+            names = (
+                [spec.name.format(camera=c) for c in cameras]
+                if "{camera}" in spec.name
+                else [spec.name]
+            )
             for name in names:
                 result[name] = (port_kind(direction, spec.shape), spec.shape)
     return result

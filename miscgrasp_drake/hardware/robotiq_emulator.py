@@ -59,7 +59,9 @@ COMM_TIMEOUT = 1.0  # s without traffic → gFLT 9
 class GripperModel:
     """The emulated gripper's dynamics, advanced lazily to the clock's time on each access."""
 
-    def __init__(self, *, activation_time: float, object_opening: float | None, clock: Callable[[], float]):
+    def __init__(
+        self, *, activation_time: float, object_opening: float | None, clock: Callable[[], float]
+    ):
         self.activation_time = activation_time
         self.clock = clock
         self.command = RobotiqCommand()
@@ -70,7 +72,9 @@ class GripperModel:
         self.halted = False  # after a major fault, until an rACT rising edge
         self._activation_start = 0.0
         self._activation_from = self.position
-        self._object_position = None if object_opening is None else opening_to_position(object_opening)
+        self._object_position = (
+            None if object_opening is None else opening_to_position(object_opening)
+        )
         self._t = clock()
         self._last_request: float | None = None
 
@@ -84,7 +88,11 @@ class GripperModel:
 
     def on_request(self) -> None:
         now = self.clock()
-        if self.sta == STA_ACTIVATED and self._last_request is not None and now - self._last_request > COMM_TIMEOUT:
+        if (
+            self.sta == STA_ACTIVATED
+            and self._last_request is not None
+            and now - self._last_request > COMM_TIMEOUT
+        ):
             self.flt = 9
         self._last_request = now
         self.advance(now)
@@ -95,11 +103,17 @@ class GripperModel:
             # [emulator] sweep to closed in the first half, back to open in the second.
             s = min(1.0, (now - self._activation_start) / self.activation_time)
             if s < 0.5:
-                self.position = self._activation_from + (POSITION_CLOSED - self._activation_from) * 2 * s
+                self.position = (
+                    self._activation_from + (POSITION_CLOSED - self._activation_from) * 2 * s
+                )
             else:
                 self.position = POSITION_CLOSED + (POSITION_OPEN - POSITION_CLOSED) * (2 * s - 1)
             if s >= 1.0:
-                self.sta, self.position, self.obj = STA_ACTIVATED, float(POSITION_OPEN), OBJ_AT_POSITION
+                self.sta, self.position, self.obj = (
+                    STA_ACTIVATED,
+                    float(POSITION_OPEN),
+                    OBJ_AT_POSITION,
+                )
                 if self.flt == 5:
                     self.flt = 0
             return
@@ -137,7 +151,9 @@ class GripperModel:
             return
         if new.rGTO and self.sta == STA_ACTIVATING:
             self.flt = 5  # action delayed until activation completes
-        if new.rGTO and (not old.rGTO or new.rPR != old.rPR or new.rSP != old.rSP or new.rFR != old.rFR):
+        if new.rGTO and (
+            not old.rGTO or new.rPR != old.rPR or new.rSP != old.rSP or new.rFR != old.rFR
+        ):
             self.obj = OBJ_MOVING  # a new move
 
     def status(self) -> RobotiqStatus:
@@ -173,7 +189,9 @@ class RobotiqEmulator:
         clock: Callable[[], float] = time.monotonic,
     ):
         self.slave_id = slave_id
-        self.model = GripperModel(activation_time=activation_time, object_opening=object_opening, clock=clock)
+        self.model = GripperModel(
+            activation_time=activation_time, object_opening=object_opening, clock=clock
+        )
         self._lock = threading.Lock()
         self._silent = False
         self._thread: threading.Thread | None = None
@@ -235,7 +253,9 @@ class RobotiqEmulator:
             action=self._action,
         )
 
-    def _serve(self, make_server: Callable[[], object], ready: threading.Event, errors: list) -> None:
+    def _serve(
+        self, make_server: Callable[[], object], ready: threading.Event, errors: list
+    ) -> None:
         async def main():
             self._loop = asyncio.get_running_loop()
             self._stop_event = asyncio.Event()
@@ -258,7 +278,10 @@ class RobotiqEmulator:
             raise RuntimeError("emulator already started")
         ready, errors = threading.Event(), []
         self._thread = threading.Thread(
-            target=self._serve, args=(make_server, ready, errors), name="robotiq-emulator", daemon=True
+            target=self._serve,
+            args=(make_server, ready, errors),
+            name="robotiq-emulator",
+            daemon=True,
         )
         self._thread.start()
         if not ready.wait(timeout) or errors:
@@ -288,13 +311,14 @@ class RobotiqEmulator:
             tty.setraw(fd)
         self._pty_fds = [server_master, server_slave, client_master, client_slave]
         self._bridge = threading.Thread(
-            target=self._bridge_loop, args=(server_master, client_master), name="robotiq-pty", daemon=True
+            target=self._bridge_loop,
+            args=(server_master, client_master),
+            name="robotiq-pty",
+            daemon=True,
         )
         self._bridge.start()
         server_port = os.ttyname(server_slave)
-        self._start(
-            lambda: ModbusSerialServer(self._device(), port=server_port, baudrate=baudrate)
-        )
+        self._start(lambda: ModbusSerialServer(self._device(), port=server_port, baudrate=baudrate))
         return os.ttyname(client_slave)
 
     def _bridge_loop(self, a: int, b: int) -> None:

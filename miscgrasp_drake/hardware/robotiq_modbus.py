@@ -20,6 +20,7 @@ Real grippers differ by a few counts; calibrate ``POSITION_OPEN``/``POSITION_CLO
 from __future__ import annotations
 
 import logging
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -116,7 +117,9 @@ class RobotiqCommand:
     rFR: int = 0
 
     def to_registers(self) -> list[int]:
-        action = (self.rACT & 1) | (self.rGTO & 1) << 3 | (self.rATR & 1) << 4 | (self.rARD & 1) << 5
+        action = (
+            (self.rACT & 1) | (self.rGTO & 1) << 3 | (self.rATR & 1) << 4 | (self.rARD & 1) << 5
+        )
         return [action << 8, self.rPR & 0xFF, (self.rSP & 0xFF) << 8 | (self.rFR & 0xFF)]
 
     @classmethod
@@ -161,8 +164,14 @@ class RobotiqStatus:
         )
 
     def to_registers(self) -> list[int]:
-        status = (self.gACT & 1) | (self.gGTO & 1) << 3 | (self.gSTA & 3) << 4 | (self.gOBJ & 3) << 6
-        return [status << 8, (self.gFLT & 0x0F) << 8 | (self.gPR & 0xFF), (self.gPO & 0xFF) << 8 | (self.gCU & 0xFF)]
+        status = (
+            (self.gACT & 1) | (self.gGTO & 1) << 3 | (self.gSTA & 3) << 4 | (self.gOBJ & 3) << 6
+        )
+        return [
+            status << 8,
+            (self.gFLT & 0x0F) << 8 | (self.gPR & 0xFF),
+            (self.gPO & 0xFF) << 8 | (self.gCU & 0xFF),
+        ]
 
     @property
     def is_activated(self) -> bool:
@@ -213,6 +222,7 @@ class RobotiqModbusClient:
 
     def __init__(self, modbus_client, *, slave_id: int = DEFAULT_SLAVE_ID, description: str = ""):
         self._client = modbus_client
+        self._io_lock = threading.Lock()  # the pymodbus sync client is not thread-safe
         self.slave_id = slave_id
         self.description = description or repr(modbus_client)
 
@@ -257,21 +267,28 @@ class RobotiqModbusClient:
 
     def _checked(self, what: str, call: Callable):
         try:
-            response = call()
+            with self._io_lock:
+                response = call()
         except Exception as e:  # ConnectionException, ModbusIOException, OSError, ...
             raise RobotiqCommunicationError(f"{what} failed on {self.description}: {e}") from e
         if response is None or response.isError():
-            raise RobotiqCommunicationError(f"{what} got an error reply from {self.description}: {response}")
+            raise RobotiqCommunicationError(
+                f"{what} got an error reply from {self.description}: {response}"
+            )
         return response
 
     def read_status(self) -> RobotiqStatus:
         """Reads 2000–2002 with FC04."""
         response = self._checked(
             "reading status",
-            lambda: self._client.read_input_registers(STATUS_ADDRESS, count=3, device_id=self.slave_id),
+            lambda: self._client.read_input_registers(
+                STATUS_ADDRESS, count=3, device_id=self.slave_id
+            ),
         )
         if len(response.registers) != 3:
-            raise RobotiqCommunicationError(f"short status reply from {self.description}: {response.registers}")
+            raise RobotiqCommunicationError(
+                f"short status reply from {self.description}: {response.registers}"
+            )
         return RobotiqStatus.from_registers(response.registers)
 
     def write_command(self, command: RobotiqCommand) -> None:
@@ -300,12 +317,16 @@ class RobotiqModbusClient:
         while True:
             status = self.read_status()
             if status.gFLT in MAJOR_FAULTS:
-                raise RobotiqFaultError(f"activation failed: gFLT {status.gFLT} ({status.fault_message})")
+                raise RobotiqFaultError(
+                    f"activation failed: gFLT {status.gFLT} ({status.fault_message})"
+                )
             if status.is_activated:
                 _log.info("%s activated", self.description)
                 return status
             if clock() > deadline:
-                raise RobotiqFaultError(f"activation did not finish within {timeout} s (gSTA {status.gSTA})")
+                raise RobotiqFaultError(
+                    f"activation did not finish within {timeout} s (gSTA {status.gSTA})"
+                )
             sleep(poll_period)
 
     def move(self, opening: float, *, speed: float = 0.05, force: float = 50.0) -> None:
@@ -325,8 +346,84 @@ class RobotiqModbusClient:
 # Drake system
 
 
+class RobotiqPoller:
+    """Polls the gripper on a background thread and writes the pending command when it changes.
+
+    Keeps Modbus I/O (and its timeouts) out of the Drake loop, which may also run the arm at
+    125–500 Hz, and keeps traffic flowing between simulator runs (gFLT 9 after 1 s without).
+
+    Args:
+        client: the gripper client (its calls are serialized by the client's lock).
+        period: poll period (s).
+        clock: monotonic clock (s).
+    """
+
+    def __init__(
+        self,
+        client: RobotiqModbusClient,
+        *,
+        period: float,
+        clock: Callable[[], float] = time.monotonic,
+    ):
+        self._client = client
+        self._period = period
+        self._clock = clock
+        self._lock = threading.Lock()
+        self._command: RobotiqCommand | None = None
+        self._written: RobotiqCommand | None = None
+        self._status: RobotiqStatus | None = None
+        self._status_time = -np.inf
+        self._error: RobotiqCommunicationError | None = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="robotiq-poller", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self, timeout: float = 2.0) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout)
+
+    def set_command(self, command: RobotiqCommand | None) -> None:
+        """The command to keep written; None writes nothing (and forgets what was written)."""
+        with self._lock:
+            self._command = command
+            if command is None:
+                self._written = None
+
+    def latest(self) -> tuple[RobotiqStatus | None, float, RobotiqCommunicationError | None]:
+        """(last status, its age in s, the error of the last poll or None)."""
+        with self._lock:
+            return self._status, self._clock() - self._status_time, self._error
+
+    def poll_once(self) -> None:
+        with self._lock:
+            command = self._command if self._command != self._written else None
+        try:
+            if command is not None:
+                self._client.write_command(command)
+            status = self._client.read_status()
+        except RobotiqCommunicationError as e:
+            with self._lock:
+                self._error = e
+            return
+        with self._lock:
+            if command is not None and self._command == command:
+                self._written = command
+            self._status, self._status_time, self._error = status, self._clock(), None
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self.poll_once()
+            with self._lock:
+                failing = self._error is not None
+            # Back off while the link is down: each try may block for the client timeout.
+            self._stop.wait(max(self._period, 0.5) if failing else self._period)
+
+
 class RobotiqDriver(LeafSystem):
-    """Commands a Robotiq 2F-85 and reports its opening, polling it at a fixed rate.
+    """Commands a Robotiq 2F-85 and reports its opening; Modbus I/O runs on a poller thread.
 
     .. pydrake_system::
 
@@ -341,29 +438,41 @@ class RobotiqDriver(LeafSystem):
     ``position`` is the commanded opening (m, 0…0.085), ``force_limit`` the grip force (N,
     clamped to 20…235; ``default_force`` when unconnected). ``position_measured`` is the
     measured opening (m); ``object_detected`` is 1.0 while the jaws are stopped on an object
-    (gOBJ 1 or 2), else 0.0. Outputs come from the last poll, held in discrete state.
+    (gOBJ 1 or 2), else 0.0. Both are held in discrete state, refreshed each tick (period
+    ``1/poll_frequency``) from the poller's latest status.
 
-    The status is read every tick (the gripper faults with gFLT 9 after 1 s without traffic);
-    a command is written only when it changes. Nothing is written before ``enable()``, which
-    activates the gripper if needed (the jaws sweep). A lost link, a major gFLT or a lost
-    activation latches a fault: no more writes until ``reset_fault()`` and ``enable()``; with
-    ``raise_on_fault`` the tick also raises ``RobotiqFaultError`` /
-    ``RobotiqCommunicationError``, which stops the simulator. The enable/fault state lives on
-    this object, not in the Context, because it mirrors the one physical gripper.
+    The poller (started here, stopped by ``close()``) reads the status continuously and
+    writes a command only when it changes. Nothing is written before ``enable()``, which
+    activates the gripper if needed (the jaws sweep). A lost link or a status older than
+    ``3·timeout + 2/poll_frequency``, a major gFLT or a lost activation latches a fault: no
+    more writes until ``reset_fault()`` and ``enable()``; with ``raise_on_fault`` the tick also
+    raises ``RobotiqCommunicationError`` / ``RobotiqFaultError``, which stops the simulator.
+    The enable/fault state lives on this object, not in the Context, because it mirrors the
+    one physical gripper.
 
     Args:
         config: driver settings.
-        client: a ``RobotiqModbusClient`` (connected by ``__init__`` if not yet).
+        client: a ``RobotiqModbusClient``; connected here.
+        clock: monotonic wall clock (s) for status ages.
     """
 
-    def __init__(self, *, config: RobotiqModbusDriver, client: RobotiqModbusClient):
+    def __init__(
+        self,
+        *,
+        config: RobotiqModbusDriver,
+        client: RobotiqModbusClient,
+        clock: Callable[[], float] = time.monotonic,
+    ):
         super().__init__()
         self._config = config
         self._client = client
         self._gate = SafetyGate()
-        self._last_sent: RobotiqCommand | None = None
         self._warned_comm_gap = False
+        self._max_age = 3 * config.timeout + 2.0 / config.poll_frequency
         self._client.connect()
+        self._poller = RobotiqPoller(client, period=1.0 / config.poll_frequency, clock=clock)
+        self._poller.poll_once()  # outputs are real from the first tick on
+        self._poller.start()
         self._position_port = self.DeclareVectorInputPort("position", 1)
         self._force_port = self.DeclareVectorInputPort("force_limit", 1)
         # Last polled opening (m) and object flag (0/1).
@@ -389,18 +498,26 @@ class RobotiqDriver(LeafSystem):
         """Allows commands; activates first if the gripper is not activated or faulted."""
         if self._gate.fault is not None:
             raise SafetyError(f"gripper fault latched ({self.fault}); call reset_fault() first")
+        self._poller.set_command(None)
         status = self._client.read_status()
         if not status.is_activated or status.gFLT in MAJOR_FAULTS:
             self._client.activate(timeout=self._config.activation_timeout)
-        self._last_sent = None
+        self._poller.poll_once()  # a fresh status for the next tick's checks
         self._gate.enable()
 
     def disable(self) -> None:
+        """Stops writing commands (the jaws finish their current move)."""
         self._gate.disable()
+        self._poller.set_command(None)
 
     def reset_fault(self) -> None:
         """Clears the latched fault; the gripper stays disabled until ``enable()``."""
         self._gate.reset()
+
+    def close(self) -> None:
+        """Stops the poller and closes the link."""
+        self._poller.stop()
+        self._client.close()
 
     # ---- the tick
 
@@ -422,39 +539,45 @@ class RobotiqDriver(LeafSystem):
         )
 
     def _fail(self, fault: Fault, error: RobotiqError) -> None:
+        self._poller.set_command(None)
         newly = self._gate.latch(fault, str(error))
         if newly and self._config.raise_on_fault:
             raise error
 
     def _tick(self, context: Context, discrete_state) -> None:
-        try:
-            status = self._client.read_status()
-        except RobotiqCommunicationError as e:
+        status, age, error = self._poller.latest()
+        if error is not None or status is None or age > self._max_age:
             # Outputs keep the last polled values; the latch stops any further writes.
-            self._fail(Fault.DISCONNECTED, e)
+            self._fail(
+                Fault.DISCONNECTED,
+                error
+                or RobotiqCommunicationError(
+                    f"no status from {self._client.description} for {age:.2f} s"
+                ),
+            )
             return
         discrete_state.get_mutable_vector(self._opening_index).SetAtIndex(0, status.opening)
-        discrete_state.get_mutable_vector(self._object_index).SetAtIndex(0, float(status.object_detected))
+        discrete_state.get_mutable_vector(self._object_index).SetAtIndex(
+            0, float(status.object_detected)
+        )
         if status.gFLT == 9 and not self._warned_comm_gap:
-            self._warned_comm_gap = True  # the host stalled ≥ 1 s; the next write clears it
+            self._warned_comm_gap = True  # traffic stopped ≥ 1 s; the next write clears it
             _log.warning("gripper reports gFLT 9: %s", status.fault_message)
         if not self._gate.enabled:
+            self._poller.set_command(None)
             return
         if status.gFLT in MAJOR_FAULTS or status.gFLT == 7:
-            self._fail(Fault.DEVICE, RobotiqFaultError(f"gripper fault gFLT {status.gFLT}: {status.fault_message}"))
+            self._fail(
+                Fault.DEVICE,
+                RobotiqFaultError(f"gripper fault gFLT {status.gFLT}: {status.fault_message}"),
+            )
             return
         if not status.is_activated:
-            self._fail(Fault.DEVICE, RobotiqFaultError(f"gripper lost its activation (gSTA {status.gSTA})"))
+            self._fail(
+                Fault.DEVICE, RobotiqFaultError(f"gripper lost its activation (gSTA {status.gSTA})")
+            )
             return
         try:
-            command = self._command(context)
+            self._poller.set_command(self._command(context))
         except SafetyError as e:
             self._fail(Fault.NON_FINITE_COMMAND, RobotiqFaultError(str(e)))
-            return
-        if command != self._last_sent:
-            try:
-                self._client.write_command(command)
-            except RobotiqCommunicationError as e:
-                self._fail(Fault.DISCONNECTED, e)
-                return
-            self._last_sent = command

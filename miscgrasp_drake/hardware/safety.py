@@ -146,7 +146,9 @@ class SafetyGate:
 
     def enable(self) -> None:
         if self._fault is not None:
-            raise SafetyError(f"cannot enable with a latched fault ({self.fault_message}); reset first")
+            raise SafetyError(
+                f"cannot enable with a latched fault ({self.fault_message}); reset first"
+            )
         self._enabled = True
 
     def disable(self) -> None:

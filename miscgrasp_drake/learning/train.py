@@ -281,14 +281,16 @@ def plot_log(log_path: Path, png_path: Path) -> None:
             ax0.plot(s, v, label=key, marker="o" if key == "val_loss" else None)
     ax0.set_xlabel("step")
     ax0.set_ylabel("loss")
-    ax0.legend(fontsize=7)
+    if ax0.lines:
+        ax0.legend(fontsize=7)
     for key in ("val_accuracy", "val_precision", "val_recall"):
         s, v = series(key)
         if s:
             ax1.plot(s, v, marker="o", label=key)
     ax1.set_xlabel("step")
     ax1.set_ylim(0, 1.02)
-    ax1.legend(fontsize=7, loc="lower left")
+    if ax1.lines:
+        ax1.legend(fontsize=7, loc="lower left")
     ax2 = ax1.twinx()
     s, v = series("val_rotation_error_deg")
     if s:

@@ -413,14 +413,27 @@ def _union(meshes: list[trimesh.Trimesh]) -> trimesh.Trimesh | None:
     return u if u.is_watertight and u.volume > 0 else None
 
 
+def _is_closed_oriented(m: trimesh.Trimesh) -> bool:
+    """Every directed edge is matched by its reverse: a closed surface, possibly non-manifold
+    (e.g. two sheets sharing an edge), whose volume integrals are still exact."""
+    e = m.edges  # directed, from the face windings
+    n = int(e.max()) + 1
+    fwd = np.sort(e[:, 0] * n + e[:, 1])
+    rev = np.sort(e[:, 1] * n + e[:, 0])
+    return bool(np.array_equal(fwd, rev))
+
+
 def _repair(m: trimesh.Trimesh) -> trimesh.Trimesh | None:
+    """A closed copy of ``m`` (dedup, fix normals, fill holes), or None if it stays open."""
     m = m.copy()
     m.merge_vertices(merge_tex=True, merge_norm=True)
+    if not _is_closed_oriented(m):  # dedup would break closed non-manifold meshes (EGAD B4)
+        m.update_faces(m.unique_faces())
     m.update_faces(m.nondegenerate_faces())
     m.remove_unreferenced_vertices()
     trimesh.repair.fix_normals(m)
     trimesh.repair.fill_holes(m)
-    if m.is_watertight and abs(m.volume) > 0:
+    if len(m.faces) and (m.is_watertight or _is_closed_oriented(m)) and abs(m.volume) > 0:
         if m.volume < 0:
             m.invert()
         return m

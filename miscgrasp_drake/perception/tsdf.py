@@ -247,7 +247,8 @@ class Open3dTsdfFuser(TsdfFuser):
         self._volume.inject_volume_tsdf(self._o3d.utility.Vector2dVector(tw))
 
     def reset(self) -> None:
-        self._volume.reset()
+        # A fresh volume: Open3D's own reset() leaves injected voxel values in place.
+        self._new_volume()
         self.n_integrated = 0
 
     def point_cloud(self):

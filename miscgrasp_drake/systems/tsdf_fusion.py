@@ -138,13 +138,14 @@ class TsdfFusion(LeafSystem):
                                       device=device)
 
         self._depth_ports, self._pose_ports, self._info_ports = [], [], []
+        model_info = camera_info_from_intrinsics(CameraIntrinsics.d435())
         for i in range(num_cameras):
             self._depth_ports.append(self.DeclareAbstractInputPort(
                 f"depth_image_{i}", AbstractValue.Make(ImageDepth32F())))
             self._pose_ports.append(self.DeclareAbstractInputPort(
                 f"X_WC_{i}", AbstractValue.Make(RigidTransform())))
             self._info_ports.append(self.DeclareAbstractInputPort(
-                f"camera_info_{i}", AbstractValue.Make(CameraInfo(1, 1, 1.0, 1.0, 0.0, 0.0))))
+                f"camera_info_{i}", AbstractValue.Make(model_info)))
         self._command_port = self.DeclareVectorInputPort("command", BasicVector(1))
 
         self._state_index = self.DeclareAbstractState(AbstractValue.Make(

@@ -1,0 +1,133 @@
+"""Shapes and structure of every registered network and ablation."""
+
+import pytest
+import torch
+
+from miscgrasp_drake.learning.base import gather_at_voxels, sample_trilinear
+from miscgrasp_drake.learning.config import NetConfig
+from miscgrasp_drake.learning.networks import available_networks, build_network, net_config
+from miscgrasp_drake.learning.transformers import EmpowerTransformer
+
+torch.set_num_threads(2)
+
+PAPER_ROWS = [
+    "miscgrasp", "miscgrasp-no-contrast", "miscgrasp-contrast-top-only", "miscgrasp-infonce",
+    "miscgrasp-intra-scene", "miscgrasp-skip", "miscgrasp-no-et", "miscgrasp-no-it",
+    "miscgrasp-no-it-et", "miscgrasp-unshared-qk", "vgn", "giga",
+]
+
+
+def test_registry_has_every_table_row():
+    assert set(PAPER_ROWS) <= set(available_networks())
+    with pytest.raises(KeyError):
+        net_config("no-such-net")
+
+
+def _check_outputs(out, n):
+    assert out["quality"].shape == (1, 1, n, n, n)
+    assert out["rotation"].shape == (1, 4, n, n, n)
+    assert out["width"].shape == (1, 1, n, n, n)
+    norms = out["rotation"].norm(dim=1)
+    assert torch.allclose(norms, torch.ones_like(norms), atol=1e-4)
+    assert all(torch.isfinite(v).all() for k, v in out.items() if k != "features")
+
+
+@pytest.mark.parametrize("name", PAPER_ROWS)
+@pytest.mark.parametrize("n", [40, 80])
+def test_output_shapes(name, n):
+    torch.manual_seed(0)
+    net = build_network(name, resolution=n).eval()
+    with torch.no_grad():
+        out = net(torch.rand(1, 1, n, n, n) * 2 - 1)
+    _check_outputs(out, n)
+    feats = out["features"]
+    assert [f.shape[1] for f in feats] == net.feature_channels
+    if net.config.architecture == "miscgrasp":
+        assert [f.shape[-1] for f in feats] == [n // 2, n // 4, n // 8]
+        assert sum(net.feature_channels) == 224
+
+
+def test_vgn_parameter_count_matches_reference():
+    net = build_network("vgn", resolution=40)
+    assert sum(p.numel() for p in net.parameters()) == 313_238  # FACTS: ~313k
+
+
+def test_ablations_change_the_architecture():
+    def n_params(name):
+        return sum(p.numel() for p in build_network(name, resolution=40).parameters())
+
+    full = n_params("miscgrasp-no-contrast")
+    assert n_params("miscgrasp-no-et") < full
+    assert n_params("miscgrasp-no-it") < full
+    assert n_params("miscgrasp-no-it-et") < n_params("miscgrasp-no-it")
+    assert n_params("miscgrasp-unshared-qk") == full + 128 * 128 + 128
+    net = build_network("miscgrasp-skip", resolution=40)
+    assert net.et is None and net.it3 is None and hasattr(net, "skip3")
+
+
+def test_mos_coefficients_sum_to_one_and_attention_runs():
+    torch.manual_seed(0)
+    et = EmpowerTransformer(128, mixtures=2)
+    x = torch.randn(3, 128, 4, 4, 4)
+    pi = et.mixture_coefficients(et.query(x).flatten(2))
+    assert pi.shape == (3, 2)
+    assert torch.allclose(pi.sum(-1), torch.ones(3))
+    assert (pi > 0).all()
+    assert et.eval()(x).shape == x.shape
+
+
+def test_et_shares_query_and_key_parameters():
+    shared = EmpowerTransformer(64, shared_qk=True)
+    assert shared.key_proj is shared.query
+    assert not any("key" in n for n, _ in shared.named_parameters())
+    unshared = EmpowerTransformer(64, shared_qk=False)
+    assert unshared.key_proj is not unshared.query
+    assert unshared.key_proj.weight.data_ptr() != unshared.query.weight.data_ptr()
+    net = build_network("miscgrasp", resolution=40)
+    assert net.et.shared_qk and not build_network("miscgrasp-unshared-qk").et.shared_qk
+
+
+@pytest.mark.parametrize("name", ["miscgrasp", "vgn", "giga"])
+def test_forward_at_matches_dense_volume_at_voxel_centres(name):
+    torch.manual_seed(0)
+    net = build_network(name, resolution=16).eval()
+    x = torch.rand(2, 1, 16, 16, 16)
+    pts = torch.randint(0, 16, (2, 5, 3)).float()
+    with torch.no_grad():
+        dense = net(x)
+        at = net.forward_at(x, pts)
+    for key, dim in (("quality", 1), ("width", 1), ("rotation", 4)):
+        ref = gather_at_voxels(dense[key], pts)
+        ref = ref[..., 0] if dim == 1 else ref
+        assert torch.allclose(at[key], ref, atol=1e-5), key
+
+
+def test_giga_occupancy_head():
+    net = build_network("giga", resolution=16)
+    out = net.forward_at(torch.rand(2, 1, 16, 16, 16), torch.rand(2, 4, 3) * 15,
+                         torch.rand(2, 7, 3) * 15)
+    assert out["occupancy"].shape == (2, 7)
+
+
+def test_trilinear_sampling_reads_every_level_at_the_same_physical_point():
+    n = 16
+    r = torch.arange(n).float()
+    xs = r.view(1, 1, n, 1, 1).expand(1, 1, n, n, n)  # value = voxel x index at level 0
+    zs = r.view(1, 1, 1, 1, n).expand(1, 1, n, n, n)
+    vol = torch.cat([xs, zs], dim=1)
+    pts = torch.tensor([[[3.0, 5.0, 9.0], [0.0, 15.0, 7.5]]])
+    out = sample_trilinear(vol, pts, n)
+    assert torch.allclose(out[0, :, 0], pts[0, :, 0]) and torch.allclose(out[0, :, 1], pts[0, :, 2])
+    coarse = torch.nn.functional.avg_pool3d(vol, 2)  # level of half resolution
+    # Coarse voxel centres sit at full-res coordinates 2i + 0.5; the value there is exact.
+    out_c = sample_trilinear(coarse, torch.tensor([[[6.5, 2.5, 10.5]]]), n)
+    assert torch.allclose(out_c[0, 0], torch.tensor([6.5, 10.5]))
+
+
+def test_config_validation_and_round_trip():
+    with pytest.raises(ValueError):
+        NetConfig(resolution=42)
+    cfg = net_config("miscgrasp-skip", resolution=80)
+    assert NetConfig.from_dict(cfg.to_dict()) == cfg
+    with pytest.raises(ValueError):
+        NetConfig.from_dict({**cfg.to_dict(), "bogus": 1})
