@@ -44,10 +44,12 @@ STATION_OUTPUT_PORTS: tuple[PortSpec, ...] = (
     PortSpec("{camera}.camera_info", "CameraInfo"),
 )
 
-#: Added to both stations by the lead from a robot-only plant; not part of the driver contract.
+#: Model outputs (from the plant) rather than driver outputs; the hardware station gets them
+#: from a robot-only plant. contact_results exists in simulation only.
 STATION_MODEL_OUTPUT_PORTS: tuple[PortSpec, ...] = (
     PortSpec("body_poses", "list"),
     PortSpec("query_object", "QueryObject"),
+    PortSpec("contact_results", "ContactResults", "simulation only"),
 )
 
 INPUT = "input"

@@ -57,7 +57,9 @@ def emulator():
 
 def config_for(emu: RobotiqEmulator, **kwargs) -> RobotiqModbusDriver:
     host, port = emu._address
-    return RobotiqModbusDriver(tcp_host=host, tcp_port=port, speed=0.15, activation_timeout=2.0, **kwargs)
+    return RobotiqModbusDriver(
+        tcp_host=host, tcp_port=port, speed=0.15, activation_timeout=2.0, **kwargs
+    )
 
 
 @pytest.fixture
@@ -87,7 +89,9 @@ def test_conversions():
     assert position_to_opening(3) == pytest.approx(0.085)
     assert position_to_opening(230) == 0.0 and position_to_opening(255) == 0.0
     for width in (0.0, 0.021, 0.05, 0.085):
-        assert position_to_opening(opening_to_position(width)) == pytest.approx(width, abs=0.085 / 227)
+        assert position_to_opening(opening_to_position(width)) == pytest.approx(
+            width, abs=0.085 / 227
+        )
     assert force_to_byte(20.0) == 0 and force_to_byte(235.0) == 255 and force_to_byte(1000) == 255
     assert byte_to_force(force_to_byte(100.0)) == pytest.approx(100.0, abs=1.0)
     assert "1 s" in fault_message(9) and "unknown" in fault_message(4)
@@ -256,3 +260,15 @@ def test_silent_gripper_latches_without_raising(emulator, rigs):
     rig.advance(0.1)
     assert emulator.model.command == n  # latched: the new target was not written
     assert np.isfinite(rig.opening())
+
+
+def test_emulator_over_a_pseudo_terminal():
+    pytest.importorskip("serial", reason="the RTU-over-pty emulator needs pyserial")
+    with RobotiqEmulator(activation_time=ACTIVATION_TIME) as emu:
+        device = emu.start_pty()
+        c = RobotiqModbusClient.from_config(RobotiqModbusDriver(serial_port=device, timeout=0.5))
+        c.connect()
+        try:
+            assert c.activate(timeout=2.0).is_activated
+        finally:
+            c.close()

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
-from test_hardware_realsense import H, W, FakeFrameSource
+from test_hardware_realsense import FakeFrameSource, H, W
 from test_hardware_ur import Q_HOME, make_fake_ur
 
 from miscgrasp_drake.hardware.config import (
@@ -55,6 +55,34 @@ def test_exports_exactly_the_contract_ports(station):
     assert diagram.HasSubsystemNamed("ur5.flange_pose")
 
 
+def test_same_driver_ports_as_the_simulated_station():
+    from miscgrasp_drake import DIAGRAMS_DIR
+    from miscgrasp_drake.scenario import load_scenario
+    from miscgrasp_drake.station import make_station
+    from miscgrasp_drake.station_ports import STATION_MODEL_OUTPUT_PORTS
+
+    scenario = load_scenario(DIAGRAMS_DIR / "sim_ur5_robotiq.yaml")
+    sim_ports = list_ports(make_station(scenario))
+    for spec in STATION_MODEL_OUTPUT_PORTS:
+        sim_ports.pop(spec.name, None)
+    ur_clients, clock = make_fake_ur()
+    cameras = {name: RealSenseDriver(width=W, height=H) for name in scenario.cameras}
+    with RobotiqEmulator() as emu:
+        host, port = emu.start_tcp()
+        gripper = RobotiqModbusDriver(tcp_host=host, tcp_port=port)
+        hw = make_hardware_station(
+            {"ur5": Ur5RtdeDriver(), "gripper": gripper},
+            cameras,
+            clients={"ur5": ur_clients, **{name: FakeFrameSource() for name in cameras}},
+            clock=clock,
+        )
+        try:
+            assert list_ports(hw) == sim_ports
+        finally:
+            hw.GetSubsystemByName("gripper.driver").close()
+    assert sim_ports == expected_ports(scenario.cameras)
+
+
 def test_list_ports_notices_a_difference(station):
     diagram, _ = station
     assert list_ports(diagram) != expected_ports(["camera0"])
@@ -78,7 +106,11 @@ def test_runs_and_wrist_camera_follows_the_arm(station):
     q = diagram.GetOutputPort("ur5.position_measured").Eval(context)
     assert not np.allclose(q, Q_HOME)  # the fake arm followed the (rate-limited) command
     X_WC = diagram.GetOutputPort("wrist.X_WC").Eval(context)
-    expected = X_WB.to_rigid_transform() @ RigidTransform(ur5_forward_kinematics(q)) @ X_FC.to_rigid_transform()
+    expected = (
+        X_WB.to_rigid_transform()
+        @ RigidTransform(ur5_forward_kinematics(q))
+        @ X_FC.to_rigid_transform()
+    )
     assert X_WC.IsNearlyEqualTo(expected, 1e-9)
     depth = diagram.GetOutputPort("camera0.depth_image").Eval(context)
     assert depth.data[5, 5, 0] == pytest.approx(0.75)
@@ -93,5 +125,30 @@ def test_rejects_sim_drivers_and_unknown_parent_frames():
     bad_camera = {"cam": RealSenseDriver(width=W, height=H, parent_frame="ur5::wrist_2_link")}
     with pytest.raises(ValueError, match="parent_frame"):
         make_hardware_station(
-            {"ur5": Ur5RtdeDriver()}, bad_camera, clients={"ur5": ur_clients, "cam": FakeFrameSource()}
+            {"ur5": Ur5RtdeDriver()},
+            bad_camera,
+            clients={"ur5": ur_clients, "cam": FakeFrameSource()},
         )
+
+
+def test_configs_load_from_typed_yaml():
+    from miscgrasp_drake.scenario import load_scenario
+
+    text = """
+model_drivers:
+  ur5: !Ur5RtdeDriver
+    hostname: 10.0.0.2
+    frequency: 500.0
+    X_WB: {rpy_deg: [0, 0, 180]}
+  gripper: !RobotiqModbusDriver {serial_port: /dev/ttyUSB1, default_force: 30.0}
+  wrist_camera: !RealSenseDriver
+    parent_frame: ur5::tool0
+    X_PC: {translation: [0, 0.05, 0.03]}
+    temporal_filter: true
+"""
+    drivers = load_scenario(scenario_text=text).model_drivers
+    assert isinstance(drivers["ur5"], Ur5RtdeDriver) and drivers["ur5"].frequency == 500.0
+    assert drivers["ur5"].X_WB.rpy_deg == [0, 0, 180] and drivers["ur5"].servoj_gain == 300.0
+    assert drivers["gripper"].slave_id == 9 and drivers["gripper"].default_force == 30.0
+    camera = drivers["wrist_camera"]
+    assert not camera.is_world_mounted and camera.temporal_filter and camera.fps == 30

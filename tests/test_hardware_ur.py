@@ -22,9 +22,9 @@ from miscgrasp_drake.hardware.safety import (
 )
 from miscgrasp_drake.hardware.ur5_kinematics import ur5_forward_kinematics, ur5_tcp_positions
 from miscgrasp_drake.hardware.ur_rtde_driver import (
+    Ur5RtdeDriverSystem,
     UrRtdeClients,
     UrRtdeFaultError,
-    Ur5RtdeDriverSystem,
     connect_ur_rtde,
 )
 
@@ -127,7 +127,9 @@ class Rig:
         self.config = config or Ur5RtdeDriver(frequency=125.0, max_joint_speed=0.5)
         self.clients, self.clock = make_fake_ur(q0)
         self.control, self.receive = self.clients.control, self.clients.receive
-        self.driver = Ur5RtdeDriverSystem(config=self.config, clients=self.clients, clock=self.clock)
+        self.driver = Ur5RtdeDriverSystem(
+            config=self.config, clients=self.clients, clock=self.clock
+        )
         self.simulator = Simulator(self.driver)
         self.context = self.simulator.get_mutable_context()
         self.command(q0)
@@ -206,7 +208,8 @@ def test_ur5_forward_kinematics_known_poses():
     X = ur5_forward_kinematics([math.pi / 2, 0, 0, 0, 0, 0])
     assert np.allclose(X[:3, 3], [0.19145, -0.81725, -0.005491], atol=1e-6)
     _, p_tcp = ur5_tcp_positions(np.zeros(6), tcp_offset=[0, 0, 0.1])
-    assert np.allclose(p_tcp - p_flange, X[:3, :3] @ [0, 0, 0] + ur5_forward_kinematics(np.zeros(6))[:3, 2] * 0.1)
+    # At zero the flange z axis points along -y of the base.
+    assert np.allclose(p_tcp - p_flange, [0.0, -0.1, 0.0], atol=1e-9)
 
 
 def test_config_validation():

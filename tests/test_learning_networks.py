@@ -32,8 +32,24 @@ def _check_outputs(out, n):
     assert all(torch.isfinite(v).all() for k, v in out.items() if k != "features")
 
 
-@pytest.mark.parametrize("name", PAPER_ROWS)
-@pytest.mark.parametrize("n", [40, 80])
+# The contrastive ablations share miscgrasp's network exactly (they differ in the training
+# loss), so at 80³ (slow on the CPU) only the architecturally distinct entries are run.
+CONTRAST_ONLY = {"miscgrasp-contrast-top-only", "miscgrasp-infonce", "miscgrasp-intra-scene",
+                 "miscgrasp-no-contrast"}
+SHAPE_CASES = [(name, 40) for name in PAPER_ROWS] + [
+    (name, 80) for name in PAPER_ROWS if name not in CONTRAST_ONLY]
+
+
+def test_contrast_ablations_share_the_network():
+    def arch(name):
+        d = net_config(name).to_dict()
+        return {k: v for k, v in d.items()
+                if k not in ("name", "contrast", "contrast_levels")}
+
+    assert all(arch(name) == arch("miscgrasp") for name in CONTRAST_ONLY)
+
+
+@pytest.mark.parametrize(("name", "n"), SHAPE_CASES)
 def test_output_shapes(name, n):
     torch.manual_seed(0)
     net = build_network(name, resolution=n).eval()

@@ -7,11 +7,13 @@ joint speed, a small workspace box, watchdogs on. Units are SI (m, rad, s, N) un
 name says otherwise (``_deg``, ``_hz``, ``_ms``).
 
 Frames: ``B`` is the UR controller's base frame (the DH base, the frame of
-``getActualTCPPose``; ROS's ``base``, i.e. ``base_link`` turned by π about z), ``F`` the tool
-flange (ROS ``tool0``), ``P`` a camera's parent frame, ``C`` the camera optical frame.
-"""
+``getActualTCPPose``; ``ur5::base_link`` in this project's model, whose link frames are the DH
+frames; ROS's ``base``), ``F`` the tool flange (``ur5::tool0``), ``P`` a camera's parent frame,
+``C`` the camera optical frame.
 
-from __future__ import annotations
+No ``from __future__ import annotations`` here: pydrake's yaml reads ``dataclasses.fields``
+types as they are, and string annotations would break typed loading.
+"""
 
 import math
 from dataclasses import dataclass, field

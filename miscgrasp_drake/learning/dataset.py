@@ -119,18 +119,25 @@ def read_dataset_info(root: Path, resolution: int | None = None) -> DatasetInfo:
     raise DatasetError(f"{root}: neither metadata.yaml (project layout) nor setup.json (VGN)")
 
 
-def perception_fuse(backend: str = "torch", truncation_voxels: float = 4.0) -> FuseFn:
+def perception_fuse(backend: str = "torch", truncation_voxels: float = 4.0,
+                    device: str | None = "cpu") -> FuseFn:
     """A :data:`FuseFn` backed by ``miscgrasp_drake.perception.tsdf.make_tsdf_fuser``.
 
-    Imported lazily: the perception module is optional for the learning package.
+    Its ``grid()`` is the VGN "unit" convention, matching ``tsdf_convention="unit"``.
+    Imported lazily: the perception package is optional for the learning package.
     """
 
     def fuse(depth_imgs, intrinsic, X_TC, workspace):
-        from miscgrasp_drake.perception.tsdf import make_tsdf_fuser  # lazy, optional
+        from miscgrasp_drake.perception.rigs import CameraIntrinsics  # lazy, optional
+        from miscgrasp_drake.perception.tsdf import make_tsdf_fuser
 
-        fuser = make_tsdf_fuser(backend, workspace, truncation_voxels)
+        K = np.asarray(intrinsic["K"], dtype=float).reshape(3, 3)
+        cam = CameraIntrinsics(width=int(intrinsic["width"]), height=int(intrinsic["height"]),
+                               fx=K[0, 0], fy=K[1, 1], cx=K[0, 2], cy=K[1, 2])
+        fuser = make_tsdf_fuser(backend, workspace, truncation_voxels=truncation_voxels,
+                                device=device)
         for depth, X in zip(depth_imgs, X_TC, strict=True):
-            fuser.integrate(depth, intrinsic, X)
+            fuser.integrate(np.asarray(depth, dtype=np.float32), cam, X)
         return np.asarray(fuser.grid())
 
     return fuse

@@ -138,12 +138,15 @@ class TrainConfig:
 
 @dataclass
 class TrainResult:
+    """What ``train`` returns: where it wrote, the steps run and the trained network."""
+
     run_dir: Path
     step: int
     start_step: int
     checkpoint: Path | None
     last_losses: dict[str, float]
     val_metrics: dict[str, float]
+    net: nn.Module | None = None
 
 
 class TrainModule(nn.Module):
@@ -477,4 +480,4 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
                 step_callback(step, last)
     finally:
         bar.close()
-    return TrainResult(run_dir, step, start_step, ckpt_path, last, metrics)
+    return TrainResult(run_dir, step, start_step, ckpt_path, last, metrics, net)

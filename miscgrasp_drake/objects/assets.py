@@ -413,27 +413,28 @@ def _union(meshes: list[trimesh.Trimesh]) -> trimesh.Trimesh | None:
     return u if u.is_watertight and u.volume > 0 else None
 
 
-def _is_closed_oriented(m: trimesh.Trimesh) -> bool:
-    """Every directed edge is matched by its reverse: a closed surface, possibly non-manifold
-    (e.g. two sheets sharing an edge), whose volume integrals are still exact."""
-    e = m.edges  # directed, from the face windings
-    n = int(e.max()) + 1
-    fwd = np.sort(e[:, 0] * n + e[:, 1])
-    rev = np.sort(e[:, 1] * n + e[:, 0])
-    return bool(np.array_equal(fwd, rev))
+def _drop_face_pairs(m: trimesh.Trimesh) -> None:
+    """Remove every face that appears twice (with either winding): zero-volume fins such as
+    the face + reversed face pairs in EGAD B4/B5/C5/D4, which make the surface non-manifold."""
+    _, inv, counts = np.unique(np.sort(m.faces, axis=1), axis=0, return_inverse=True,
+                               return_counts=True)  # fmt: skip
+    keep = counts[inv.ravel()] == 1
+    if not keep.all():
+        m.update_faces(keep)
+        m.remove_unreferenced_vertices()
 
 
 def _repair(m: trimesh.Trimesh) -> trimesh.Trimesh | None:
-    """A closed copy of ``m`` (dedup, fix normals, fill holes), or None if it stays open."""
+    """A watertight copy of ``m`` (drop fins, degenerate faces, fix normals, fill holes), or
+    None if it stays open."""
     m = m.copy()
     m.merge_vertices(merge_tex=True, merge_norm=True)
-    if not _is_closed_oriented(m):  # dedup would break closed non-manifold meshes (EGAD B4)
-        m.update_faces(m.unique_faces())
+    _drop_face_pairs(m)
     m.update_faces(m.nondegenerate_faces())
     m.remove_unreferenced_vertices()
     trimesh.repair.fix_normals(m)
     trimesh.repair.fill_holes(m)
-    if len(m.faces) and (m.is_watertight or _is_closed_oriented(m)) and abs(m.volume) > 0:
+    if len(m.faces) and m.is_watertight and abs(m.volume) > 0:
         if m.volume < 0:
             m.invert()
         return m
@@ -551,8 +552,8 @@ def _build(path: Path, inputs: _Inputs, unit: float, params: DecompositionParams
         raise ObjectImportError(path, "zero-volume mesh")
     if mass_source != "mesh":
         log.info("%s: mass properties from %s", path, mass_source)
-    if inputs.visual_is_pieces:
-        visual = mass_mesh  # a clean surface renders better than overlapping pieces
+    if inputs.visual_is_pieces or mass_source == "repaired":
+        visual = mass_mesh  # a closed surface renders (and fuses into a TSDF) better
 
     mass_mesh.density = 1.0
     com = np.asarray(mass_mesh.center_mass, dtype=float)

@@ -226,12 +226,16 @@ class GraspWorld:
             if obj.removed:
                 self.remove_object(i)
                 continue
-            if body.is_locked(self.plant_context):
-                body.Unlock(self.plant_context)
-            self.plant.SetFreeBodyPose(self.plant_context, body,
-                                       _pose(obj.position, obj.quaternion_wxyz))
-            self.plant.SetFreeBodySpatialVelocity(self.plant_context, body, _zero_velocity())
+            self.place_object(i, _pose(obj.position, obj.quaternion_wxyz))
         self.scene = scene
+
+    def place_object(self, i: int, X_TO: RigidTransform) -> None:
+        """Puts object ``i`` at ``X_TO`` at rest (unparking it if it was removed)."""
+        body = self.object_bodies[i]
+        if body.is_locked(self.plant_context):
+            body.Unlock(self.plant_context)
+        self.plant.SetFreeBodyPose(self.plant_context, body, X_TO)
+        self.plant.SetFreeBodySpatialVelocity(self.plant_context, body, _zero_velocity())
 
     def remove_object(self, i: int) -> None:
         """Parks object ``i`` far from the workspace and locks it there."""
@@ -240,6 +244,19 @@ class GraspWorld:
                                    RigidTransform([50.0 + 2.0 * i, 50.0, 1.0]))
         self.plant.SetFreeBodySpatialVelocity(self.plant_context, body, _zero_velocity())
         body.Lock(self.plant_context)
+
+    def remove_fallen(self) -> list[int]:
+        """Removes objects that left the table top (below it or far outside); returns them."""
+        size = self.config.workspace_size
+        fallen = []
+        for i in range(len(self.object_bodies)):
+            if self.is_removed(i):
+                continue
+            p = self.object_pose(i).translation()
+            if p[2] < -0.02 or not (-size <= p[0] <= 2 * size and -size <= p[1] <= 2 * size):
+                self.remove_object(i)
+                fallen.append(i)
+        return fallen
 
     def is_removed(self, i: int) -> bool:
         return self.object_bodies[i].is_locked(self.plant_context)

@@ -1,0 +1,69 @@
+"""``miscgrasp objects …`` subcommands: thin wrappers over :mod:`.registry`.
+
+The top-level CLI calls :func:`register_cli` with its ``add_subparsers()`` object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import logging
+import sys
+import time
+from pathlib import Path
+
+from .registry import ENV_ROOT, list_object_sets, load_object_set
+
+log = logging.getLogger(__name__)
+
+
+def register_cli(subparsers) -> None:
+    """Add ``objects import`` and ``objects list`` to an argparse subparsers object."""
+    p = subparsers.add_parser("objects", help="import and list object sets")
+    sub = p.add_subparsers(dest="objects_command", required=True)
+
+    imp = sub.add_parser("import", help="import (and cache) an object set or folder")
+    imp.add_argument("target", metavar="PATH|SET", help="set name or folder")
+    imp.add_argument("--root", type=Path, default=None, help=f"data root (default ${ENV_ROOT})")
+    imp.add_argument("--cache-dir", type=Path, default=None, help="import cache directory")
+    imp.add_argument("--report", type=Path, default=None, help="write a CSV report here")
+    imp.set_defaults(func=_cmd_import)
+
+    ls = sub.add_parser("list", help="list the known object sets")
+    ls.add_argument("--root", type=Path, default=None, help=f"data root (default ${ENV_ROOT})")
+    ls.set_defaults(func=_cmd_list)
+
+
+def _cmd_import(args: argparse.Namespace) -> int:
+    objects = load_object_set(args.target, root=args.root, cache_dir=args.cache_dir)
+    t = time.perf_counter()
+    assets, rejected = objects.import_all(progress=True)
+    dt = time.perf_counter() - t
+    sys.stdout.write(
+        f"{objects.name}: {len(assets)} imported, {len(rejected)} rejected in {dt:.1f} s\n"
+    )
+    for path, reason in rejected:
+        sys.stdout.write(f"  rejected {path}: {reason}\n")
+    if args.report:
+        args.report.parent.mkdir(parents=True, exist_ok=True)
+        with args.report.open("w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["name", "status", "mass_kg", "pieces", "mass_source", "file_or_reason"])
+            for a in assets:
+                w.writerow(
+                    [a.name, "ok", f"{a.mass:.4g}", len(a.collision_pieces), a.mass_source,
+                     a.source_path]
+                )  # fmt: skip
+            for path, reason in rejected:
+                w.writerow([Path(path).stem, "rejected", "", "", "", f"{path}: {reason}"])
+    return 0 if not rejected else 1
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    for name in list_object_sets():
+        try:
+            n = str(len(load_object_set(name, root=args.root)))
+        except Exception as e:  # report, don't fail, when the data root is missing
+            n = f"unavailable ({e})"
+        sys.stdout.write(f"{name:22s} {n}\n")
+    return 0

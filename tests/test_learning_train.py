@@ -1,0 +1,208 @@
+"""Training end to end on a tiny synthetic dataset: overfitting, checkpoints, resume, CLI."""
+
+import argparse
+import csv
+import json
+
+import numpy as np
+import pytest
+import torch
+from safetensors.torch import save_file
+
+from miscgrasp_drake.learning.checkpoint import (
+    FORMAT,
+    CheckpointError,
+    latest_checkpoint,
+    load_network,
+    read_checkpoint,
+)
+from miscgrasp_drake.learning.cli import config_from_args, register_cli
+from miscgrasp_drake.learning.dataset import GraspDataset
+from miscgrasp_drake.learning.inference import predict_volumes
+from miscgrasp_drake.learning.synthetic import write_box_dataset
+from miscgrasp_drake.learning.train import TrainConfig, train, validate
+
+torch.set_num_threads(2)
+RES = 16
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    return write_box_dataset(tmp_path_factory.mktemp("data"), n_scenes=2, resolution=RES)
+
+
+def _overfit_config(model, data, out, **kw):
+    base = dict(model=model, data=[str(data)], out=str(out), steps=50, scenes_per_batch=2,
+                augment=False, val_fraction=0.0, lr_initial=1e-4, lr_max=1e-3, log_every=5,
+                val_every=10**6, checkpoint_every=10**6, progress=False, seed=0)
+    base.update(kw)
+    return TrainConfig(**base)
+
+
+def _log_rows(run_dir):
+    with open(run_dir / "log.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _grasp_losses(run_dir):
+    return [float(r["loss_grasp"]) for r in _log_rows(run_dir) if r["loss_grasp"]]
+
+
+@pytest.fixture(scope="module")
+def misc_run(data, tmp_path_factory):
+    out = tmp_path_factory.mktemp("misc")
+    return train(_overfit_config("miscgrasp", data, out)), data
+
+
+@pytest.mark.parametrize("model", ["vgn"])
+def test_vgn_overfits(model, data, tmp_path):
+    result = train(_overfit_config(model, data, tmp_path / "run"))
+    losses = _grasp_losses(result.run_dir)
+    assert losses[-1] <= 0.5 * losses[0], losses
+
+
+def test_miscgrasp_overfits_with_contrast(misc_run):
+    result, data = misc_run
+    losses = _grasp_losses(result.run_dir)
+    assert losses[-1] <= 0.5 * losses[0], losses
+    contrast = [float(r["loss_contrast"]) for r in _log_rows(result.run_dir) if r["loss_contrast"]]
+    assert all(-1.0 - 1e-5 <= c <= 1.0 for c in contrast)
+    assert (result.run_dir / "training.png").stat().st_size > 0
+    ds = GraspDataset([data], split="all")
+    metrics = validate(result.net, ds, torch.device("cpu"))
+    assert metrics["val_accuracy"] >= 0.9 and metrics["val_recall"] >= 0.9
+    assert metrics["val_rotation_error_deg"] < 30.0
+
+
+def test_checkpoint_round_trip_gives_identical_outputs(misc_run):
+    result, data = misc_run
+    net = load_network(result.run_dir)
+    assert net.config == result.net.config
+    x = torch.rand(1, 1, RES, RES, RES)
+    result.net.eval()
+    with torch.no_grad():
+        a, b = net(x), result.net(x)
+    for key in ("quality", "rotation", "width"):
+        assert torch.equal(a[key], b[key])
+    cfg, train_cfg, step, _ = read_checkpoint(result.checkpoint)
+    assert step == 50 and train_cfg["model"] == "miscgrasp" and cfg.resolution == RES
+
+
+def test_predict_volumes_on_the_trained_network(misc_run):
+    result, data = misc_run
+    net = load_network(result.checkpoint)
+    net.train()
+    ds = GraspDataset([data], split="all")
+    q, rot, width = predict_volumes(net, ds.tsdf(0))
+    assert net.training  # mode restored
+    assert q.shape == (RES,) * 3 and rot.shape == (RES,) * 3 + (4,) and width.shape == q.shape
+    assert q.min() >= 0 and q.max() <= 1
+    assert np.allclose(np.linalg.norm(rot, axis=-1), 1.0, atol=1e-4)
+    g = ds.grasps(0)
+    idx = tuple(np.round(g.points[g.labels > 0]).astype(int).T)
+    assert np.median(q[idx]) > 0.5
+    vs = net.config.voxel_size
+    assert np.median(np.abs(width[idx] - g.widths[g.labels > 0] * vs)) < 0.01  # metres
+    q2, _, _ = predict_volumes(net, 2 * ds.tsdf(0) - 1, input_convention="signed")
+    assert np.allclose(q, q2, atol=1e-6)
+
+
+def _weights_with_metadata(src, dst, **meta_changes):
+    cfg, train_cfg, step, tensors = read_checkpoint(src)
+    meta = {"format": FORMAT, "net_config": json.dumps(cfg.to_dict()),
+            "train_config": "{}", "step": "1"}
+    meta.update(meta_changes)
+    save_file(tensors, str(dst), metadata={k: v for k, v in meta.items() if v is not None})
+    return cfg
+
+
+class _Evil:
+    def __reduce__(self):
+        return (print, ("unpickled code ran",))
+
+
+def test_bad_checkpoints_are_refused(misc_run, tmp_path, capsys):
+    result, _ = misc_run
+    src = result.checkpoint
+    garbage = tmp_path / "garbage.safetensors"
+    garbage.write_bytes(b"\x00not a checkpoint" * 10)
+    truncated = tmp_path / "truncated.safetensors"
+    truncated.write_bytes(src.read_bytes()[: src.stat().st_size // 2])
+    cfg = read_checkpoint(src)[0]
+    wrong_shapes = tmp_path / "shapes.safetensors"
+    _weights_with_metadata(src, wrong_shapes, net_config=json.dumps(
+        {**cfg.to_dict(), "fpn_channels": [16, 32, 64]}))
+    wrong_arch = tmp_path / "arch.safetensors"
+    _weights_with_metadata(src, wrong_arch, net_config=json.dumps(
+        {**cfg.to_dict(), "architecture": "vgn", "name": "vgn"}))
+    unknown_key = tmp_path / "key.safetensors"
+    _weights_with_metadata(src, unknown_key, net_config=json.dumps(
+        {**cfg.to_dict(), "future_option": 3}))
+    no_meta = tmp_path / "nometa.safetensors"
+    _weights_with_metadata(src, no_meta, format=None)
+    pickled = tmp_path / "evil.pt"
+    torch.save({"format": FORMAT, "net_config": cfg.to_dict(), "state_dict": _Evil()}, pickled)
+    for path in (garbage, truncated, wrong_shapes, wrong_arch, unknown_key, no_meta, pickled,
+                 tmp_path / "missing.safetensors", tmp_path):
+        with pytest.raises(CheckpointError):
+            load_network(path)
+    assert "unpickled code ran" not in capsys.readouterr().out
+    # A plain state-dict container is accepted.
+    plain = tmp_path / "plain.pt"
+    torch.save({"format": FORMAT, "net_config": cfg.to_dict(),
+                "state_dict": result.net.state_dict()}, plain)
+    assert load_network(plain).config == cfg
+
+
+def _resume_config(data, out):
+    return TrainConfig(model="miscgrasp", data=[str(data)], out=str(out), steps=8,
+                       scenes_per_batch=1, augment=True, val_fraction=0.0, checkpoint_every=4,
+                       log_every=1, val_every=10**6, progress=False, seed=3,
+                       net={"bank_size": 64})
+
+
+def test_resume_after_interruption_matches_an_uninterrupted_run(data, tmp_path):
+    ref = train(_resume_config(data, tmp_path / "ref"))
+
+    def kill_at_6(step, losses):
+        if step == 6:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(_resume_config(data, tmp_path / "run"), step_callback=kill_at_6)
+    assert latest_checkpoint(tmp_path / "run")["step"] == 4
+    resumed = train(_resume_config(data, tmp_path / "run"))
+    assert resumed.start_step == 4 and resumed.step == 8
+    steps = [int(r["step"]) for r in _log_rows(tmp_path / "run")]
+    assert steps == list(range(1, 9))
+    for (k, a), b in zip(ref.net.state_dict().items(), resumed.net.state_dict().values(),
+                         strict=True):
+        assert torch.allclose(a, b, atol=1e-6), k
+    ref_bank = torch.load(latest_checkpoint(ref.run_dir)["state"], weights_only=True)
+    run_bank = torch.load(latest_checkpoint(resumed.run_dir)["state"], weights_only=True)
+    assert torch.allclose(ref_bank["contrast"]["bank.bank"], run_bank["contrast"]["bank.bank"],
+                          atol=1e-6)
+    # A different network in the same run directory is refused.
+    with pytest.raises(CheckpointError):
+        train(TrainConfig(model="vgn", data=[str(data)], out=str(tmp_path / "run"), steps=9,
+                          progress=False))
+
+
+def test_train_config_yaml_and_cli(data, tmp_path):
+    (tmp_path / "bad.yaml").write_text("steps: 3\nno_such_key: 1\n")
+    with pytest.raises(ValueError):
+        TrainConfig.from_yaml(tmp_path / "bad.yaml")
+    (tmp_path / "cfg.yaml").write_text(
+        f"steps: 100\nscenes_per_batch: 1\nval_fraction: 0.5\nval_every: 1\nseed: 4\n"
+        f"data: {data}\n")
+    parser = argparse.ArgumentParser(prog="miscgrasp")
+    register_cli(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["train", "--model", "vgn", "--out", str(tmp_path / "cli"),
+                              "--config", str(tmp_path / "cfg.yaml"), "--steps", "2",
+                              "--no-progress"])
+    cfg = config_from_args(args)
+    assert cfg.steps == 2 and cfg.model == "vgn" and cfg.seed == 4 and cfg.data == [str(data)]
+    assert args.func(args) == 0
+    rows = _log_rows(tmp_path / "cli")
+    assert any(r["val_accuracy"] for r in rows)
+    assert latest_checkpoint(tmp_path / "cli")["step"] == 2
