@@ -11,7 +11,7 @@ station exports the same names)::
                             │                         │──► <camera>.rgb_image / .depth_image /
                             │                         │      .label_image / .X_WC / .camera_info
                             └─────────────────────────┘──► body_poses, query_object,
-                                                             contact_results
+
 """
 
 from __future__ import annotations
@@ -43,7 +43,15 @@ from miscgrasp_drake.robot_plant import (
     make_parser,
     make_robot_plant,
 )
-from miscgrasp_drake.scenario import Scenario, ScenarioError, SimGripperDriver, SimUr5Driver
+from miscgrasp_drake.scenario import (
+    RealSenseDriver,
+    RobotiqModbusDriver,
+    Scenario,
+    ScenarioError,
+    SimGripperDriver,
+    SimUr5Driver,
+    Ur5RtdeDriver,
+)
 from miscgrasp_drake.systems.sim_drivers import (
     FixedOffsetPose,
     GravityCompensation,
@@ -196,6 +204,7 @@ def make_station(
     meshcat: Meshcat | None = None,
     *,
     extra_models: ExtraModels | None = None,
+    hardware_clients: dict | None = None,
 ) -> Diagram:
     """Builds the simulated station described by ``scenario``.
 
@@ -204,7 +213,13 @@ def make_station(
         meshcat: draw the scene there (Drake's visualizers, per ``scenario.visualization``);
             None runs headless.
         extra_models: called with (plant, parser) before the plant is finalized, to add
-            scene objects (e.g. ``SceneDescription.add_to_plant``).
+            scene objects (simulation only).
+        hardware_clients: for hardware scenarios, already-connected driver clients by name
+            (tests inject fakes here); without them the drivers connect to the devices.
+
+    A scenario whose ``model_drivers`` are hardware drivers (``!Ur5RtdeDriver``,
+    ``!RobotiqModbusDriver``, ``!RealSenseDriver``) builds the hardware station instead, with
+    the same port names.
 
     Raises:
         ScenarioError: a model file that does not resolve, an unknown frame or camera, a
@@ -213,6 +228,8 @@ def make_station(
     import copy
 
     scenario = copy.deepcopy(scenario)
+    if any(isinstance(d, HARDWARE_DRIVERS) for d in scenario.model_drivers.values()):
+        return make_hardware_station_from_scenario(scenario, meshcat, clients=hardware_clients)
     if scenario.plant_config.time_step <= 0:
         raise ScenarioError("plant_config.time_step must be > 0 (the station is a discrete plant)")
     builder = DiagramBuilder()
@@ -236,8 +253,8 @@ def make_station(
     gripper_driver = scenario.model_drivers[gripper_name]
     if not isinstance(arm_driver, SimUr5Driver) or not isinstance(gripper_driver, SimGripperDriver):
         raise ScenarioError(
-            "make_station builds the simulated station; this scenario names hardware drivers "
-            "(use miscgrasp_drake.hardware.station_hw.make_hardware_station)"
+            f"model_drivers: mix of simulated and hardware drivers "
+            f"({type(arm_driver).__name__}, {type(gripper_driver).__name__})"
         )
     _add_pd_actuators(plant, arm, arm_driver.kp, arm_driver.kd, arm_driver.effort_limits,
                       f"model_drivers.{arm_name}")
@@ -258,7 +275,6 @@ def make_station(
 
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
     builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
-    builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
     if meshcat is not None:
         ApplyVisualizationConfig(scenario.visualization, builder, meshcat=meshcat)
     diagram = builder.Build()
@@ -275,3 +291,45 @@ def workspace_pose(station: Diagram, scenario: Scenario) -> RigidTransform:
     plant = get_plant(station)
     frame = find_frame(plant, scenario.workspace.frame, what="workspace.frame")
     return frame.CalcPoseInWorld(plant.CreateDefaultContext())
+
+
+HARDWARE_DRIVERS = (Ur5RtdeDriver, RobotiqModbusDriver, RealSenseDriver)
+
+
+def make_hardware_station_from_scenario(scenario: Scenario, meshcat: Meshcat | None = None, *,
+                                        clients: dict | None = None) -> Diagram:
+    """The hardware station of a scenario: the drivers' ports plus robot-model ports.
+
+    Exports exactly the simulated station's port names and types (tests compare them).
+    """
+    from miscgrasp_drake.hardware.model_ports import add_robot_model_ports
+    from miscgrasp_drake.hardware.station_hw import make_hardware_station
+
+    arm_name, gripper_name = driver_instance_names(scenario)
+    if scenario.cameras:
+        raise ScenarioError("hardware scenarios declare cameras as !RealSenseDriver entries of "
+                            f"model_drivers, not under cameras: ({sorted(scenario.cameras)})")
+    sim_drivers = [k for k, v in scenario.model_drivers.items()
+                   if not isinstance(v, HARDWARE_DRIVERS)]
+    if sim_drivers:
+        raise ScenarioError(f"model_drivers: mix of simulated and hardware drivers: {sim_drivers}")
+    builder = DiagramBuilder()
+    drivers = builder.AddNamedSystem(
+        "drivers", make_hardware_station(scenario.model_drivers, clients=clients))
+    for i in range(drivers.num_input_ports()):
+        builder.ExportInput(drivers.get_input_port(i), drivers.get_input_port(i).get_name())
+    for i in range(drivers.num_output_ports()):
+        builder.ExportOutput(drivers.get_output_port(i), drivers.get_output_port(i).get_name())
+    scene_graph, body_poses = add_robot_model_ports(
+        builder, scenario, arm_name, gripper_name,
+        drivers.GetOutputPort(f"{arm_name}.position_measured"),
+        drivers.GetOutputPort(f"{gripper_name}.position_measured"))
+    builder.ExportOutput(body_poses.get_output_port(), "body_poses")
+    builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
+    if meshcat is not None:
+        from pydrake.geometry import MeshcatVisualizer
+
+        MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
+    diagram = builder.Build()
+    diagram.set_name("station")
+    return diagram

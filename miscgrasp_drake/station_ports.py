@@ -45,11 +45,10 @@ STATION_OUTPUT_PORTS: tuple[PortSpec, ...] = (
 )
 
 #: Model outputs (from the plant) rather than driver outputs; the hardware station gets them
-#: from a robot-only plant. contact_results exists in simulation only.
+#: from a robot-only plant posed by the measured joints (``hardware/model_ports.py``).
 STATION_MODEL_OUTPUT_PORTS: tuple[PortSpec, ...] = (
     PortSpec("body_poses", "list"),
     PortSpec("query_object", "QueryObject"),
-    PortSpec("contact_results", "ContactResults", "simulation only"),
 )
 
 INPUT = "input"

@@ -7,7 +7,7 @@ import torch.nn.functional as F
 from miscgrasp_drake.learning.contrastive import ContrastiveModule, NNMemoryBank
 from miscgrasp_drake.learning.networks import net_config
 
-torch.set_num_threads(2)
+torch.set_num_threads(1)  # the CI machine has 2 shared cores; 1 thread avoids contention
 
 
 def test_memory_bank_fifo_order_and_wraparound():

@@ -8,7 +8,7 @@ from miscgrasp_drake.learning.config import NetConfig
 from miscgrasp_drake.learning.networks import available_networks, build_network, net_config
 from miscgrasp_drake.learning.transformers import EmpowerTransformer
 
-torch.set_num_threads(2)
+torch.set_num_threads(1)  # the CI machine has 2 shared cores; 1 thread avoids contention
 
 PAPER_ROWS = [
     "miscgrasp", "miscgrasp-no-contrast", "miscgrasp-contrast-top-only", "miscgrasp-infonce",

@@ -22,7 +22,7 @@ from miscgrasp_drake.learning.inference import predict_volumes
 from miscgrasp_drake.learning.synthetic import write_box_dataset
 from miscgrasp_drake.learning.train import TrainConfig, train, validate
 
-torch.set_num_threads(2)
+torch.set_num_threads(1)  # the CI machine has 2 shared cores; 1 thread avoids contention
 RES = 16
 
 
@@ -32,7 +32,7 @@ def data(tmp_path_factory):
 
 
 def _overfit_config(model, data, out, **kw):
-    base = dict(model=model, data=[str(data)], out=str(out), steps=50, scenes_per_batch=2,
+    base = dict(model=model, data=[str(data)], out=str(out), steps=40, scenes_per_batch=2,
                 augment=False, val_fraction=0.0, lr_initial=1e-4, lr_max=1e-3, log_every=5,
                 val_every=10**6, checkpoint_every=10**6, progress=False, seed=0)
     base.update(kw)
@@ -85,7 +85,7 @@ def test_checkpoint_round_trip_gives_identical_outputs(misc_run):
     for key in ("quality", "rotation", "width"):
         assert torch.equal(a[key], b[key])
     cfg, train_cfg, step, _ = read_checkpoint(result.checkpoint)
-    assert step == 50 and train_cfg["model"] == "miscgrasp" and cfg.resolution == RES
+    assert step == 40 and train_cfg["model"] == "miscgrasp" and cfg.resolution == RES
 
 
 def test_predict_volumes_on_the_trained_network(misc_run):

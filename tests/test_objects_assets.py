@@ -21,7 +21,7 @@ SAMPLES = {
     "vgn-packed-train": [0, 57],
     "vgn-packed-test": [3],
     "berkeley-adversarial": [2, 9],
-    "egad-eval": [0, 146],  # A0-small and G6-large (one CoACD run each)
+    "egad-eval": [0, 2],  # A0-small and A0-large: one CoACD run (~7 s), the sweep does all
 }
 
 
@@ -66,7 +66,9 @@ def test_shared_set_samples_import_and_load_in_drake(objects_root, cache, set_na
         visual = trimesh.load(a.visual_mesh, force="mesh")
         if visual.is_watertight:
             assert np.allclose(visual.center_mass, 0, atol=2e-4)
-    _, bodies = load_in_drake([a.to_sdf(e.default_scale) for a, e in zip(loaded, entries)])
+    _, bodies = load_in_drake(
+        [a.to_sdf(e.default_scale) for a, e in zip(loaded, entries, strict=True)]
+    )
     for b in bodies:
         assert_physical(b, lo=1e-4)  # some VGN/EGAD-small objects weigh a few grams
 
@@ -125,7 +127,9 @@ def test_failure_mid_write_leaves_no_cache_entry(tmp_path, monkeypatch, objects_
         import_object(objects_root / "berkeley_adversarial/pawn.obj", cache_dir=cache)
     assert list(cache.iterdir()) == []  # neither a final entry nor a temp dir
     monkeypatch.setattr(trimesh.Trimesh, "export", real_export)
-    assert not import_object(objects_root / "berkeley_adversarial/pawn.obj", cache_dir=cache).from_cache
+    assert not import_object(
+        objects_root / "berkeley_adversarial/pawn.obj", cache_dir=cache
+    ).from_cache
 
 
 def test_empty_folder_is_rejected(tmp_path):

@@ -60,7 +60,7 @@ def test_station_exports_the_contract_ports(station):
     assert inputs == {"ur5.position", "gripper.position", "gripper.force_limit"}
     expected = {"ur5.position_measured", "ur5.velocity_estimated", "ur5.state_estimated",
                 "gripper.position_measured", "gripper.object_detected",
-                "body_poses", "query_object", "contact_results"}
+                "body_poses", "query_object"}
     for cam in ("wrist_camera", "scene_camera"):
         expected |= {f"{cam}.{p}" for p in ("rgb_image", "depth_image", "label_image", "X_WC",
                                            "camera_info")}

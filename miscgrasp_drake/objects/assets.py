@@ -560,7 +560,9 @@ def _build(path: Path, inputs: _Inputs, unit: float, params: DecompositionParams
     inertia = np.asarray(mass_mesh.moment_inertia, dtype=float)  # about the COM
     T = trimesh.transformations.translation_matrix(-com)
     visual = visual.copy().apply_transform(T)
-    visual.export(out / "visual.obj", include_normals=False, include_texture=False)
+    # Normals are required: Drake's VTK renderer refuses an OBJ without ``vn`` lines
+    # ("OBJ has no normals"), which broke GraspWorld(renderer=True) (fix by the benchmark issue).
+    visual.export(out / "visual.obj", include_normals=True, include_texture=False)
     names = []
     for i, p in enumerate(pieces):
         names.append(f"collision_{i:03d}.obj")
@@ -595,6 +597,21 @@ def _write_atomically(final: Path, write) -> None:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def _ensure_visual_normals(visual: Path) -> None:
+    """Adds vertex normals to a cached ``visual.obj`` written before they were exported.
+
+    Cache entries of the first release lack ``vn`` lines, which Drake's VTK renderer rejects;
+    rewriting the one file (atomically) avoids recomputing the convex decomposition.
+    """
+    with open(visual) as f:
+        if any(line.startswith("vn ") for line in f):
+            return
+    mesh = trimesh.load(visual, force="mesh", process=False)
+    tmp = visual.with_name(f".{visual.name}.tmp{os.getpid()}")
+    mesh.export(tmp, file_type="obj", include_normals=True, include_texture=False)
+    os.replace(tmp, visual)
 
 
 def import_object(
@@ -643,6 +660,7 @@ def import_object(
 
         _write_atomically(entry, write)
     meta = json.loads(meta_file.read_text())
+    _ensure_visual_normals(entry / "visual.obj")
     return ObjectAsset(
         name=name or path.stem,
         set_name=set_name,

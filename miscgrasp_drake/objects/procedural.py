@@ -71,17 +71,46 @@ def _wedge(a, b, depth) -> trimesh.Trimesh:
     return _hull([[x, y, z] for x, y in tri for z in (-depth / 2, depth / 2)])
 
 
+def _ring_grid(major, minor, n_seg, n_tube=16) -> np.ndarray:
+    """(n_seg, n_tube, 3) vertices of a polyhedral torus."""
+    t = 2 * np.pi * np.arange(n_tube) / n_tube
+    phi = 2 * np.pi * np.arange(n_seg) / n_seg
+    rr = major + minor * np.cos(t)
+    return np.stack(
+        [
+            np.outer(np.cos(phi), rr),
+            np.outer(np.sin(phi), rr),
+            np.tile(minor * np.sin(t), (n_seg, 1)),
+        ],
+        axis=-1,
+    )
+
+
 def _ring(major, minor, n_seg=12) -> list[trimesh.Trimesh]:
-    """A torus as ``n_seg`` convex tube segments (hulls of consecutive cross-section circles)."""
-    t = np.linspace(0, 2 * np.pi, 16, endpoint=False)
-    pieces = []
-    for k in range(n_seg):
-        pts = []
-        for phi in (2 * np.pi * k / n_seg, 2 * np.pi * (k + 1) / n_seg):
-            rr = major + minor * np.cos(t)
-            pts.append(np.stack([rr * np.cos(phi), rr * np.sin(phi), minor * np.sin(t)], axis=1))
-        pieces.append(_hull(np.vstack(pts)))
-    return pieces
+    """A torus as ``n_seg`` convex tube segments (hulls of consecutive cross-section polygons;
+    mirror-symmetric, so their side faces are planar and they tile the polyhedral torus)."""
+    g = _ring_grid(major, minor, n_seg)
+    return [_hull(np.vstack([g[k], g[(k + 1) % n_seg]])) for k in range(n_seg)]
+
+
+def _ring_surface(major, minor, n_seg=12) -> trimesh.Trimesh:
+    """The polyhedral torus that the pieces of :func:`_ring` tile exactly.
+
+    A boolean union of pieces that share whole faces leaves near-coincident vertices, hence
+    this direct construction.
+    """
+    g = _ring_grid(major, minor, n_seg)
+    n_tube = g.shape[1]
+    idx = np.arange(n_seg * n_tube).reshape(n_seg, n_tube)
+    a, b = idx, np.roll(idx, -1, axis=0)
+    c, d = np.roll(a, -1, axis=1), np.roll(b, -1, axis=1)
+    faces = np.concatenate(
+        [np.stack([a, b, d], -1).reshape(-1, 3), np.stack([a, d, c], -1).reshape(-1, 3)]
+    )
+    m = trimesh.Trimesh(g.reshape(-1, 3), faces, process=True)
+    if m.volume < 0:
+        m.invert()
+    return m
 
 
 #: name -> builder of its convex pieces (metres). Order is the set's order.
@@ -125,6 +154,9 @@ SHAPES: dict[str, Callable[[], list[trimesh.Trimesh]]] = {
     "hammer": lambda: [_box((0.025, 0.025, 0.12)), _box((0.08, 0.03, 0.03), (0.015, 0, 0.06))],
 }  # fmt: skip
 
+#: shapes whose surface is built directly rather than as the boolean union of the pieces
+_SURFACES: dict[str, Callable[[], trimesh.Trimesh]] = {"ring": lambda: _ring_surface(0.03, 0.01)}
+
 _URDF = """<?xml version="1.0"?>
 <robot name="{name}">
   <link name="base_link">
@@ -138,7 +170,12 @@ _URDF = """<?xml version="1.0"?>
 def build_shape(name: str) -> tuple[trimesh.Trimesh, list[trimesh.Trimesh]]:
     """(watertight visual mesh, convex pieces) of one procedural shape."""
     pieces = SHAPES[name]()
-    visual = pieces[0] if len(pieces) == 1 else trimesh.boolean.union(pieces, engine="manifold")
+    if name in _SURFACES:
+        visual = _SURFACES[name]()
+    elif len(pieces) == 1:
+        visual = pieces[0]
+    else:
+        visual = trimesh.boolean.union(pieces, engine="manifold")
     if not visual.is_watertight:
         raise RuntimeError(f"procedural shape {name} is not watertight")
     return visual, pieces

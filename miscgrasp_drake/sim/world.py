@@ -32,7 +32,6 @@ from pydrake.multibody.tree import (
 )
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.sensors import CameraInfo
 
 from miscgrasp_drake import MODELS_DIR
 from miscgrasp_drake.geometry import GripperSpec
@@ -336,11 +335,13 @@ class GraspWorld:
     # -- rendering ------------------------------------------------------------------------
     def render_depth(self, X_TC: np.ndarray, intrinsics) -> np.ndarray:
         """A depth image (m, float32, inf where nothing) from a camera at ``X_TC`` (4×4)."""
-        info = CameraInfo(intrinsics.width, intrinsics.height, intrinsics.fx, intrinsics.fy,
-                          intrinsics.cx, intrinsics.cy)
+        from miscgrasp_drake.systems.tsdf_fusion import camera_info_from_intrinsics
+
+        # OpenCV-convention intrinsics → the CameraInfo whose VTK render matches them.
+        info = camera_info_from_intrinsics(intrinsics)
         camera = DepthRenderCamera(
             RenderCameraCore("vtk", info, ClippingRange(0.01, 10.0), RigidTransform()),
-            DepthRange(getattr(intrinsics, "z_near", 0.1), getattr(intrinsics, "z_far", 10.0)))
+            DepthRange(intrinsics.depth_min, intrinsics.depth_max))
         query = self.scene_graph.get_query_output_port().Eval(
             self.scene_graph.GetMyContextFromRoot(self.context))
         image = query.RenderDepthImage(camera, self.scene_graph.world_frame_id(),
