@@ -58,6 +58,8 @@ cameras:
     X_PB:
       base_frame: wrist_camera::optical
     renderer_class: !RenderEngineVtkParams {}
+  # Three fixed D435-like cameras at 45° polar angle, 0.8 m from the workspace centre:
+  # the views fused into the TSDF by the closed loop (grasping.cameras).
   scene_camera:
     name: scene_camera
     width: 640
@@ -69,8 +71,36 @@ cameras:
     z_far: 10.0
     X_PB:
       base_frame: world
-      translation: [1.05, 0.0, 0.55]
-      rotation: !Rpy { deg: [-129.2894, 0.0, 90.0] }
+      translation: [1.0657, 0.0, 0.6157]
+      rotation: !Rpy { deg: [-135.0, 0.0, 90.0] }
+    renderer_class: !RenderEngineVtkParams {}
+  left_camera:
+    name: left_camera
+    width: 640
+    height: 480
+    focal: !FocalLength { x: 386.0, y: 386.0 }
+    clipping_near: 0.05
+    clipping_far: 10.0
+    z_near: 0.1
+    z_far: 10.0
+    X_PB:
+      base_frame: world
+      translation: [0.4018, 0.5571, 0.6157]
+      rotation: !Rpy { deg: [-135.0, 0.0, -170.0] }
+    renderer_class: !RenderEngineVtkParams {}
+  right_camera:
+    name: right_camera
+    width: 640
+    height: 480
+    focal: !FocalLength { x: 386.0, y: 386.0 }
+    clipping_near: 0.05
+    clipping_far: 10.0
+    z_near: 0.1
+    z_far: 10.0
+    X_PB:
+      base_frame: world
+      translation: [0.4018, -0.5571, 0.6157]
+      rotation: !Rpy { deg: [-135.0, 0.0, -10.0] }
     renderer_class: !RenderEngineVtkParams {}
 model_drivers:
   ur5: !SimUr5Driver {}
@@ -79,3 +109,18 @@ workspace:
   frame: table::workspace
   size: 0.4
   resolution: 40
+grasping:
+  # The released MISCGrasp checkpoint (models/checkpoints/MODEL_CARD.md).
+  checkpoint: package://miscgrasp_models/checkpoints/miscgrasp_40.safetensors
+  device: cpu
+  cameras: [scene_camera, left_camera, right_camera]
+  tsdf_backend: open3d
+  truncation_voxels: 4
+  quality_threshold: 0.9
+  max_consecutive_failures: 2
+  max_attempts: 12
+  force_limit: 40.0
+  # Arm pose that keeps the robot out of the cameras' view while they scan.
+  observe_joints: [3.14159265, -2.6, 2.6, -1.5707963, -1.5707963, 0.0]
+  # Grasped objects are dropped here, outside the workspace (world frame, m).
+  place_position: [0.45, 0.42, 0.25]

@@ -100,6 +100,27 @@ def _default_simulator_config() -> SimulatorConfig:
 
 
 @dc.dataclass
+class GraspingConfig:
+    """The closed loop: which network, which cameras, how to execute (see ``closed_loop``)."""
+
+    # A checkpoint file (package://miscgrasp_models/..., absolute, or relative to the
+    # working directory); checked when the diagram is built.
+    checkpoint: str = "package://miscgrasp_models/checkpoints/miscgrasp_40.safetensors"
+    device: str = "cpu"
+    # Cameras fused into the TSDF at each scan.
+    cameras: list[str] = dc.field(default_factory=list)
+    tsdf_backend: str = "open3d"
+    truncation_voxels: float = 4.0
+    quality_threshold: float = 0.9
+    max_consecutive_failures: int = 2
+    max_attempts: int = 12
+    force_limit: float = 40.0
+    observe_joints: list[float] = dc.field(
+        default_factory=lambda: [3.14159265, -2.6, 2.6, -1.5707963, -1.5707963, 0.0])
+    place_position: list[float] = dc.field(default_factory=lambda: [0.45, 0.42, 0.25])
+
+
+@dc.dataclass
 class Scenario:
     """Everything needed to build a station diagram."""
 
@@ -117,6 +138,7 @@ class Scenario:
     # Driver per model instance (or per camera, for hardware cameras).
     model_drivers: dict[str, Driver] = dc.field(default_factory=dict)
     workspace: WorkspaceConfig = dc.field(default_factory=WorkspaceConfig)
+    grasping: GraspingConfig = dc.field(default_factory=GraspingConfig)
     # Drake's visualization options, used when a Meshcat is passed to make_station().
     visualization: VisualizationConfig = dc.field(default_factory=VisualizationConfig)
 

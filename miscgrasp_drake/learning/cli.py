@@ -30,6 +30,8 @@ def register_cli(subparsers: argparse._SubParsersAction) -> argparse.ArgumentPar
     p.add_argument("--steps", type=int, help="optimisation steps (overrides --epochs)")
     p.add_argument("--epochs", type=float, help="passes over the training scenes")
     p.add_argument("--resolution", type=int, help="grid resolution (needed for VGN raw data)")
+    p.add_argument("--fuse", choices=["torch", "open3d"],
+                   help="TSDF backend that fuses VGN raw data (depth images, no grid)")
     p.add_argument("--seed", type=int)
     p.add_argument("--device", help="auto, cpu, cuda, cuda:1 ...")
     p.add_argument("--val-every", type=int, dest="val_every")
@@ -68,6 +70,11 @@ def run_train(args: argparse.Namespace) -> int:
     from miscgrasp_drake.learning.train import train
 
     cfg = config_from_args(args)
-    result = train(cfg)
+    fuse = None
+    if getattr(args, "fuse", None):
+        from miscgrasp_drake.learning.dataset import perception_fuse
+
+        fuse = perception_fuse(args.fuse)
+    result = train(cfg, fuse=fuse)
     log.info("finished at step %d; checkpoint %s", result.step, result.checkpoint)
     return 0

@@ -145,9 +145,6 @@ class ObjectAsset:
         inertia = np.asarray(self.inertia_unit) * (mass / self.volume) * scale**2
         return float(mass), inertia
 
-    def with_set(self, name: str, set_name: str) -> ObjectAsset:
-        return dataclasses.replace(self, name=name, set_name=set_name)
-
     def to_sdf(
         self,
         scale: float = 1.0,
@@ -185,6 +182,7 @@ class ObjectAsset:
       <collision name="collision_{i:03d}">
         <geometry><mesh><uri>file://{p}</uri>{scale_xml}<drake:declare_convex/></mesh></geometry>
         <drake:proximity_properties>{hydro}
+          <drake:hunt_crossley_dissipation>5.0</drake:hunt_crossley_dissipation>
           <drake:mu_static>{friction:.6g}</drake:mu_static>
           <drake:mu_dynamic>{friction:.6g}</drake:mu_dynamic>
         </drake:proximity_properties>

@@ -12,7 +12,8 @@ import sys
 import time
 from pathlib import Path
 
-from .registry import ENV_ROOT, list_object_sets, load_object_set
+from .procedural import SHAPES
+from .registry import ENV_ROOT, PROCEDURAL, list_object_sets, load_object_set
 
 log = logging.getLogger(__name__)
 
@@ -61,6 +62,9 @@ def _cmd_import(args: argparse.Namespace) -> int:
 
 def _cmd_list(args: argparse.Namespace) -> int:
     for name in list_object_sets():
+        if name == PROCEDURAL:  # counting must not generate the set into the cache
+            sys.stdout.write(f"{name:22s} {len(SHAPES)}\n")
+            continue
         try:
             n = str(len(load_object_set(name, root=args.root)))
         except Exception as e:  # report, don't fail, when the data root is missing

@@ -129,12 +129,7 @@ class GraspWorld:
         plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("table", table))
         self.object_bodies = []
         for i, (obj, asset) in enumerate(zip(scene.objects, assets, strict=True)):
-            sdf = asset.to_sdf(obj.scale, model_name=f"object_{i:02d}")
-            if "hunt_crossley" not in sdf:  # Drake's default dissipation makes resting contact creep
-                sdf = sdf.replace("<drake:proximity_properties>", "<drake:proximity_properties>"
-                                  "<drake:hunt_crossley_dissipation>5.0"
-                                  "</drake:hunt_crossley_dissipation>")
-            (instance,) = parser.AddModelsFromString(sdf, "sdf")
+            (instance,) = parser.AddModelsFromString(object_sdf(asset, obj.scale, i), "sdf")
             body = plant.GetBodyByName("body", instance)
             plant.SetDefaultFloatingBaseBodyPose(body, _pose(obj.position, obj.quaternion_wxyz))
             self.object_bodies.append(body)
@@ -347,6 +342,34 @@ class GraspWorld:
         image = query.RenderDepthImage(camera, self.scene_graph.world_frame_id(),
                                        RigidTransform(np.asarray(X_TC)))
         return np.array(image.data, dtype=np.float32)[..., 0]
+
+
+def object_model_name(i: int) -> str:
+    return f"object_{i:02d}"
+
+
+def object_sdf(asset, scale: float, i: int) -> str:
+    """The SDFormat of scene object ``i`` (one free body named ``body``)."""
+    return asset.to_sdf(scale, model_name=object_model_name(i))
+
+
+def add_scene_objects(scene: SceneDescription, assets, X_WT: RigidTransform | None = None):
+    """An ``extra_models`` hook for ``make_station``: the scene's objects, posed by X_WT·X_TO.
+
+    Removed objects are not added.
+    """
+    X_WT = X_WT if X_WT is not None else RigidTransform()
+
+    def _add(plant, parser):
+        for i, (obj, asset) in enumerate(zip(scene.objects, assets, strict=True)):
+            if obj.removed:
+                continue
+            (instance,) = parser.AddModelsFromString(object_sdf(asset, obj.scale, i), "sdf")
+            plant.SetDefaultFloatingBaseBodyPose(
+                plant.GetBodyByName("body", instance),
+                X_WT @ _pose(obj.position, obj.quaternion_wxyz))
+
+    return _add
 
 
 def _pose(position, quaternion_wxyz) -> RigidTransform:

@@ -43,12 +43,18 @@ class SimGripperController(LeafSystem):
         self._dt = float(time_step)
         self.DeclareVectorInputPort("position", 1)
         self.DeclareVectorInputPort("force_limit", 1)
-        self.DeclareVectorInputPort("finger_state", 4)
+        fingers = self.DeclareVectorInputPort("finger_state", 4)
         self._target = self.DeclareDiscreteState([driver.initial_opening])
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update_target)
         self.DeclareVectorOutputPort("desired_state", 4, self._calc_desired_state)
-        self.DeclareVectorOutputPort("opening", 1, self._calc_opening)
-        self.DeclareVectorOutputPort("object_detected", 1, self._calc_object_detected)
+        # Measurements depend on the fingers (and the target), not on the command: declaring
+        # it avoids a false algebraic loop when a controller closes the loop.
+        measured = {self.input_port_ticket(fingers.get_index())}
+        self.DeclareVectorOutputPort("opening", 1, self._calc_opening,
+                                     prerequisites_of_calc=measured)
+        self.DeclareVectorOutputPort(
+            "object_detected", 1, self._calc_object_detected,
+            prerequisites_of_calc=measured | {self.discrete_state_ticket(self._target)})
 
     def _command(self, context) -> float:
         cmd = float(self.get_input_port(0).Eval(context)[0])

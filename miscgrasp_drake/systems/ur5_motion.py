@@ -30,12 +30,18 @@ class Ur5Kinematics:
         scenario: the station scenario (arm, gripper and their welds are read from it).
     """
 
-    def __init__(self, scenario: Scenario):
+    def __init__(self, scenario: Scenario, *, elbow_up: bool = True):
         self.plant, self.arm, self.gripper = make_robot_plant(scenario)
         self._context = self.plant.CreateDefaultContext()
         self.frame_G = self.plant.GetFrameByName(GRASP_FRAME, self.gripper)
-        self.lower = self.plant.GetPositionLowerLimits()[self._arm_slice()]
-        self.upper = self.plant.GetPositionUpperLimits()[self._arm_slice()]
+        self.lower = self.plant.GetPositionLowerLimits()[self._arm_slice()].copy()
+        self.upper = self.plant.GetPositionUpperLimits()[self._arm_slice()].copy()
+        if elbow_up:
+            # Table-top work in the elbow-up family: the upper arm above horizontal and the
+            # elbow bent upward. Without it IK happily returns solutions whose upper arm dips
+            # through the table (measured: the arm stalled 8 cm short of a grasp).
+            self.lower[1], self.upper[1] = -np.pi, -0.15
+            self.lower[2], self.upper[2] = 0.15, np.pi - 0.05
 
     def _arm_slice(self):
         start = self.plant.get_joint(self.plant.GetJointIndices(self.arm)[0]).position_start()
@@ -81,6 +87,7 @@ class Ur5Kinematics:
                                     X_WG.rotation(), ang_tol)
         q_vars = ik.q()[self._arm_slice()]
         prog = ik.get_mutable_prog()
+        prog.AddBoundingBoxConstraint(self.lower, self.upper, q_vars)
         prog.AddQuadraticErrorCost(np.eye(len(q_vars)), q_nominal, q_vars)
         # Fingers are not decision variables of interest: pin them.
         others = np.setdiff1d(np.arange(self.plant.num_positions()),

@@ -1,0 +1,427 @@
+"""The clutter-removal protocol (VGN, as used by the paper), with resumable parallel rounds.
+
+One round: build the round's scene from its seed → repeat { six-view TSDF at the planner's
+resolution → planner → execute its highest-quality grasp with the free-floating hand
+(``remove_grasped=True``) → let disturbed objects settle; objects that left the workspace are
+removed (not counted as cleared) } until the workspace is clear, the planner returns no
+grasp, or ``max_consecutive_failures`` grasps in a row have failed.
+
+Determinism: a round's scene seed depends only on the run seed and the round index
+(``round_seed``), never on the planner or the worker, so every model sees the same scenes.
+
+Storage (``run_experiment``): ``OUT/run.json`` (experiment, seed, planner), one atomic
+``OUT/rounds/round_NNNNN.json`` per completed round (a killed run resumes by skipping those),
+and the tidy tables ``OUT/rounds.csv`` and ``OUT/grasps.csv`` rewritten at the end.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import csv
+import dataclasses as dc
+import json
+import logging
+import multiprocessing
+import os
+import tempfile
+import time
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from miscgrasp_drake.benchmark.experiments import ExperimentConfig, resolve_object_set
+from miscgrasp_drake.benchmark.planners import (
+    Observation,
+    planner_name,
+    planner_resolution,
+    planner_truncation,
+)
+from miscgrasp_drake.geometry import Grasp, Workspace
+from miscgrasp_drake.objects.registry import ObjectSet
+from miscgrasp_drake.sim.scene import SceneDescription
+from miscgrasp_drake.sim.scenes import SceneError, build_scene
+from miscgrasp_drake.sim.trial import TrialResult, execute_grasp
+
+logger = logging.getLogger(__name__)
+
+LOG_FORMAT = "miscgrasp-round/1"
+END_CLEARED, END_NO_GRASP, END_FAILURES, END_MAX_ATTEMPTS = (
+    "cleared", "no_grasp", "max_failures", "max_attempts")
+
+
+def round_seed(run_seed: int, round_index: int) -> int:
+    """The scene seed of round ``round_index`` of a run (planner- and worker-independent)."""
+    return int(np.random.SeedSequence([int(run_seed), int(round_index)]).generate_state(1)[0])
+
+
+# -- logs --------------------------------------------------------------------------------------
+@dc.dataclass
+class AttemptLog:
+    """One executed grasp."""
+
+    index: int
+    position: list[float]  # p_WG (m)
+    quaternion_xyzw: list[float]  # R_WG
+    width: float
+    quality: float
+    outcome: str  # sim.trial.Outcome value
+    success: bool
+    object_index: int | None  # the object grasped (success) or held after closing
+    object_name: str | None
+    n_candidates: int  # grasps the planner returned
+    planning_time: float  # s, planner call
+    integration_time: float  # s, rendering + TSDF fusion
+    objects_before: int  # objects in the workspace before this grasp
+    scene_before: dict | None = None  # SceneDescription (JSON dict) before the grasp
+
+
+@dc.dataclass
+class RoundLog:
+    """Everything about one round; ``metrics`` reads only these."""
+
+    experiment: str
+    planner: str
+    round_index: int
+    scene_seed: int
+    object_count: int  # objects in the workspace after settling (the DR denominator)
+    attempts: list[AttemptLog]
+    end_reason: str
+    scene: dict  # the initial SceneDescription (JSON dict)
+    wall_time: float = 0.0
+    format: str = LOG_FORMAT
+
+    @property
+    def successes(self) -> int:
+        return sum(a.success for a in self.attempts)
+
+    @property
+    def cleared(self) -> int:
+        """Objects removed by successful grasps (VGN's cleared count)."""
+        return self.successes
+
+    @property
+    def object_names(self) -> list[str]:
+        return [o["name"] for o in self.scene["objects"] if not o.get("removed", False)]
+
+    def to_dict(self) -> dict:
+        return dc.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> RoundLog:
+        d = dict(d)
+        if d.get("format") != LOG_FORMAT:
+            raise ValueError(f"not a {LOG_FORMAT} round log (format {d.get('format')!r})")
+        d["attempts"] = [AttemptLog(**a) for a in d["attempts"]]
+        return cls(**d)
+
+    def save(self, path: str | Path) -> Path:
+        return _atomic_write_text(Path(path), json.dumps(self.to_dict(), indent=1))
+
+    @classmethod
+    def load(cls, path: str | Path) -> RoundLog:
+        return cls.from_dict(json.loads(Path(path).read_text()))
+
+
+def _atomic_write_text(path: Path, text: str) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+# -- the loop ----------------------------------------------------------------------------------
+class GraspEnv(Protocol):
+    """What the loop needs from a world (the simulator, or a scripted stand-in in tests)."""
+
+    def objects_remaining(self) -> int: ...
+
+    def observe(self, resolution: int, truncation_voxels: float) -> Observation: ...
+
+    def execute(self, grasp: Grasp) -> tuple[TrialResult, str | None]: ...
+
+    def snapshot(self) -> dict | None: ...
+
+
+def clutter_loop(planner, env: GraspEnv, *, max_consecutive_failures: int,
+                 max_attempts: int) -> tuple[list[AttemptLog], str]:
+    """Runs the protocol on ``env`` until it ends; returns (attempts, end reason)."""
+    res, trunc = planner_resolution(planner), planner_truncation(planner)
+    attempts: list[AttemptLog] = []
+    failures = 0
+    while True:
+        remaining = env.objects_remaining()
+        if remaining == 0:
+            return attempts, END_CLEARED
+        if failures >= max_consecutive_failures:
+            return attempts, END_FAILURES
+        if len(attempts) >= max_attempts:
+            return attempts, END_MAX_ATTEMPTS
+        snapshot = env.snapshot()
+        t0 = time.perf_counter()
+        obs = env.observe(res, trunc)
+        t1 = time.perf_counter()
+        grasps = list(planner(obs))
+        t2 = time.perf_counter()
+        if not grasps:
+            return attempts, END_NO_GRASP
+        # The planner ranks; take the maximum anyway (first among equals) to be safe.
+        grasp = max(grasps, key=lambda g: g.quality)
+        result, name = env.execute(grasp)
+        attempts.append(AttemptLog(
+            index=len(attempts), position=[float(x) for x in grasp.position],
+            quaternion_xyzw=[float(x) for x in grasp.quaternion_xyzw],
+            width=float(grasp.width), quality=float(grasp.quality),
+            outcome=result.outcome.value, success=bool(result.success),
+            object_index=result.object_index, object_name=name, n_candidates=len(grasps),
+            planning_time=t2 - t1, integration_time=t1 - t0, objects_before=remaining,
+            scene_before=snapshot))
+        failures = 0 if result.success else failures + 1
+
+
+class SimEnv:
+    """``GraspEnv`` on a ``GraspWorld``: rig rendering, TSDF fusion and the VGN grasp trial."""
+
+    def __init__(self, world, scene: SceneDescription, experiment: ExperimentConfig,
+                 tsdf_backend: str = "open3d"):
+        self.world, self.scene, self.experiment = world, scene, experiment
+        self.tsdf_backend = tsdf_backend
+
+    def objects_remaining(self) -> int:
+        return len(self.world.objects_in_workspace())
+
+    def snapshot(self) -> dict:
+        poses = self.world.object_poses()
+        scene = self.scene.with_poses(poses)
+        for i in range(len(scene.objects)):
+            if self.world.is_removed(i):
+                scene.objects[i] = dc.replace(scene.objects[i], removed=True)
+        return json.loads(scene.to_json())
+
+    def observe(self, resolution: int, truncation_voxels: float) -> Observation:
+        from miscgrasp_drake.perception.tsdf import make_tsdf_fuser
+
+        e = self.experiment
+        ws = Workspace(size=e.world.workspace_size, resolution=resolution)
+        trunc = e.truncation_voxels if e.truncation_voxels is not None else truncation_voxels
+        fuser = make_tsdf_fuser(self.tsdf_backend, ws, truncation_voxels=trunc)
+        for X_WC in e.rig.poses(ws):
+            fuser.integrate(self.world.render_depth(X_WC, e.intrinsics), e.intrinsics, X_WC)
+        points, normals = fuser.point_cloud()
+        return Observation(fuser.grid(), points, normals, ws)
+
+    def execute(self, grasp: Grasp) -> tuple[TrialResult, str | None]:
+        result = execute_grasp(self.world, grasp, self.experiment.trial, remove_grasped=True)
+        self._settle()
+        i = result.object_index
+        return result, (self.scene.objects[i].name if i is not None else None)
+
+    def _settle(self) -> None:
+        """Lets disturbed objects come to rest; removes those that left the workspace."""
+        w = self.world
+        t_end = w.time + self.experiment.settle_time
+        while w.time < t_end - 1e-9:
+            w.advance(min(0.25, t_end - w.time))
+            w.remove_fallen()
+        inside = set(w.objects_in_workspace())
+        for i in range(len(w.object_bodies)):
+            if not w.is_removed(i) and i not in inside:
+                w.remove_object(i)
+
+
+def build_round_scene(experiment: ExperimentConfig, object_set: ObjectSet, scene_seed: int,
+                      round_index: int = 0) -> tuple[SceneDescription, list, int]:
+    """The round's settled scene; retries with seeds derived from ``scene_seed`` on failure.
+
+    Returns (scene, assets, seed actually used). With ``one_object_per_round`` the round's
+    object is entry ``round_index mod len(set)``.
+    """
+    if experiment.one_object_per_round:
+        entry = object_set.entries[round_index % len(object_set)]
+        object_set = ObjectSet(object_set.name, (entry,), object_set.root, object_set.cache_dir)
+    config = experiment.scene_config()
+    last = None
+    for k in range(experiment.scene_retries):
+        seed = scene_seed if k == 0 else round_seed(scene_seed, k)
+        try:
+            scene, assets = build_scene(object_set, config, seed,
+                                        scene_id=f"{experiment.name}-{round_index:05d}")
+            return scene, assets, seed
+        except SceneError as e:
+            logger.warning("round %d: %s; retrying with a derived seed", round_index, e)
+            last = e
+    raise SceneError(f"round {round_index}: no valid scene in {experiment.scene_retries} "
+                     f"seeds ({last})")
+
+
+def run_round(planner, scene_seed: int, experiment: ExperimentConfig, *, round_index: int = 0,
+              object_set: ObjectSet | None = None, objects_root: str | Path | None = None,
+              tsdf_backend: str = "open3d", log_scenes: bool = True) -> RoundLog:
+    """One clutter-removal round of ``planner`` on the scene of ``scene_seed``."""
+    from miscgrasp_drake.sim.world import GraspWorld
+
+    t0 = time.perf_counter()
+    if object_set is None:
+        object_set = resolve_object_set(experiment, objects_root)
+    scene, assets, seed = build_round_scene(experiment, object_set, scene_seed, round_index)
+    world = GraspWorld(scene, assets, experiment.world, renderer=True)
+    world.set_object_poses(scene)
+    env = SimEnv(world, scene, experiment, tsdf_backend)
+    if not log_scenes:
+        env.snapshot = lambda: None
+    object_count = env.objects_remaining()
+    attempts, reason = clutter_loop(planner, env,
+                                    max_consecutive_failures=experiment.max_consecutive_failures,
+                                    max_attempts=experiment.attempt_cap)
+    log = RoundLog(experiment.name, planner_name(planner), round_index, seed, object_count,
+                   attempts, reason, json.loads(scene.to_json()), time.perf_counter() - t0)
+    logger.debug("round %d: %d/%d cleared in %d grasps (%s)", round_index, log.cleared,
+                 object_count, len(attempts), reason)
+    return log
+
+
+# -- runs --------------------------------------------------------------------------------------
+def round_path(out_dir: Path, round_index: int) -> Path:
+    return Path(out_dir) / "rounds" / f"round_{round_index:05d}.json"
+
+
+def _round_job(planner, experiment: ExperimentConfig, run_seed: int, round_index: int,
+               out_dir: str, objects_root: str | None, tsdf_backend: str) -> dict:
+    log = run_round(planner, round_seed(run_seed, round_index), experiment,
+                    round_index=round_index, objects_root=objects_root,
+                    tsdf_backend=tsdf_backend)
+    log.save(round_path(Path(out_dir), round_index))
+    return log.to_dict()
+
+
+def _init_worker(threads: int) -> None:
+    try:
+        import torch
+
+        torch.set_num_threads(threads)
+    except ImportError:  # the heuristic planners need no torch
+        pass
+
+
+def load_rounds(out_dir: str | Path) -> list[RoundLog]:
+    """Every completed round under ``out_dir``, by round index."""
+    files = sorted((Path(out_dir) / "rounds").glob("round_*.json"))
+    return [RoundLog.load(f) for f in files]
+
+
+def _run_meta(planner, experiment: ExperimentConfig, seed: int) -> dict:
+    return {"experiment": experiment.to_dict(), "seed": int(seed),
+            "planner": planner_name(planner), "resolution": planner_resolution(planner),
+            "truncation_voxels": planner_truncation(planner)}
+
+
+def run_experiment(planner, experiment: ExperimentConfig, out_dir: str | Path, *,
+                   seed: int = 0, rounds: int | None = None, workers: int = 1,
+                   backend: str = "local", objects_root: str | Path | None = None,
+                   tsdf_backend: str = "open3d", progress: bool = True) -> list[RoundLog]:
+    """Runs (or resumes) ``rounds`` rounds and writes the logs under ``out_dir``.
+
+    Args:
+        planner: a planner (picklable when ``workers > 1``).
+        seed: the run seed; round ``i`` uses ``round_seed(seed, i)``.
+        rounds: default ``experiment.rounds``.
+        workers: parallel rounds; 1 runs in this process.
+        backend: ``local`` (processes) or ``ray`` (needs ``ray`` installed).
+    """
+    out = Path(out_dir)
+    n = experiment.rounds if rounds is None else int(rounds)
+    meta = _run_meta(planner, experiment, seed)
+    meta_file = out / "run.json"
+    if meta_file.is_file():
+        old = json.loads(meta_file.read_text())
+        if {k: old.get(k) for k in ("experiment", "seed", "planner")} != \
+                {k: json.loads(json.dumps(meta[k])) for k in ("experiment", "seed", "planner")}:
+            raise ValueError(f"{out} holds a run with another experiment, seed or planner; "
+                             f"use a new output folder")
+    else:
+        _atomic_write_text(meta_file, json.dumps(meta, indent=1))
+    todo = [i for i in range(n) if not round_path(out, i).is_file()]
+    if len(todo) < n:
+        logger.info("%s: resuming, %d of %d rounds already done", out, n - len(todo), n)
+    root = None if objects_root is None else str(objects_root)
+    bar = tqdm(total=n, initial=n - len(todo), desc=f"{experiment.name}/{planner_name(planner)}",
+               unit="round", disable=not progress)
+    args = (experiment, seed)
+    try:
+        if workers <= 1 or len(todo) <= 1:
+            object_set = resolve_object_set(experiment, root)
+            for i in todo:
+                log = run_round(planner, round_seed(seed, i), experiment, round_index=i,
+                                object_set=object_set, tsdf_backend=tsdf_backend)
+                log.save(round_path(out, i))
+                bar.update()
+        elif backend == "local":
+            threads = max(1, (os.cpu_count() or 1) // workers)
+            ctx = multiprocessing.get_context("spawn")  # Drake and torch do not survive fork
+            with cf.ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
+                                        initargs=(threads,)) as pool:
+                futures = [pool.submit(_round_job, planner, *args, i, str(out), root,
+                                       tsdf_backend) for i in todo]
+                for f in cf.as_completed(futures):
+                    f.result()
+                    bar.update()
+        elif backend == "ray":
+            _run_ray(planner, args, todo, out, root, tsdf_backend, workers, bar)
+        else:
+            raise ValueError(f"unknown backend {backend!r} (local, ray)")
+    finally:
+        bar.close()
+    logs = [r for r in load_rounds(out) if r.round_index < n]
+    write_tables(logs, out)
+    return logs
+
+
+def _run_ray(planner, args, todo, out, root, tsdf_backend, workers, bar) -> None:
+    try:
+        import ray
+    except ImportError as e:
+        raise RuntimeError("backend='ray' needs `pip install ray==2.60.0`") from e
+    ray.init(ignore_reinit_error=True, num_cpus=workers, log_to_driver=False)
+    job = ray.remote(num_cpus=1)(_round_job)
+    pending = [job.remote(planner, *args, i, str(out), root, tsdf_backend) for i in todo]
+    while pending:
+        done, pending = ray.wait(pending, num_returns=1)
+        ray.get(done)
+        bar.update(len(done))
+
+
+def write_tables(logs: list[RoundLog], out_dir: str | Path) -> None:
+    """``rounds.csv`` and ``grasps.csv`` (VGN's tidy layout) from the round logs."""
+    out = Path(out_dir)
+    round_rows = [{"round_id": r.round_index, "scene_seed": r.scene_seed,
+                   "object_count": r.object_count, "grasps": len(r.attempts),
+                   "cleared": r.cleared, "end_reason": r.end_reason,
+                   "objects": " ".join(r.object_names), "wall_time": round(r.wall_time, 3)}
+                  for r in logs]
+    grasp_rows = [{"round_id": r.round_index, "attempt": a.index,
+                   "qx": a.quaternion_xyzw[0], "qy": a.quaternion_xyzw[1],
+                   "qz": a.quaternion_xyzw[2], "qw": a.quaternion_xyzw[3],
+                   "x": a.position[0], "y": a.position[1], "z": a.position[2],
+                   "width": a.width, "score": a.quality, "label": int(a.success),
+                   "outcome": a.outcome, "object": a.object_name or "",
+                   "n_candidates": a.n_candidates, "planning_time": a.planning_time,
+                   "integration_time": a.integration_time}
+                  for r in logs for a in r.attempts]
+    for name, rows, cols in (("rounds.csv", round_rows, None), ("grasps.csv", grasp_rows, None)):
+        if not rows:
+            continue
+        cols = cols or list(rows[0])
+        path = out / name
+        tmp = path.with_name(f".{name}.tmp{os.getpid()}")
+        with open(tmp, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=cols)
+            w.writeheader()
+            w.writerows(rows)
+        os.replace(tmp, path)

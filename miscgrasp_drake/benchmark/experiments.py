@@ -1,0 +1,164 @@
+"""The paper's simulated experiments (§IV) as typed configs, plus custom ones.
+
+============== ================================= ====== ======== ============ =========
+name           objects                           scene  per scene scale       max fails
+============== ================================= ====== ======== ============ =========
+egad-single    egad-eval, each of 147 once       single 1        fixed (size) 1
+pile-pile      vgn-pile-test                     pile   10       vgn-pile     2
+packed-packed  vgn-packed-test                   packed 10       vgn-packed   2
+egad-adv-pile  49 EGAD + Berkeley adversarial    pile   10       paper        2
+============== ================================= ====== ======== ============ =========
+
+Choices where the paper is silent:
+
+* Pile-Pile / Packed-Packed keep VGN's test-time scaling ("all other settings remain the same
+  as in VGN"); EGAD+Adv-Pile scales "consistent with the training set", i.e. the paper's
+  U(0.65, 1.7) × max opening on each object's largest extent.
+* EGAD+Adv-Pile draws uniformly from the 49 EGAD shapes (one entry per shape, the size variant
+  is irrelevant under paper scaling) and the 13 Berkeley adversarial meshes held here (the
+  paper counts 14: 11 workpieces + 3 irregular objects).
+* ``per scene`` is the number of objects *dropped*; objects that roll out of the workspace
+  while settling are removed and not counted in the declutter rate (VGN does the same).
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import logging
+from pathlib import Path
+
+from miscgrasp_drake.objects.registry import ObjectSet, load_object_set
+from miscgrasp_drake.perception.rigs import CameraIntrinsics, EvalRig
+from miscgrasp_drake.sim.scenes import ScaleConfig, SceneConfig
+from miscgrasp_drake.sim.trial import TrialConfig
+from miscgrasp_drake.sim.world import WorldConfig
+
+logger = logging.getLogger(__name__)
+
+PAPER_EXPERIMENTS = ("egad-single", "pile-pile", "packed-packed", "egad-adv-pile")
+EGAD_ADV_SET = "egad+adv"  # a merged set built by ``resolve_object_set``
+
+
+@dc.dataclass
+class ExperimentConfig:
+    """One clutter-removal experiment.
+
+    Args:
+        name: used in output paths and tables.
+        objects: registry set names or folder paths; several are merged (``egad+adv``).
+        scene_type: ``single``, ``pile`` or ``packed``.
+        object_count: objects dropped per scene (ignored for ``single``).
+        scale: object scaling (``sim.scenes.ScaleConfig``).
+        max_consecutive_failures: a round ends after this many failed grasps in a row.
+        rounds: number of rounds (scenes).
+        one_object_per_round: round ``i`` holds entry ``i mod len(set)`` instead of a random
+            draw (EGAD-Single: every size variant exactly once).
+        max_attempts: safety cap on grasps per round (None: ``2·object_count + 2``).
+        settle_time: physics time after each grasp for disturbed objects to come to rest (s).
+        rig: the evaluation camera rig (six views, polar π/4).
+        intrinsics: the rig's depth camera.
+        truncation_voxels: TSDF truncation; None takes the planner's (else 4 voxels).
+        scene_retries: seeds tried (derived from the round seed) when a scene fails to build.
+        world, trial: physics and grasp-trial settings.
+    """
+
+    name: str
+    objects: tuple[str, ...]
+    scene_type: str = "pile"
+    object_count: int = 10
+    scale: ScaleConfig = dc.field(default_factory=ScaleConfig)
+    max_consecutive_failures: int = 2
+    rounds: int = 100
+    one_object_per_round: bool = False
+    max_attempts: int | None = None
+    settle_time: float = 1.0
+    rig: EvalRig = dc.field(default_factory=EvalRig)
+    intrinsics: CameraIntrinsics = dc.field(default_factory=CameraIntrinsics.d435)
+    truncation_voxels: float | None = None
+    scene_retries: int = 5
+    world: WorldConfig = dc.field(default_factory=WorldConfig)
+    trial: TrialConfig = dc.field(default_factory=TrialConfig)
+
+    def __post_init__(self):
+        if self.scene_type not in ("single", "pile", "packed"):
+            raise ValueError(f"unknown scene type {self.scene_type!r} (single, pile, packed)")
+        if self.max_consecutive_failures < 1:
+            raise ValueError("max_consecutive_failures must be ≥ 1")
+        if isinstance(self.objects, str):
+            self.objects = (self.objects,)
+        self.objects = tuple(str(o) for o in self.objects)
+
+    @property
+    def attempt_cap(self) -> int:
+        n = 1 if self.scene_type == "single" else self.object_count
+        return self.max_attempts if self.max_attempts is not None else 2 * n + 2
+
+    def scene_config(self) -> SceneConfig:
+        return SceneConfig(scene_type=self.scene_type, fixed_count=self.object_count,
+                           max_objects=max(12, self.object_count), scale=self.scale,
+                           world=self.world)
+
+    def replace(self, **changes) -> ExperimentConfig:
+        return dc.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        return dc.asdict(self)
+
+
+def paper_experiment(name: str, **overrides) -> ExperimentConfig:
+    """One of ``PAPER_EXPERIMENTS`` with fields replaced by ``overrides`` (e.g. ``rounds=2``)."""
+    if name == "egad-single":
+        cfg = ExperimentConfig(name, ("egad-eval",), scene_type="single", object_count=1,
+                               scale=ScaleConfig(mode="fixed"), max_consecutive_failures=1,
+                               rounds=147, one_object_per_round=True)
+    elif name == "pile-pile":
+        cfg = ExperimentConfig(name, ("vgn-pile-test",), scene_type="pile", object_count=10,
+                               scale=ScaleConfig(mode="vgn-pile"), rounds=100)
+    elif name == "packed-packed":
+        cfg = ExperimentConfig(name, ("vgn-packed-test",), scene_type="packed", object_count=10,
+                               scale=ScaleConfig(mode="vgn-packed"), rounds=100)
+    elif name == "egad-adv-pile":
+        cfg = ExperimentConfig(name, ("egad-eval", "berkeley-adversarial"), scene_type="pile",
+                               object_count=10, scale=ScaleConfig(mode="paper"), rounds=100)
+    else:
+        raise KeyError(f"unknown experiment {name!r}; paper experiments: "
+                       f"{', '.join(PAPER_EXPERIMENTS)} (or use custom_experiment)")
+    return cfg.replace(**overrides) if overrides else cfg
+
+
+def custom_experiment(scene: str, objects: str | Path, *, count: int = 5,
+                      scale: str = "fixed", rounds: int = 100,
+                      max_consecutive_failures: int | None = None,
+                      name: str | None = None) -> ExperimentConfig:
+    """``--scene {single,pile,packed} --objects SET|PATH`` with count and scale options.
+
+    The failure limit defaults to the paper's: 1 for single-object scenes, 2 otherwise.
+    """
+    if max_consecutive_failures is None:
+        max_consecutive_failures = 1 if scene == "single" else 2
+    label = name or f"{scene}-{Path(str(objects)).name}"
+    return ExperimentConfig(label, (str(objects),), scene_type=scene,
+                            object_count=1 if scene == "single" else count,
+                            scale=ScaleConfig(mode=scale), rounds=rounds,
+                            max_consecutive_failures=max_consecutive_failures,
+                            one_object_per_round=False)
+
+
+def resolve_object_set(experiment: ExperimentConfig, root: str | Path | None = None) -> ObjectSet:
+    """The experiment's objects as one ``ObjectSet`` (merging several sets).
+
+    EGAD's 147 size variants collapse to one entry per shape when merged with other sets
+    (the experiment rescales them anyway), so every shape is equally likely.
+    """
+    sets = [load_object_set(name, root=root) for name in experiment.objects]
+    if len(sets) == 1:
+        return sets[0]
+    entries = []
+    for s in sets:
+        if s.name == "egad-eval":
+            entries += [e for e in s if e.size_variant == "medium"]
+        else:
+            entries += list(s)
+    name = EGAD_ADV_SET if [s.name for s in sets] == ["egad-eval", "berkeley-adversarial"] \
+        else "+".join(s.name for s in sets)
+    return ObjectSet(name, tuple(entries), sets[0].root, sets[0].cache_dir)

@@ -1,0 +1,81 @@
+"""``miscgrasp generate-data``: the command-line front of ``datagen.runner.run``.
+
+Example (resumable: rerun the same command after an interruption)::
+
+    miscgrasp generate-data data/train_pile --scene-type pile --scenes 5000 \\
+        --object-sets procedural,vgn-pile-train --objects-root ../shared/objects
+
+Settings come from ``DataGenConfig`` defaults, then the ``--config`` YAML, then the flags.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+
+log = logging.getLogger(__name__)
+
+# flag → (DataGenConfig field, type)
+_FLAGS = {
+    "--scene-type": ("scene_type", str), "--scenes": ("num_scenes", int),
+    "--seed": ("seed", int), "--resolution": ("resolution", int),
+    "--highres-resolution": ("highres_resolution", int),
+    "--truncation-voxels": ("truncation_voxels", float),
+    "--scale-mode": ("scale_mode", str), "--grasp-points": ("grasp_points", int),
+    "--positives": ("positives", int), "--negatives": ("negatives", int),
+    "--occupancy-points": ("occupancy_points", int), "--workers": ("workers", int),
+    "--ray-address": ("ray_address", str), "--objects-root": ("objects_root", str),
+    "--tsdf-backend": ("tsdf_backend", str),
+}
+
+
+def register_cli(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add the ``generate-data`` subcommand to an argparse ``subparsers`` object."""
+    p = subparsers.add_parser("generate-data", help="generate grasp training data (resumable)",
+                              description=__doc__,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("out", help="dataset directory (resumes when it holds this config's data)")
+    p.add_argument("--config", help="DataGenConfig YAML file")
+    p.add_argument("--object-sets", help="comma-separated set names or folders")
+    for flag, (dest, typ) in _FLAGS.items():
+        p.add_argument(flag, dest=dest, type=typ)
+    p.add_argument("--no-prune", dest="prune", action="store_false", default=None,
+                   help="run every candidate through physics (no TSDF pre-pruning)")
+    p.add_argument("--no-depth", dest="save_depth", action="store_false", default=None,
+                   help="do not store the depth images")
+    p.add_argument("--no-progress", dest="progress", action="store_false", default=None)
+    p.set_defaults(func=run_generate)
+    return p
+
+
+def config_from_args(args: argparse.Namespace):
+    """The ``DataGenConfig`` described by parsed arguments (YAML first, then flags)."""
+    import yaml
+
+    from miscgrasp_drake.datagen.config import DataGenConfig
+
+    base = DataGenConfig().to_dict()
+    if args.config:
+        with open(args.config) as f:
+            base.update(yaml.safe_load(f) or {})
+    for dest in [d for d, _ in _FLAGS.values()] + ["prune", "save_depth", "progress"]:
+        value = getattr(args, dest, None)
+        if value is not None:
+            base[dest] = value
+    if args.object_sets:
+        base["object_sets"] = [s for s in args.object_sets.split(",") if s]
+    return DataGenConfig.from_dict(base)
+
+
+def run_generate(args: argparse.Namespace) -> int:
+    from miscgrasp_drake.datagen.runner import run
+    from miscgrasp_drake.datagen.storage import ConfigMismatchError
+
+    config = config_from_args(args)
+    try:
+        summary = run(config, args.out)
+    except ConfigMismatchError as e:
+        log.error("%s", e)
+        return 2
+    log.info("done: %s", summary.text())
+    return 0

@@ -1,0 +1,181 @@
+"""Runs a data-generation job: schedules scenes on local processes or Ray, writes, resumes.
+
+Scheduling: scene indices are submitted in increasing order, never more than
+``num_scenes − done`` at a time; a skipped scene frees its slot for the next index. The
+finished dataset is therefore always the first ``num_scenes`` indices that did not fail,
+whatever the worker count, and a rerun after a kill picks up exactly where it stopped.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import dataclasses as dc
+import logging
+import multiprocessing as mp
+import time
+from pathlib import Path
+
+from miscgrasp_drake.datagen.config import DataGenConfig
+from miscgrasp_drake.datagen.pipeline import SceneResult, generate_scene
+from miscgrasp_drake.datagen.storage import DatasetWriter
+
+logger = logging.getLogger(__name__)
+
+
+@dc.dataclass
+class RunSummary:
+    """Totals of the whole dataset (``counts``) and of this invocation's throughput."""
+
+    counts: dict
+    new_scenes: int
+    new_labels: int
+    new_trials: int
+    wall_s: float
+
+    @property
+    def scenes_per_s(self) -> float:
+        return self.new_scenes / self.wall_s if self.wall_s > 0 else 0.0
+
+    @property
+    def labels_per_s(self) -> float:
+        return self.new_labels / self.wall_s if self.wall_s > 0 else 0.0
+
+    def text(self) -> str:
+        c = self.counts
+        g = max(c.get("grasps", 0), 1)
+        return (f"{c.get('scenes', 0)} scenes ({c.get('skipped', 0)} skipped), "
+                f"{c.get('grasps', 0)} labels: {c.get('positives', 0)} positive / "
+                f"{c.get('negatives', 0)} negative, {c.get('power', 0)} power / "
+                f"{c.get('pinch', 0)} pinch; pruned {c.get('pruned', 0)} of "
+                f"{c.get('candidates', 0)} candidates "
+                f"({c.get('pruned', 0) / max(c.get('candidates', 0), 1):.0%}), "
+                f"{c.get('trials', 0) / g:.2f} trials per label, "
+                f"{c.get('trials', 0) / max(c.get('positives', 0), 1):.1f} per positive. "
+                f"This run: {self.new_scenes} scenes in {self.wall_s:.0f} s "
+                f"({self.scenes_per_s:.3f} scenes/s, {self.labels_per_s:.2f} labels/s)")
+
+
+class _InProcess:
+    """Runs scenes one at a time in this process (workers=1)."""
+
+    def __init__(self, config):
+        self.config, self.queue = config, []
+
+    def submit(self, index: int) -> None:
+        self.queue.append(index)
+
+    def next_result(self) -> SceneResult:
+        return generate_scene(self.config, self.queue.pop(0))
+
+    def close(self) -> None:
+        pass
+
+
+class _ProcessPool:
+    """A spawn-context process pool; each worker builds its own worlds."""
+
+    def __init__(self, config, workers: int):
+        self.config = config
+        self.pool = cf.ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"))
+        self.pending: set = set()
+
+    def submit(self, index: int) -> None:
+        self.pending.add(self.pool.submit(generate_scene, self.config, index))
+
+    def next_result(self) -> SceneResult:
+        done, _ = cf.wait(self.pending, return_when=cf.FIRST_COMPLETED)
+        fut = min(done, key=lambda f: f.result().index)  # deterministic among simultaneous
+        self.pending.remove(fut)
+        return fut.result()
+
+    def close(self) -> None:
+        for f in self.pending:
+            f.cancel()
+        self.pool.shutdown(cancel_futures=True)
+
+
+class _RayPool:
+    """The same scenes as Ray tasks (``address="local"`` starts a local cluster)."""
+
+    def __init__(self, config, address: str, workers: int):
+        import ray
+
+        self.ray, self.config = ray, config
+        if not ray.is_initialized():
+            if address == "local":
+                ray.init(num_cpus=max(1, workers), include_dashboard=False,
+                         log_to_driver=False)
+            else:
+                ray.init(address=address, log_to_driver=False)
+        self.remote = ray.remote(generate_scene)
+        self.pending: list = []
+
+    def submit(self, index: int) -> None:
+        self.pending.append(self.remote.remote(self.config, index))
+
+    def next_result(self) -> SceneResult:
+        (ready,), self.pending = self.ray.wait(self.pending, num_returns=1)
+        return self.ray.get(ready)
+
+    def close(self) -> None:
+        for ref in self.pending:
+            self.ray.cancel(ref, force=True)
+
+
+def _make_pool(config: DataGenConfig):
+    if config.ray_address:
+        return _RayPool(config, config.ray_address, config.workers)
+    if config.workers > 1:
+        return _ProcessPool(config, config.workers)
+    return _InProcess(config)
+
+
+def run(config: DataGenConfig, out_dir: str | Path) -> RunSummary:
+    """Generates (or completes) the dataset of ``config`` in ``out_dir``."""
+    from tqdm.auto import tqdm
+
+    writer = DatasetWriter(out_dir, config)
+    done = writer.done()
+    n_ok = sum(done.values())
+    target = config.num_scenes
+    t0 = time.perf_counter()
+    new_scenes = new_labels = new_trials = 0
+    pool = _make_pool(config)
+    in_flight = 0
+    next_index = 0
+    last_merge = time.monotonic()
+    bar = tqdm(total=target, initial=min(n_ok, target), unit="scene", desc=Path(out_dir).name,
+               disable=not config.progress, dynamic_ncols=True)
+    try:
+        while True:
+            while n_ok + in_flight < target:
+                while next_index in done:
+                    next_index += 1
+                pool.submit(next_index)
+                next_index += 1
+                in_flight += 1
+            if in_flight == 0:
+                break
+            result = pool.next_result()
+            in_flight -= 1
+            writer.write(result)
+            done[result.index] = result.ok
+            if result.ok:
+                n_ok += 1
+                new_scenes += 1
+                new_labels += len(result.rows)
+                new_trials += result.stats.get("trials", 0)
+                bar.update(1)
+                dt = time.perf_counter() - t0
+                bar.set_postfix_str(f"{new_scenes / dt:.3f} scenes/s, "
+                                    f"{new_labels / dt:.2f} labels/s")
+            if time.monotonic() - last_merge > config.merge_every_s:
+                writer.merge()
+                last_merge = time.monotonic()
+    finally:
+        bar.close()
+        pool.close()
+        counts = writer.merge()
+    summary = RunSummary(counts, new_scenes, new_labels, new_trials, time.perf_counter() - t0)
+    logger.info("%s: %s", out_dir, summary.text())
+    return summary

@@ -1,0 +1,364 @@
+"""``GraspExecutive``: the declutter state machine for the UR5 + Robotiq 2F-85.
+
+observe → fuse → infer → choose the best reachable grasp (IK; unreachable candidates are
+skipped for the next) → pre-grasp → straight-line approach → close → lift → place → release
+→ observe …, until the workspace is clear, no grasp is found, or the consecutive-failure
+limit is hit. The decisions live in ``DeclutterPolicy`` (pure, tested with injected
+outcomes); the system adds timing and motion.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses as dc
+import enum
+import logging
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.perception import PointCloud
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from miscgrasp_drake.geometry import Grasp
+from miscgrasp_drake.systems.ur5_motion import Ur5Kinematics, joint_trajectory
+
+logger = logging.getLogger(__name__)
+
+
+class Mode(enum.IntEnum):
+    OBSERVE = 0
+    FUSE_RESET = 1
+    FUSE_INTEGRATE = 2
+    INFER = 3
+    PREGRASP = 4
+    APPROACH = 5
+    CLOSE = 6
+    LIFT = 7
+    PLACE = 8
+    RELEASE = 9
+    DONE = 10
+
+
+class AttemptOutcome(enum.IntEnum):
+    NONE = 0
+    SUCCESS = 1
+    MISS = 2  # fingers closed fully: nothing between them
+    DROPPED = 3  # lost while lifting or carrying
+    UNREACHABLE = 4  # no detected grasp had an IK solution
+
+
+class StopReason(enum.IntEnum):
+    RUNNING = 0
+    WORKSPACE_CLEAR = 1
+    NO_GRASP = 2
+    FAILURE_LIMIT = 3
+    ATTEMPT_LIMIT = 4
+
+
+@dc.dataclass
+class DeclutterPolicy:
+    """Counters and the stop rule of a clutter-removal round (VGN's protocol)."""
+
+    max_consecutive_failures: int = 2
+    max_attempts: int = 20
+    attempts: int = 0
+    successes: int = 0
+    failures: int = 0
+    consecutive_failures: int = 0
+    last_outcome: AttemptOutcome = AttemptOutcome.NONE
+    stop_reason: StopReason = StopReason.RUNNING
+
+    def record(self, outcome: AttemptOutcome) -> None:
+        self.attempts += 1
+        self.last_outcome = outcome
+        if outcome is AttemptOutcome.SUCCESS:
+            self.successes += 1
+            self.consecutive_failures = 0
+        else:
+            self.failures += 1
+            self.consecutive_failures += 1
+        if self.consecutive_failures >= self.max_consecutive_failures:
+            self.stop_reason = StopReason.FAILURE_LIMIT
+        elif self.attempts >= self.max_attempts:
+            self.stop_reason = StopReason.ATTEMPT_LIMIT
+
+    def observe(self, *, workspace_clear: bool, grasp_found: bool) -> bool:
+        """After a scan: True to go on grasping, False to stop (reason recorded)."""
+        if self.stop_reason is not StopReason.RUNNING:
+            return False
+        if workspace_clear:
+            self.stop_reason = StopReason.WORKSPACE_CLEAR
+        elif not grasp_found:
+            self.stop_reason = StopReason.NO_GRASP
+        return self.stop_reason is StopReason.RUNNING
+
+    @property
+    def done(self) -> bool:
+        return self.stop_reason is not StopReason.RUNNING
+
+
+@dc.dataclass
+class ExecutiveConfig:
+    """Motion and timing of the executive (SI units)."""
+
+    observe_joints: list[float] = dc.field(
+        default_factory=lambda: [np.pi / 2, -1.9, 1.9, -1.57, -1.57, 0.0])
+    place_position: list[float] = dc.field(default_factory=lambda: [0.45, 0.42, 0.25])
+    pregrasp_distance: float = 0.10
+    lift_height: float = 0.12
+    joint_speed: float = 1.2  # rad/s for joint-space moves
+    cartesian_speed: float = 0.10  # m/s for the straight-line approach and lift
+    close_time: float = 1.0
+    release_time: float = 0.6
+    settle_time: float = 0.3
+    fuse_time: float = 0.15  # each of reset and integrate (≥ 2 TsdfFusion update periods)
+    force_limit: float = 40.0
+    max_opening: float = 0.085
+    miss_opening: float = 0.0085  # closed below 10 % of the maximum: nothing held
+    clear_points: int = 20  # fewer TSDF surface points above the table: workspace clear
+    clear_height: float = 0.007  # surface points this far above the table count as objects
+    table_height: float = 0.0  # world z of the table top
+    max_consecutive_failures: int = 2
+    max_attempts: int = 20
+    max_candidates: int = 8  # detected grasps tried for reachability, best first
+
+
+@dc.dataclass
+class _State:
+    mode: Mode
+    t_start: float
+    trajectory: object | None  # PiecewisePolynomial of arm joints, or None (hold)
+    q_hold: np.ndarray
+    gripper: float
+    tsdf_command: int
+    policy: DeclutterPolicy
+    grasp: Grasp | None = None
+    q_grasp: np.ndarray | None = None
+    attempts_log: list = dc.field(default_factory=list)
+
+
+class GraspExecutive(LeafSystem):
+    """The declutter state machine.
+
+    .. pydrake_system::
+
+        name: GraspExecutive
+        input_ports:
+        - ur5.position_measured
+        - gripper.position_measured
+        - grasps
+        - point_cloud
+        output_ports:
+        - ur5.position
+        - gripper.position
+        - gripper.force_limit
+        - tsdf_command
+        - mode
+        - counters
+        - last_outcome
+        - done
+
+    ``grasps`` is ``GraspInference``'s ``GraspDetections``; ``point_cloud`` the fused surface
+    (``TsdfFusion``) used to tell a clear workspace. ``counters`` = [attempts, successes,
+    failures, consecutive failures, stop reason]. All state is in the Context (abstract
+    state), so Monte Carlo runs and resets are sound.
+    """
+
+    def __init__(self, kinematics: Ur5Kinematics, config: ExecutiveConfig | None = None, *,
+                 period: float = 0.05, q_initial: np.ndarray | None = None):
+        super().__init__()
+        self._kin = kinematics
+        self._cfg = config or ExecutiveConfig()
+        self._period = period
+        q0 = np.asarray(q_initial if q_initial is not None else self._cfg.observe_joints, float)
+        self.DeclareVectorInputPort("ur5.position_measured", 6)
+        self.DeclareVectorInputPort("gripper.position_measured", 1)
+        self.DeclareAbstractInputPort("grasps", AbstractValue.Make(object()))
+        self.DeclareAbstractInputPort("point_cloud", AbstractValue.Make(PointCloud()))
+        initial = _State(Mode.OBSERVE, 0.0, None, q0, self._cfg.max_opening, 0,
+                         DeclutterPolicy(self._cfg.max_consecutive_failures,
+                                         self._cfg.max_attempts))
+        self._state = self.DeclareAbstractState(AbstractValue.Make(initial))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
+        # Outputs come from the state (and time), never directly from the inputs.
+        deps = {self.abstract_state_ticket(self._state), self.time_ticket()}
+        for name, size, calc in (
+            ("ur5.position", 6, self._calc_arm),
+            ("gripper.position", 1, self._calc_gripper),
+            ("gripper.force_limit", 1, lambda c, o: o.SetAtIndex(0, self._cfg.force_limit)),
+            ("tsdf_command", 1, self._calc_tsdf_command),
+            ("mode", 1, lambda c, o: o.SetAtIndex(0, self._s(c).mode)),
+            ("counters", 5, self._calc_counters),
+            ("last_outcome", 1, lambda c, o: o.SetAtIndex(0, self._s(c).policy.last_outcome)),
+            ("done", 1, lambda c, o: o.SetAtIndex(0, float(self._s(c).mode == Mode.DONE))),
+        ):
+            self.DeclareVectorOutputPort(name, size, calc, prerequisites_of_calc=deps)
+
+    # -- helpers --------------------------------------------------------------------------
+    def _s(self, context) -> _State:
+        return context.get_abstract_state(self._state).get_value()
+
+    def state(self, context) -> _State:
+        """The executive's state (mode, policy counters, attempts log) in ``context``."""
+        return self._s(context)
+
+    def _joint_move(self, q_from, q_to, t0):
+        dq = np.max(np.abs(np.asarray(q_to) - np.asarray(q_from)))
+        return joint_trajectory([q_from, q_to], [max(1.0, dq / self._cfg.joint_speed)], t0)
+
+    def _line_move(self, X_from, X_to, q_from, t0):
+        path = self._kin.straight_line(X_from, X_to, q_from, step=0.01)
+        if path is None:
+            return None
+        dist = np.linalg.norm(X_to.translation() - X_from.translation())
+        duration = max(0.5, dist / self._cfg.cartesian_speed)
+        n = len(path) - 1
+        return joint_trajectory(path, [duration / n] * n, t0)
+
+    def _finished(self, s: _State, t: float, extra: float = 0.0) -> bool:
+        end = s.trajectory.end_time() if s.trajectory is not None else s.t_start
+        return t >= end + extra
+
+    def _plan_grasp(self, grasps, q_now):
+        """The best detected grasp with an IK solution (either π-symmetric hand pose)."""
+        cfg = self._cfg
+        for grasp in grasps[: cfg.max_candidates]:
+            best = None
+            for g in (grasp, grasp.flipped()):
+                X = RigidTransform(RotationMatrix(g.rotation), g.position)
+                X_pre = RigidTransform(X.rotation(), g.position - cfg.pregrasp_distance *
+                                       g.approach)
+                q_pre = self._kin.solve(X_pre, q_now)
+                if q_pre is None:
+                    continue
+                cost = np.abs(q_pre - q_now).max()
+                if best is None or cost < best[0]:
+                    best = (cost, g, X_pre, X, q_pre)
+            if best is not None:
+                return best[1:]
+        return None
+
+    # -- the state machine ----------------------------------------------------------------
+    def _update(self, context, state):
+        s = copy.copy(self._s(context))
+        t = context.get_time()
+        cfg = self._cfg
+        q = np.asarray(self.get_input_port(0).Eval(context))
+        opening = float(self.get_input_port(1).Eval(context)[0])
+
+        def go(mode, trajectory=None, **changes):
+            nonlocal s
+            s = dc.replace(s, mode=mode, t_start=t, trajectory=trajectory, **changes)
+
+        if s.mode == Mode.OBSERVE:
+            if s.trajectory is None:
+                go(Mode.OBSERVE, self._joint_move(q, cfg.observe_joints, t),
+                   gripper=cfg.max_opening)
+            elif self._finished(s, t, cfg.settle_time):
+                go(Mode.FUSE_RESET, None, q_hold=np.asarray(cfg.observe_joints), tsdf_command=2)
+        elif s.mode == Mode.FUSE_RESET and t >= s.t_start + cfg.fuse_time:
+            go(Mode.FUSE_INTEGRATE, None, tsdf_command=1)
+        elif s.mode == Mode.FUSE_INTEGRATE and t >= s.t_start + cfg.fuse_time:
+            go(Mode.INFER, None, tsdf_command=0)
+        elif s.mode == Mode.INFER:
+            s = self._infer(context, s, q, t)
+        elif s.mode == Mode.PREGRASP and self._finished(s, t, cfg.settle_time):
+            X = RigidTransform(RotationMatrix(s.grasp.rotation), s.grasp.position)
+            X_pre = self._kin.X_WG(q)
+            trajectory = self._line_move(X_pre, X, q, t)
+            if trajectory is None:
+                s = self._record(s, AttemptOutcome.UNREACHABLE, t, q)
+            else:
+                logger.debug("approach from %s to %s, %.2f..%.2f s", X_pre.translation(),
+                             self._kin.X_WG(trajectory.value(trajectory.end_time()).ravel()).translation(),
+                             trajectory.start_time(), trajectory.end_time())
+                go(Mode.APPROACH, trajectory)
+        elif s.mode == Mode.APPROACH and self._finished(s, t, cfg.settle_time):
+            error = np.linalg.norm(self._kin.X_WG(q).translation() - s.grasp.position)
+            logger.debug("executive: at grasp, position error %.1f mm (at %s, target %s)", 1000 * error, np.round(self._kin.X_WG(q).translation(), 3), np.round(s.grasp.position, 3))
+            go(Mode.CLOSE, None, q_hold=np.asarray(s.trajectory.value(
+                s.trajectory.end_time())).ravel(), gripper=0.0)
+        elif s.mode == Mode.CLOSE and t >= s.t_start + cfg.close_time:
+            if opening < cfg.miss_opening:
+                s = self._record(s, AttemptOutcome.MISS, t, q)
+            else:
+                X_now = self._kin.X_WG(q)
+                X_up = RigidTransform(X_now.rotation(),
+                                      X_now.translation() + [0, 0, cfg.lift_height])
+                trajectory = self._line_move(X_now, X_up, q, t)
+                if trajectory is None:  # cannot lift straight: lift in joint space
+                    trajectory = self._joint_move(q, cfg.observe_joints, t)
+                go(Mode.LIFT, trajectory)
+        elif s.mode == Mode.LIFT and self._finished(s, t, cfg.settle_time):
+            if opening < cfg.miss_opening:
+                s = self._record(s, AttemptOutcome.DROPPED, t, q)
+            else:
+                q_place = self._kin.solve(
+                    RigidTransform(RotationMatrix.MakeXRotation(np.pi), cfg.place_position), q)
+                target = q_place if q_place is not None else np.asarray(cfg.observe_joints)
+                go(Mode.PLACE, self._joint_move(q, target, t))
+        elif s.mode == Mode.PLACE and self._finished(s, t, cfg.settle_time):
+            outcome = AttemptOutcome.SUCCESS if opening >= cfg.miss_opening else \
+                AttemptOutcome.DROPPED
+            s = self._record(s, outcome, t, q)
+        elif s.mode == Mode.RELEASE and t >= s.t_start + cfg.release_time:
+            go(Mode.OBSERVE, self._joint_move(q, cfg.observe_joints, t))
+        if s.mode != Mode.DONE and s.policy.done and s.mode == Mode.OBSERVE:
+            go(Mode.DONE, None, q_hold=q.copy())
+        state.get_mutable_abstract_state(self._state).set_value(s)
+
+    def _infer(self, context, s: _State, q, t) -> _State:
+        cfg = self._cfg
+        detections = self.get_input_port(2).Eval(context)
+        cloud = self.get_input_port(3).Eval(context)
+        xyz = np.asarray(cloud.xyzs()).T if hasattr(cloud, "xyzs") else np.zeros((0, 3))
+        clear = int(np.sum(xyz[:, 2] > cfg.table_height + cfg.clear_height)) < cfg.clear_points \
+            if len(xyz) else True
+        grasps = list(getattr(detections, "grasps", []))
+        policy = copy.copy(s.policy)
+        if not policy.observe(workspace_clear=clear, grasp_found=bool(grasps)):
+            logger.info("executive: stop (%s)", policy.stop_reason.name)
+            return dc.replace(s, mode=Mode.DONE, t_start=t, trajectory=None, q_hold=q.copy(),
+                              policy=policy)
+        plan = self._plan_grasp(grasps, q)
+        if plan is None:
+            return self._record(dc.replace(s, policy=policy), AttemptOutcome.UNREACHABLE, t, q)
+        grasp, _X_pre, _X, q_pre = plan
+        log = s.attempts_log + [{"time": t, "quality": grasp.quality,
+                                 "position": grasp.position.tolist(), "outcome": None}]
+        return dc.replace(s, mode=Mode.PREGRASP, t_start=t, policy=policy, grasp=grasp,
+                          trajectory=self._joint_move(q, q_pre, t), attempts_log=log,
+                          gripper=cfg.max_opening)
+
+    def _record(self, s: _State, outcome: AttemptOutcome, t: float, q: np.ndarray) -> _State:
+        policy = copy.copy(s.policy)
+        policy.record(outcome)
+        log = [dict(entry) for entry in s.attempts_log]
+        if outcome is AttemptOutcome.UNREACHABLE:
+            log.append({"time": t, "quality": None, "position": None, "outcome": outcome.name})
+        elif log:
+            log[-1]["outcome"] = outcome.name
+        logger.info("executive: attempt %d → %s", policy.attempts, outcome.name)
+        return dc.replace(s, mode=Mode.RELEASE, t_start=t, trajectory=None, q_hold=q.copy(),
+                          gripper=self._cfg.max_opening, policy=policy, attempts_log=log)
+
+    # -- outputs --------------------------------------------------------------------------
+    def _calc_arm(self, context, output: BasicVector):
+        s = self._s(context)
+        if s.trajectory is not None:
+            t = np.clip(context.get_time(), s.trajectory.start_time(), s.trajectory.end_time())
+            output.SetFromVector(s.trajectory.value(t).ravel())
+        else:
+            output.SetFromVector(s.q_hold)
+
+    def _calc_gripper(self, context, output: BasicVector):
+        output.SetAtIndex(0, self._s(context).gripper)
+
+    def _calc_tsdf_command(self, context, output: BasicVector):
+        output.SetAtIndex(0, float(self._s(context).tsdf_command))
+
+    def _calc_counters(self, context, output: BasicVector):
+        p = self._s(context).policy
+        output.SetFromVector([p.attempts, p.successes, p.failures, p.consecutive_failures,
+                              int(p.stop_reason)])

@@ -1,0 +1,97 @@
+"""``GraspInference``: a TSDF in, ranked world-frame grasps out, from a checkpoint."""
+
+from __future__ import annotations
+
+import logging
+import time
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from miscgrasp_drake.geometry import Workspace
+from miscgrasp_drake.learning.detection import detect_grasps
+
+logger = logging.getLogger(__name__)
+
+
+class GraspDetections:
+    """The output value: ranked grasps (best first) and the volumes behind them."""
+
+    def __init__(self, grasps=(), quality=None, planning_time=0.0):
+        self.grasps = list(grasps)
+        self.quality = quality
+        self.planning_time = planning_time
+
+    @property
+    def best(self):
+        return self.grasps[0] if self.grasps else None
+
+
+class GraspInference(LeafSystem):
+    """Runs a grasp network on the TSDF and detects grasps (VGN's detection).
+
+    .. pydrake_system::
+
+        name: GraspInference
+        input_ports:
+        - tsdf
+        output_ports:
+        - grasps
+        - quality
+
+    ``tsdf`` is the N³ grid of ``TsdfFusion`` (VGN's [0, 1] convention, the workspace's axes);
+    ``grasps`` is a ``GraspDetections`` (world-frame ``Grasp`` list, best first, plus the
+    planning time); ``quality`` is the smoothed N³ quality volume (for display). The network
+    runs only when the TSDF changes (Drake caches the output on its input).
+
+    Args:
+        net: a grasp network (``learning.checkpoint.load_network``).
+        workspace: the TSDF's placement in the world (origin = lower corner).
+        threshold: detection threshold on quality (VGN: 0.9).
+        device: torch device for the network.
+    """
+
+    def __init__(self, net, *, workspace: Workspace, threshold: float = 0.9,
+                 device: str = "cpu", max_grasps: int | None = 32):
+        super().__init__()
+        if net.config.resolution != workspace.resolution:
+            raise ValueError(f"network resolution {net.config.resolution} ≠ TSDF resolution "
+                             f"{workspace.resolution}")
+        self._net = net
+        self._workspace = workspace
+        self._threshold = threshold
+        self._device = device
+        self._max_grasps = max_grasps
+        n = workspace.resolution
+        self.DeclareAbstractInputPort("tsdf", AbstractValue.Make(np.zeros((n, n, n), np.float32)))
+        self.DeclareAbstractOutputPort("grasps", lambda: AbstractValue.Make(GraspDetections()),
+                                       self._calc_grasps)
+        self.DeclareAbstractOutputPort(
+            "quality", lambda: AbstractValue.Make(np.zeros((n, n, n), np.float32)),
+            self._calc_quality)
+
+    def detect(self, tsdf: np.ndarray) -> GraspDetections:
+        """The pure computation behind the ``grasps`` port."""
+        from miscgrasp_drake.learning.inference import predict_volumes
+
+        start = time.perf_counter()
+        tsdf = np.asarray(tsdf, np.float32)
+        if not np.any(tsdf > 0):
+            return GraspDetections([], np.zeros_like(tsdf), 0.0)
+        quality, rotation, width = predict_volumes(self._net, tsdf, device=self._device)
+        grasps = detect_grasps(quality, np.moveaxis(rotation, -1, 0), width,
+                               workspace=self._workspace, tsdf=tsdf, threshold=self._threshold,
+                               max_grasps=self._max_grasps)
+        elapsed = time.perf_counter() - start
+        logger.info("inference: %d grasps in %.0f ms (best q=%.3f)", len(grasps), 1000 * elapsed,
+                    grasps[0].quality if grasps else float("nan"))
+        return GraspDetections(grasps, quality, elapsed)
+
+    def _calc_grasps(self, context, output):
+        output.set_value(self.detect(self.get_input_port().Eval(context)))
+
+    def _calc_quality(self, context, output):
+        detections = self.GetOutputPort("grasps").Eval(context)
+        if detections.quality is not None:
+            output.set_value(np.asarray(detections.quality, np.float32))
