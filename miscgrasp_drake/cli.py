@@ -55,12 +55,13 @@ def _diagram(args) -> int:
 
 
 def _demo(args) -> int:
-    try:
-        from miscgrasp_drake.systems.closed_loop import run_demo
-    except ImportError:
-        # Until the closed-loop diagram lands the main job is the station demo.
-        return _station_demo(args)
-    return run_demo(args)
+    from miscgrasp_drake.closed_loop import run_demo
+    from miscgrasp_drake.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario, scenario_text=args.scenario_text)
+    result = run_demo(scenario, Path(args.out), seed=args.seed, objects=args.objects,
+                      object_set=args.objects_set)
+    return 0 if result.attempts else 1
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -74,6 +75,11 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--scenario", default=str(DEFAULT_SCENARIO))
         p.add_argument("--scenario-text", default="", help="YAML applied on top of the file")
         p.add_argument("--out", default="out", help="output folder")
+        if name == "demo":
+            p.add_argument("--seed", type=int, default=0, help="scene seed")
+            p.add_argument("--objects", type=int, default=5, help="objects in the pile")
+            p.add_argument("--objects-set", default="procedural",
+                           help="object set name or folder (default: the embedded set)")
         p.set_defaults(func=fn)
 
     p = sub.add_parser("diagram", help="render a scenario's diagram to SVG, PNG or DOT")

@@ -81,13 +81,14 @@ class DeclutterHandles:
 
 
 def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets, *,
-                            meshcat=None, net=None) -> DeclutterHandles:
+                            meshcat=None, net=None, planner=None) -> DeclutterHandles:
     """station + cameras → TSDF fusion → inference → executive → station commands.
 
     Args:
         scene, assets: the objects on the table (workspace frame), e.g. from
             ``sim.scenes.build_scene``.
         net: a grasp network to use instead of loading ``scenario.grasping.checkpoint``.
+        planner: a callable (TSDF grid → ranked world-frame grasps) used instead of a network.
     """
     from miscgrasp_drake.learning.checkpoint import load_network
 
@@ -99,11 +100,12 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
     if missing:
         raise ScenarioError(f"grasping.cameras: unknown camera(s) {missing}; cameras: "
                             f"{sorted(scenario.cameras)}")
-    if net is None:
+    if net is None and planner is None:
         net = load_network(resolve_checkpoint(g.checkpoint), device=g.device)
     X_WT, ws = workspace_in_world(scenario)
-    ws = ws.with_resolution(net.config.resolution)
-    if abs(net.config.workspace_size - ws.size) > 1e-9:
+    if net is not None:
+        ws = ws.with_resolution(net.config.resolution)
+    if net is not None and abs(net.config.workspace_size - ws.size) > 1e-9:
         raise ScenarioError(f"checkpoint was trained for a {net.config.workspace_size} m "
                             f"workspace; the scenario's is {ws.size} m")
     builder = DiagramBuilder()
@@ -120,7 +122,7 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
         builder.Connect(station.GetOutputPort(f"{cam}.camera_info"),
                         fusion.GetInputPort(f"camera_info_{i}"))
     inference = builder.AddNamedSystem("grasp_inference", GraspInference(
-        net, workspace=ws, threshold=g.quality_threshold, device=g.device))
+        net, workspace=ws, threshold=g.quality_threshold, device=g.device, planner=planner))
     builder.Connect(fusion.GetOutputPort("tsdf"), inference.GetInputPort("tsdf"))
     config = ExecutiveConfig(observe_joints=list(g.observe_joints),
                              place_position=list(g.place_position), force_limit=g.force_limit,
@@ -174,9 +176,11 @@ class RoundResult:
 
 
 def run_declutter_round(scenario: Scenario, scene: SceneDescription, assets, *,
-                        meshcat=None, net=None, max_sim_time: float = 240.0) -> RoundResult:
+                        meshcat=None, net=None, planner=None,
+                        max_sim_time: float = 240.0) -> RoundResult:
     """Simulates the closed loop until the executive stops (or ``max_sim_time``)."""
-    h = build_declutter_diagram(scenario, scene, assets, meshcat=meshcat, net=net)
+    h = build_declutter_diagram(scenario, scene, assets, meshcat=meshcat, net=net,
+                                planner=planner)
     simulator = Simulator(h.diagram)
     ApplySimulatorConfig(scenario.simulator_config, simulator)
     context = simulator.get_mutable_context()
@@ -213,3 +217,44 @@ def run_declutter_round(scenario: Scenario, scene: SceneDescription, assets, *,
         reason_name = reason.name
     return RoundResult([dict(a) for a in state.attempts_log], total, removed, reason_name,
                        context.get_time(), wall)
+
+
+def format_round(result: RoundResult, scene: SceneDescription) -> str:
+    """A readable table of the round's attempts and its rates."""
+    lines = [f"{'#':>2}  {'t (s)':>6}  {'quality':>7}  {'grasp position (m)':<26} outcome"]
+    for k, a in enumerate(result.attempts, 1):
+        q = f"{a['quality']:.3f}" if a["quality"] is not None else "-"
+        p = ("[" + ", ".join(f"{v:.3f}" for v in a["position"]) + "]") if a["position"] else "-"
+        lines.append(f"{k:>2}  {a['time']:>6.1f}  {q:>7}  {p:<26} {a['outcome']}")
+    lines.append(f"objects {result.objects}, removed {result.removed}; success rate "
+                 f"{100 * result.success_rate:.1f} % ({result.successes}/{len(result.attempts)}), "
+                 f"declutter rate {100 * result.declutter_rate:.1f} %; stopped: "
+                 f"{result.stop_reason}")
+    lines.append(f"simulated {result.sim_time:.1f} s in {result.wall_time:.1f} s wall")
+    return "\n".join(lines)
+
+
+def run_demo(scenario: Scenario, out_dir: Path, *, seed: int = 0, objects: int = 5,
+             object_set: str = "procedural") -> RoundResult:
+    """``make demo``: one declutter round on a pile from the embedded procedural set."""
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    from miscgrasp_drake.objects.registry import load_object_set
+    from miscgrasp_drake.sim.scenes import SceneConfig, build_scene
+
+    resolve_checkpoint(scenario.grasping.checkpoint)  # fail before any work
+    scene, assets = build_scene(load_object_set(object_set),
+                                SceneConfig(scene_type="pile", fixed_count=objects), seed)
+    print(f"pile of {len(scene.active_objects)} objects from '{object_set}' (seed {seed}): "
+          + ", ".join(scene.objects[i].name for i in scene.active_objects))
+    meshcat = Meshcat(MeshcatParams(port=None))
+    result = run_declutter_round(scenario, scene, assets, meshcat=meshcat)
+    print(format_round(result, scene))
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    html = out_dir / "demo.html"
+    tmp = html.with_name(".demo.html.tmp")
+    tmp.write_text(meshcat.StaticHtml())
+    tmp.replace(html)
+    print(f"wrote {html} (Meshcat recording: open it in a browser)")
+    return result

@@ -61,6 +61,14 @@ def test_vgn_overfits(model, data, tmp_path):
     assert losses[-1] <= 0.5 * losses[0], losses
 
 
+def test_giga_trains_with_occupancy(data, tmp_path):
+    result = train(_overfit_config("giga", data, tmp_path / "run", steps=3, log_every=1,
+                                   occupancy_points=256))
+    rows = _log_rows(result.run_dir)
+    assert len(rows) == 3 and all(float(r["loss_occupancy"]) > 0 for r in rows)
+    assert load_network(result.run_dir).config.architecture == "giga"
+
+
 def test_miscgrasp_overfits_with_contrast(misc_run):
     result, data = misc_run
     losses = _grasp_losses(result.run_dir)

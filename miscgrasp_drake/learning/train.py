@@ -402,7 +402,8 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
 
     ddp = (nn.parallel.DistributedDataParallel(
         module, device_ids=[device.index] if device.type == "cuda" else None,
-        find_unused_parameters=True) if distributed else module)
+        # GIGA's occupancy decoder idles on batches without occupancy targets.
+        find_unused_parameters=config.architecture == "giga") if distributed else module)
 
     def training_state(step: int) -> dict[str, Any]:
         state = {"step": step, "optimizer": optimizer.state_dict(),

@@ -53,9 +53,11 @@ class GraspInference(LeafSystem):
     """
 
     def __init__(self, net, *, workspace: Workspace, threshold: float = 0.9,
-                 device: str = "cpu", max_grasps: int | None = 32):
+                 device: str = "cpu", max_grasps: int | None = 32, planner=None):
         super().__init__()
-        if net.config.resolution != workspace.resolution:
+        # ``planner`` (tsdf grid → ranked grasps) replaces the network: baselines, tests.
+        self._planner = planner
+        if planner is None and net.config.resolution != workspace.resolution:
             raise ValueError(f"network resolution {net.config.resolution} ≠ TSDF resolution "
                              f"{workspace.resolution}")
         self._net = net
@@ -79,6 +81,9 @@ class GraspInference(LeafSystem):
         tsdf = np.asarray(tsdf, np.float32)
         if not np.any(tsdf > 0):
             return GraspDetections([], np.zeros_like(tsdf), 0.0)
+        if self._planner is not None:
+            grasps = list(self._planner(tsdf))
+            return GraspDetections(grasps, None, time.perf_counter() - start)
         quality, rotation, width = predict_volumes(self._net, tsdf, device=self._device)
         grasps = detect_grasps(quality, np.moveaxis(rotation, -1, 0), width,
                                workspace=self._workspace, tsdf=tsdf, threshold=self._threshold,

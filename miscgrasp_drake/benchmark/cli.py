@@ -1,0 +1,135 @@
+"""``miscgrasp evaluate | egad-classes | benchmark-tables`` (wired in by the top-level CLI).
+
+Examples::
+
+    miscgrasp evaluate --experiment pile-pile --checkpoint runs/misc --name miscgrasp
+    miscgrasp evaluate --scene packed --objects vgn-packed-test --count 5 --planner top-down
+    miscgrasp egad-classes --points 3 --workers 2        # writes benchmarks/results/egad_classes.*
+    miscgrasp benchmark-tables --runs out/benchmark      # Markdown, CSV and PNG tables
+
+Runs go to ``OUT/<experiment>/<name>/`` and resume when that folder holds completed rounds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+logger = logging.getLogger(__name__)
+
+# benchmarks/results of the repository (tables.DEFAULT_OUT; not imported: it pulls in Drake).
+DEFAULT_OUT = Path(__file__).resolve().parents[2] / "benchmarks" / "results"
+_EXPERIMENTS = ("egad-single", "pile-pile", "packed-packed", "egad-adv-pile")
+
+
+def _planner(args):
+    from miscgrasp_drake.benchmark.planners import TopDownPlanner, network_planner
+
+    if args.checkpoint:
+        return network_planner(args.checkpoint, args.device, name=args.name,
+                               truncation_voxels=args.truncation_voxels)
+    if args.planner == "top-down":
+        return TopDownPlanner(resolution=args.resolution)
+    raise SystemExit("evaluate: give --checkpoint PATH or --planner top-down")
+
+
+def _experiment(args):
+    from miscgrasp_drake.benchmark.experiments import custom_experiment, paper_experiment
+
+    if args.scene:
+        if not args.objects:
+            raise SystemExit("evaluate: --scene needs --objects SET|PATH")
+        exp = custom_experiment(args.scene, args.objects, count=args.count, scale=args.scale,
+                                rounds=args.rounds or 100,
+                                max_consecutive_failures=args.max_failures)
+    else:
+        exp = paper_experiment(args.experiment or "pile-pile")
+        if args.max_failures:
+            exp = exp.replace(max_consecutive_failures=args.max_failures)
+    return exp
+
+
+def _evaluate(args) -> int:
+    from miscgrasp_drake.benchmark.clutter_removal import run_experiment
+    from miscgrasp_drake.benchmark.metrics import summarize
+    from miscgrasp_drake.benchmark.planners import planner_name
+
+    planner, exp = _planner(args), _experiment(args)
+    out = Path(args.out) / exp.name / (args.name or planner_name(planner))
+    logs = run_experiment(planner, exp, out, seed=args.seed, rounds=args.rounds,
+                          workers=args.workers, backend=args.backend,
+                          objects_root=args.objects_root, tsdf_backend=args.tsdf_backend)
+    m = summarize(logs)
+    print(f"{exp.name} / {planner_name(planner)}: {m.rounds} rounds, {m.grasps} grasps, "
+          f"SR {m.sr:.1f} %, DR {m.dr:.1f} %, first-grasp SR {m.first_grasp_sr:.1f} %, "
+          f"planning {1000 * m.planning_time_mean:.0f} ms/grasp → {out}")
+    return 0
+
+
+def _egad_classes(args) -> int:
+    from miscgrasp_drake.benchmark.egad_classes import EgadClassConfig, run_egad_classes
+
+    config = EgadClassConfig(points_per_object=args.points, resolution=args.resolution,
+                             seed=args.seed, workers=args.workers)
+    rows = run_egad_classes(config, args.out, work_dir=args.work_dir,
+                            objects_root=args.objects_root, limit=args.limit)
+    print(f"wrote {Path(args.out) / 'egad_classes.md'} ({len(rows)} objects)")
+    return 0
+
+
+def _tables(args) -> int:
+    from miscgrasp_drake.benchmark.tables import write_tables
+
+    for p in write_tables(args.runs, args.out, classes_csv=args.classes):
+        print(f"wrote {p}")
+    return 0
+
+
+def register_cli(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``evaluate``, ``egad-classes`` and ``benchmark-tables`` to ``subparsers``."""
+    p = subparsers.add_parser("evaluate", help="clutter-removal benchmark of a planner",
+                              description=__doc__,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--experiment", choices=_EXPERIMENTS, help="a paper experiment")
+    p.add_argument("--scene", choices=("single", "pile", "packed"), help="custom experiment")
+    p.add_argument("--objects", help="custom: object set name or folder")
+    p.add_argument("--count", type=int, default=5, help="custom: objects per scene")
+    p.add_argument("--scale", default="fixed",
+                   choices=("fixed", "paper", "vgn-pile", "vgn-packed"), help="custom: scaling")
+    p.add_argument("--max-failures", type=int, dest="max_failures",
+                   help="consecutive failures that end a round (default 1 single, 2 else)")
+    p.add_argument("--checkpoint", help="checkpoint file or training run folder")
+    p.add_argument("--planner", choices=("top-down",), help="a heuristic planner instead")
+    p.add_argument("--resolution", type=int, default=40, help="TSDF resolution (heuristic)")
+    p.add_argument("--truncation-voxels", type=float, dest="truncation_voxels",
+                   help="TSDF truncation (default: the checkpoint's, else 4)")
+    p.add_argument("--name", help="method label in outputs (default: network name)")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--rounds", type=int, help="default: the experiment's (147 or 100)")
+    p.add_argument("--seed", type=int, default=0, help="run seed (same scenes for every model)")
+    p.add_argument("--workers", type=int, default=1, help="parallel rounds")
+    p.add_argument("--backend", choices=("local", "ray"), default="local")
+    p.add_argument("--tsdf-backend", choices=("open3d", "torch"), default="open3d",
+                   dest="tsdf_backend")
+    p.add_argument("--objects-root", dest="objects_root", help="default $MISCGRASP_OBJECTS_ROOT")
+    p.add_argument("--out", default="out/benchmark", help="run root")
+    p.set_defaults(func=_evaluate)
+
+    p = subparsers.add_parser("egad-classes", help="compute the EGAD-Single class table")
+    p.add_argument("--points", type=int, default=8, help="surface points per object")
+    p.add_argument("--resolution", type=int, default=80, help="sampling TSDF resolution")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--limit", type=int, help="first N objects only (a quick check)")
+    p.add_argument("--objects-root", dest="objects_root")
+    p.add_argument("--work-dir", dest="work_dir", default="out/egad_trials",
+                   help="per-object results (resume)")
+    p.add_argument("--out", default=str(DEFAULT_OUT))
+    p.set_defaults(func=_egad_classes)
+
+    p = subparsers.add_parser("benchmark-tables", help="result tables from benchmark runs")
+    p.add_argument("--runs", default="out/benchmark", help="run root of `evaluate`")
+    p.add_argument("--classes", help="egad_classes.csv (default: in --out)")
+    p.add_argument("--out", default=str(DEFAULT_OUT))
+    p.set_defaults(func=_tables)
