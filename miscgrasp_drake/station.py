@@ -20,6 +20,7 @@ import logging
 from collections.abc import Callable
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.geometry import (
     MakeRenderEngineVtk,
     Meshcat,
@@ -32,7 +33,6 @@ from pydrake.multibody.tree import PdControllerGains
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, Demultiplexer
 from pydrake.systems.sensors import CameraConfig, RgbdSensor
-from pydrake.common.value import AbstractValue
 from pydrake.visualization import ApplyVisualizationConfig
 
 from miscgrasp_drake.robot_plant import (
@@ -241,7 +241,7 @@ def make_station(
     except Exception as e:
         raise ScenarioError(f"model directives: {e}") from e
     arm_name, gripper_name = driver_instance_names(scenario)
-    for name, driver in scenario.model_drivers.items():
+    for name in scenario.model_drivers:
         if not plant.HasModelInstanceNamed(name) and name not in scenario.cameras:
             raise ScenarioError(
                 f"model_drivers: '{name}' is neither a model instance nor a camera "

@@ -204,11 +204,11 @@ def load_class_table(path: str | Path) -> dict[str, tuple[str, float]]:
         return {r["name"]: (r["class"], float(r["weight"])) for r in csv.DictReader(f)}
 
 
-def _difficulty_job(entry, index, config):
+def _difficulty_job(entries, indices, config) -> list[ObjectDifficulty]:
     import torch
 
     torch.set_num_threads(1)
-    return object_difficulty(entry, index, config)
+    return [object_difficulty(e, k, config) for e, k in zip(entries, indices, strict=True)]
 
 
 def run_egad_classes(config: EgadClassConfig, out_dir: str | Path, *,
@@ -249,11 +249,18 @@ def run_egad_classes(config: EgadClassConfig, out_dir: str | Path, *,
         for k in todo:
             done(k, object_difficulty(entries[k], k, config))
     else:
+        # One job per shape: its size variants share one (slow) import, which two workers
+        # would otherwise both compute.
+        groups: dict[str, list[int]] = {}
+        for k in todo:
+            groups.setdefault(str(entries[k].source_path), []).append(k)
         ctx = multiprocessing.get_context("spawn")
         with cf.ProcessPoolExecutor(config.workers, mp_context=ctx) as pool:
-            futs = {pool.submit(_difficulty_job, entries[k], k, config): k for k in todo}
+            futs = {pool.submit(_difficulty_job, [entries[k] for k in ks], ks, config): ks
+                    for ks in groups.values()}
             for f in cf.as_completed(futs):
-                done(futs[f], f.result())
+                for k, r in zip(futs[f], f.result(), strict=True):
+                    done(k, r)
     bar.close()
     wall = time.perf_counter() - t0
     seconds = sum(r.seconds for r in results)

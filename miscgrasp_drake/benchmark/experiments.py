@@ -129,10 +129,11 @@ def paper_experiment(name: str, **overrides) -> ExperimentConfig:
 def custom_experiment(scene: str, objects: str | Path, *, count: int = 5,
                       scale: str = "fixed", rounds: int = 100,
                       max_consecutive_failures: int | None = None,
-                      name: str | None = None) -> ExperimentConfig:
+                      name: str | None = None, **overrides) -> ExperimentConfig:
     """``--scene {single,pile,packed} --objects SET|PATH`` with count and scale options.
 
-    The failure limit defaults to the paper's: 1 for single-object scenes, 2 otherwise.
+    The failure limit defaults to the paper's: 1 for single-object scenes, 2 otherwise;
+    ``overrides`` replace other ``ExperimentConfig`` fields.
     """
     if max_consecutive_failures is None:
         max_consecutive_failures = 1 if scene == "single" else 2
@@ -141,7 +142,7 @@ def custom_experiment(scene: str, objects: str | Path, *, count: int = 5,
                             object_count=1 if scene == "single" else count,
                             scale=ScaleConfig(mode=scale), rounds=rounds,
                             max_consecutive_failures=max_consecutive_failures,
-                            one_object_per_round=False)
+                            one_object_per_round=False, **overrides)
 
 
 def resolve_object_set(experiment: ExperimentConfig, root: str | Path | None = None) -> ObjectSet:

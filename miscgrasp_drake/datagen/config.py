@@ -1,11 +1,11 @@
 """Typed configuration of a data-generation run (``DataGenConfig``), YAML-friendly.
 
 The high-resolution TSDF (used for surface sampling and the label geometry, not stored) is
-160³ by default: over the paper's 0.4 m workspace that is a 2.5 mm voxel, the voxel size of
-VGN's 120³ over its 0.3 m workspace (the MISCGrasp authors also use 160³). Measured on this
-machine (benchmarks/results/datagen.md, Open3D backend, six 640×480 views): 0.25 s per
-scene at 120³ against 0.54 s at 160³, under 3 % of a scene's cost, which the grasp trials
-dominate.
+120³ by default, VGN's count (a 3.3 mm voxel over the 0.4 m workspace). 160³ (the MISCGrasp
+authors; 2.5 mm, VGN's voxel size over its 0.3 m workspace) is a flag away but measured
+dearer: scene preparation (build, 6 renders, both fusions, cloud, sampling, pruning) took
+2.3 s per scene at 120³ against 3.5 s at 160³ (benchmarks/results/datagen.md), ~15 % of a
+pile scene's total, for a denser cloud that the 40³ training grid cannot resolve anyway.
 """
 
 from __future__ import annotations
@@ -56,7 +56,7 @@ class DataGenConfig:
     workspace_size: float = 0.4
     resolution: int = 40  # the stored training grid
     truncation_voxels: float = 4.0
-    highres_resolution: int = 160  # surface sampling / label geometry (see module doc)
+    highres_resolution: int = 120  # surface sampling / label geometry (see module doc)
     highres_truncation_voxels: float = 4.0
     tsdf_backend: str = "open3d"
     rig: RigConfig = dc.field(default_factory=RigConfig)

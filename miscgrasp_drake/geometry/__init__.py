@@ -3,6 +3,6 @@
 Pure numpy: nothing here imports Drake or torch.
 """
 
-from miscgrasp_drake.geometry.types import GripperSpec, Grasp, Workspace
+from miscgrasp_drake.geometry.types import Grasp, GripperSpec, Workspace
 
 __all__ = ["GripperSpec", "Grasp", "Workspace"]

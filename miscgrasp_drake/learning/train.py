@@ -277,7 +277,7 @@ def plot_log(log_path: Path, png_path: Path) -> None:
         return zip(*pts, strict=True) if pts else ((), ())
 
     fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(11, 4))
-    for key in ("loss", "loss_quality", "loss_rotation", "loss_width", "loss_contrast",
+    for key in ("loss", "loss_grasp", "loss_quality", "loss_rotation", "loss_width", "loss_contrast",
                 "loss_occupancy", "val_loss"):
         s, v = series(key)
         if s:

@@ -216,7 +216,7 @@ class GraspWorld:
 
     def set_object_poses(self, scene: SceneDescription) -> None:
         """Puts every object at its pose in ``scene`` (at rest); removed ones are parked."""
-        for i, (obj, body) in enumerate(zip(scene.objects, self.object_bodies, strict=True)):
+        for i, obj in enumerate(scene.objects):
             if obj.removed:
                 self.remove_object(i)
                 continue

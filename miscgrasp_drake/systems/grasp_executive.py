@@ -16,8 +16,8 @@ import logging
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.perception import PointCloud
 from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.perception import PointCloud
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from miscgrasp_drake.geometry import Grasp

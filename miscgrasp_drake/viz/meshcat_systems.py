@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.perception import PointCloud
 from pydrake.geometry import Box, Meshcat, Rgba
 from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.perception import PointCloud
 from pydrake.systems.framework import LeafSystem
 
 from miscgrasp_drake.geometry import GripperSpec
