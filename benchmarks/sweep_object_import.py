@@ -15,6 +15,7 @@ import argparse
 import collections
 import csv
 import datetime
+import json
 import logging
 import os
 import platform
@@ -38,6 +39,13 @@ REPO = Path(__file__).resolve().parents[1]
 def sweep_set(name: str, root: Path, cache: Path) -> tuple[dict, list[dict]]:
     objects = load_object_set(name, root=root, cache_dir=cache)
     rows, assets = [], []
+    seen: set[str] = set()
+
+    def already_counted(a) -> bool:  # EGAD size variants share one entry: count its build once
+        dup = a.content_hash in seen
+        seen.add(a.content_hash)
+        return dup
+
     for e in objects:
         t = time.perf_counter()
         try:
@@ -46,6 +54,8 @@ def sweep_set(name: str, root: Path, cache: Path) -> tuple[dict, list[dict]]:
             rows.append({"set": name, "name": e.name, "status": "rejected", "reason": err.reason})
             continue
         t_first = time.perf_counter() - t
+        if a.from_cache:  # an earlier (interrupted) sweep built it: report its build time
+            t_first = json.loads((a.cache_path / "asset.json").read_text()).get("build_s", "")
         t = time.perf_counter()
         e.load(cache_dir=cache)
         t_cached = time.perf_counter() - t
@@ -53,7 +63,7 @@ def sweep_set(name: str, root: Path, cache: Path) -> tuple[dict, list[dict]]:
         assets.append((a, e))
         rows.append({
             "set": name, "name": e.name, "status": "ok", "reason": "",
-            "cold_s": "" if a.from_cache else round(t_first, 4), "cached_ms": round(1e3 * t_cached, 3),
+            "cold_s": "" if t_first == "" or already_counted(a) else round(t_first, 4), "cached_ms": round(1e3 * t_cached, 3),
             "scale": e.default_scale, "mass_kg": round(m, 5),
             "max_extent_m": round(max(a.extents) * e.default_scale, 4),
             "pieces": len(a.collision_pieces), "decomposition": a.decomposition,
@@ -150,7 +160,7 @@ def write_report(summaries, rows, grid, t_metric, wall_s) -> None:
         w = csv.DictWriter(f, fieldnames=keys)
         w.writeheader()
         w.writerows(rows)
-    print("\n".join(lines))
+    logging.warning("wrote %s", RESULTS / "object_import.md")
 
 
 def main() -> None:
@@ -158,16 +168,32 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--root", type=Path, default=None)
     p.add_argument("--keep-cache", action="store_true", help="keep the sweep's cache directory")
-    p.add_argument("--sets", nargs="*", default=list_object_sets(), help="subset of the sets")
+    p.add_argument(
+        "--cache-dir",
+        type=Path,
+        default=None,
+        help="use (and keep) this cache; a rerun resumes an interrupted sweep",
+    )
+    p.add_argument(
+        "--sets",
+        nargs="*",
+        default=sorted(list_object_sets(), key=lambda n: n == "egad-eval"),  # slowest last
+        help="subset of the sets",
+    )
     args = p.parse_args()
     root = args.root or Path(
         os.environ.get("MISCGRASP_OBJECTS_ROOT", REPO.parent / "shared" / "objects")
     )
-    base = Path.home() / ".cache" / "miscgrasp_drake"
-    base.mkdir(parents=True, exist_ok=True)
-    cache = Path(tempfile.mkdtemp(prefix="sweep-", dir=base))
+    if args.cache_dir:
+        cache = args.cache_dir
+        cache.mkdir(parents=True, exist_ok=True)
+    else:
+        base = Path.home() / ".cache" / "miscgrasp_drake"
+        base.mkdir(parents=True, exist_ok=True)
+        cache = Path(tempfile.mkdtemp(prefix="sweep-", dir=base))
     t0 = time.perf_counter()
     summaries, rows = [], []
+    grid, t_metric = egad_grid(root)
     try:
         for name in args.sets:
             t = time.perf_counter()
@@ -176,10 +202,9 @@ def main() -> None:
                             time.perf_counter() - t)  # fmt: skip
             summaries.append(s)
             rows += r
-        grid, t_metric = egad_grid(root)
-        write_report(summaries, rows, grid, t_metric, time.perf_counter() - t0)
+            write_report(summaries, rows, grid, t_metric, time.perf_counter() - t0)  # partial
     finally:
-        if not args.keep_cache:
+        if not (args.keep_cache or args.cache_dir):
             shutil.rmtree(cache, ignore_errors=True)
 
 

@@ -69,7 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    for name, fn, help_ in (("demo", _demo, "the main job: a simulated run in the UR5 station"),
+    for name, fn, help_ in (("demo", _demo, "the main job: a simulated declutter round in the UR5 station"),
                             ("station-demo", _station_demo, "scripted pick of a 5 cm box")):
         p = sub.add_parser(name, help=help_)
         p.add_argument("--scenario", default=str(DEFAULT_SCENARIO))

@@ -118,6 +118,18 @@ def test_untrained_network_planner_round_and_tables(objects_root, tmp_path):
             "benchmark_results.png"} <= names
     md = (out / "benchmark_multi_object.md").read_text()
     assert "84.8" in md and "MISCGrasp" in md  # the paper's Pile-Pile SR alongside
-    assert "234.2" in (out / "benchmark_egad_single.md").read_text()
+    assert "202.9" in (out / "benchmark_egad_single.md").read_text()  # VGN (same data)
     assert np.isfinite(float((out / "benchmark_egad_single.csv").read_text().splitlines()[1]
                              .split(",")[-2]))
+
+
+@pytest.mark.slow
+def test_parallel_workers_give_the_same_rounds(objects_root, tmp_path):
+    exp = paper_experiment("egad-single", **FAST)
+    serial = run_experiment(TopDownPlanner(), exp, tmp_path / "serial",
+                            objects_root=objects_root, progress=False)
+    parallel = run_experiment(TopDownPlanner(), exp, tmp_path / "parallel", workers=2,
+                              objects_root=objects_root, progress=False)
+    assert [r.scene for r in parallel] == [r.scene for r in serial]
+    assert [[a.outcome for a in r.attempts] for r in parallel] == \
+        [[a.outcome for a in r.attempts] for r in serial]

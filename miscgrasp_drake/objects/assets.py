@@ -650,10 +650,12 @@ def import_object(
     if not from_cache:
 
         def write(tmp: Path) -> None:
+            t0 = time.perf_counter()
             inputs = _read_inputs(path)
             unit = _unit_factor(path, units, inputs)
             meta = _build(path, inputs, unit, params, tmp)
             meta["content_hash"] = key
+            meta["build_s"] = round(time.perf_counter() - t0, 4)  # for reports of cold imports
             (tmp / "asset.json").write_text(json.dumps(meta, indent=1))  # written last
 
         _write_atomically(entry, write)

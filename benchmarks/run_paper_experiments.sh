@@ -1,0 +1,44 @@
+#!/usr/bin/env bash
+# Runs the paper's four simulated experiments (§IV) for each given checkpoint, then writes the
+# result tables (Markdown, CSV, PNG) into benchmarks/results/.
+#
+#   benchmarks/run_paper_experiments.sh miscgrasp=runs/misc vgn=runs/vgn [giga=runs/giga]
+#
+# Each argument is NAME=CHECKPOINT (a checkpoint file or a training run folder). NAME labels
+# the method in the tables; miscgrasp, vgn, vgn-vgn-data and giga are shown next to the
+# paper's rows. Every model sees the same scenes (same SEED). Runs resume after a kill.
+#
+# Environment: SEED (0), WORKERS (parallel rounds, 2), DEVICE (cpu), RUNS (out/benchmark),
+# ROUNDS (empty = the paper's 147 / 100; set e.g. 10 for a quick look),
+# EXPERIMENTS (all four), BACKEND (local | ray), TABLES_OUT (benchmarks/results),
+# MISCGRASP_OBJECTS_ROOT (../shared/objects).
+# The EGAD-Single score needs benchmarks/results/egad_classes.csv (`miscgrasp egad-classes`).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+if [ "$#" -eq 0 ]; then
+  sed -n '2,14p' "$0"
+  exit 2
+fi
+PY=${PY:-.venv/bin/python}
+SEED=${SEED:-0}
+WORKERS=${WORKERS:-2}
+DEVICE=${DEVICE:-cpu}
+RUNS=${RUNS:-out/benchmark}
+BACKEND=${BACKEND:-local}
+EXPERIMENTS=${EXPERIMENTS:-"egad-single pile-pile packed-packed egad-adv-pile"}
+export MISCGRASP_OBJECTS_ROOT=${MISCGRASP_OBJECTS_ROOT:-../shared/objects}
+rounds_flag=()
+if [ -n "${ROUNDS:-}" ]; then rounds_flag=(--rounds "$ROUNDS"); fi
+
+for spec in "$@"; do
+  name=${spec%%=*}
+  ckpt=${spec#*=}
+  for exp in $EXPERIMENTS; do
+    echo "== $exp / $name ($ckpt)"
+    nice "$PY" -m miscgrasp_drake.cli evaluate --experiment "$exp" --checkpoint "$ckpt" \
+      --name "$name" --device "$DEVICE" --seed "$SEED" --workers "$WORKERS" \
+      --backend "$BACKEND" --out "$RUNS" "${rounds_flag[@]}"
+  done
+done
+"$PY" -m miscgrasp_drake.cli benchmark-tables --runs "$RUNS" --out "${TABLES_OUT:-benchmarks/results}"
