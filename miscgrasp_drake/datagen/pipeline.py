@@ -19,10 +19,7 @@ from __future__ import annotations
 import dataclasses as dc
 import functools
 import logging
-import os
-import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -72,31 +69,6 @@ def _object_set(name: str, root: str | None):
     from miscgrasp_drake.objects.registry import load_object_set
 
     return load_object_set(name, root=root)
-
-
-def _renderable(asset):
-    """The asset with a visual OBJ that carries vertex normals.
-
-    Workaround: ``objects.assets`` exports ``visual.obj`` with ``include_normals=False`` and
-    Drake's VTK renderer rejects such OBJs ("OBJ has no normals"), so a renderer world cannot
-    load them. A copy with normals is cached next to the object cache.
-    """
-    import trimesh
-
-    from miscgrasp_drake.objects.assets import default_cache_dir
-
-    src = Path(asset.visual_mesh)
-    with open(src) as f:
-        if any(line.startswith("vn ") for line in f):
-            return asset
-    out = Path(default_cache_dir()) / "render_normals" / f"{asset.content_hash}.obj"
-    if not out.is_file():
-        out.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=out.parent, suffix=".obj")
-        os.close(fd)
-        trimesh.load(src, force="mesh").export(tmp, include_normals=True, include_texture=False)
-        os.replace(tmp, out)  # atomic: concurrent workers write identical files
-    return dc.replace(asset, visual_mesh=out)
 
 
 def _intrinsics(name: str):
@@ -150,7 +122,6 @@ def prepare_scene(config: DataGenConfig, index: int) -> PreparedScene:
     objects = _object_set(set_name, config.objects_root)
     scene, assets = build_scene(objects, scene_config(config), seed,
                                 scene_id=scene_id(config, index))
-    assets = [_renderable(a) for a in assets]
     world = GraspWorld(scene, assets, scene_config(config).world, renderer=True)
     world.set_object_poses(scene)
 
