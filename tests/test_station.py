@@ -61,7 +61,7 @@ def test_station_exports_the_contract_ports(station):
     expected = {"ur5.position_measured", "ur5.velocity_estimated", "ur5.state_estimated",
                 "gripper.position_measured", "gripper.object_detected",
                 "body_poses", "query_object"}
-    for cam in ("wrist_camera", "scene_camera"):
+    for cam in ("wrist_camera", "scene_camera", "left_camera", "right_camera"):
         expected |= {f"{cam}.{p}" for p in ("rgb_image", "depth_image", "label_image", "X_WC",
                                            "camera_info")}
     assert outputs == expected

@@ -15,7 +15,8 @@ from miscgrasp_drake.station import make_station
 
 def test_sim_and_hardware_scenarios_export_identical_ports():
     sim_scenario = load_scenario(DIAGRAMS_DIR / "sim_ur5_robotiq.yaml")
-    del sim_scenario.cameras["scene_camera"]  # the hardware cell has the wrist camera only
+    for name in ("scene_camera", "left_camera", "right_camera"):
+        del sim_scenario.cameras[name]  # the hardware cell has the wrist camera only
     sim = make_station(sim_scenario)
     hw_scenario = load_scenario(DIAGRAMS_DIR / "hardware_ur5_robotiq.yaml")
     ur_clients, _ = make_fake_ur()
