@@ -218,12 +218,13 @@ def run_egad_classes(config: EgadClassConfig, out_dir: str | Path, *,
     """Trials on every EGAD-Single object, the classes, and the written table.
 
     Per-object results are kept in ``work_dir`` (one JSON each; default
-    ``out_dir/.egad_trials``), so a killed run resumes where it stopped.
+    ``~/.cache/miscgrasp_drake/egad_trials``), so a killed run resumes where it stopped.
     """
     from miscgrasp_drake.objects.registry import load_object_set
 
     entries = list(load_object_set("egad-eval", root=objects_root))[:limit]
-    work = Path(work_dir) if work_dir is not None else Path(out_dir) / ".egad_trials"
+    work = (Path(work_dir) if work_dir is not None
+            else Path.home() / ".cache" / "miscgrasp_drake" / "egad_trials")
     work.mkdir(parents=True, exist_ok=True)
     tag = f"p{config.points_per_object}-y{config.yaws}-r{config.resolution}-s{config.seed}"
     t0 = time.perf_counter()
@@ -319,6 +320,13 @@ def write_class_table(rows: list[dict], out_dir: str | Path, config: EgadClassCo
               "| measure | ρ vs letter | ρ vs digit |", "|---|---|---|"]
     for key in ("complexity", "difficulty", "score"):
         lines.append(f"| {key} | {rho[f'{key}~letter']:+.3f} | {rho[f'{key}~digit']:+.3f} |")
+    axis = "digit" if abs(rho["complexity~digit"]) >= abs(rho["complexity~letter"]) else "letter"
+    other = "letter" if axis == "digit" else "digit"
+    lines += ["", f"Our complexity follows the grid {axis} (ρ = {rho[f'complexity~{axis}']:+.2f}),"
+              f" so EGAD's {axis} is its complexity axis and the {other} its grasp-difficulty "
+              f"axis; our trial-based difficulty against the {other}: ρ = "
+              f"{rho[f'difficulty~{other}']:+.2f} (EGAD ranks by Ferrari–Canny quality at "
+              "its own 0.1 m size; ours mixes three sizes and a different gripper)."]
     lines += ["", "## Objects (by score)", "",
               "| rank | name | class | weight | complexity | difficulty | trials | successes "
               "| pruned | score |", "|---|---|---|---|---|---|---|---|---|---|"]
