@@ -89,3 +89,13 @@ def test_closed_loop_removes_objects_with_a_top_down_planner():
     assert result.successes >= 1 and result.attempts[0]["outcome"] == "SUCCESS", result
     assert result.stop_reason in ("WORKSPACE_CLEAR", "FAILURE_LIMIT", "NO_GRASP")
     assert np.isfinite(result.wall_time)
+
+
+def test_released_checkpoint_removes_an_object_from_a_three_object_scene():
+    """The main job's promise, end to end with the released MISCGrasp checkpoint."""
+    scenario = load_scenario(SCENARIO)
+    resolve_checkpoint(scenario.grasping.checkpoint)  # shipped in models/checkpoints
+    scene, assets = build_scene(load_object_set("procedural"),
+                                SceneConfig(scene_type="pile", fixed_count=3), seed=0)
+    result = run_declutter_round(scenario, scene, assets, max_sim_time=90.0)
+    assert result.removed >= 1, result

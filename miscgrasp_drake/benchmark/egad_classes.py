@@ -299,9 +299,9 @@ def write_class_table(rows: list[dict], out_dir: str | Path, config: EgadClassCo
         f"{len(rows)} objects; difficulty from {config.points_per_object} surface points × "
         f"{config.yaws} yaws per object ({config.yaws // 2} distinct yaws simulated, "
         f"see `benchmark/egad_classes.py`), sampling TSDF {config.resolution}³ over 0.4 m, "
-        f"seed {config.seed}; this invocation took {wall_time / 60:.1f} min with "
-        f"{config.workers} worker(s), per-object jobs summed to "
-        f"{(object_seconds or wall_time) / 60:.1f} min (2 shared cores, nice'd). Score = 0.3·z(complexity) + 0.7·z(difficulty); easy / medium / hard = "
+        f"seed {config.seed}; the per-object jobs took {(object_seconds or wall_time) / 60:.1f} "
+        f"min in all ({config.workers} worker(s); wall time including the one-off CoACD "
+        f"import of each mesh, on a busy shared machine). Score = 0.3·z(complexity) + 0.7·z(difficulty); easy / medium / hard = "
         f"{', '.join(str(sum(r['class'] == c for r in rows)) for c in CLASS_SIZES)} objects.",
         "", "## Per class", "",
         "| class | objects | mean complexity (bits) | mean difficulty | small / medium / large |"

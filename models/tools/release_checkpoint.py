@@ -1,0 +1,50 @@
+"""Turns a training checkpoint into a released one: float16 weights, same metadata.
+
+    .venv/bin/python models/tools/release_checkpoint.py runs/release_miscgrasp_40 \
+        models/checkpoints/miscgrasp_40.safetensors
+
+Float16 halves the file (the released files stay a few MB to ~15 MB); ``load_network`` casts
+back to float32. The script checks that the released file loads with ``load_network`` and
+prints the largest quality difference against the float32 weights on a sample TSDF.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+from safetensors.torch import save_file
+
+from miscgrasp_drake.learning.checkpoint import (
+    FORMAT,
+    atomic_write,
+    load_network,
+    read_checkpoint,
+)
+from miscgrasp_drake.learning.inference import predict_volumes
+
+
+def main(src: str, dst: str) -> None:
+    config, train_config, step, tensors = read_checkpoint(src)
+    half = {k: (v.half() if v.is_floating_point() else v).contiguous() for k, v in
+            tensors.items()}
+    meta = {"format": FORMAT, "net_config": json.dumps(config.to_dict()),
+            "train_config": json.dumps(train_config), "step": str(step)}
+    out = Path(dst)
+    atomic_write(out, lambda p: save_file(half, str(p), metadata=meta))
+    full, released = load_network(src), load_network(out)
+    rng = np.random.default_rng(0)
+    n = config.resolution
+    grid = np.clip(rng.normal(0.5, 0.2, (n, n, n)), 0, 1).astype(np.float32)
+    q_full = predict_volumes(full, grid)[0]
+    q_rel = predict_volumes(released, grid)[0]
+    print(f"{out}: {out.stat().st_size / 1e6:.1f} MB, step {step}, "
+          f"max |Δquality| vs float32 = {np.abs(q_full - q_rel).max():.2e}")
+
+
+if __name__ == "__main__":
+    torch.set_num_threads(1)
+    main(*sys.argv[1:3])
