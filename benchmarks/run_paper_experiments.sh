@@ -11,7 +11,7 @@
 # Environment: SEED (0), WORKERS (parallel rounds, 2), DEVICE (cpu), RUNS (out/benchmark),
 # ROUNDS (empty = the paper's 147 / 100; set e.g. 10 for a quick look),
 # EXPERIMENTS (all four), BACKEND (local | ray), TABLES_OUT (benchmarks/results),
-# MISCGRASP_OBJECTS_ROOT (../shared/objects).
+# THRESHOLD (detection threshold, 0.9), MISCGRASP_OBJECTS_ROOT (../shared/objects).
 # The EGAD-Single score needs benchmarks/results/egad_classes.csv (`miscgrasp egad-classes`).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -38,7 +38,7 @@ for spec in "$@"; do
     echo "== $exp / $name ($ckpt)"
     nice "$PY" -m miscgrasp_drake.cli evaluate --experiment "$exp" --checkpoint "$ckpt" \
       --name "$name" --device "$DEVICE" --seed "$SEED" --workers "$WORKERS" \
-      --backend "$BACKEND" --out "$RUNS" "${rounds_flag[@]}"
+      --backend "$BACKEND" --out "$RUNS" --threshold "${THRESHOLD:-0.9}" "${rounds_flag[@]}"
   done
 done
 "$PY" -m miscgrasp_drake.cli benchmark-tables --runs "$RUNS" --out "${TABLES_OUT:-benchmarks/results}"

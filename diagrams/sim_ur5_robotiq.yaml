@@ -116,7 +116,9 @@ grasping:
   cameras: [scene_camera, left_camera, right_camera]
   tsdf_backend: open3d
   truncation_voxels: 4
-  quality_threshold: 0.9
+  # 0.9 in the paper; the CPU-trained release (1,000 steps on 84 scenes) peaks lower, see
+  # models/checkpoints/MODEL_CARD.md.
+  quality_threshold: 0.7
   max_consecutive_failures: 2
   max_attempts: 12
   force_limit: 40.0

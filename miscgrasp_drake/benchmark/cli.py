@@ -28,7 +28,8 @@ def _planner(args):
 
     if args.checkpoint:
         return network_planner(args.checkpoint, args.device, name=args.name,
-                               truncation_voxels=args.truncation_voxels)
+                               truncation_voxels=args.truncation_voxels,
+                               threshold=args.threshold)
     if args.planner == "top-down":
         return TopDownPlanner(resolution=args.resolution)
     raise SystemExit("evaluate: give --checkpoint PATH or --planner top-down")
@@ -104,6 +105,8 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--resolution", type=int, default=40, help="TSDF resolution (heuristic)")
     p.add_argument("--truncation-voxels", type=float, dest="truncation_voxels",
                    help="TSDF truncation (default: the checkpoint's, else 4)")
+    p.add_argument("--threshold", type=float, default=0.9,
+                   help="detection quality threshold (paper and VGN: 0.9)")
     p.add_argument("--name", help="method label in outputs (default: network name)")
     p.add_argument("--device", default="cpu")
     p.add_argument("--rounds", type=int, help="default: the experiment's (147 or 100)")

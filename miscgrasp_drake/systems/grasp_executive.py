@@ -122,6 +122,9 @@ class ExecutiveConfig:
     max_consecutive_failures: int = 2
     max_attempts: int = 20
     max_candidates: int = 8  # detected grasps tried for reachability, best first
+    # Candidates this close (m) to a grasp that already failed in this round are skipped:
+    # a deterministic detector otherwise proposes the same failing grasp after every scan.
+    failed_grasp_radius: float = 0.02
 
 
 @dc.dataclass
@@ -136,6 +139,7 @@ class _State:
     grasp: Grasp | None = None
     q_grasp: np.ndarray | None = None
     attempts_log: list = dc.field(default_factory=list)
+    failed_positions: list = dc.field(default_factory=list)
 
 
 class GraspExecutive(LeafSystem):
@@ -220,10 +224,13 @@ class GraspExecutive(LeafSystem):
         end = s.trajectory.end_time() if s.trajectory is not None else s.t_start
         return t >= end + extra
 
-    def _plan_grasp(self, grasps, q_now):
-        """The best detected grasp with an IK solution (either π-symmetric hand pose)."""
+    def _plan_grasp(self, grasps, q_now, failed_positions=()):
+        """The best detected grasp with an IK solution (either π-symmetric hand pose), away
+        from grasps that already failed."""
         cfg = self._cfg
-        for grasp in grasps[: cfg.max_candidates]:
+        fresh = [g for g in grasps if all(np.linalg.norm(g.position - p) > cfg.failed_grasp_radius
+                                          for p in failed_positions)]
+        for grasp in fresh[: cfg.max_candidates]:
             best = None
             for g in (grasp, grasp.flipped()):
                 X = RigidTransform(RotationMatrix(g.rotation), g.position)
@@ -321,7 +328,7 @@ class GraspExecutive(LeafSystem):
             logger.info("executive: stop (%s)", policy.stop_reason.name)
             return dc.replace(s, mode=Mode.DONE, t_start=t, trajectory=None, q_hold=q.copy(),
                               policy=policy)
-        plan = self._plan_grasp(grasps, q)
+        plan = self._plan_grasp(grasps, q, s.failed_positions)
         if plan is None:
             return self._record(dc.replace(s, policy=policy), AttemptOutcome.UNREACHABLE, t, q)
         grasp, _X_pre, _X, q_pre = plan
@@ -340,8 +347,12 @@ class GraspExecutive(LeafSystem):
         elif log:
             log[-1]["outcome"] = outcome.name
         logger.info("executive: attempt %d → %s", policy.attempts, outcome.name)
+        failed = list(s.failed_positions)
+        if outcome is not AttemptOutcome.SUCCESS and s.grasp is not None:
+            failed.append(np.asarray(s.grasp.position).copy())
         return dc.replace(s, mode=Mode.RELEASE, t_start=t, trajectory=None, q_hold=q.copy(),
-                          gripper=self._cfg.max_opening, policy=policy, attempts_log=log)
+                          gripper=self._cfg.max_opening, policy=policy, attempts_log=log,
+                          failed_positions=failed)
 
     # -- outputs --------------------------------------------------------------------------
     def _calc_arm(self, context, output: BasicVector):
