@@ -3,7 +3,7 @@
 Example (resumable: rerun the same command after an interruption)::
 
     miscgrasp generate-data data/train_pile --scene-type pile --scenes 5000 \\
-        --object-sets procedural,vgn-pile-train --objects-root ../shared/objects
+        --object-sets procedural,vgn-pile-train --objects-root /path/to/objects
 
 Settings come from ``DataGenConfig`` defaults, then the ``--config`` YAML, then the flags.
 """
