@@ -7,7 +7,6 @@ body poses (there is no simulated world on hardware).
 
 from __future__ import annotations
 
-import dataclasses as dc
 import os
 
 from pydrake.multibody.parsing import (
@@ -112,7 +111,3 @@ def make_robot_plant(
     plant.Finalize()
     return plant, plant.GetModelInstanceByName(arm_name), plant.GetModelInstanceByName(gripper_name)
 
-
-def replace(scenario: Scenario, **changes) -> Scenario:
-    """A copy of the scenario with fields changed (never mutates the caller's)."""
-    return dc.replace(scenario, **changes)

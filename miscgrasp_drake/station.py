@@ -26,10 +26,9 @@ from pydrake.geometry import (
     Meshcat,
     RenderEngineVtkParams,
 )
-from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import ModelDirectives, Parser, ProcessModelDirectives
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
-from pydrake.multibody.tree import PdControllerGains
+from pydrake.multibody.tree import ModelInstanceIndex, PdControllerGains
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, Demultiplexer
 from pydrake.systems.sensors import CameraConfig, RgbdSensor
@@ -71,7 +70,7 @@ def find_frame(plant: MultibodyPlant, scoped_name: str, *, what: str):
     if not model or not plant.HasModelInstanceNamed(model):
         raise ScenarioError(
             f"{what}: unknown frame '{scoped_name}' (no model instance '{model}'; models: "
-            f"{[plant.GetModelInstanceName(plant.GetModelInstanceByName(n)) for n in _instance_names(plant)]})"
+            f"{_instance_names(plant)})"
         )
     instance = plant.GetModelInstanceByName(model)
     if not plant.HasFrameNamed(frame, instance):
@@ -84,8 +83,6 @@ def find_frame(plant: MultibodyPlant, scoped_name: str, *, what: str):
 
 
 def _instance_names(plant: MultibodyPlant) -> list[str]:
-    from pydrake.multibody.tree import ModelInstanceIndex
-
     return [plant.GetModelInstanceName(ModelInstanceIndex(i))
             for i in range(plant.num_model_instances())]
 
@@ -284,13 +281,6 @@ def make_station(
 
 def get_plant(station: Diagram) -> MultibodyPlant:
     return station.GetSubsystemByName("plant")
-
-
-def workspace_pose(station: Diagram, scenario: Scenario) -> RigidTransform:
-    """World pose of the workspace frame (the TSDF cube's lower corner) at the default state."""
-    plant = get_plant(station)
-    frame = find_frame(plant, scenario.workspace.frame, what="workspace.frame")
-    return frame.CalcPoseInWorld(plant.CreateDefaultContext())
 
 
 HARDWARE_DRIVERS = (Ur5RtdeDriver, RobotiqModbusDriver, RealSenseDriver)

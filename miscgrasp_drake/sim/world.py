@@ -21,7 +21,7 @@ from pydrake.geometry import (
     RenderCameraCore,
     RenderEngineVtkParams,
 )
-from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.multibody.tree import (
     PdControllerGains,
@@ -384,6 +384,3 @@ def _zero_velocity():
 
     return SpatialVelocity(np.zeros(3), np.zeros(3))
 
-
-def rotation_matrix(R) -> RotationMatrix:
-    return R if isinstance(R, RotationMatrix) else RotationMatrix(np.asarray(R, float))

@@ -277,13 +277,12 @@ class GraspExecutive(LeafSystem):
             if trajectory is None:
                 s = self._record(s, AttemptOutcome.UNREACHABLE, t, q)
             else:
-                logger.debug("approach from %s to %s, %.2f..%.2f s", X_pre.translation(),
-                             self._kin.X_WG(trajectory.value(trajectory.end_time()).ravel()).translation(),
-                             trajectory.start_time(), trajectory.end_time())
                 go(Mode.APPROACH, trajectory)
         elif s.mode == Mode.APPROACH and self._finished(s, t, cfg.settle_time):
-            error = np.linalg.norm(self._kin.X_WG(q).translation() - s.grasp.position)
-            logger.debug("executive: at grasp, position error %.1f mm (at %s, target %s)", 1000 * error, np.round(self._kin.X_WG(q).translation(), 3), np.round(s.grasp.position, 3))
+            if logger.isEnabledFor(logging.DEBUG):
+                p = self._kin.X_WG(q).translation()
+                logger.debug("executive: at grasp, position error %.1f mm",
+                             1000 * np.linalg.norm(p - s.grasp.position))
             go(Mode.CLOSE, None, q_hold=np.asarray(s.trajectory.value(
                 s.trajectory.end_time())).ravel(), gripper=0.0)
         elif s.mode == Mode.CLOSE and t >= s.t_start + cfg.close_time:
