@@ -214,3 +214,24 @@ def test_train_config_yaml_and_cli(data, tmp_path):
     rows = _log_rows(tmp_path / "cli")
     assert any(r["val_accuracy"] for r in rows)
     assert latest_checkpoint(tmp_path / "cli")["step"] == 2
+
+
+def test_checkpoint_from_before_up_kernel_loads_with_kernel_2(tmp_path):
+    """The first release stored no ``up_kernel``; its decoder used kernel-2 up-convs."""
+    from miscgrasp_drake.learning.checkpoint import save_checkpoint
+    from miscgrasp_drake.learning.networks import build_network
+
+    torch.manual_seed(0)
+    old = build_network("miscgrasp", resolution=16, up_kernel=2, bank_size=64).eval()
+    path = save_checkpoint(tmp_path / "run", old, step=1)
+    meta = read_checkpoint(path)[0].to_dict()
+    del meta["up_kernel"]
+    legacy = tmp_path / "legacy.safetensors"
+    _weights_with_metadata(path, legacy, net_config=json.dumps(meta))
+    net = load_network(legacy)
+    assert net.config.up_kernel == 2
+    x = torch.rand(1, 1, 16, 16, 16)
+    with torch.no_grad():
+        assert torch.equal(net(x)["quality"], old(x)["quality"])
+    with pytest.raises(ValueError, match="up_kernel"):
+        build_network("miscgrasp", up_kernel=3)

@@ -152,6 +152,9 @@ def read_checkpoint(path: str | Path) -> tuple[NetConfig, dict[str, Any], int,
             raise CheckpointError(f"{path}: not a {FORMAT} checkpoint")
         net_dict, tensors = obj.get("net_config"), obj["state_dict"]
         train_config, step = obj.get("train_config", {}), int(obj.get("step", 0))
+    if isinstance(net_dict, dict) and net_dict.get("architecture") == "miscgrasp":
+        # Checkpoints written before ``up_kernel`` existed decoded with kernel-2 up-convs.
+        net_dict = {"up_kernel": 2, **net_dict}
     try:
         config = NetConfig.from_dict(net_dict)
     except (TypeError, ValueError) as e:

@@ -41,6 +41,8 @@ class NetConfig:
         stem_channels: MISCGrasp stem width at full resolution.
         fpn_channels: channels of the three stride-2 residual stages (p2, p3, p4).
         lateral_channels: width of the FPN lateral 1×1 convs and of the fused volume.
+        up_kernel: kernel of the decoder's stride-2 transposed convs: 4 (overlapping, default)
+            or 2 (non-overlapping: each top-level cell decodes to an independent 8³ block).
         fpn_top_down: add the upsampled coarser lateral to each finer one (standard FPN).
         use_it: apply the Insight Transformers IT(p4, p3) and IT(p4, p2).
         use_et: apply the Empower Transformer on p4.
@@ -73,6 +75,7 @@ class NetConfig:
     fpn_channels: tuple[int, int, int] = (32, 64, 128)
     lateral_channels: int = 128
     fpn_top_down: bool = True
+    up_kernel: int = 4
     use_it: bool = True
     use_et: bool = True
     fusion: Fusion = "transformer"
@@ -100,6 +103,8 @@ class NetConfig:
                 f"NetConfig.resolution must be a positive multiple of 8 (three stride-2 "
                 f"levels), got {self.resolution}"
             )
+        if self.up_kernel not in (2, 4):
+            raise ValueError(f"NetConfig.up_kernel must be 2 or 4, got {self.up_kernel}")
         if self.architecture not in ("miscgrasp", "vgn", "giga"):
             raise ValueError(f"unknown architecture {self.architecture!r}")
         if self.fusion not in ("transformer", "skip", "none"):

@@ -24,11 +24,16 @@ from miscgrasp_drake.learning.transformers import EmpowerTransformer, InsightTra
 
 
 class _Up(nn.Sequential):
-    """Stride-2 transposed conv (kernel 2: exact ×2 upsampling, cheap at 80³) + norm + ReLU."""
+    """Stride-2 transposed conv + norm + ReLU (exact ×2 upsampling).
 
-    def __init__(self, cin: int, cout: int, groups: int):
-        super().__init__(nn.ConvTranspose3d(cin, cout, 2, stride=2), norm(cout, groups),
-                         nn.ReLU(inplace=True))
+    ``kernel`` 4 (padding 1) overlaps neighbouring cells; kernel 2 maps each coarse cell to a
+    fixed 2³ pattern, so three of them turn the top level into blocks that share one feature.
+    """
+
+    def __init__(self, cin: int, cout: int, groups: int, kernel: int = 4):
+        pad = (kernel - 2) // 2
+        super().__init__(nn.ConvTranspose3d(cin, cout, kernel, stride=2, padding=pad),
+                         norm(cout, groups), nn.ReLU(inplace=True))
 
 
 class MISCGraspNet(GraspNetwork):
@@ -57,9 +62,10 @@ class MISCGraspNet(GraspNetwork):
         self.fuse = ConvNormAct(branches * lat, lat, 3, groups=g)
 
         d1, d2 = 64, 32
-        self.up1 = _Up(lat, d1, g)
-        self.up2 = _Up(d1, d2, g)
-        self.up3 = _Up(d2, d2, g)
+        k = config.up_kernel
+        self.up1 = _Up(lat, d1, g, k)
+        self.up2 = _Up(d1, d2, g, k)
+        self.up3 = _Up(d2, d2, g, k)
         if config.fusion == "skip":
             # "Skip connection" ablation: U-Net style additions of the finer levels.
             self.skip3 = nn.Conv3d(lat, d1, 1)
