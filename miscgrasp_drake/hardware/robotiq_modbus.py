@@ -29,7 +29,7 @@ import numpy as np
 from pydrake.systems.framework import Context, LeafSystem
 
 from miscgrasp_drake.hardware.config import RobotiqModbusDriver
-from miscgrasp_drake.hardware.safety import Fault, SafetyError, SafetyGate
+from miscgrasp_drake.hardware.safety import Fault, GatedDriver, SafetyError, SafetyGate
 
 _log = logging.getLogger(__name__)
 
@@ -422,7 +422,7 @@ class RobotiqPoller:
             self._stop.wait(max(self._period, 0.5) if failing else self._period)
 
 
-class RobotiqDriver(LeafSystem):
+class RobotiqDriver(GatedDriver, LeafSystem):
     """Commands a Robotiq 2F-85 and reports its opening; Modbus I/O runs on a poller thread.
 
     .. pydrake_system::
@@ -456,6 +456,8 @@ class RobotiqDriver(LeafSystem):
         clock: monotonic wall clock (s) for status ages.
     """
 
+    _device_name = "gripper"
+
     def __init__(
         self,
         *,
@@ -485,19 +487,9 @@ class RobotiqDriver(LeafSystem):
 
     # ---- host-side controls
 
-    @property
-    def enabled(self) -> bool:
-        return self._gate.enabled
-
-    @property
-    def fault(self) -> str:
-        """The latched fault message, or '' when none."""
-        return self._gate.fault_message
-
     def enable(self) -> None:
         """Allows commands; activates first if the gripper is not activated or faulted."""
-        if self._gate.fault is not None:
-            raise SafetyError(f"gripper fault latched ({self.fault}); call reset_fault() first")
+        self._refuse_if_faulted()
         self._poller.set_command(None)
         status = self._client.read_status()
         if not status.is_activated or status.gFLT in MAJOR_FAULTS:
@@ -509,10 +501,6 @@ class RobotiqDriver(LeafSystem):
         """Stops writing commands (the jaws finish their current move)."""
         self._gate.disable()
         self._poller.set_command(None)
-
-    def reset_fault(self) -> None:
-        """Clears the latched fault; the gripper stays disabled until ``enable()``."""
-        self._gate.reset()
 
     def close(self) -> None:
         """Stops the poller and closes the link."""

@@ -167,3 +167,31 @@ class SafetyGate:
         if self._fault is not None:
             _log.warning("fault reset: %s", self.fault_message)
         self._fault, self._detail, self._enabled = None, "", False
+
+
+class GatedDriver:
+    """Host-side controls shared by the hardware driver systems, over their ``_gate``.
+
+    A subclass sets ``self._gate = SafetyGate()`` and names its device in ``_device_name``.
+    """
+
+    _gate: SafetyGate
+    _device_name = "device"
+
+    @property
+    def enabled(self) -> bool:
+        return self._gate.enabled
+
+    @property
+    def fault(self) -> str:
+        """The latched fault message, or '' when none."""
+        return self._gate.fault_message
+
+    def reset_fault(self) -> None:
+        """Clears the latched fault; the device stays disabled until ``enable()``."""
+        self._gate.reset()
+
+    def _refuse_if_faulted(self) -> None:
+        if self._gate.fault is not None:
+            raise SafetyError(
+                f"{self._device_name} fault latched ({self.fault}); call reset_fault() first")

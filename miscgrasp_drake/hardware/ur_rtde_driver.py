@@ -19,6 +19,7 @@ from miscgrasp_drake.hardware.config import Ur5RtdeDriver
 from miscgrasp_drake.hardware.safety import (
     ChangeMonitor,
     Fault,
+    GatedDriver,
     SafetyError,
     SafetyGate,
     Watchdog,
@@ -70,7 +71,7 @@ def connect_ur_rtde(config: Ur5RtdeDriver) -> UrRtdeClients:
     return UrRtdeClients(control=control, receive=receive)
 
 
-class Ur5RtdeDriverSystem(LeafSystem):
+class Ur5RtdeDriverSystem(GatedDriver, LeafSystem):
     """Streams ``servoJ`` to a UR5 at the controller rate, guarded, and reports its state.
 
     .. pydrake_system::
@@ -104,6 +105,8 @@ class Ur5RtdeDriverSystem(LeafSystem):
         clients: the control/receive pair, e.g. from ``connect_ur_rtde``.
         clock: monotonic wall clock (s) for the watchdogs; injectable for tests.
     """
+
+    _device_name = "UR5"
 
     def __init__(
         self,
@@ -148,19 +151,9 @@ class Ur5RtdeDriverSystem(LeafSystem):
 
     # ---- host-side controls
 
-    @property
-    def enabled(self) -> bool:
-        return self._gate.enabled
-
-    @property
-    def fault(self) -> str:
-        """The latched fault message, or '' when none."""
-        return self._gate.fault_message
-
     def enable(self) -> None:
         """Allows streaming from the next tick on; the command restarts at getActualQ."""
-        if self._gate.fault is not None:
-            raise SafetyError(f"UR5 fault latched ({self.fault}); call reset_fault() first")
+        self._refuse_if_faulted()
         if not (self._control.isConnected() and self._receive.isConnected()):
             raise SafetyError("UR5 not connected")
         if self._receive.isProtectiveStopped():
@@ -183,10 +176,6 @@ class Ur5RtdeDriverSystem(LeafSystem):
         was_streaming = self._streaming
         self._gate.disable()
         self._stop_motion(was_streaming)
-
-    def reset_fault(self) -> None:
-        """Clears the latched fault; the arm stays disabled until ``enable()``."""
-        self._gate.reset()
 
     # ---- the tick
 
