@@ -116,8 +116,8 @@ grasping:
   cameras: [scene_camera, left_camera, right_camera]
   tsdf_backend: open3d
   truncation_voxels: 4
-  # 0.9 in the paper; the CPU-trained release (1,000 steps on 84 scenes) peaks lower, see
-  # models/checkpoints/MODEL_CARD.md.
+  # 0.9 in the paper; the CPU-trained release (520 scenes, 1,200 steps) peaks below 0.9 on
+  # held-out scenes (MISCGrasp 0.87, VGN 0.90), see models/checkpoints/MODEL_CARD.md.
   quality_threshold: 0.7
   max_consecutive_failures: 2
   max_attempts: 12
