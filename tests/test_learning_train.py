@@ -15,10 +15,12 @@ from miscgrasp_drake.learning.checkpoint import (
     latest_checkpoint,
     load_network,
     read_checkpoint,
+    save_checkpoint,
 )
 from miscgrasp_drake.learning.cli import config_from_args, register_cli
 from miscgrasp_drake.learning.dataset import GraspDataset
 from miscgrasp_drake.learning.inference import predict_volumes
+from miscgrasp_drake.learning.networks import build_network
 from miscgrasp_drake.learning.synthetic import write_box_dataset
 from miscgrasp_drake.learning.train import TrainConfig, train, validate
 
@@ -218,9 +220,6 @@ def test_train_config_yaml_and_cli(data, tmp_path):
 
 def test_checkpoint_from_before_up_kernel_loads_with_kernel_2(tmp_path):
     """The first release stored no ``up_kernel``; its decoder used kernel-2 up-convs."""
-    from miscgrasp_drake.learning.checkpoint import save_checkpoint
-    from miscgrasp_drake.learning.networks import build_network
-
     torch.manual_seed(0)
     old = build_network("miscgrasp", resolution=16, up_kernel=2, bank_size=64).eval()
     path = save_checkpoint(tmp_path / "run", old, step=1)
