@@ -11,13 +11,14 @@
 # Environment: SEED (0), WORKERS (parallel rounds, 2), DEVICE (cpu), RUNS (out/benchmark),
 # ROUNDS (empty = the paper's 147 / 100; set e.g. 10 for a quick look),
 # EXPERIMENTS (all four), BACKEND (local | ray), TABLES_OUT (benchmarks/results),
-# THRESHOLD (detection threshold, 0.9), MISCGRASP_OBJECTS_ROOT (../shared/objects).
+# THRESHOLD (detection threshold, 0.9), REJECT_EMPTY (1: drop grasps that close on nothing,
+# not in the paper), MISCGRASP_OBJECTS_ROOT (../shared/objects).
 # The EGAD-Single score needs benchmarks/results/egad_classes.csv (`miscgrasp egad-classes`).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 if [ "$#" -eq 0 ]; then
-  sed -n '2,14p' "$0"
+  sed -n '2,15p' "$0"
   exit 2
 fi
 PY=${PY:-.venv/bin/python}
@@ -30,6 +31,7 @@ EXPERIMENTS=${EXPERIMENTS:-"egad-single pile-pile packed-packed egad-adv-pile"}
 export MISCGRASP_OBJECTS_ROOT=${MISCGRASP_OBJECTS_ROOT:-../shared/objects}
 rounds_flag=()
 if [ -n "${ROUNDS:-}" ]; then rounds_flag=(--rounds "$ROUNDS"); fi
+if [ -n "${REJECT_EMPTY:-}" ]; then rounds_flag+=(--reject-empty); fi
 
 for spec in "$@"; do
   name=${spec%%=*}

@@ -122,7 +122,8 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
         builder.Connect(station.GetOutputPort(f"{cam}.camera_info"),
                         fusion.GetInputPort(f"camera_info_{i}"))
     inference = builder.AddNamedSystem("grasp_inference", GraspInference(
-        net, workspace=ws, threshold=g.quality_threshold, device=g.device, planner=planner))
+        net, workspace=ws, threshold=g.quality_threshold, device=g.device, planner=planner,
+        reject_empty=g.reject_empty_grasps))
     builder.Connect(fusion.GetOutputPort("tsdf"), inference.GetInputPort("tsdf"))
     config = ExecutiveConfig(observe_joints=list(g.observe_joints),
                              place_position=list(g.place_position), force_limit=g.force_limit,

@@ -234,3 +234,33 @@ def test_checkpoint_from_before_up_kernel_loads_with_kernel_2(tmp_path):
         assert torch.equal(net(x)["quality"], old(x)["quality"])
     with pytest.raises(ValueError, match="up_kernel"):
         build_network("miscgrasp", up_kernel=3)
+
+
+def test_empty_grasp_negatives_lower_quality_in_free_space(tmp_path):
+    """Labels only on the box (as real labels sit near surfaces) leave free space
+    unsupervised; band voxels beyond a gripper's reach hold no grasp, and with empty-grasp
+    negatives the network scores them far lower than without."""
+    from scipy import ndimage
+
+    from miscgrasp_drake.learning.detection import tsdf_band_mask
+
+    data = write_box_dataset(tmp_path / "data", n_scenes=2, resolution=RES, negatives=0)
+
+    def free_space_quality(run):
+        grid = GraspDataset([str(data)], split="all").tsdf(0)
+        q, _, _ = predict_volumes(run.net, grid)
+        voxel = 0.3 / RES
+        reach = np.hypot(np.hypot(0.011, 0.0425), 0.04) / voxel  # far corner of the pads
+        dist = ndimage.distance_transform_edt(grid > 0.5)  # voxels to the box's inside
+        far = tsdf_band_mask(grid) & (dist > reach + 1)
+        assert far.sum() > 20
+        return float(q[far].mean())
+
+    plain = train(_overfit_config("vgn", data, tmp_path / "plain"))
+    with_empty = train(_overfit_config("vgn", data, tmp_path / "empty",
+                                       empty_queries_per_scene=32))
+    losses = [float(r["loss_empty"]) for r in _log_rows(tmp_path / "empty") if r["loss_empty"]]
+    assert losses[-1] < 0.7 * losses[0], losses
+    q_plain, q_empty = free_space_quality(plain), free_space_quality(with_empty)
+    print(f"free-space quality: {q_plain:.3f} plain, {q_empty:.3f} with empty negatives")
+    assert q_empty < 0.5 * q_plain, (q_empty, q_plain)

@@ -303,13 +303,17 @@ class GraspDataset:
 
     def sample(self, index: int, rng: np.random.Generator, *, positives: int = 8,
                negatives: int = 16, augment: bool = True,
-               occupancy_points: int = 0) -> dict[str, np.ndarray]:
+               occupancy_points: int = 0, empty_queries: int = 0) -> dict[str, np.ndarray]:
         """One scene with ``positives + negatives`` grasps (with replacement when short).
 
         A scene lacking positives (negatives) fills those slots with the other label.
         Augmentation (VGN): a random k·90° rotation about z and an integer z shift that keeps
         the chosen grasps within [0.15, 0.85] of the height, applied to the grid, the grasp
         positions and orientations, and the occupancy points alike.
+
+        ``empty_queries`` > 0 adds ``empty_points`` (K, 3): voxels drawn uniformly from the
+        detection band of the (augmented) grid, where training checks the network's own
+        grasps for an empty closing volume (``learning.empty_grasps``).
         """
         g = self.grasps(index)
         pos_idx, neg_idx = np.flatnonzero(g.labels > 0.5), np.flatnonzero(g.labels <= 0.5)
@@ -346,6 +350,8 @@ class GraspDataset:
             if occ is not None:
                 occ_pts = both[len(points):]
         out["tsdf"] = grid[None].astype(np.float32)
+        if empty_queries > 0:
+            out["empty_points"] = self._band_voxels(grid, rng, empty_queries)
         out["points"] = points.astype(np.float32)
         out["rotations"] = rot.astype(np.float32)
         out["widths"] = g.widths[sel]
@@ -355,6 +361,15 @@ class GraspDataset:
             out["occupancy_points"] = occ_pts.astype(np.float32)
             out["occupancy"] = occ_lab.astype(np.float32)
         return out
+
+    def _band_voxels(self, grid: np.ndarray, rng: np.random.Generator, k: int) -> np.ndarray:
+        from miscgrasp_drake.learning.detection import tsdf_band_mask
+
+        unit = grid if self.tsdf_convention == "unit" else (grid + 1.0) / 2.0
+        band = np.argwhere(tsdf_band_mask(unit))
+        if len(band) == 0:  # nothing observed: any voxel is a query
+            band = np.argwhere(np.ones_like(grid, dtype=bool))
+        return band[rng.choice(len(band), size=k, replace=len(band) < k)].astype(np.float32)
 
     def scene_batch(self, index: int) -> dict[str, torch.Tensor]:
         """All grasps of one scene, unaugmented, as a batch of one (validation)."""

@@ -29,10 +29,12 @@ from typing import Any
 import numpy as np
 import torch
 import torch.distributed as dist
+import torch.nn.functional as F
 import yaml
 from torch import nn
 from tqdm import tqdm
 
+from miscgrasp_drake.geometry import GripperSpec
 from miscgrasp_drake.learning.checkpoint import (
     CheckpointError,
     atomic_write,
@@ -45,6 +47,7 @@ from miscgrasp_drake.learning.checkpoint import (
 from miscgrasp_drake.learning.config import NetConfig, to_network_input
 from miscgrasp_drake.learning.contrastive import ContrastiveModule
 from miscgrasp_drake.learning.dataset import FuseFn, GraspDataset, collate
+from miscgrasp_drake.learning.empty_grasps import closing_lattice, empty_grasp_mask
 from miscgrasp_drake.learning.losses import grasp_losses, rotation_error_deg
 from miscgrasp_drake.learning.networks import build_network, net_config
 
@@ -52,7 +55,8 @@ log = logging.getLogger(__name__)
 
 LOG_COLUMNS = [
     "step", "lr", "loss", "loss_grasp", "loss_quality", "loss_rotation", "loss_width",
-    "loss_occupancy", "loss_contrast", "val_loss", "val_accuracy", "val_precision",
+    "loss_occupancy", "loss_contrast", "loss_empty", "empty_fraction", "val_loss",
+    "val_accuracy", "val_precision",
     "val_recall", "val_rotation_error_deg", "val_width_error_vox", "val_width_error_mm",
     "elapsed_s",
 ]
@@ -74,6 +78,10 @@ class TrainConfig:
         occupancy_points: occupancy queries per scene for networks with an occupancy head.
         lr_initial, lr_max, pct_start: one-cycle schedule (paper 4e-5 → 4e-4).
         contrast_weight: weight of the contrastive loss (paper 0.5).
+        empty_queries_per_scene: band voxels per scene where the network's own grasp is
+            checked for an empty closing volume and, if empty, trained as a negative
+            (``learning.empty_grasps``; 0, the paper's training, turns it off).
+        empty_weight: weight of that loss (BCE toward 0, averaged over the empty grasps).
         val_fraction: scenes held out for validation (paper 100 of 5,100).
         val_every, val_max_scenes: validation period (steps) and size.
         checkpoint_every, keep_checkpoints: checkpoint period (steps) and how many to keep.
@@ -102,6 +110,8 @@ class TrainConfig:
     lr_max: float = 4e-4
     pct_start: float = 0.3
     contrast_weight: float = 0.5
+    empty_queries_per_scene: int = 0
+    empty_weight: float = 1.0
     val_fraction: float = 0.02
     val_every: int = 1000
     val_max_scenes: int = 100
@@ -152,19 +162,45 @@ class TrainResult:
 class TrainModule(nn.Module):
     """Network + contrastive module, so one DDP wrapper covers both."""
 
-    def __init__(self, net: nn.Module, contrast: ContrastiveModule | None, contrast_weight: float):
+    def __init__(self, net: nn.Module, contrast: ContrastiveModule | None, contrast_weight: float,
+                 empty_weight: float = 1.0):
         super().__init__()
         self.net = net
         self.contrast = contrast
         self.contrast_weight = contrast_weight
+        self.empty_weight = empty_weight
+        cfg = net.config
+        self.register_buffer("lattice", torch.from_numpy(
+            closing_lattice(GripperSpec(), cfg.workspace_size / cfg.resolution)).float(),
+            persistent=False)
 
     def forward(self, batch: dict[str, torch.Tensor]):
         x = to_network_input(batch["tsdf"], self.net.config.input_convention)
         occ = batch.get("occupancy_points")
-        pred = self.net.forward_at(x, batch["points"], occ)
+        points = batch["points"]
+        empty_points = batch.get("empty_points")
+        if empty_points is not None:  # one forward pass for labelled and empty queries
+            points = torch.cat([points, empty_points], dim=1)
+        pred = self.net.forward_at(x, points, occ)
+        if empty_points is not None:
+            m = batch["points"].shape[1]
+            q_empty, rot_empty = pred["quality"][:, m:], pred["rotation"][:, m:]
+            pred = {**pred, "quality": pred["quality"][:, :m],
+                    "rotation": pred["rotation"][:, :m], "width": pred["width"][:, :m]}
         losses = grasp_losses(pred, batch)
         z_pos = None
         total = losses["loss_grasp"]
+        if empty_points is not None:
+            unit = (batch["tsdf"] if self.net.config.input_convention == "unit"
+                    else (batch["tsdf"] + 1.0) / 2.0)
+            with torch.no_grad():  # the orientation is the network's, not a target
+                empty = empty_grasp_mask(unit, empty_points, rot_empty.detach(),
+                                         self.lattice).float()
+            bce = F.binary_cross_entropy_with_logits(q_empty.float(), torch.zeros_like(empty),
+                                                     reduction="none")
+            losses["loss_empty"] = (empty * bce).sum() / empty.sum().clamp(min=1)
+            losses["empty_fraction"] = empty.mean()
+            total = total + self.empty_weight * losses["loss_empty"]
         if self.contrast is not None:
             lc, z_pos = self.contrast.loss(pred["features"], batch["points"], batch["labels"],
                                            batch["valid"])
@@ -278,7 +314,7 @@ def plot_log(log_path: Path, png_path: Path) -> None:
 
     fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(11, 4))
     for key in ("loss", "loss_grasp", "loss_quality", "loss_rotation", "loss_width", "loss_contrast",
-                "loss_occupancy", "val_loss"):
+                "loss_occupancy", "loss_empty", "val_loss"):
         s, v = series(key)
         if s:
             ax0.plot(s, v, label=key, marker="o" if key == "val_loss" else None)
@@ -359,7 +395,7 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
     net = build_network(config).to(device)
     contrast = (ContrastiveModule(config, net.feature_channels, cfg.seed).to(device)
                 if config.contrast != "none" else None)
-    module = TrainModule(net, contrast, cfg.contrast_weight)
+    module = TrainModule(net, contrast, cfg.contrast_weight, cfg.empty_weight).to(device)
     optimizer = torch.optim.Adam(module.parameters(), lr=cfg.lr_initial)
     scheduler = torch.optim.lr_scheduler.OneCycleLR(
         optimizer, max_lr=cfg.lr_max, total_steps=steps, pct_start=cfg.pct_start,
@@ -433,7 +469,8 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
             batch = collate([train_data.sample(
                 int(i), rng, positives=cfg.positives_per_scene,
                 negatives=cfg.negatives_per_scene, augment=cfg.augment,
-                occupancy_points=occ_points) for i in scenes])
+                occupancy_points=occ_points, empty_queries=cfg.empty_queries_per_scene)
+                for i in scenes])
             batch = {k: v.to(device, non_blocking=True) for k, v in batch.items()}
             with torch.autocast(device.type, dtype=amp_dtype, enabled=use_amp):
                 losses, z_pos = ddp(batch)

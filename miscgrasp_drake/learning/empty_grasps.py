@@ -1,0 +1,124 @@
+"""Empty grasps: a grasp whose closing volume holds nothing of the observed scene.
+
+The fingers of grasp ``(R, p)`` sweep the box ``|x| ≤ w/2, |y| ≤ opening/2, 0 ≤ z ≤ depth`` of
+the grasp frame (``geometry.types``). When no voxel inside an object (the TSDF's inside band)
+lies in that box, the fingers close on air: the grasp cannot succeed. That is known from the
+TSDF alone, without simulation.
+
+Why this exists: grasp labels sit near object surfaces, so a network is never told what
+quality to give the rest of the band that detection scores (up to ~6 cm into free space at
+40³). Trained on a few hundred scenes, MISCGrasp put its best scores there: on procedural
+3-object piles 29 of its 30 top-5 grasps were NOTHING_GRASPED, all at voxels more than a
+truncation distance from any surface. Training adds such grasps as negatives at band voxels,
+with the network's *own* predicted orientation (quality means "the predicted grasp here
+works", which is how detection reads it); see ``TrainConfig.empty_queries_per_scene``.
+
+Grids are in the *unit* convention (``perception.tsdf``): inside band ``0.001 < t < 0.5``.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from scipy.spatial.transform import Rotation
+
+from miscgrasp_drake.geometry import Grasp, GripperSpec, Workspace
+
+logger = logging.getLogger(__name__)
+
+#: inside-band limits of the unit-convention TSDF
+INSIDE_LOW, INSIDE_HIGH = 1e-3, 0.5
+
+
+def closing_lattice(gripper: GripperSpec, voxel_size: float,
+                    spacing_voxels: float = 1.0) -> np.ndarray:
+    """Points (L, 3) filling the closing volume in the grasp frame, in voxel units.
+
+    ``spacing_voxels`` ≤ 1 so that an inside region a voxel thick cannot fall between lattice
+    points (the test reads the nearest voxel of each lattice point).
+    """
+    half = np.array([gripper.finger_width / 2, gripper.max_opening / 2]) / voxel_size
+    depth = gripper.finger_depth / voxel_size
+
+    def axis(lo: float, hi: float) -> np.ndarray:
+        return np.linspace(lo, hi, max(2, int(np.ceil((hi - lo) / spacing_voxels)) + 1))
+
+    xs, ys, zs = axis(-half[0], half[0]), axis(-half[1], half[1]), axis(0.0, depth)
+    return np.stack(np.meshgrid(xs, ys, zs, indexing="ij"), -1).reshape(-1, 3)
+
+
+def inside_indicator(unit_grid: torch.Tensor) -> torch.Tensor:
+    """1 where a voxel is inside an observed object (the TSDF inside band), else 0."""
+    return ((unit_grid > INSIDE_LOW) & (unit_grid < INSIDE_HIGH)).to(torch.float32)
+
+
+def quat_xyzw_to_matrix(q: torch.Tensor) -> torch.Tensor:
+    """Rotation matrices (..., 3, 3) of unit quaternions (..., 4) stored ``(x, y, z, w)``."""
+    q = q / q.norm(dim=-1, keepdim=True).clamp(min=1e-12)
+    x, y, z, w = q.unbind(-1)
+    return torch.stack([
+        1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
+        2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
+        2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y),
+    ], dim=-1).reshape(*q.shape[:-1], 3, 3)
+
+
+def empty_grasp_mask(unit_grid: torch.Tensor, points: torch.Tensor, quats: torch.Tensor,
+                     lattice: torch.Tensor) -> torch.Tensor:
+    """True for grasps whose closing volume holds no inside voxel.
+
+    Args:
+        unit_grid: (B, 1, N, N, N) TSDF grids, unit convention, ``[i, j, k] = [x, y, z]``.
+        points: (B, M, 3) grasp positions in voxel coordinates (centres at integers).
+        quats: (B, M, 4) grasp orientations ``R_TG``, xyzw.
+        lattice: (L, 3) ``closing_lattice`` in voxel units.
+
+    Returns (B, M) bool. Lattice points outside the grid read 0 (empty), like unobserved space.
+    """
+    B, _, n, _, _ = unit_grid.shape
+    inside = inside_indicator(unit_grid)
+    R = quat_xyzw_to_matrix(quats.float())  # (B, M, 3, 3)
+    pts = points.float()[:, :, None, :] + torch.einsum("bmij,lj->bmli", R,
+                                                        lattice.to(points.device).float())
+    # Nearest voxel, not trilinear: a trilinear read is non-zero a voxel beyond the inside
+    # band, which kept 3 of 27 measured air grasps (palm 4–6 cm above an object) as non-empty.
+    # align_corners=True: normalised −1/+1 are the centres of voxels 0 and N−1.
+    g = pts / (n - 1) * 2.0 - 1.0
+    g = g.flip(-1).reshape(B, 1, 1, -1, 3)  # grid_sample wants (z, y, x) = (k, j, i) order
+    v = F.grid_sample(inside, g, mode="nearest", padding_mode="zeros", align_corners=True)
+    return v.reshape(B, points.shape[1], -1).amax(-1) <= 0.0
+
+
+def empty_grasps(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Workspace,
+                 gripper: GripperSpec | None = None) -> np.ndarray:
+    """(M,) bool: which world-frame grasps close on nothing of the grid (N, N, N).
+
+    The workspace must be axis-aligned with the grasps' frame (as ``detection`` assumes).
+    """
+    if len(grasps) == 0:
+        return np.zeros(0, dtype=bool)
+    grid = np.asarray(unit_grid, dtype=np.float32)
+    if grid.shape != (workspace.resolution,) * 3:
+        raise ValueError(f"grid shape {grid.shape} does not match the workspace resolution "
+                         f"{workspace.resolution}")
+    lattice = torch.from_numpy(closing_lattice(gripper or GripperSpec(), workspace.voxel_size))
+    points = workspace.world_to_voxel(np.array([g.position for g in grasps]))
+    quats = Rotation.from_matrix(np.array([g.rotation for g in grasps])).as_quat()
+    m = empty_grasp_mask(torch.from_numpy(grid)[None, None],
+                         torch.from_numpy(points).float()[None],
+                         torch.from_numpy(quats).float()[None], lattice)
+    return m[0].numpy()
+
+
+def drop_empty_grasps(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Workspace,
+                      gripper: GripperSpec | None = None) -> list[Grasp]:
+    """``grasps`` without those whose closing volume is empty (order kept)."""
+    empty = empty_grasps(grasps, unit_grid, workspace, gripper)
+    if empty.any():
+        logger.debug("dropped %d of %d grasps that close on nothing", int(empty.sum()),
+                     len(grasps))
+    return [g for g, e in zip(grasps, empty, strict=True) if not e]

@@ -1,0 +1,86 @@
+"""Empty-grasp test on a fused TSDF of a known box, and its use as a training negative."""
+
+import numpy as np
+import pytest
+import torch
+from scipy.spatial.transform import Rotation
+from test_perception_scenes import INTRINSICS, WORKSPACE, box_scene, render_scene
+
+from miscgrasp_drake.geometry import Grasp, GripperSpec
+from miscgrasp_drake.learning.empty_grasps import (
+    closing_lattice,
+    drop_empty_grasps,
+    empty_grasps,
+    quat_xyzw_to_matrix,
+)
+from miscgrasp_drake.perception.tsdf import fuse_views
+
+# box_scene: a 0.10 × 0.06 × 0.08 m box on the table (z 0.05), yawed 0.4 rad.
+(BOX,) = box_scene()
+TOP = BOX.xyz[2] + BOX.dims[2] / 2
+YAW = BOX.rpy[2]
+
+
+@pytest.fixture(scope="module")
+def grid():
+    depths, poses = render_scene(box_scene())
+    return fuse_views(depths, INTRINSICS, poses, backend="open3d", workspace=WORKSPACE).grid()
+
+
+def top_down(xy, palm_z, yaw=YAW):
+    """Approach straight down, closing across the box's 6 cm side by default."""
+    R = (Rotation.from_euler("z", yaw) * Rotation.from_euler("x", np.pi)).as_matrix()
+    return Grasp(R, np.array([xy[0], xy[1], palm_z]), 0.085, 1.0)
+
+
+def side(offset):
+    """Approach horizontally towards the box's long face from ``offset`` m outside it."""
+    n = np.array([-np.sin(YAW), np.cos(YAW), 0.0])  # outward normal of the +y face
+    z = -n
+    y = np.array([np.cos(YAW), np.sin(YAW), 0.0])
+    R = np.column_stack([np.cross(y, z), y, z])
+    p = np.array([BOX.xyz[0], BOX.xyz[1], BOX.xyz[2]]) + n * (BOX.dims[1] / 2 + offset)
+    return Grasp(R, p, 0.085, 1.0)
+
+
+def test_quaternion_matrix_matches_scipy():
+    q = Rotation.random(20, random_state=0).as_quat()
+    R = quat_xyzw_to_matrix(torch.from_numpy(q))
+    np.testing.assert_allclose(R.numpy(), Rotation.from_quat(q).as_matrix(), atol=1e-6)
+
+
+def test_lattice_fills_the_closing_volume_at_voxel_spacing():
+    g = GripperSpec()
+    lat = closing_lattice(g, 0.01)
+    np.testing.assert_allclose(lat.min(0), [-g.finger_width / 0.02, -g.max_opening / 0.02, 0])
+    np.testing.assert_allclose(lat.max(0), [g.finger_width / 0.02, g.max_opening / 0.02,
+                                            g.finger_depth / 0.01])
+    for axis in range(3):
+        steps = np.diff(np.unique(lat[:, axis]))
+        assert steps.max() <= 1.0 + 1e-9
+
+
+def test_grasps_around_the_box_are_not_empty_and_grasps_in_air_are(grid):
+    x, y = BOX.xyz[0], BOX.xyz[1]
+    around = [top_down((x, y), TOP + 0.02),  # fingertips 2 cm down the sides
+              top_down((x, y), TOP + 0.035),  # tips 5 mm below the top
+              side(0.01)]  # palm 1 cm off the face: the pads straddle the box
+    air = [top_down((x, y), TOP + 0.07),  # tips 3 cm above the top
+           top_down((x + 0.13, y - 0.06), TOP + 0.02),  # beside the box, above the table
+           side(0.07)]  # tips 3 cm short of the face
+    assert not empty_grasps(around, grid, WORKSPACE).any()
+    assert empty_grasps(air, grid, WORKSPACE).all()
+    kept = drop_empty_grasps(air[:1] + around + air[1:], grid, WORKSPACE)
+    assert [id(g) for g in kept] == [id(g) for g in around]
+
+
+def test_near_the_table_counts_as_not_empty(grid):
+    # Beside the box but with the fingertips at the table top: the table is in the grid and a
+    # grasp there is not "air" (it would hit the table), so it is never a free negative.
+    g = top_down((BOX.xyz[0] + 0.13, BOX.xyz[1]), 0.05 + GripperSpec().finger_depth)
+    assert not empty_grasps([g], grid, WORKSPACE).any()
+
+
+def test_bad_grid_is_refused():
+    with pytest.raises(ValueError, match="resolution"):
+        empty_grasps([top_down((0.3, 0.0), 0.2)], np.zeros((20, 20, 20)), WORKSPACE)
