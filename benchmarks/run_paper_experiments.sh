@@ -11,8 +11,8 @@
 # Environment: SEED (0), WORKERS (parallel rounds, 2), DEVICE (cpu), RUNS (out/benchmark),
 # ROUNDS (empty = the paper's 147 / 100; set e.g. 10 for a quick look),
 # EXPERIMENTS (all four), BACKEND (local | ray), TABLES_OUT (benchmarks/results),
-# THRESHOLD (detection threshold, 0.9), REJECT_EMPTY (1: drop grasps that close on nothing,
-# not in the paper), MISCGRASP_OBJECTS_ROOT (../shared/objects).
+# THRESHOLD (detection threshold, 0.9), GEOMETRIC_CHECK (1: drop grasps that close on
+# nothing or collide, not in the paper), MISCGRASP_OBJECTS_ROOT (../shared/objects).
 # The EGAD-Single score needs benchmarks/results/egad_classes.csv (`miscgrasp egad-classes`).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -31,7 +31,7 @@ EXPERIMENTS=${EXPERIMENTS:-"egad-single pile-pile packed-packed egad-adv-pile"}
 export MISCGRASP_OBJECTS_ROOT=${MISCGRASP_OBJECTS_ROOT:-../shared/objects}
 rounds_flag=()
 if [ -n "${ROUNDS:-}" ]; then rounds_flag=(--rounds "$ROUNDS"); fi
-if [ -n "${REJECT_EMPTY:-}" ]; then rounds_flag+=(--reject-empty); fi
+if [ -n "${GEOMETRIC_CHECK:-}" ]; then rounds_flag+=(--geometric-check); fi
 
 for spec in "$@"; do
   name=${spec%%=*}

@@ -112,9 +112,9 @@ class GraspingConfig:
     tsdf_backend: str = "open3d"
     truncation_voxels: float = 4.0
     quality_threshold: float = 0.9
-    # Skip detected grasps whose fingers would close on no object voxel of the TSDF
-    # (learning/empty_grasps.py): a check on the observation, not part of VGN's detection.
-    reject_empty_grasps: bool = False
+    # Skip detected grasps whose fingers would close on no object voxel of the TSDF or whose
+    # gripper would enter one (learning/grasp_checks.py): not part of VGN's detection.
+    geometric_grasp_check: bool = False
     max_consecutive_failures: int = 2
     max_attempts: int = 12
     force_limit: float = 40.0

@@ -236,10 +236,12 @@ def test_checkpoint_from_before_up_kernel_loads_with_kernel_2(tmp_path):
         build_network("miscgrasp", up_kernel=3)
 
 
-def test_empty_grasp_negatives_lower_quality_in_free_space(tmp_path):
+@pytest.mark.parametrize("hardest", [0, 16])
+def test_geometric_negatives_lower_quality_in_free_space(tmp_path, hardest):
     """Labels only on the box (as real labels sit near surfaces) leave free space
-    unsupervised; band voxels beyond a gripper's reach hold no grasp, and with empty-grasp
-    negatives the network scores them far lower than without."""
+    unsupervised; band voxels beyond a gripper's reach hold no grasp, and with geometric
+    negatives (all failing band queries, or the hardest 16) the network scores them far lower
+    than without."""
     from scipy import ndimage
 
     from miscgrasp_drake.learning.detection import tsdf_band_mask
@@ -258,9 +260,13 @@ def test_empty_grasp_negatives_lower_quality_in_free_space(tmp_path):
 
     plain = train(_overfit_config("vgn", data, tmp_path / "plain"))
     with_empty = train(_overfit_config("vgn", data, tmp_path / "empty",
-                                       empty_queries_per_scene=32))
-    losses = [float(r["loss_empty"]) for r in _log_rows(tmp_path / "empty") if r["loss_empty"]]
-    assert losses[-1] < 0.7 * losses[0], losses
+                                       geometric_queries_per_scene=64,
+                                       geometric_hardest_per_scene=hardest))
+    # (The synthetic positives are palm-inside-the-box grasps that the collision check
+    # flags, so the geometric loss itself does not fall here; free space is what is tested.)
+    fractions = [float(r["geometric_fraction"]) for r in _log_rows(tmp_path / "empty")
+                 if r["geometric_fraction"]]
+    assert min(fractions) > 0.2
     q_plain, q_empty = free_space_quality(plain), free_space_quality(with_empty)
-    print(f"free-space quality: {q_plain:.3f} plain, {q_empty:.3f} with empty negatives")
+    print(f"free-space quality: {q_plain:.3f} plain, {q_empty:.3f} with geometric negatives")
     assert q_empty < 0.5 * q_plain, (q_empty, q_plain)

@@ -29,7 +29,7 @@ def _planner(args):
     if args.checkpoint:
         return network_planner(args.checkpoint, args.device, name=args.name,
                                truncation_voxels=args.truncation_voxels,
-                               threshold=args.threshold, reject_empty=args.reject_empty)
+                               threshold=args.threshold, geometric_check=args.geometric_check)
     if args.planner == "top-down":
         return TopDownPlanner(resolution=args.resolution)
     raise SystemExit("evaluate: give --checkpoint PATH or --planner top-down")
@@ -107,8 +107,8 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
                    help="TSDF truncation (default: the checkpoint's, else 4)")
     p.add_argument("--threshold", type=float, default=0.9,
                    help="detection quality threshold (paper and VGN: 0.9)")
-    p.add_argument("--reject-empty", action="store_true", dest="reject_empty",
-                   help="drop grasps that close on no object voxel (not in the paper)")
+    p.add_argument("--geometric-check", action="store_true", dest="geometric_check",
+                   help="drop grasps that close on nothing or collide (not in the paper)")
     p.add_argument("--name", help="method label in outputs (default: network name)")
     p.add_argument("--device", default="cpu")
     p.add_argument("--rounds", type=int, help="default: the experiment's (147 or 100)")

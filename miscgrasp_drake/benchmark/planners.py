@@ -111,8 +111,8 @@ class NetworkPlanner:
         truncation_voxels: TSDF truncation for the observation (VGN 4, authors' code 8);
             None reads ``truncation_voxels`` from the checkpoint's training config, else 4.
         name: label in logs and tables (default: the checkpoint's network name).
-        reject_empty: drop grasps whose closing volume holds no object voxel of the TSDF
-            (``learning.empty_grasps``); off by default, as in the paper's protocol.
+        geometric_check: drop grasps that close on no object voxel of the TSDF or put the
+            gripper into one (``learning.grasp_checks``); off by default, as in the paper.
     """
 
     checkpoint: str
@@ -121,7 +121,7 @@ class NetworkPlanner:
     max_width: float | None = None
     truncation_voxels: float | None = None
     name: str | None = None
-    reject_empty: bool = False
+    geometric_check: bool = False
     _net: object = dc.field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
@@ -167,10 +167,10 @@ class NetworkPlanner:
         max_width = GripperSpec().max_opening if self.max_width is None else self.max_width
         grasps = detect_grasps(q, rot, width, workspace=obs.workspace, tsdf=obs.tsdf,
                                threshold=self.threshold, max_width=max_width)
-        if self.reject_empty:
-            from miscgrasp_drake.learning.empty_grasps import drop_empty_grasps
+        if self.geometric_check:
+            from miscgrasp_drake.learning.grasp_checks import drop_failing_grasps
 
-            grasps = drop_empty_grasps(grasps, obs.tsdf, obs.workspace)
+            grasps = drop_failing_grasps(grasps, obs.tsdf, obs.workspace)
         return grasps
 
 

@@ -303,7 +303,7 @@ class GraspDataset:
 
     def sample(self, index: int, rng: np.random.Generator, *, positives: int = 8,
                negatives: int = 16, augment: bool = True,
-               occupancy_points: int = 0, empty_queries: int = 0) -> dict[str, np.ndarray]:
+               occupancy_points: int = 0, band_queries: int = 0) -> dict[str, np.ndarray]:
         """One scene with ``positives + negatives`` grasps (with replacement when short).
 
         A scene lacking positives (negatives) fills those slots with the other label.
@@ -311,9 +311,9 @@ class GraspDataset:
         the chosen grasps within [0.15, 0.85] of the height, applied to the grid, the grasp
         positions and orientations, and the occupancy points alike.
 
-        ``empty_queries`` > 0 adds ``empty_points`` (K, 3): voxels drawn uniformly from the
+        ``band_queries`` > 0 adds ``band_points`` (K, 3): voxels drawn uniformly from the
         detection band of the (augmented) grid, where training checks the network's own
-        grasps for an empty closing volume (``learning.empty_grasps``).
+        grasps by geometry (``learning.grasp_checks``).
         """
         g = self.grasps(index)
         pos_idx, neg_idx = np.flatnonzero(g.labels > 0.5), np.flatnonzero(g.labels <= 0.5)
@@ -350,8 +350,8 @@ class GraspDataset:
             if occ is not None:
                 occ_pts = both[len(points):]
         out["tsdf"] = grid[None].astype(np.float32)
-        if empty_queries > 0:
-            out["empty_points"] = self._band_voxels(grid, rng, empty_queries)
+        if band_queries > 0:
+            out["band_points"] = self._band_voxels(grid, rng, band_queries)
         out["points"] = points.astype(np.float32)
         out["rotations"] = rot.astype(np.float32)
         out["widths"] = g.widths[sel]

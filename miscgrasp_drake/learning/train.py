@@ -34,7 +34,7 @@ import yaml
 from torch import nn
 from tqdm import tqdm
 
-from miscgrasp_drake.geometry import GripperSpec
+from miscgrasp_drake.geometry import GripperSpec, Workspace
 from miscgrasp_drake.learning.checkpoint import (
     CheckpointError,
     atomic_write,
@@ -47,7 +47,7 @@ from miscgrasp_drake.learning.checkpoint import (
 from miscgrasp_drake.learning.config import NetConfig, to_network_input
 from miscgrasp_drake.learning.contrastive import ContrastiveModule
 from miscgrasp_drake.learning.dataset import FuseFn, GraspDataset, collate
-from miscgrasp_drake.learning.empty_grasps import closing_lattice, empty_grasp_mask
+from miscgrasp_drake.learning.grasp_checks import closing_lattice, geometric_failure_mask
 from miscgrasp_drake.learning.losses import grasp_losses, rotation_error_deg
 from miscgrasp_drake.learning.networks import build_network, net_config
 
@@ -55,7 +55,7 @@ log = logging.getLogger(__name__)
 
 LOG_COLUMNS = [
     "step", "lr", "loss", "loss_grasp", "loss_quality", "loss_rotation", "loss_width",
-    "loss_occupancy", "loss_contrast", "loss_empty", "empty_fraction", "val_loss",
+    "loss_occupancy", "loss_contrast", "loss_geometric", "geometric_fraction", "val_loss",
     "val_accuracy", "val_precision",
     "val_recall", "val_rotation_error_deg", "val_width_error_vox", "val_width_error_mm",
     "elapsed_s",
@@ -78,10 +78,13 @@ class TrainConfig:
         occupancy_points: occupancy queries per scene for networks with an occupancy head.
         lr_initial, lr_max, pct_start: one-cycle schedule (paper 4e-5 → 4e-4).
         contrast_weight: weight of the contrastive loss (paper 0.5).
-        empty_queries_per_scene: band voxels per scene where the network's own grasp is
-            checked for an empty closing volume and, if empty, trained as a negative
-            (``learning.empty_grasps``; 0, the paper's training, turns it off).
-        empty_weight: weight of that loss (BCE toward 0, averaged over the empty grasps).
+        geometric_queries_per_scene: band voxels per scene where the network's own grasp is
+            checked by geometry (empty closing volume, or gripper in collision;
+            ``learning.grasp_checks``) and, if it fails, trained as a negative (0, the
+            paper's training, turns it off).
+        geometric_hardest_per_scene: train only this many highest-scoring failing grasps
+            of each scene (hard negatives; 0: all failing grasps of the queries).
+        geometric_weight: weight of that loss (BCE toward 0, averaged over those grasps).
         val_fraction: scenes held out for validation (paper 100 of 5,100).
         val_every, val_max_scenes: validation period (steps) and size.
         checkpoint_every, keep_checkpoints: checkpoint period (steps) and how many to keep.
@@ -110,8 +113,9 @@ class TrainConfig:
     lr_max: float = 4e-4
     pct_start: float = 0.3
     contrast_weight: float = 0.5
-    empty_queries_per_scene: int = 0
-    empty_weight: float = 1.0
+    geometric_queries_per_scene: int = 0
+    geometric_hardest_per_scene: int = 0
+    geometric_weight: float = 1.0
     val_fraction: float = 0.02
     val_every: int = 1000
     val_max_scenes: int = 100
@@ -163,13 +167,15 @@ class TrainModule(nn.Module):
     """Network + contrastive module, so one DDP wrapper covers both."""
 
     def __init__(self, net: nn.Module, contrast: ContrastiveModule | None, contrast_weight: float,
-                 empty_weight: float = 1.0):
+                 geometric_weight: float = 1.0, geometric_hardest: int = 0):
         super().__init__()
         self.net = net
         self.contrast = contrast
         self.contrast_weight = contrast_weight
-        self.empty_weight = empty_weight
+        self.geometric_weight = geometric_weight
+        self.geometric_hardest = geometric_hardest
         cfg = net.config
+        self.workspace = Workspace(size=cfg.workspace_size, resolution=cfg.resolution)
         self.register_buffer("lattice", torch.from_numpy(
             closing_lattice(GripperSpec(), cfg.workspace_size / cfg.resolution)).float(),
             persistent=False)
@@ -178,29 +184,36 @@ class TrainModule(nn.Module):
         x = to_network_input(batch["tsdf"], self.net.config.input_convention)
         occ = batch.get("occupancy_points")
         points = batch["points"]
-        empty_points = batch.get("empty_points")
-        if empty_points is not None:  # one forward pass for labelled and empty queries
-            points = torch.cat([points, empty_points], dim=1)
+        band_points = batch.get("band_points")
+        if band_points is not None:  # one forward pass for labelled and band queries
+            points = torch.cat([points, band_points], dim=1)
         pred = self.net.forward_at(x, points, occ)
-        if empty_points is not None:
+        if band_points is not None:
             m = batch["points"].shape[1]
-            q_empty, rot_empty = pred["quality"][:, m:], pred["rotation"][:, m:]
+            q_band, rot_band = pred["quality"][:, m:], pred["rotation"][:, m:]
             pred = {**pred, "quality": pred["quality"][:, :m],
                     "rotation": pred["rotation"][:, :m], "width": pred["width"][:, :m]}
         losses = grasp_losses(pred, batch)
         z_pos = None
         total = losses["loss_grasp"]
-        if empty_points is not None:
+        if band_points is not None:
             unit = (batch["tsdf"] if self.net.config.input_convention == "unit"
                     else (batch["tsdf"] + 1.0) / 2.0)
             with torch.no_grad():  # the orientation is the network's, not a target
-                empty = empty_grasp_mask(unit, empty_points, rot_empty.detach(),
-                                         self.lattice).float()
-            bce = F.binary_cross_entropy_with_logits(q_empty.float(), torch.zeros_like(empty),
+                fails = geometric_failure_mask(unit, band_points, rot_band.detach(),
+                                               self.lattice, self.workspace).float()
+            losses["geometric_fraction"] = fails.mean()
+            logits = q_band.float()
+            if 0 < self.geometric_hardest < logits.shape[1]:
+                # Hard negatives: the failing grasps the network scores highest are the ones
+                # detection would pick; uniform band voxels are mostly far, easy free space.
+                ranked = torch.where(fails > 0, logits.detach(), torch.full_like(logits, -1e9))
+                idx = ranked.topk(self.geometric_hardest, dim=1).indices
+                logits, fails = logits.gather(1, idx), fails.gather(1, idx)
+            bce = F.binary_cross_entropy_with_logits(logits, torch.zeros_like(fails),
                                                      reduction="none")
-            losses["loss_empty"] = (empty * bce).sum() / empty.sum().clamp(min=1)
-            losses["empty_fraction"] = empty.mean()
-            total = total + self.empty_weight * losses["loss_empty"]
+            losses["loss_geometric"] = (fails * bce).sum() / fails.sum().clamp(min=1)
+            total = total + self.geometric_weight * losses["loss_geometric"]
         if self.contrast is not None:
             lc, z_pos = self.contrast.loss(pred["features"], batch["points"], batch["labels"],
                                            batch["valid"])
@@ -314,7 +327,7 @@ def plot_log(log_path: Path, png_path: Path) -> None:
 
     fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(11, 4))
     for key in ("loss", "loss_grasp", "loss_quality", "loss_rotation", "loss_width", "loss_contrast",
-                "loss_occupancy", "loss_empty", "val_loss"):
+                "loss_occupancy", "loss_geometric", "val_loss"):
         s, v = series(key)
         if s:
             ax0.plot(s, v, label=key, marker="o" if key == "val_loss" else None)
@@ -395,7 +408,8 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
     net = build_network(config).to(device)
     contrast = (ContrastiveModule(config, net.feature_channels, cfg.seed).to(device)
                 if config.contrast != "none" else None)
-    module = TrainModule(net, contrast, cfg.contrast_weight, cfg.empty_weight).to(device)
+    module = TrainModule(net, contrast, cfg.contrast_weight, cfg.geometric_weight,
+                         cfg.geometric_hardest_per_scene).to(device)
     optimizer = torch.optim.Adam(module.parameters(), lr=cfg.lr_initial)
     scheduler = torch.optim.lr_scheduler.OneCycleLR(
         optimizer, max_lr=cfg.lr_max, total_steps=steps, pct_start=cfg.pct_start,
@@ -469,7 +483,7 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
             batch = collate([train_data.sample(
                 int(i), rng, positives=cfg.positives_per_scene,
                 negatives=cfg.negatives_per_scene, augment=cfg.augment,
-                occupancy_points=occ_points, empty_queries=cfg.empty_queries_per_scene)
+                occupancy_points=occ_points, band_queries=cfg.geometric_queries_per_scene)
                 for i in scenes])
             batch = {k: v.to(device, non_blocking=True) for k, v in batch.items()}
             with torch.autocast(device.type, dtype=amp_dtype, enabled=use_amp):

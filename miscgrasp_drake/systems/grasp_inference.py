@@ -11,7 +11,7 @@ from pydrake.systems.framework import LeafSystem
 
 from miscgrasp_drake.geometry import Workspace
 from miscgrasp_drake.learning.detection import detect_grasps
-from miscgrasp_drake.learning.empty_grasps import drop_empty_grasps
+from miscgrasp_drake.learning.grasp_checks import drop_failing_grasps
 
 logger = logging.getLogger(__name__)
 
@@ -52,13 +52,13 @@ class GraspInference(LeafSystem):
         threshold: detection threshold on quality (VGN: 0.9).
         device: torch device for the network.
         max_grasps: keep at most this many.
-        reject_empty: drop grasps whose closing volume holds no object voxel of the TSDF
-            (``learning.empty_grasps``; not part of VGN's detection).
+        geometric_check: drop grasps that close on no object voxel of the TSDF or put the
+            gripper into one (``learning.grasp_checks``; not part of VGN's detection).
     """
 
     def __init__(self, net, *, workspace: Workspace, threshold: float = 0.9,
                  device: str = "cpu", max_grasps: int | None = 32, planner=None,
-                 reject_empty: bool = False):
+                 geometric_check: bool = False):
         super().__init__()
         # ``planner`` (tsdf grid → ranked grasps) replaces the network: baselines, tests.
         self._planner = planner
@@ -70,7 +70,7 @@ class GraspInference(LeafSystem):
         self._threshold = threshold
         self._device = device
         self._max_grasps = max_grasps
-        self._reject_empty = reject_empty
+        self._geometric_check = geometric_check
         n = workspace.resolution
         self.DeclareAbstractInputPort("tsdf", AbstractValue.Make(np.zeros((n, n, n), np.float32)))
         self.DeclareAbstractOutputPort("grasps", lambda: AbstractValue.Make(GraspDetections()),
@@ -93,9 +93,9 @@ class GraspInference(LeafSystem):
         quality, rotation, width = predict_volumes(self._net, tsdf, device=self._device)
         grasps = detect_grasps(quality, np.moveaxis(rotation, -1, 0), width,
                                workspace=self._workspace, tsdf=tsdf, threshold=self._threshold,
-                               max_grasps=None if self._reject_empty else self._max_grasps)
-        if self._reject_empty:
-            grasps = drop_empty_grasps(grasps, tsdf, self._workspace)[: self._max_grasps]
+                               max_grasps=None if self._geometric_check else self._max_grasps)
+        if self._geometric_check:
+            grasps = drop_failing_grasps(grasps, tsdf, self._workspace)[: self._max_grasps]
         elapsed = time.perf_counter() - start
         logger.info("inference: %d grasps in %.0f ms (best q=%.3f)", len(grasps), 1000 * elapsed,
                     grasps[0].quality if grasps else float("nan"))

@@ -1,4 +1,4 @@
-"""Empty-grasp test on a fused TSDF of a known box, and its use as a training negative."""
+"""Geometric grasp checks (empty closing volume, gripper collision) on a fused box TSDF."""
 
 import numpy as np
 import pytest
@@ -7,10 +7,12 @@ from scipy.spatial.transform import Rotation
 from test_perception_scenes import INTRINSICS, WORKSPACE, box_scene, render_scene
 
 from miscgrasp_drake.geometry import Grasp, GripperSpec
-from miscgrasp_drake.learning.empty_grasps import (
+from miscgrasp_drake.learning.grasp_checks import (
     closing_lattice,
-    drop_empty_grasps,
+    colliding_grasps,
+    drop_failing_grasps,
     empty_grasps,
+    geometric_failure_mask,
     quat_xyzw_to_matrix,
 )
 from miscgrasp_drake.perception.tsdf import fuse_views
@@ -70,8 +72,26 @@ def test_grasps_around_the_box_are_not_empty_and_grasps_in_air_are(grid):
            side(0.07)]  # tips 3 cm short of the face
     assert not empty_grasps(around, grid, WORKSPACE).any()
     assert empty_grasps(air, grid, WORKSPACE).all()
-    kept = drop_empty_grasps(air[:1] + around + air[1:], grid, WORKSPACE)
-    assert [id(g) for g in kept] == [id(g) for g in around]
+
+
+def test_only_grasps_that_neither_close_on_air_nor_collide_are_kept(grid):
+    x, y = BOX.xyz[0], BOX.xyz[1]
+    good = [top_down((x, y), TOP + 0.02), top_down((x, y), TOP + 0.035)]
+    # Closing along the 10 cm side: the 8.5 cm-open fingers come down inside the box.
+    colliding = [top_down((x, y), TOP + 0.02, yaw=YAW + np.pi / 2)]
+    air = [top_down((x, y), TOP + 0.07)]
+    assert colliding_grasps(colliding, grid, WORKSPACE).all()
+    assert not colliding_grasps(good + air, grid, WORKSPACE).any()
+    kept = drop_failing_grasps(air + good[:1] + colliding + good[1:], grid, WORKSPACE)
+    assert [id(g) for g in kept] == [id(g) for g in good]
+    # The batched training form agrees (points in voxels, quaternions xyzw).
+    grasps = good + colliding + air
+    pts = torch.tensor(WORKSPACE.world_to_voxel(np.array([g.position for g in grasps])))[None]
+    quats = torch.tensor(Rotation.from_matrix(np.array([g.rotation for g in grasps])).as_quat())
+    lattice = torch.from_numpy(closing_lattice(GripperSpec(), WORKSPACE.voxel_size))
+    fails = geometric_failure_mask(torch.from_numpy(grid)[None, None], pts.float(),
+                                   quats[None].float(), lattice, WORKSPACE)
+    assert fails[0].tolist() == [False, False, True, True]
 
 
 def test_near_the_table_counts_as_not_empty(grid):

@@ -1,4 +1,9 @@
-"""Empty grasps: a grasp whose closing volume holds nothing of the observed scene.
+"""Grasps that fail by geometry alone, known from the TSDF without simulation.
+
+* **empty**: the closing volume holds nothing of the observed scene.
+* **colliding**: a gripper check point (the paper's five keypoints and finger samples, at the
+  grasp and at the pre-grasp; ``geometry.keypoints``) lies inside an observed object. This is
+  data generation's pre-pruning rule, so such grasps are labelled negative in the data too.
 
 The fingers of grasp ``(R, p)`` sweep the box ``|x| ≤ w/2, |y| ≤ opening/2, 0 ≤ z ≤ depth`` of
 the grasp frame (``geometry.types``). When no voxel inside an object (the TSDF's inside band)
@@ -8,10 +13,11 @@ TSDF alone, without simulation.
 Why this exists: grasp labels sit near object surfaces, so a network is never told what
 quality to give the rest of the band that detection scores (up to ~6 cm into free space at
 40³). Trained on a few hundred scenes, MISCGrasp put its best scores there: on procedural
-3-object piles 29 of its 30 top-5 grasps were NOTHING_GRASPED, all at voxels more than a
-truncation distance from any surface. Training adds such grasps as negatives at band voxels,
-with the network's *own* predicted orientation (quality means "the predicted grasp here
-works", which is how detection reads it); see ``TrainConfig.empty_queries_per_scene``.
+3-object piles 26 of its 30 top-5 grasps were NOTHING_GRASPED, all at voxels more than a
+truncation distance from any surface. Training adds such grasps (and colliding ones) as
+negatives at band voxels, with the network's *own* predicted orientation (quality means "the
+predicted grasp here works", which is how detection reads it); see
+``TrainConfig.geometric_queries_per_scene``.
 
 Grids are in the *unit* convention (``perception.tsdf``): inside band ``0.001 < t < 0.5``.
 """
@@ -27,6 +33,7 @@ import torch.nn.functional as F
 from scipy.spatial.transform import Rotation
 
 from miscgrasp_drake.geometry import Grasp, GripperSpec, Workspace
+from miscgrasp_drake.geometry.keypoints import tsdf_collision_mask
 
 logger = logging.getLogger(__name__)
 
@@ -114,11 +121,38 @@ def empty_grasps(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Work
     return m[0].numpy()
 
 
-def drop_empty_grasps(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Workspace,
-                      gripper: GripperSpec | None = None) -> list[Grasp]:
-    """``grasps`` without those whose closing volume is empty (order kept)."""
-    empty = empty_grasps(grasps, unit_grid, workspace, gripper)
-    if empty.any():
-        logger.debug("dropped %d of %d grasps that close on nothing", int(empty.sum()),
-                     len(grasps))
-    return [g for g, e in zip(grasps, empty, strict=True) if not e]
+def colliding_grasps(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Workspace,
+                     gripper: GripperSpec | None = None) -> np.ndarray:
+    """(M,) bool: which grasps put a gripper check point inside an observed object."""
+    if len(grasps) == 0:
+        return np.zeros(0, dtype=bool)
+    return tsdf_collision_mask(np.array([g.rotation for g in grasps]),
+                               np.array([g.position for g in grasps]), unit_grid, workspace,
+                               gripper)
+
+
+def drop_failing_grasps(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Workspace,
+                        gripper: GripperSpec | None = None) -> list[Grasp]:
+    """``grasps`` without the empty and the colliding ones (order kept)."""
+    bad = (empty_grasps(grasps, unit_grid, workspace, gripper)
+           | colliding_grasps(grasps, unit_grid, workspace, gripper))
+    if bad.any():
+        logger.debug("dropped %d of %d grasps that close on nothing or collide",
+                     int(bad.sum()), len(grasps))
+    return [g for g, b in zip(grasps, bad, strict=True) if not b]
+
+
+def geometric_failure_mask(unit_grid: torch.Tensor, points: torch.Tensor, quats: torch.Tensor,
+                           lattice: torch.Tensor, workspace: Workspace,
+                           gripper: GripperSpec | None = None) -> torch.Tensor:
+    """(B, M) bool: empty or colliding, for training batches (voxel-coordinate points).
+
+    ``workspace`` is the grid's (its origin is irrelevant: points are in voxels).
+    """
+    empty = empty_grasp_mask(unit_grid, points, quats, lattice)
+    R = quat_xyzw_to_matrix(quats.float()).cpu().numpy()
+    p = workspace.voxel_to_world(points.cpu().numpy().astype(np.float64))
+    grids = unit_grid[:, 0].cpu().numpy()
+    coll = np.stack([tsdf_collision_mask(R[b].astype(np.float64), p[b], grids[b], workspace,
+                                         gripper) for b in range(len(grids))])
+    return empty | torch.from_numpy(coll).to(empty.device)
