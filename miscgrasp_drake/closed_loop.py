@@ -191,9 +191,20 @@ def run_declutter_round(scenario: Scenario, scene: SceneDescription, assets, *,
     start = time.perf_counter()
     simulator.Initialize()
     t = 0.0
+    diverged = None
     while t < max_sim_time:
         t += 0.5
-        simulator.AdvanceTo(t)
+        try:
+            simulator.AdvanceTo(t)
+        except RuntimeError as e:
+            # Contact can blow up (NaN poses) when a grasp wedges an object; end the round
+            # with what it did rather than a traceback from inside Drake.
+            if "non-finite" not in str(e) and "NaN" not in str(e):
+                raise
+            diverged = str(e).splitlines()[0]
+            logger.warning("declutter round: the simulation diverged at t=%.1f s (%s); "
+                           "ending the round", context.get_time(), diverged)
+            break
         if h.executive.state(exec_context).mode == Mode.DONE:
             break
     wall = time.perf_counter() - start
@@ -207,12 +218,18 @@ def run_declutter_round(scenario: Scenario, scene: SceneDescription, assets, *,
     lo = np.asarray(h.workspace.origin)
     for i in scene.active_objects:
         total += 1
+        if diverged is not None:
+            continue  # the state holds NaNs: count only the grasps that succeeded
         body = plant.GetBodyByName("body", plant.GetModelInstanceByName(f"object_{i:02d}"))
         p = plant.EvalBodyPoseInWorld(plant_context, body).translation()
         if not (np.all(p[:2] >= lo[:2]) and np.all(p[:2] <= lo[:2] + h.workspace.size)):
             removed += 1
+    if diverged is not None:
+        removed = sum(a["outcome"] == "SUCCESS" for a in state.attempts_log)
     reason = state.policy.stop_reason
-    if reason is StopReason.RUNNING:
+    if diverged is not None:
+        reason_name = "SIMULATION_DIVERGED"
+    elif reason is StopReason.RUNNING:
         reason_name = "TIME_LIMIT"
     else:
         reason_name = reason.name

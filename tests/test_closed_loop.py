@@ -92,6 +92,30 @@ def test_closed_loop_removes_objects_with_a_top_down_planner():
 
 
 
+def test_a_diverging_simulation_ends_the_round_with_a_named_reason(monkeypatch):
+    """NaN poses from contact (seen once in eight VGN rounds) end the round, not the run."""
+    from pydrake.systems.analysis import Simulator
+
+    scenario = load_scenario(SCENARIO)
+    _, ws = workspace_in_world(scenario)
+    scene, assets = build_scene(load_object_set("procedural"),
+                                SceneConfig(scene_type="pile", fixed_count=3), seed=0)
+    advance = Simulator.AdvanceTo
+
+    def diverge_after_12s(self, t):
+        if t > 12.0:
+            raise RuntimeError("SceneGraph encountered a non-finite value (e.g., NaN or "
+                               "infinity) on a pose input port.")
+        return advance(self, t)
+
+    monkeypatch.setattr(Simulator, "AdvanceTo", diverge_after_12s)
+    result = run_declutter_round(scenario, scene, assets, planner=top_down_planner(ws),
+                                 max_sim_time=60.0)
+    assert result.stop_reason == "SIMULATION_DIVERGED"
+    assert result.sim_time == pytest.approx(12.0)
+    assert result.removed == result.successes
+
+
 def test_released_checkpoint_runs_the_closed_loop():
     """The main job's wiring with the released MISCGrasp checkpoint: it loads, scans, infers
     and stops by the protocol's rules. (That it *removes* an object does not hold yet for the

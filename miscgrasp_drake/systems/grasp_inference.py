@@ -9,7 +9,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from miscgrasp_drake.geometry import Workspace
+from miscgrasp_drake.geometry import GripperSpec, Workspace
 from miscgrasp_drake.learning.detection import detect_grasps
 from miscgrasp_drake.learning.grasp_checks import drop_failing_grasps
 
@@ -71,6 +71,9 @@ class GraspInference(LeafSystem):
         self._device = device
         self._max_grasps = max_grasps
         self._geometric_check = geometric_check
+        # The 2F-85 opens 85 mm; VGN's 70 mm limit would mask this gripper's widest grasps
+        # (the benchmark's NetworkPlanner uses the same limit).
+        self._max_width = GripperSpec().max_opening
         n = workspace.resolution
         self.DeclareAbstractInputPort("tsdf", AbstractValue.Make(np.zeros((n, n, n), np.float32)))
         self.DeclareAbstractOutputPort("grasps", lambda: AbstractValue.Make(GraspDetections()),
@@ -93,6 +96,7 @@ class GraspInference(LeafSystem):
         quality, rotation, width = predict_volumes(self._net, tsdf, device=self._device)
         grasps = detect_grasps(quality, np.moveaxis(rotation, -1, 0), width,
                                workspace=self._workspace, tsdf=tsdf, threshold=self._threshold,
+                               max_width=self._max_width,
                                max_grasps=None if self._geometric_check else self._max_grasps)
         if self._geometric_check:
             grasps = drop_failing_grasps(grasps, tsdf, self._workspace)[: self._max_grasps]
