@@ -119,6 +119,11 @@ grasping:
   # 0.9 in the paper; the CPU-trained release (520 scenes, 1,200 steps) peaks below 0.9 on
   # held-out scenes (MISCGrasp 0.87, VGN 0.90), see models/checkpoints/MODEL_CARD.md.
   quality_threshold: 0.7
+  # Skip grasps that would close on no object voxel or put the gripper into one (not in
+  # VGN's detection). Off: with the six-view benchmark TSDF it raised VGN's top-1 success
+  # from 0.31 to 0.37 (benchmarks/results/grasp_checks.md), but in this loop's three-camera
+  # TSDF it removed grasps that work (VGN, seeds 0-7: 6 objects removed with it, 8 without).
+  geometric_grasp_check: false
   max_consecutive_failures: 2
   max_attempts: 12
   force_limit: 40.0

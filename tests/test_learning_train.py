@@ -270,3 +270,16 @@ def test_geometric_negatives_lower_quality_in_free_space(tmp_path, hardest):
     q_plain, q_empty = free_space_quality(plain), free_space_quality(with_empty)
     print(f"free-space quality: {q_plain:.3f} plain, {q_empty:.3f} with geometric negatives")
     assert q_empty < 0.5 * q_plain, (q_empty, q_plain)
+
+
+def test_fine_tuning_starts_from_the_given_weights(misc_run, tmp_path):
+    result, data = misc_run
+    tuned = train(_overfit_config("miscgrasp", data, tmp_path / "ft", steps=1, lr_initial=1e-12,
+                                  lr_max=1e-11, init_weights=str(result.checkpoint)))
+    grid = GraspDataset([str(data)], split="all").tsdf(0)
+    q0, _, _ = predict_volumes(load_network(result.checkpoint), grid)
+    q1, _, _ = predict_volumes(tuned.net, grid)
+    np.testing.assert_allclose(q1, q0, atol=1e-4)
+    with pytest.raises(CheckpointError, match="different network"):
+        train(_overfit_config("vgn", data, tmp_path / "bad", steps=1,
+                              init_weights=str(result.checkpoint)))

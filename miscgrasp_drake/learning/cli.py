@@ -37,6 +37,8 @@ def register_cli(subparsers: argparse._SubParsersAction) -> argparse.ArgumentPar
     p.add_argument("--val-every", type=int, dest="val_every")
     p.add_argument("--checkpoint-every", type=int, dest="checkpoint_every")
     p.add_argument("--num-threads", type=int, dest="num_threads")
+    p.add_argument("--init-weights", dest="init_weights",
+                   help="start a fresh run from this checkpoint's weights (fine-tuning)")
     p.add_argument("--no-resume", action="store_false", dest="resume", default=None,
                    help="start afresh even if --out holds a checkpoint")
     p.add_argument("--no-amp", action="store_false", dest="amp", default=None)
@@ -51,7 +53,7 @@ def config_from_args(args: argparse.Namespace):
 
     base = TrainConfig.from_yaml(args.config).to_dict() if args.config else TrainConfig().to_dict()
     for key in ("model", "out", "steps", "epochs", "seed", "device", "val_every",
-                "checkpoint_every", "num_threads", "resume", "amp", "progress"):
+                "checkpoint_every", "num_threads", "init_weights", "resume", "amp", "progress"):
         value = getattr(args, key, None)
         if value is not None:
             base[key] = value

@@ -95,6 +95,8 @@ class TrainConfig:
         amp: mixed precision on CUDA (bf16 where supported, else fp16 with loss scaling).
         num_threads: torch CPU threads (None leaves torch's default).
         resume: continue from ``out``'s latest checkpoint when there is one.
+        init_weights: a checkpoint of the same network whose weights start a fresh run
+            (fine-tuning; optimiser and schedule start anew). Ignored when resuming.
         progress: show a tqdm progress bar.
         grad_clip: max gradient norm (None: no clipping).
     """
@@ -128,6 +130,7 @@ class TrainConfig:
     amp: bool = True
     num_threads: int | None = None
     resume: bool = True
+    init_weights: str | None = None
     progress: bool = True
     grad_clip: float | None = None
 
@@ -420,6 +423,15 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
 
     start_step = 0
     latest = latest_checkpoint(run_dir) if cfg.resume else None
+    if latest is None and cfg.init_weights:
+        init_config, _, init_step, tensors = read_checkpoint(cfg.init_weights)
+        if init_config != config:
+            raise CheckpointError(
+                f"init_weights {cfg.init_weights} is a different network ({init_config.name}, "
+                f"resolution {init_config.resolution}) from the one configured ({config.name})")
+        load_state_checked(net, {k: v.float() for k, v in tensors.items()}, cfg.init_weights)
+        log.info("initialised %s from %s (its step %d)", config.name, cfg.init_weights,
+                 init_step)
     if latest is not None:
         saved_config, _, saved_step, tensors = read_checkpoint(latest["weights"])
         if saved_config != config:

@@ -7,12 +7,6 @@ lr_initial: 4.0e-5
 lr_max: 4.0e-4
 pct_start: 0.3
 contrast_weight: 0.5
-# Not in the paper: 512 band voxels per scene where the network's own grasp is checked by
-# geometry (closes on no object voxel, or the gripper enters one: learning/grasp_checks.py);
-# the 32 highest-scoring failures of each scene are trained as negatives. Without it the
-# second release put its best MISCGrasp scores on grasps that close on air.
-geometric_queries_per_scene: 512
-geometric_hardest_per_scene: 32
 val_fraction: 0.1
 val_every: 200
 val_max_scenes: 20
