@@ -123,7 +123,7 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
                         fusion.GetInputPort(f"camera_info_{i}"))
     inference = builder.AddNamedSystem("grasp_inference", GraspInference(
         net, workspace=ws, threshold=g.quality_threshold, device=g.device, planner=planner,
-        geometric_check=g.geometric_grasp_check))
+        geometric_check=g.geometric_grasp_check, truncation_voxels=g.truncation_voxels))
     builder.Connect(fusion.GetOutputPort("tsdf"), inference.GetInputPort("tsdf"))
     config = ExecutiveConfig(observe_joints=list(g.observe_joints),
                              place_position=list(g.place_position), force_limit=g.force_limit,

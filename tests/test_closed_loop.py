@@ -116,15 +116,18 @@ def test_a_diverging_simulation_ends_the_round_with_a_named_reason(monkeypatch):
     assert result.removed == result.successes
 
 
-def test_released_checkpoint_runs_the_closed_loop():
-    """The main job's wiring with the released MISCGrasp checkpoint: it loads, scans, infers
-    and stops by the protocol's rules. (That it *removes* an object does not hold yet for the
-    CPU-trained release: see models/checkpoints/MODEL_CARD.md.)"""
+def test_released_checkpoint_removes_an_object_in_the_closed_loop():
+    """The main job with the released MISCGrasp checkpoint and a fixed seed: the diagram
+    scans, infers, grasps and removes at least one of three objects, by the protocol's rules.
+    (Seeds 0-7 on this machine: objects removed by a grasp in 4 of 8 rounds; MODEL_CARD.md.)"""
     scenario = load_scenario(SCENARIO)
     resolve_checkpoint(scenario.grasping.checkpoint)  # shipped in models/checkpoints
     scene, assets = build_scene(load_object_set("procedural"),
                                 SceneConfig(scene_type="pile", fixed_count=3), seed=0)
     result = run_declutter_round(scenario, scene, assets, max_sim_time=60.0)
+    assert result.objects == 3
+    assert result.removed >= 1, result
+    assert result.successes >= 1, result
     assert result.stop_reason in ("WORKSPACE_CLEAR", "FAILURE_LIMIT", "NO_GRASP")
     assert all(a["quality"] is None or a["quality"] >= scenario.grasping.quality_threshold
                for a in result.attempts)

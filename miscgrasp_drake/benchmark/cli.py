@@ -29,7 +29,8 @@ def _planner(args):
     if args.checkpoint:
         return network_planner(args.checkpoint, args.device, name=args.name,
                                truncation_voxels=args.truncation_voxels,
-                               threshold=args.threshold, geometric_check=args.geometric_check)
+                               threshold=args.threshold, geometric_check=args.geometric_check,
+                               band_dilation=args.band_dilation)
     if args.planner == "top-down":
         return TopDownPlanner(resolution=args.resolution)
     raise SystemExit("evaluate: give --checkpoint PATH or --planner top-down")
@@ -107,6 +108,9 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
                    help="TSDF truncation (default: the checkpoint's, else 4)")
     p.add_argument("--threshold", type=float, default=0.9,
                    help="detection quality threshold (paper and VGN: 0.9)")
+    p.add_argument("--band-dilation", type=int, dest="band_dilation",
+                   help="valid-band dilation in voxels (default: up to one finger depth from "
+                        "the surface; VGN's rule at 40³ is 2)")
     p.add_argument("--geometric-check", action="store_true", dest="geometric_check",
                    help="drop grasps that close on nothing or collide (not in the paper)")
     p.add_argument("--name", help="method label in outputs (default: network name)")

@@ -113,6 +113,8 @@ class NetworkPlanner:
         name: label in logs and tables (default: the checkpoint's network name).
         geometric_check: drop grasps that close on no object voxel of the TSDF or put the
             gripper into one (``learning.grasp_checks``); off by default, as in the paper.
+        band_dilation: voxels the valid band extends past the TSDF's outside band; None:
+            ``detection.gripper_band_dilation`` (up to one finger depth from the surface).
     """
 
     checkpoint: str
@@ -122,6 +124,7 @@ class NetworkPlanner:
     truncation_voxels: float | None = None
     name: str | None = None
     geometric_check: bool = False
+    band_dilation: int | None = None
     _net: object = dc.field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
@@ -155,7 +158,7 @@ class NetworkPlanner:
         return self._net
 
     def __call__(self, obs: Observation) -> list[Grasp]:
-        from miscgrasp_drake.learning.detection import detect_grasps
+        from miscgrasp_drake.learning.detection import detect_grasps, gripper_band_dilation
         from miscgrasp_drake.learning.inference import predict_volumes
 
         if not np.isclose(obs.workspace.size, self.net_config.workspace_size):
@@ -165,8 +168,13 @@ class NetworkPlanner:
         # predict_volumes gives quaternions (N, N, N, 4); detection wants (4, N, N, N).
         rot = np.moveaxis(rot, -1, 0)
         max_width = GripperSpec().max_opening if self.max_width is None else self.max_width
+        band = self.band_dilation
+        if band is None:
+            band = gripper_band_dilation(obs.workspace.voxel_size, self.truncation_voxels,
+                                         GripperSpec().finger_depth)
         grasps = detect_grasps(q, rot, width, workspace=obs.workspace, tsdf=obs.tsdf,
-                               threshold=self.threshold, max_width=max_width)
+                               threshold=self.threshold, max_width=max_width,
+                               band_dilation=band)
         if self.geometric_check:
             from miscgrasp_drake.learning.grasp_checks import drop_failing_grasps
 

@@ -14,7 +14,9 @@ Resolution scaling (VGN's numbers are for 40³ over 0.3 m, i.e. 7.5 mm voxels):
 * NMS window: ``round(N / 10)`` voxels (4 at 40³, 8 at 80³ as in the MISCGrasp authors' code),
   i.e. a fixed fraction of the workspace.
 * the valid band (``tsdf_band_mask``): VGN dilates the outside-band region by 2 voxels at 40³;
-  here ``round(N / 20)`` voxels.
+  the default here is ``round(N / 20)`` voxels, and the planners pass
+  ``gripper_band_dilation`` (the band reaches one finger depth from the surface, VGN's 2 at
+  its own voxel size, truncation and fingers).
 * the Gaussian smoothing of quality stays σ = 1 voxel, as in both codebases.
 
 Positions: a grasp at voxel ``(i, j, k)`` is placed at the voxel centre
@@ -51,6 +53,21 @@ def nms_size_for(resolution: int) -> int:
 def band_dilation_for(resolution: int) -> int:
     """VGN's 2-voxel dilation of the valid band at 40³, scaled to the resolution."""
     return max(1, int(round(resolution / 20)))
+
+
+def gripper_band_dilation(voxel_size: float, truncation_voxels: float,
+                          finger_depth: float) -> int:
+    """The dilation (voxels) that makes the valid band reach one finger depth from the surface.
+
+    The outside band already reaches ``truncation_voxels`` voxels; a palm farther than a
+    finger depth from every surface closes on air. VGN's 2 voxels at 40³ (7.5 mm voxels,
+    truncation 3 cm, 5 cm fingers) is this rule: ⌊(5 − 3) / 0.75⌋ = 2. With 1 cm voxels, 4 cm
+    truncation and the 2F-85's 4 cm pads it is 0, and ``band_dilation_for``'s 2 voxels would
+    let detection score palms up to 6 cm from any surface (measured: 233 of 245 tried
+    MISCGrasp grasps closed on nothing; benchmarks/results/grasp_checks.md).
+    """
+    extra = (finger_depth - truncation_voxels * voxel_size) / voxel_size
+    return max(0, int(np.floor(extra + 1e-9)))
 
 
 def _check_volumes(qual, rot, width) -> Volumes:

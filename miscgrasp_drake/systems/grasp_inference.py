@@ -10,7 +10,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from miscgrasp_drake.geometry import GripperSpec, Workspace
-from miscgrasp_drake.learning.detection import detect_grasps
+from miscgrasp_drake.learning.detection import detect_grasps, gripper_band_dilation
 from miscgrasp_drake.learning.grasp_checks import drop_failing_grasps
 
 logger = logging.getLogger(__name__)
@@ -54,11 +54,15 @@ class GraspInference(LeafSystem):
         max_grasps: keep at most this many.
         geometric_check: drop grasps that close on no object voxel of the TSDF or put the
             gripper into one (``learning.grasp_checks``; not part of VGN's detection).
+        truncation_voxels: the TSDF's truncation, for the valid band's extent.
+        band_dilation: voxels the valid band extends past the outside band; None:
+            ``detection.gripper_band_dilation`` (up to one finger depth from the surface).
     """
 
     def __init__(self, net, *, workspace: Workspace, threshold: float = 0.9,
                  device: str = "cpu", max_grasps: int | None = 32, planner=None,
-                 geometric_check: bool = False):
+                 geometric_check: bool = False, truncation_voxels: float = 4.0,
+                 band_dilation: int | None = None):
         super().__init__()
         # ``planner`` (tsdf grid → ranked grasps) replaces the network: baselines, tests.
         self._planner = planner
@@ -74,6 +78,9 @@ class GraspInference(LeafSystem):
         # The 2F-85 opens 85 mm; VGN's 70 mm limit would mask this gripper's widest grasps
         # (the benchmark's NetworkPlanner uses the same limit).
         self._max_width = GripperSpec().max_opening
+        self._band_dilation = (gripper_band_dilation(workspace.voxel_size, truncation_voxels,
+                                                     GripperSpec().finger_depth)
+                               if band_dilation is None else int(band_dilation))
         n = workspace.resolution
         self.DeclareAbstractInputPort("tsdf", AbstractValue.Make(np.zeros((n, n, n), np.float32)))
         self.DeclareAbstractOutputPort("grasps", lambda: AbstractValue.Make(GraspDetections()),
@@ -96,7 +103,7 @@ class GraspInference(LeafSystem):
         quality, rotation, width = predict_volumes(self._net, tsdf, device=self._device)
         grasps = detect_grasps(quality, np.moveaxis(rotation, -1, 0), width,
                                workspace=self._workspace, tsdf=tsdf, threshold=self._threshold,
-                               max_width=self._max_width,
+                               max_width=self._max_width, band_dilation=self._band_dilation,
                                max_grasps=None if self._geometric_check else self._max_grasps)
         if self._geometric_check:
             grasps = drop_failing_grasps(grasps, tsdf, self._workspace)[: self._max_grasps]
