@@ -1,12 +1,14 @@
-"""What the geometric grasp check (``learning.grasp_checks``) does to detection, per checkpoint.
+"""What detection's valid band and the geometric grasp check do to each checkpoint's grasps.
 
     .venv/bin/python benchmarks/bench_grasp_checks.py models/checkpoints/*.safetensors \
         [--scenes 50] [--threshold 0.7] [--top 5]
 
 On settled 3-object procedural piles (the closed-loop test's scenes), each checkpoint's
 detections on the six-view benchmark TSDF are tried one by one with the benchmark's grasp
-trial, the scene reset before each: once as detected (VGN's detection) and once with the
-grasps that close on no object voxel or collide removed. Prints and writes
+trial, the scene reset before each, with three detections: VGN's band rule (the outside band
+grown by ``round(N / 20)`` voxels), the default band (grown to one finger depth from the
+surface, ``detection.gripper_band_dilation``), and the default band with the grasps that close
+on no object voxel or collide removed (``learning.grasp_checks``). Prints and writes
 ``benchmarks/results/grasp_checks.{md,csv}``: top-1 success, success within the top k, the
 precision of the top k, and why the tried grasps failed.
 """
@@ -26,6 +28,7 @@ from tqdm import tqdm
 from miscgrasp_drake.benchmark.clutter_removal import SimEnv
 from miscgrasp_drake.benchmark.experiments import ExperimentConfig
 from miscgrasp_drake.benchmark.planners import NetworkPlanner
+from miscgrasp_drake.learning.detection import band_dilation_for
 from miscgrasp_drake.objects.registry import load_object_set
 from miscgrasp_drake.sim.scenes import SceneConfig, SceneError, build_scene
 from miscgrasp_drake.sim.trial import execute_grasp
@@ -45,9 +48,11 @@ def main() -> None:
     torch.set_num_threads(1)
     exp = ExperimentConfig(name="grasp-checks", objects=("procedural",), object_count=3)
     objects = load_object_set("procedural")
-    planners = {(Path(c).stem, checked): NetworkPlanner(c, threshold=args.threshold,
-                                                         geometric_check=checked)
-                for c in args.checkpoints for checked in (False, True)}
+    variants = {"VGN band": dict(band_dilation=band_dilation_for(40)),
+                "finger-depth band": {},
+                "finger-depth band + check": dict(geometric_check=True)}
+    planners = {(Path(c).stem, v): NetworkPlanner(c, threshold=args.threshold, **kw)
+                for c in args.checkpoints for v, kw in variants.items()}
     tried = {k: [] for k in planners}  # per scene: list of outcome names of the top k
     skipped: list[int] = []
     start = time.perf_counter()
@@ -71,11 +76,11 @@ def main() -> None:
     wall = time.perf_counter() - start
 
     rows = []
-    for (name, checked), scenes in tried.items():
+    for (name, variant), scenes in tried.items():
         flat = [o for s in scenes for o in s]
         failures = collections.Counter(o for o in flat if o != "SUCCESS")
         rows.append({
-            "checkpoint": name, "detection": "checked" if checked else "VGN",
+            "checkpoint": name, "detection": variant,
             "scenes": len(scenes),
             "no_grasp": sum(not s for s in scenes),
             "top1_success": np.mean([bool(s) and s[0] == "SUCCESS" for s in scenes]),
@@ -92,7 +97,7 @@ def main() -> None:
         w.writerows(rows)
     k = args.top
     lines = [
-        "# Geometric grasp check: detection as VGN's vs with empty/colliding grasps removed",
+        "# Detection variants: VGN's band, the finger-depth band, and the geometric check",
         "",
         f"{args.scenes - len(skipped)} settled 3-object procedural piles (seeds "
         f"0–{args.scenes - 1}), six-view "

@@ -120,9 +120,10 @@ grasping:
   # held-out scenes (MISCGrasp 0.87, VGN 0.90), see models/checkpoints/MODEL_CARD.md.
   quality_threshold: 0.7
   # Skip grasps that would close on no object voxel or put the gripper into one (not in
-  # VGN's detection). Off: with the six-view benchmark TSDF it raised VGN's top-1 success
-  # from 0.31 to 0.37 (benchmarks/results/grasp_checks.md), but in this loop's three-camera
-  # TSDF it removed grasps that work (VGN, seeds 0-7: 6 objects removed with it, 8 without).
+  # VGN's detection). Off: with the six-view benchmark TSDF it raised top-1 success
+  # (MISCGrasp 0.16 -> 0.20, VGN 0.33 -> 0.39; benchmarks/results/grasp_checks.md), but in
+  # this loop's three-camera TSDF, seeds 0-7, it removed 8 vs 7 objects with MISCGrasp and
+  # 6 vs 8 with VGN.
   geometric_grasp_check: false
   max_consecutive_failures: 2
   max_attempts: 12

@@ -13,7 +13,9 @@ from miscgrasp_drake.learning import detection
 from miscgrasp_drake.learning.detection import (
     MAX_WIDTH,
     MIN_WIDTH,
+    band_dilation_for,
     detect_grasps,
+    gripper_band_dilation,
     nms_size_for,
     predict,
     process,
@@ -133,3 +135,13 @@ def test_detection_is_pure_numpy():
     src = open(detection.__file__).read()
     assert "import torch" not in src and "pydrake" not in src
     assert "miscgrasp_drake.learning.detection" in sys.modules
+
+
+def test_gripper_band_reaches_one_finger_depth():
+    # VGN: 7.5 mm voxels, truncation 4 voxels (3 cm), 5 cm fingers → its 2-voxel dilation.
+    assert gripper_band_dilation(0.3 / 40, 4.0, 0.05) == 2 == band_dilation_for(40)
+    # This project's default: 1 cm voxels and 4 cm truncation already reach the 4 cm pads.
+    assert gripper_band_dilation(0.01, 4.0, 0.04) == 0
+    # Finer grids or shorter truncation need the band grown to keep the reach.
+    assert gripper_band_dilation(0.005, 4.0, 0.04) == 4
+    assert gripper_band_dilation(0.01, 8.0, 0.04) == 0

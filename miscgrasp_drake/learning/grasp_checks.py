@@ -11,13 +11,14 @@ lies in that box, the fingers close on air: the grasp cannot succeed. That is kn
 TSDF alone, without simulation.
 
 Why this exists: grasp labels sit near object surfaces, so a network is never told what
-quality to give the rest of the band that detection scores (up to ~6 cm into free space at
-40³). Trained on a few hundred scenes, MISCGrasp put its best scores there: on procedural
-3-object piles 26 of its 30 top-5 grasps were NOTHING_GRASPED, all at voxels more than a
-truncation distance from any surface. Training adds such grasps (and colliding ones) as
-negatives at band voxels, with the network's *own* predicted orientation (quality means "the
-predicted grasp here works", which is how detection reads it); see
-``TrainConfig.geometric_queries_per_scene``.
+quality to give the rest of the band that detection scores. With VGN's band rule (2 voxels
+past the outside band at 40³: 6 cm from the surface here) 233 of 245 tried MISCGrasp grasps
+closed on air (``benchmarks/bench_grasp_checks.py``); detection's band now stops at one
+finger depth (``detection.gripper_band_dilation``), and this check removes what is left as a
+detection option. Training can add such grasps (and colliding ones) as hard negatives at band
+voxels, with the network's *own* predicted orientation (quality means "the predicted grasp
+here works", which is how detection reads it); see ``TrainConfig.geometric_queries_per_scene``
+(at CPU scale it did not help: models/checkpoints/MODEL_CARD.md).
 
 Grids are in the *unit* convention (``perception.tsdf``): inside band ``0.001 < t < 0.5``.
 """
