@@ -38,6 +38,7 @@ import yaml
 from scipy.spatial.transform import Rotation
 
 from miscgrasp_drake.geometry.types import Workspace
+from miscgrasp_drake.learning.detection import tsdf_band_mask
 
 log = logging.getLogger(__name__)
 
@@ -363,8 +364,6 @@ class GraspDataset:
         return out
 
     def _band_voxels(self, grid: np.ndarray, rng: np.random.Generator, k: int) -> np.ndarray:
-        from miscgrasp_drake.learning.detection import tsdf_band_mask
-
         unit = grid if self.tsdf_convention == "unit" else (grid + 1.0) / 2.0
         band = np.argwhere(tsdf_band_mask(unit))
         if len(band) == 0:  # nothing observed: any voxel is a query

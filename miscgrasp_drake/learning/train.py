@@ -183,6 +183,25 @@ class TrainModule(nn.Module):
             closing_lattice(GripperSpec(), cfg.workspace_size / cfg.resolution)).float(),
             persistent=False)
 
+    def _geometric_losses(self, tsdf, band_points, q_band, rot_band) -> dict[str, torch.Tensor]:
+        """BCE toward 0 on the band queries whose predicted grasp fails by geometry."""
+        unit = tsdf if self.net.config.input_convention == "unit" else (tsdf + 1.0) / 2.0
+        with torch.no_grad():  # the orientation is the network's, not a target
+            fails = geometric_failure_mask(unit, band_points, rot_band.detach(), self.lattice,
+                                           self.workspace).float()
+        out = {"geometric_fraction": fails.mean()}
+        logits = q_band.float()
+        if 0 < self.geometric_hardest < logits.shape[1]:
+            # Hard negatives: the failing grasps the network scores highest are the ones
+            # detection would pick; uniform band voxels are mostly far, easy free space.
+            ranked = torch.where(fails > 0, logits.detach(), torch.full_like(logits, -1e9))
+            idx = ranked.topk(self.geometric_hardest, dim=1).indices
+            logits, fails = logits.gather(1, idx), fails.gather(1, idx)
+        bce = F.binary_cross_entropy_with_logits(logits, torch.zeros_like(fails),
+                                                 reduction="none")
+        out["loss_geometric"] = (fails * bce).sum() / fails.sum().clamp(min=1)
+        return out
+
     def forward(self, batch: dict[str, torch.Tensor]):
         x = to_network_input(batch["tsdf"], self.net.config.input_convention)
         occ = batch.get("occupancy_points")
@@ -200,22 +219,7 @@ class TrainModule(nn.Module):
         z_pos = None
         total = losses["loss_grasp"]
         if band_points is not None:
-            unit = (batch["tsdf"] if self.net.config.input_convention == "unit"
-                    else (batch["tsdf"] + 1.0) / 2.0)
-            with torch.no_grad():  # the orientation is the network's, not a target
-                fails = geometric_failure_mask(unit, band_points, rot_band.detach(),
-                                               self.lattice, self.workspace).float()
-            losses["geometric_fraction"] = fails.mean()
-            logits = q_band.float()
-            if 0 < self.geometric_hardest < logits.shape[1]:
-                # Hard negatives: the failing grasps the network scores highest are the ones
-                # detection would pick; uniform band voxels are mostly far, easy free space.
-                ranked = torch.where(fails > 0, logits.detach(), torch.full_like(logits, -1e9))
-                idx = ranked.topk(self.geometric_hardest, dim=1).indices
-                logits, fails = logits.gather(1, idx), fails.gather(1, idx)
-            bce = F.binary_cross_entropy_with_logits(logits, torch.zeros_like(fails),
-                                                     reduction="none")
-            losses["loss_geometric"] = (fails * bce).sum() / fails.sum().clamp(min=1)
+            losses.update(self._geometric_losses(batch["tsdf"], band_points, q_band, rot_band))
             total = total + self.geometric_weight * losses["loss_geometric"]
         if self.contrast is not None:
             lc, z_pos = self.contrast.loss(pred["features"], batch["points"], batch["labels"],
