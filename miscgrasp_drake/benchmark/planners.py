@@ -158,28 +158,17 @@ class NetworkPlanner:
         return self._net
 
     def __call__(self, obs: Observation) -> list[Grasp]:
-        from miscgrasp_drake.learning.detection import detect_grasps, gripper_band_dilation
-        from miscgrasp_drake.learning.inference import predict_volumes
+        from miscgrasp_drake.learning.inference import detect_gripper_grasps, predict_volumes
 
         if not np.isclose(obs.workspace.size, self.net_config.workspace_size):
             raise ValueError(f"{self.name} was trained on a {self.net_config.workspace_size} m "
                              f"workspace, the benchmark's is {obs.workspace.size} m")
         q, rot, width = predict_volumes(self._network(), obs.tsdf, device=self.device)
-        # predict_volumes gives quaternions (N, N, N, 4); detection wants (4, N, N, N).
-        rot = np.moveaxis(rot, -1, 0)
-        max_width = GripperSpec().max_opening if self.max_width is None else self.max_width
-        band = self.band_dilation
-        if band is None:
-            band = gripper_band_dilation(obs.workspace.voxel_size, self.truncation_voxels,
-                                         GripperSpec().finger_depth)
-        grasps = detect_grasps(q, rot, width, workspace=obs.workspace, tsdf=obs.tsdf,
-                               threshold=self.threshold, max_width=max_width,
-                               band_dilation=band)
-        if self.geometric_check:
-            from miscgrasp_drake.learning.grasp_checks import drop_failing_grasps
-
-            grasps = drop_failing_grasps(grasps, obs.tsdf, obs.workspace)
-        return grasps
+        return detect_gripper_grasps(q, rot, width, obs.tsdf, obs.workspace,
+                                     threshold=self.threshold,
+                                     truncation_voxels=self.truncation_voxels,
+                                     max_width=self.max_width, band_dilation=self.band_dilation,
+                                     geometric_check=self.geometric_check)
 
 
 def _find_key(d, key: str):

@@ -10,8 +10,10 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from miscgrasp_drake.geometry import Grasp, GripperSpec, Workspace
 from miscgrasp_drake.learning.base import GraspNetwork
 from miscgrasp_drake.learning.config import InputConvention, to_network_input
+from miscgrasp_drake.learning.detection import detect_grasps, gripper_band_dilation
 
 
 def predict_volumes(net: GraspNetwork, tsdf_grid: np.ndarray | torch.Tensor, *,
@@ -50,3 +52,33 @@ def predict_volumes(net: GraspNetwork, tsdf_grid: np.ndarray | torch.Tensor, *,
     rotation = out["rotation"][0].permute(1, 2, 3, 0).cpu().numpy()
     width = (out["width"][0, 0] * cfg.voxel_size).cpu().numpy()
     return quality, rotation, width
+
+
+def detect_gripper_grasps(quality: np.ndarray, rotation: np.ndarray, width: np.ndarray,
+                          tsdf: np.ndarray, workspace: Workspace, *, threshold: float,
+                          truncation_voxels: float, gripper: GripperSpec | None = None,
+                          max_width: float | None = None, band_dilation: int | None = None,
+                          geometric_check: bool = False,
+                          max_grasps: int | None = None) -> list[Grasp]:
+    """VGN's detection on ``predict_volumes``' output, sized for the gripper.
+
+    Widths up to ``max_width`` (default the gripper's opening: VGN's 70 mm would mask the
+    2F-85's widest grasps); the valid band up to one finger depth from the surface unless
+    ``band_dilation`` is given (``detection.gripper_band_dilation``); with
+    ``geometric_check``, grasps that close on nothing or collide are dropped
+    (``learning.grasp_checks``) before ``max_grasps`` is applied.
+    """
+    gripper = gripper or GripperSpec()
+    if band_dilation is None:
+        band_dilation = gripper_band_dilation(workspace.voxel_size, truncation_voxels,
+                                              gripper.finger_depth)
+    grasps = detect_grasps(quality, np.moveaxis(rotation, -1, 0), width, workspace=workspace,
+                           tsdf=tsdf, threshold=threshold,
+                           max_width=gripper.max_opening if max_width is None else max_width,
+                           band_dilation=band_dilation,
+                           max_grasps=None if geometric_check else max_grasps)
+    if geometric_check:
+        from miscgrasp_drake.learning.grasp_checks import drop_failing_grasps
+
+        grasps = drop_failing_grasps(grasps, tsdf, workspace, gripper)[:max_grasps]
+    return grasps

@@ -9,9 +9,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from miscgrasp_drake.geometry import GripperSpec, Workspace
-from miscgrasp_drake.learning.detection import detect_grasps, gripper_band_dilation
-from miscgrasp_drake.learning.grasp_checks import drop_failing_grasps
+from miscgrasp_drake.geometry import Workspace
 
 logger = logging.getLogger(__name__)
 
@@ -75,12 +73,8 @@ class GraspInference(LeafSystem):
         self._device = device
         self._max_grasps = max_grasps
         self._geometric_check = geometric_check
-        # The 2F-85 opens 85 mm; VGN's 70 mm limit would mask this gripper's widest grasps
-        # (the benchmark's NetworkPlanner uses the same limit).
-        self._max_width = GripperSpec().max_opening
-        self._band_dilation = (gripper_band_dilation(workspace.voxel_size, truncation_voxels,
-                                                     GripperSpec().finger_depth)
-                               if band_dilation is None else int(band_dilation))
+        self._truncation_voxels = truncation_voxels
+        self._band_dilation = band_dilation
         n = workspace.resolution
         self.DeclareAbstractInputPort("tsdf", AbstractValue.Make(np.zeros((n, n, n), np.float32)))
         self.DeclareAbstractOutputPort("grasps", lambda: AbstractValue.Make(GraspDetections()),
@@ -91,7 +85,7 @@ class GraspInference(LeafSystem):
 
     def detect(self, tsdf: np.ndarray) -> GraspDetections:
         """The pure computation behind the ``grasps`` port."""
-        from miscgrasp_drake.learning.inference import predict_volumes
+        from miscgrasp_drake.learning.inference import detect_gripper_grasps, predict_volumes
 
         start = time.perf_counter()
         tsdf = np.asarray(tsdf, np.float32)
@@ -101,12 +95,13 @@ class GraspInference(LeafSystem):
             grasps = list(self._planner(tsdf))
             return GraspDetections(grasps, None, time.perf_counter() - start)
         quality, rotation, width = predict_volumes(self._net, tsdf, device=self._device)
-        grasps = detect_grasps(quality, np.moveaxis(rotation, -1, 0), width,
-                               workspace=self._workspace, tsdf=tsdf, threshold=self._threshold,
-                               max_width=self._max_width, band_dilation=self._band_dilation,
-                               max_grasps=None if self._geometric_check else self._max_grasps)
-        if self._geometric_check:
-            grasps = drop_failing_grasps(grasps, tsdf, self._workspace)[: self._max_grasps]
+        # The same detection as the benchmark's NetworkPlanner.
+        grasps = detect_gripper_grasps(quality, rotation, width, tsdf, self._workspace,
+                                       threshold=self._threshold,
+                                       truncation_voxels=self._truncation_voxels,
+                                       band_dilation=self._band_dilation,
+                                       geometric_check=self._geometric_check,
+                                       max_grasps=self._max_grasps)
         elapsed = time.perf_counter() - start
         logger.info("inference: %d grasps in %.0f ms (best q=%.3f)", len(grasps), 1000 * elapsed,
                     grasps[0].quality if grasps else float("nan"))
