@@ -98,3 +98,80 @@ def closing_extent(points: np.ndarray, R: np.ndarray, p: np.ndarray,
     if not m.any():
         return 0.0
     return float(q[m, 1].max() - q[m, 1].min())
+
+
+def sample_antipodal_grasps(points: np.ndarray, normals: np.ndarray, n: int,
+                            rng: np.random.Generator, gripper: GripperSpec, *,
+                            friction_cone: float = np.deg2rad(25.0),
+                            approach_cone: float = np.deg2rad(45.0),
+                            depth_range: tuple[float, float] = (0.45, 0.95),
+                            min_width: float = 0.004, clearance: float = 0.02,
+                            table_clearance: float = 0.004,
+                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Antipodal grasp proposals on a surface cloud: (positions, rotations, depths, widths).
+
+    A proposal pairs a surface point ``p`` with a point ``q`` behind it (inward along
+    ``−n_p``, within ``friction_cone`` of that ray) whose normal is opposite (within the
+    cone) and which lies within the opening: ``q − p`` is the closing axis ``y``. The approach
+    ``z ⊥ y`` starts from the downward direction projected off ``y`` and turns about ``y`` by
+    U(±``approach_cone``) (top-down approaches reach in clutter); the palm stands back from
+    the contacts' midpoint so that the midpoint lies ``depth`` × finger depth inside the
+    pads, depth ~ U(``depth_range``). Fewer than ``n`` come back when fewer pairs exist.
+
+    These are proposals only: every label they yield is still a physics trial.
+    """
+    from scipy.spatial import cKDTree
+
+    empty = (np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros(0), np.zeros(0))
+    if len(points) < 2 or n <= 0:
+        return empty
+    nrm = normals / np.linalg.norm(normals, axis=1, keepdims=True)
+    tree = cKDTree(points)
+    reach = gripper.max_opening - clearance  # the pads need room around the contacts
+    cos_f = np.cos(friction_cone)
+    pos, rots, depths, widths = [], [], [], []
+    tries = 0
+    while len(pos) < n and tries < 20 * n:
+        tries += 1
+        i = int(rng.integers(len(points)))
+        p, n_p = points[i], nrm[i]
+        nb = np.asarray(tree.query_ball_point(p, reach), dtype=int)
+        if len(nb) < 2:
+            continue
+        v = points[nb] - p
+        d = np.linalg.norm(v, axis=1)
+        ok = d > min_width
+        ok[ok] &= (v[ok] @ -n_p) / d[ok] > cos_f  # q lies behind p, inside the object
+        ok &= nrm[nb] @ n_p < -cos_f  # q's normal points against p's
+        cand = nb[ok]
+        if len(cand) == 0:
+            continue
+        j = int(cand[rng.integers(len(cand))])
+        q = points[j]
+        y = (q - p) / np.linalg.norm(q - p)
+        down = np.array([0.0, 0.0, -1.0]) + y * y[2]  # −z minus its part along y
+        if np.linalg.norm(down) < 1e-3:  # vertical closing axis: any horizontal approach
+            down = np.cross(y, [1.0, 0.0, 0.0])
+        z0 = down / np.linalg.norm(down)
+        a = rng.uniform(-approach_cone, approach_cone)
+        x0 = np.cross(y, z0)
+        z = np.cos(a) * z0 + np.sin(a) * x0  # turned about y
+        x = np.cross(y, z)
+        R = np.column_stack([x, y, z])
+        depth = rng.uniform(*depth_range)
+        mid = 0.5 * (p + q)
+        # The table lies below the TSDF (z = 0), so pruning cannot see it: keep the
+        # fingertips above it by standing the palm further back, else drop the pair.
+        half = gripper.max_opening / 2 + gripper.finger_thickness
+        tip_low = mid[2] + (1 - depth) * gripper.finger_depth * z[2] - half * abs(y[2])
+        if tip_low < table_clearance:
+            depth += (table_clearance - tip_low) / (gripper.finger_depth * max(-z[2], 1e-3))
+            if depth > depth_range[1]:
+                continue
+        pos.append(mid - depth * gripper.finger_depth * z)
+        rots.append(R)
+        depths.append(depth * gripper.finger_depth)
+        widths.append(float(np.linalg.norm(q - p)))
+    if not pos:
+        return empty
+    return np.asarray(pos), np.asarray(rots), np.asarray(depths), np.asarray(widths)

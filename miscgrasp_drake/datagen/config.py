@@ -65,6 +65,9 @@ class DataGenConfig:
     yaws: int = 6  # evenly spaced on [0, π), endpoint excluded (π ≡ 0 for a parallel jaw)
     depth_range: tuple[float, float] = (-0.1, 1.1)  # × finger depth, fingertips past surface
     normal_z_min: float = -0.1  # VGN: sample only surface points whose normal_z exceeds this
+    # Antipodal proposals (candidates.sample_antipodal_grasps) beside VGN's points: each is
+    # one orientation, one trial (or pruned), one label. 0 = VGN's sampler only.
+    antipodal_grasps: int = 0
     surface_margin: float = 0.02  # m: crop the cloud to the workspace minus this (xy), z > 5 mm
     # -- pre-pruning (paper §III-B) ----------------------------------------------------
     prune: bool = True
@@ -75,6 +78,8 @@ class DataGenConfig:
     positives: int = 8  # kept per scene (paper); fewer when the scene has fewer
     negatives: int = 64
     stop_when_balanced: bool = True  # stop sampling points once both quotas are full
+    # Keep every labelled candidate (VGN keeps every trial): no quotas, no early stop.
+    keep_all: bool = False
     # power if the width across the fingers ≥ this × max opening, else pinch
     pinch_width_fraction: float = 0.5
     # -- stored extras ---------------------------------------------------------------------
@@ -92,8 +97,12 @@ class DataGenConfig:
             raise ValueError(f"scene_type must be pile, packed or single, got {self.scene_type!r}")
         if not self.object_sets:
             raise ValueError("object_sets is empty")
-        if self.yaws < 1 or self.grasp_points < 1:
-            raise ValueError("yaws and grasp_points must be ≥ 1")
+        if self.yaws < 1 or self.grasp_points < 0:
+            raise ValueError("yaws must be ≥ 1 and grasp_points ≥ 0")
+        if self.antipodal_grasps < 0:
+            raise ValueError(f"antipodal_grasps must be ≥ 0, got {self.antipodal_grasps}")
+        if self.grasp_points + self.antipodal_grasps < 1:
+            raise ValueError("grasp_points + antipodal_grasps must be ≥ 1")
         if self.prune_grid not in ("train", "highres"):
             raise ValueError(f"prune_grid must be train or highres, got {self.prune_grid!r}")
         self.object_sets = tuple(self.object_sets)

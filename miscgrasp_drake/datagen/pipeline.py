@@ -37,7 +37,7 @@ OUTCOME_CODES = {"pruned": "X", "success": "S", "collision_pregrasp": "P",
                  "collision_approach": "A", "nothing_grasped": "N", "slipped": "L"}
 #: Extra CSV columns after VGN's ten, in order.
 EXTRA_COLUMNS = ("grasp_type", "opening", "extent", "depth", "yaw_index", "outcome",
-                 "outcomes", "pruned", "n_pruned", "n_trials")
+                 "outcomes", "pruned", "n_pruned", "n_trials", "proposal")
 
 
 @dc.dataclass
@@ -105,6 +105,11 @@ class PreparedScene:
     rotations: np.ndarray  # (M, yaws, 3, 3)
     pruned: np.ndarray  # (M, yaws) bool
     rng: np.random.Generator
+    # Antipodal proposals (A of them; one orientation each).
+    ap_positions: np.ndarray = dc.field(default_factory=lambda: np.zeros((0, 3)))
+    ap_rotations: np.ndarray = dc.field(default_factory=lambda: np.zeros((0, 3, 3)))
+    ap_depths: np.ndarray = dc.field(default_factory=lambda: np.zeros(0))
+    ap_pruned: np.ndarray = dc.field(default_factory=lambda: np.zeros(0, dtype=bool))
 
 
 def prepare_scene(config: DataGenConfig, index: int) -> PreparedScene:
@@ -116,8 +121,9 @@ def prepare_scene(config: DataGenConfig, index: int) -> PreparedScene:
 
     seed = scene_seed(config.seed, index)
     # Independent streams for each step, so adding a step later keeps the others.
-    set_rng, rig_rng, grasp_rng, occ_rng = (
-        np.random.default_rng(s) for s in np.random.SeedSequence([seed, 1]).spawn(4))
+    # spawn(5)'s first four children are spawn(4)'s: older datasets keep their streams.
+    set_rng, rig_rng, grasp_rng, occ_rng, ap_rng = (
+        np.random.default_rng(s) for s in np.random.SeedSequence([seed, 1]).spawn(5))
     set_name = config.object_sets[int(set_rng.integers(len(config.object_sets)))]
     objects = _object_set(set_name, config.objects_root)
     scene, assets = build_scene(objects, scene_config(config), seed,
@@ -150,19 +156,28 @@ def prepare_scene(config: DataGenConfig, index: int) -> PreparedScene:
     spec = scene_config(config).world.gripper_spec
     positions, normals, depth = cand.sample_grasp_points(
         pts, nrm, config.grasp_points, grasp_rng, spec, depth_range=tuple(config.depth_range),
-        normal_z_min=config.normal_z_min)
+        normal_z_min=config.normal_z_min) if config.grasp_points else (
+        np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0))
     yaws = cand.yaw_angles(config.yaws)
     rotations = np.stack([cand.candidate_rotations(n, yaws) for n in normals]) if len(
         normals) else np.zeros((0, config.yaws, 3, 3))
     pruned = np.zeros(rotations.shape[:2], dtype=bool)
-    if config.prune and len(positions):
-        prune_grid, prune_ws = (grid, ws) if config.prune_grid == "train" else (
-            fuser_hi.grid(), ws_hi)
-        flat = tsdf_collision_mask(rotations.reshape(-1, 3, 3),
-                                   np.repeat(positions, config.yaws, axis=0), prune_grid,
-                                   prune_ws, spec, finger_samples=config.prune_finger_samples,
+    ap_pos, ap_rot, ap_depth, _ = cand.sample_antipodal_grasps(
+        pts, nrm, config.antipodal_grasps, ap_rng, spec)
+    ap_pruned = np.zeros(len(ap_pos), dtype=bool)
+    prune_grid, prune_ws = (grid, ws) if config.prune_grid == "train" else (
+        fuser_hi.grid(), ws_hi)
+
+    def collides(R, p):
+        return tsdf_collision_mask(R, p, prune_grid, prune_ws, spec,
+                                   finger_samples=config.prune_finger_samples,
                                    sweep_samples=config.prune_sweep_samples)
+
+    if config.prune and len(positions):
+        flat = collides(rotations.reshape(-1, 3, 3), np.repeat(positions, config.yaws, axis=0))
         pruned = flat.reshape(pruned.shape)
+    if config.prune and len(ap_pos):
+        ap_pruned = collides(ap_rot, ap_pos)
 
     arrays = {"tsdf": grid.astype(np.float32), "X_TC": np.stack(poses).astype(np.float64),
               "extrinsics": _vgn_extrinsics(np.stack(poses)),
@@ -176,7 +191,7 @@ def prepare_scene(config: DataGenConfig, index: int) -> PreparedScene:
         arrays["occupancy_points"], arrays["occupancy"] = sample_occupancy(
             scene, assets, config.occupancy_points, ws.size, occ_rng)
     return PreparedScene(scene, assets, world, arrays, pts, positions, depth, rotations,
-                         pruned, grasp_rng)
+                         pruned, grasp_rng, ap_pos, ap_rot, ap_depth, ap_pruned)
 
 
 def _vgn_extrinsics(X_TC: np.ndarray) -> np.ndarray:
@@ -210,21 +225,40 @@ def label_point(prep: PreparedScene, i: int, spec: GripperSpec,
         openings[k] = res.opening
     best = cand.widest_run_middle(success)
     k = 0 if best is None else best
-    R, p = prep.rotations[i, k], prep.positions[i]
+    row = _label_row(prep, spec, config, prep.rotations[i, k], prep.positions[i],
+                     best is not None, float(openings[k]), float(prep.depths[i]), k, codes,
+                     bool(prep.pruned[i, k]), int(prep.pruned[i].sum()), trials, "vgn")
+    return row, trials
+
+
+def _label_row(prep, spec, config, R, p, label, opening, depth, k, codes, pruned, n_pruned,
+               trials, proposal) -> dict:
     extent = cand.closing_extent(prep.points, R, p, spec)
-    label = best is not None
-    opening = float(openings[k]) if label else float("nan")
+    opening = opening if label else float("nan")
     across = opening if label else extent
     q = Rotation.from_matrix(R).as_quat()
-    row = {"qx": q[0], "qy": q[1], "qz": q[2], "qw": q[3], "x": p[0], "y": p[1], "z": p[2],
-           "width": opening if label else spec.max_opening, "label": int(label),
-           "grasp_type": "power" if across >= config.pinch_width_fraction * spec.max_opening
-           else "pinch",
-           "opening": opening, "extent": extent, "depth": float(prep.depths[i]), "yaw_index": k,
-           "outcome": {v: n for n, v in OUTCOME_CODES.items()}[codes[k]],
-           "outcomes": "".join(codes), "pruned": int(prep.pruned[i, k]),
-           "n_pruned": int(prep.pruned[i].sum()), "n_trials": trials}
-    return row, trials
+    return {"qx": q[0], "qy": q[1], "qz": q[2], "qw": q[3], "x": p[0], "y": p[1], "z": p[2],
+            "width": opening if label else spec.max_opening, "label": int(label),
+            "grasp_type": "power" if across >= config.pinch_width_fraction * spec.max_opening
+            else "pinch",
+            "opening": opening, "extent": extent, "depth": depth, "yaw_index": k,
+            "outcome": {v: n for n, v in OUTCOME_CODES.items()}[codes[k]],
+            "outcomes": "".join(codes), "pruned": int(pruned), "n_pruned": n_pruned,
+            "n_trials": trials, "proposal": proposal}
+
+
+def label_antipodal(prep: PreparedScene, j: int, spec: GripperSpec,
+                    config: DataGenConfig) -> tuple[dict, int]:
+    """Label of antipodal proposal ``j``: its one trial, or a free negative when pruned."""
+    R, p = prep.ap_rotations[j], prep.ap_positions[j]
+    if prep.ap_pruned[j]:
+        return _label_row(prep, spec, config, R, p, False, float("nan"),
+                          float(prep.ap_depths[j]), 0, [OUTCOME_CODES["pruned"]], True, 1, 0,
+                          "antipodal"), 0
+    res = _trial(prep.world, prep.scene, R, p)
+    return _label_row(prep, spec, config, R, p, res.success, float(res.opening),
+                      float(prep.ap_depths[j]), 0, [OUTCOME_CODES[res.outcome.value]], False,
+                      0, 1, "antipodal"), 1
 
 
 def generate_scene(config: DataGenConfig, index: int) -> SceneResult:
@@ -237,24 +271,36 @@ def generate_scene(config: DataGenConfig, index: int) -> SceneResult:
         prep = prepare_scene(config, index)
         spec = prep.world.config.gripper_spec
         pos, neg, trials = [], [], 0
+        points_tried = 0
         for i in range(len(prep.positions)):
             row, n = label_point(prep, i, spec, config)
             trials += n
+            points_tried += 1
             (pos if row["label"] else neg).append(row)
-            if (config.stop_when_balanced and len(pos) >= config.positives
-                    and len(neg) >= config.negatives):
+            if (config.stop_when_balanced and not config.keep_all
+                    and len(pos) >= config.positives and len(neg) >= config.negatives):
                 break
-        points_tried = i + 1 if len(prep.positions) else 0
+        ap_pos, ap_neg = [], []
+        for j in range(len(prep.ap_positions)):
+            row, n = label_antipodal(prep, j, spec, config)
+            trials += n
+            (ap_pos if row["label"] else ap_neg).append(row)
     except (SceneError, RuntimeError) as e:  # Drake reports diverged physics as RuntimeError
         logger.warning("scene %s skipped: %s", sid, e)
         return SceneResult(index, sid, seed, False, reason=f"{type(e).__name__}: {e}")
-    rows = pos[:config.positives] + neg[:config.negatives]
+    if config.keep_all:
+        rows = pos + neg + ap_pos + ap_neg
+    else:
+        rows = pos[:config.positives] + neg[:config.negatives] + ap_pos + ap_neg
     if not rows:
         return SceneResult(index, sid, seed, False, reason="no grasp candidates (empty cloud)")
     for r in rows:
         r["scene_id"] = sid
-    stats = {"trials": trials, "points": points_tried, "candidates": points_tried * config.yaws,
-             "pruned": int(prep.pruned[:points_tried].sum()), "positives": sum(
+    stats = {"trials": trials, "points": points_tried,
+             "candidates": points_tried * config.yaws + len(prep.ap_positions),
+             "pruned": int(prep.pruned[:points_tried].sum()) + int(prep.ap_pruned.sum()),
+             "antipodal": len(prep.ap_positions),
+             "antipodal_positives": len(ap_pos), "positives": sum(
                  r["label"] for r in rows), "negatives": sum(1 - r["label"] for r in rows),
              "power": sum(r["grasp_type"] == "power" for r in rows),
              "seconds": time.perf_counter() - t0}

@@ -171,7 +171,10 @@ class DatasetWriter:
         for p in labels:
             text = p.read_text()
             rows = list(csv.DictReader(io.StringIO(text)))
-            parts.append(text.split("\n", 1)[1])
+            if text.split("\n", 1)[0] == ",".join(ALL_COLUMNS):
+                parts.append(text.split("\n", 1)[1])
+            else:  # written before a column was added: re-emit under today's header
+                parts.append(_rows_csv(rows, header=False))
             counts["scenes"] += 1
             counts["grasps"] += len(rows)
             counts["positives"] += sum(r["label"] == "1" for r in rows)
@@ -211,9 +214,9 @@ def read_labels(root: str | Path) -> list[dict]:
     out = []
     with open(Path(root) / "grasps.csv", newline="") as f:
         for r in csv.DictReader(f):
-            out.append({k: (int(v) if k in ints else v if k in (
-                "scene_id", "grasp_type", "outcome", "outcomes") else float(v))
-                for k, v in r.items()})
+            out.append({k: (v if v in ("", None) or k in (
+                "scene_id", "grasp_type", "outcome", "outcomes", "proposal")
+                else int(v) if k in ints else float(v)) for k, v in r.items()})
     return out
 
 

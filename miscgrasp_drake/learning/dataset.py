@@ -304,10 +304,15 @@ class GraspDataset:
 
     def sample(self, index: int, rng: np.random.Generator, *, positives: int = 8,
                negatives: int = 16, augment: bool = True,
-               occupancy_points: int = 0, band_queries: int = 0) -> dict[str, np.ndarray]:
+               occupancy_points: int = 0, band_queries: int = 0,
+               labels: int = 0) -> dict[str, np.ndarray]:
         """One scene with ``positives + negatives`` grasps (with replacement when short).
 
         A scene lacking positives (negatives) fills those slots with the other label.
+        ``labels`` > 0 replaces the quotas: every grasp of the scene (a random ``labels`` of
+        them when it has more), padded to ``labels`` slots with ``valid`` 0. The network's
+        dense pass costs the same for 24 labels as for several hundred, so this multiplies
+        the label visits of a step at almost no cost.
         Augmentation (VGN): a random k·90° rotation about z and an integer z shift that keeps
         the chosen grasps within [0.15, 0.85] of the height, applied to the grid, the grasp
         positions and orientations, and the occupancy points alike.
@@ -326,7 +331,15 @@ class GraspDataset:
         def pick(idx: np.ndarray, n: int) -> np.ndarray:
             return rng.choice(idx, size=n, replace=len(idx) < n)
 
-        sel = np.concatenate([pick(pos_idx, positives), pick(neg_idx, negatives)])
+        n_all = len(g.labels)
+        if labels > 0:
+            real = (rng.permutation(n_all) if n_all <= labels
+                    else rng.choice(n_all, size=labels, replace=False))
+            sel = np.concatenate([real, np.zeros(labels - len(real), dtype=real.dtype)])
+            valid = np.arange(labels) < len(real)
+        else:
+            sel = np.concatenate([pick(pos_idx, positives), pick(neg_idx, negatives)])
+            valid = np.ones(len(sel), dtype=bool)
         grid = self.tsdf(index)
         points, rot = g.points[sel].astype(np.float64), g.rotations[sel].astype(np.float64)
         out: dict[str, np.ndarray] = {}
@@ -342,8 +355,9 @@ class GraspDataset:
             grid, both = rotate_z90(grid, both, k)
             R = Rotation.from_euler("z", k * np.pi / 2)
             rot = (R * Rotation.from_quat(rot)).as_quat()
-            lo = math.ceil(0.15 * n - points[:, 2].min())
-            hi = math.floor(0.85 * n - points[:, 2].max())
+            z_real = points[valid, 2]
+            lo = math.ceil(0.15 * n - z_real.min())
+            hi = math.floor(0.85 * n - z_real.max())
             dz = int(rng.integers(lo, hi + 1)) if lo <= hi else 0
             grid = shift_z(grid, dz, self.fill_value)
             both[:, 2] += dz
@@ -356,8 +370,8 @@ class GraspDataset:
         out["points"] = points.astype(np.float32)
         out["rotations"] = rot.astype(np.float32)
         out["widths"] = g.widths[sel]
-        out["labels"] = g.labels[sel]
-        out["valid"] = np.ones(len(sel), dtype=np.float32)
+        out["labels"] = g.labels[sel] * valid
+        out["valid"] = valid.astype(np.float32)
         if occ is not None:
             out["occupancy_points"] = occ_pts.astype(np.float32)
             out["occupancy"] = occ_lab.astype(np.float32)

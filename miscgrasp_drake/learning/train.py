@@ -45,7 +45,7 @@ from miscgrasp_drake.learning.checkpoint import (
     save_checkpoint,
 )
 from miscgrasp_drake.learning.config import NetConfig, to_network_input
-from miscgrasp_drake.learning.contrastive import ContrastiveModule
+from miscgrasp_drake.learning.contrastive import ContrastiveModule, embedding_spread
 from miscgrasp_drake.learning.dataset import FuseFn, GraspDataset, collate
 from miscgrasp_drake.learning.grasp_checks import closing_lattice, geometric_failure_mask
 from miscgrasp_drake.learning.losses import grasp_losses, rotation_error_deg
@@ -55,7 +55,8 @@ log = logging.getLogger(__name__)
 
 LOG_COLUMNS = [
     "step", "lr", "loss", "loss_grasp", "loss_quality", "loss_rotation", "loss_width",
-    "loss_occupancy", "loss_contrast", "loss_geometric", "geometric_fraction", "val_loss",
+    "loss_occupancy", "loss_contrast", "contrast_spread", "loss_geometric",
+    "geometric_fraction", "val_loss",
     "val_accuracy", "val_precision",
     "val_recall", "val_rotation_error_deg", "val_width_error_vox", "val_width_error_mm",
     "elapsed_s",
@@ -99,6 +100,14 @@ class TrainConfig:
             (fine-tuning; optimiser and schedule start anew). Ignored when resuming.
         progress: show a tqdm progress bar.
         grad_clip: max gradient norm (None: no clipping).
+        labels_per_scene: > 0 trains on every label of each scene in one pass (up to this
+            many, padded), instead of the ``positives_per_scene`` / ``negatives_per_scene``
+            quotas: the dense pass dominates a step, so label visits per second grow almost
+            in proportion (benchmarks/results/training.md).
+        channels_last: run the network in ``channels_last_3d`` memory format (oneDNN's
+            fast 3-D convolutions on CPU).
+        contrast_other_scenes: the memory bank's nearest neighbour of a positive comes from
+            another scene (``contrastive.NNMemoryBank``); False is the paper's lookup.
     """
 
     model: str = "miscgrasp"
@@ -133,6 +142,9 @@ class TrainConfig:
     init_weights: str | None = None
     progress: bool = True
     grad_clip: float | None = None
+    labels_per_scene: int = 0
+    channels_last: bool = False
+    contrast_other_scenes: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -170,8 +182,10 @@ class TrainModule(nn.Module):
     """Network + contrastive module, so one DDP wrapper covers both."""
 
     def __init__(self, net: nn.Module, contrast: ContrastiveModule | None, contrast_weight: float,
-                 geometric_weight: float = 1.0, geometric_hardest: int = 0):
+                 geometric_weight: float = 1.0, geometric_hardest: int = 0,
+                 channels_last: bool = False):
         super().__init__()
+        self.channels_last = channels_last
         self.net = net
         self.contrast = contrast
         self.contrast_weight = contrast_weight
@@ -204,6 +218,8 @@ class TrainModule(nn.Module):
 
     def forward(self, batch: dict[str, torch.Tensor]):
         x = to_network_input(batch["tsdf"], self.net.config.input_convention)
+        if self.channels_last:
+            x = x.contiguous(memory_format=torch.channels_last_3d)
         occ = batch.get("occupancy_points")
         points = batch["points"]
         band_points = batch.get("band_points")
@@ -223,8 +239,9 @@ class TrainModule(nn.Module):
             total = total + self.geometric_weight * losses["loss_geometric"]
         if self.contrast is not None:
             lc, z_pos = self.contrast.loss(pred["features"], batch["points"], batch["labels"],
-                                           batch["valid"])
+                                           batch["valid"], batch.get("scene"))
             losses["loss_contrast"] = lc
+            losses["contrast_spread"] = embedding_spread(z_pos)
             total = total + self.contrast_weight * lc
         losses["loss"] = total
         return losses, z_pos
@@ -413,10 +430,13 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
 
     torch.manual_seed(cfg.seed)
     net = build_network(config).to(device)
-    contrast = (ContrastiveModule(config, net.feature_channels, cfg.seed).to(device)
+    contrast = (ContrastiveModule(config, net.feature_channels, cfg.seed,
+                                  other_scenes_only=cfg.contrast_other_scenes).to(device)
                 if config.contrast != "none" else None)
     module = TrainModule(net, contrast, cfg.contrast_weight, cfg.geometric_weight,
-                         cfg.geometric_hardest_per_scene).to(device)
+                         cfg.geometric_hardest_per_scene, cfg.channels_last).to(device)
+    if cfg.channels_last:
+        module = module.to(memory_format=torch.channels_last_3d)
     optimizer = torch.optim.Adam(module.parameters(), lr=cfg.lr_initial)
     scheduler = torch.optim.lr_scheduler.OneCycleLR(
         optimizer, max_lr=cfg.lr_max, total_steps=steps, pct_start=cfg.pct_start,
@@ -487,7 +507,8 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
     last: dict[str, float] = {}
     ckpt_path: Path | None = latest["weights"] if latest else None
     occ_points = cfg.occupancy_points if config.architecture == "giga" else 0
-    max_rows = cfg.scenes_per_batch * (cfg.positives_per_scene + cfg.negatives_per_scene)
+    max_rows = cfg.scenes_per_batch * (cfg.labels_per_scene if cfg.labels_per_scene > 0 else
+                                       cfg.positives_per_scene + cfg.negatives_per_scene)
     bar = tqdm(total=steps, initial=start_step, disable=not (cfg.progress and is_main),
                desc=config.name, dynamic_ncols=True)
     module.train()
@@ -499,8 +520,10 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
             batch = collate([train_data.sample(
                 int(i), rng, positives=cfg.positives_per_scene,
                 negatives=cfg.negatives_per_scene, augment=cfg.augment,
-                occupancy_points=occ_points, band_queries=cfg.geometric_queries_per_scene)
+                occupancy_points=occ_points, band_queries=cfg.geometric_queries_per_scene,
+                labels=cfg.labels_per_scene)
                 for i in scenes])
+            batch["scene"] = torch.from_numpy(scenes.astype(np.int64))
             batch = {k: v.to(device, non_blocking=True) for k, v in batch.items()}
             with torch.autocast(device.type, dtype=amp_dtype, enabled=use_amp):
                 losses, z_pos = ddp(batch)
@@ -514,7 +537,11 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
             lr = scheduler.get_last_lr()[0]
             scheduler.step()
             if contrast is not None:
-                contrast.update(_gather_positives(z_pos, config.embed_dim, max_rows, device))
+                # The scene id rides along as one more column through the all-gather.
+                z_ids = None if z_pos is None else torch.cat(
+                    [z_pos.float(), contrast.last_scene.float()[:, None]], dim=1)
+                gathered = _gather_positives(z_ids, config.embed_dim + 1, max_rows, device)
+                contrast.update(gathered[:, :-1], gathered[:, -1].long())
             step += 1
 
             last = {k: float(v.detach()) for k, v in losses.items()}
