@@ -11,10 +11,12 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import sys
 from pathlib import Path
 
 from miscgrasp_drake import DIAGRAMS_DIR
+from miscgrasp_drake.errors import check_output_dir, int_at_least
 
 logger = logging.getLogger("miscgrasp")
 
@@ -35,6 +37,7 @@ def _station_demo(args) -> int:
     from miscgrasp_drake.station_demo import run_station_demo
 
     scenario = load_scenario(args.scenario, scenario_text=args.scenario_text)
+    check_output_dir("--out", args.out)
     result = run_station_demo(scenario, Path(args.out))
     print(f"scripted pick of a 5 cm box: rise {result.box_rise * 100:.1f} cm, slip while "
           f"carried {result.max_slip * 1000:.2f} mm, gripper opening "
@@ -59,6 +62,7 @@ def _demo(args) -> int:
     from miscgrasp_drake.scenario import load_scenario
 
     scenario = load_scenario(args.scenario, scenario_text=args.scenario_text)
+    check_output_dir("--out", args.out)
     result = run_demo(scenario, Path(args.out), seed=args.seed, objects=args.objects,
                       object_set=args.objects_set)
     return 0 if result.attempts else 1
@@ -67,6 +71,9 @@ def _demo(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="miscgrasp", description=__doc__.split("\n")[0])
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    parser.add_argument("--debug", action="store_true",
+                        help="show the traceback of an error (anywhere on the line; or set "
+                             "MISCGRASP_DEBUG=1)")
     sub = parser.add_subparsers(dest="command", required=True)
 
     for name, fn, help_ in (("demo", _demo, "the main job: a simulated declutter round in the UR5 station"),
@@ -75,9 +82,13 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--scenario", default=str(DEFAULT_SCENARIO))
         p.add_argument("--scenario-text", default="", help="YAML applied on top of the file")
         p.add_argument("--out", default="out", help="output folder")
+        p.add_argument("--meshcat-host", dest="meshcat_host",
+                       help="interface the Meshcat server listens on (default localhost; "
+                            "'*' or an address exposes it to the network)")
         if name == "demo":
             p.add_argument("--seed", type=int, default=0, help="scene seed")
-            p.add_argument("--objects", type=int, default=5, help="objects in the pile")
+            p.add_argument("--objects", type=int_at_least(1), default=5,
+                           help="objects in the pile")
             p.add_argument("--objects-set", default="procedural",
                            help="object set name or folder (default: the embedded set)")
         p.set_defaults(func=fn)
@@ -99,18 +110,54 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _meshcat_host(args) -> None:
+    if getattr(args, "meshcat_host", None):
+        from miscgrasp_drake.viz.meshcat_systems import MESHCAT_HOST_ENV
+
+        os.environ[MESHCAT_HOST_ENV] = args.meshcat_host
+
+
+def _one_line(e: BaseException) -> str:
+    if isinstance(e, OSError) and e.strerror:  # "[Errno 21] Is a directory: 'x'" → "x: Is …"
+        names = [str(f) for f in (e.filename, e.filename2) if f is not None]
+        return ": ".join([" → ".join(names), e.strerror] if names else [e.strerror])
+    if isinstance(e, ModuleNotFoundError):
+        return f"this needs the Python package {e.name!r}, which is not installed ({e})"
+    return " ".join(str(e).split()) or type(e).__name__
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Runs the command. A user's mistake (``errors.UserError``, a file that cannot be read or
+    written, an optional package that is missing) is one line on stderr and exit code 2; the
+    traceback only with ``--debug`` (anywhere on the line) or ``MISCGRASP_DEBUG=1``."""
+    from miscgrasp_drake.errors import DEBUG_ENV, UserError
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv or os.environ.get(DEBUG_ENV, "") not in ("", "0")
+    argv = [a for a in argv if a != "--debug"]
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
                         format="%(levelname)s %(name)s: %(message)s")
-    from miscgrasp_drake.scenario import ScenarioError
-
+    command = f"miscgrasp {args.command}" if getattr(args, "command", None) else "miscgrasp"
     try:
+        _meshcat_host(args)
         return int(args.func(args) or 0)
-    except ScenarioError as e:
-        print(f"miscgrasp: scenario error: {e}", file=sys.stderr)
+    except (UserError, OSError, ModuleNotFoundError) as e:
+        if debug or (isinstance(e, ModuleNotFoundError) and _ours(e.name)):
+            raise
+        print(f"{command}: {_one_line(e)}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        if debug:
+            raise
+        print(f"{command}: interrupted", file=sys.stderr)
+        return 130
+
+
+def _ours(module: str | None) -> bool:
+    """A module of this package missing is a broken install (a bug), not a user's choice."""
+    return (module or "").split(".")[0] == "miscgrasp_drake"
 
 
 if __name__ == "__main__":

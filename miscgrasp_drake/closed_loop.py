@@ -103,8 +103,10 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
     if net is None and planner is None:
         net = load_network(resolve_checkpoint(g.checkpoint), device=g.device)
     X_WT, ws = workspace_in_world(scenario)
-    if net is not None:
-        ws = ws.with_resolution(net.config.resolution)
+    if net is not None and net.config.resolution != ws.resolution:
+        raise ScenarioError(f"workspace.resolution {ws.resolution} ≠ the checkpoint's "
+                            f"{net.config.resolution}: set workspace.resolution: "
+                            f"{net.config.resolution} (or use a {ws.resolution}³ checkpoint)")
     if net is not None and abs(net.config.workspace_size - ws.size) > 1e-9:
         raise ScenarioError(f"checkpoint was trained for a {net.config.workspace_size} m "
                             f"workspace; the scenario's is {ws.size} m")
@@ -255,17 +257,16 @@ def format_round(result: RoundResult, scene: SceneDescription) -> str:
 def run_demo(scenario: Scenario, out_dir: Path, *, seed: int = 0, objects: int = 5,
              object_set: str = "procedural") -> RoundResult:
     """``make demo``: one declutter round on a pile from the embedded procedural set."""
-    from pydrake.geometry import Meshcat, MeshcatParams
-
     from miscgrasp_drake.objects.registry import load_object_set
     from miscgrasp_drake.sim.scenes import SceneConfig, build_scene
+    from miscgrasp_drake.viz.meshcat_systems import make_meshcat
 
     resolve_checkpoint(scenario.grasping.checkpoint)  # fail before any work
     scene, assets = build_scene(load_object_set(object_set),
                                 SceneConfig(scene_type="pile", fixed_count=objects), seed)
     print(f"pile of {len(scene.active_objects)} objects from '{object_set}' (seed {seed}): "
           + ", ".join(scene.objects[i].name for i in scene.active_objects))
-    meshcat = Meshcat(MeshcatParams(port=None))
+    meshcat = make_meshcat()  # localhost unless MISCGRASP_MESHCAT_HOST says
     result = run_declutter_round(scenario, scene, assets, meshcat=meshcat)
     print(format_round(result, scene))
     out_dir = Path(out_dir)

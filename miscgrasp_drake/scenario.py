@@ -15,9 +15,10 @@ The same diagram runs on hardware by swapping these tags for hardware drivers
 
 
 import dataclasses as dc
+import math
 import re
 from pathlib import Path
-from typing import Any, Union
+from typing import Union
 
 import yaml
 from pydrake.common.yaml import yaml_load_typed
@@ -27,10 +28,11 @@ from pydrake.systems.analysis import SimulatorConfig
 from pydrake.systems.sensors import CameraConfig
 from pydrake.visualization import VisualizationConfig
 
+from miscgrasp_drake.errors import InputValueError, UserError, check_grid, check_range
 from miscgrasp_drake.hardware.config import RealSenseDriver, RobotiqModbusDriver, Ur5RtdeDriver
 
 
-class ScenarioError(ValueError):
+class ScenarioError(UserError, ValueError):
     """A scenario file or text that cannot become a station; the message names the problem."""
 
 
@@ -146,49 +148,107 @@ class Scenario:
     visualization: VisualizationConfig = dc.field(default_factory=VisualizationConfig)
 
 
-def _key_paths(node: Any, key: str, prefix: str = "") -> list[str]:
-    """Dotted paths of every mapping key named ``key`` in a raw YAML tree."""
-    found = []
-    if isinstance(node, dict):
-        for k, v in node.items():
-            path = f"{prefix}.{k}" if prefix else str(k)
-            if k == key:
-                found.append(path)
-            found += _key_paths(v, key, path)
-    elif isinstance(node, list):
-        for i, v in enumerate(node):
-            found += _key_paths(v, key, f"{prefix}[{i}]")
-    return found
+def _compose(text: str):
+    """The YAML node graph of ``text`` (tags kept as node tags, aliases as shared nodes), or
+    None if it does not parse. Composing never expands aliases, so its size is the text's."""
+    try:
+        return yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.YAMLError:
+        return None
 
 
-class _TagTolerantLoader(yaml.SafeLoader):
-    """Reads Drake's ``!Tag`` nodes as plain data, only to locate keys for error messages."""
+def _node_paths(root) -> list[tuple[str, object]]:
+    """(dotted path, node) of every node reachable from ``root``, each node once (at the
+    first path that reaches it): linear in the file's size even when nested aliases make the
+    expanded tree exponentially large."""
+    out, seen, stack = [], set(), [("", root)]
+    while stack:
+        path, node = stack.pop()
+        if node is None or id(node) in seen:
+            continue
+        seen.add(id(node))
+        out.append((path, node))
+        if isinstance(node, yaml.MappingNode):
+            for k, v in reversed(node.value):
+                key = k.value if isinstance(k, yaml.ScalarNode) else "?"
+                stack.append((f"{path}.{key}" if path else str(key), v))
+        elif isinstance(node, yaml.SequenceNode):
+            for i, v in reversed(list(enumerate(node.value))):
+                stack.append((f"{path}[{i}]", v))
+    return out
 
 
-def _construct_any(loader, _suffix, node):
-    if isinstance(node, yaml.MappingNode):
-        return loader.construct_mapping(node, deep=True)
-    if isinstance(node, yaml.SequenceNode):
-        return loader.construct_sequence(node, deep=True)
-    return loader.construct_scalar(node)
+def _key_paths(root, key: str) -> list[str]:
+    """Dotted paths of the mapping keys named ``key`` in a composed YAML graph."""
+    return [p for p, _ in _node_paths(root) if p == key or p.endswith(f".{key}")][:5]
 
 
-_TagTolerantLoader.add_multi_constructor("!", _construct_any)
+def _value_paths(root, value: str) -> list[str]:
+    """Dotted paths of the scalars whose text is ``value``."""
+    return [p for p, n in _node_paths(root)
+            if isinstance(n, yaml.ScalarNode) and n.value == value and p][:5]
 
 
 def _explain(error: Exception, text: str, source: str) -> ScenarioError:
-    message = str(error)
+    """A one-line ``ScenarioError`` naming the dotted key of what ``yaml_load_typed`` refused
+    (its own messages name the schema, not the place in the file)."""
+    message = " ".join(str(error).split())
     match = re.search(r"The fields \['?([^'\]]+)'?\] were unknown", message)
     if match:
         field = match.group(1)
-        try:
-            raw = yaml.load(text, Loader=_TagTolerantLoader)
-        except yaml.YAMLError:
-            raw = None
-        paths = _key_paths(raw, field) if raw is not None else []
+        paths = _key_paths(_compose(text), field)
         where = f" at {', '.join(paths)}" if paths else ""
         return ScenarioError(f"{source}: unknown field '{field}'{where} ({message})")
-    return ScenarioError(f"{source}: {type(error).__name__}: {message}")
+    quoted = re.findall(r"'([^']*)'", message)
+    paths = [p for q in quoted for p in _value_paths(_compose(text), q)] if quoted else []
+    where = f" at {', '.join(dict.fromkeys(paths))}" if paths else ""
+    return ScenarioError(f"{source}{where}: {type(error).__name__}: {message}")
+
+
+def _defined(path: str, texts: list[tuple[str, str]]) -> list[str]:
+    """The sources whose YAML sets the dotted ``path`` (the last one wins)."""
+    found = [source for text, source in texts
+             if any(p == path for p, _ in _node_paths(_compose(text)))]
+    return found[-1:] or [source for _, source in texts]
+
+
+def validate_scenario(scenario: "Scenario") -> None:
+    """Refuses values no station can use; the message names the dotted field.
+
+    Raises:
+        InputValueError: ``field`` is the dotted path (``workspace.size``).
+    """
+    ws, g = scenario.workspace, scenario.grasping
+
+    def rng(path, value, **kw):
+        check_range(path, value, field=path, **kw)
+
+    rng("simulation_duration", scenario.simulation_duration, lo=0)
+    rng("workspace.size", ws.size, lo=0, lo_open=True)
+    check_grid("workspace.resolution", ws.resolution, field="workspace.resolution")
+    rng("grasping.quality_threshold", g.quality_threshold, lo=0, hi=1)
+    rng("grasping.truncation_voxels", g.truncation_voxels, lo=0, lo_open=True)
+    rng("grasping.max_consecutive_failures", g.max_consecutive_failures, lo=1, integer=True)
+    rng("grasping.max_attempts", g.max_attempts, lo=1, integer=True)
+    for name, values, n in (("grasping.observe_joints", g.observe_joints, 6),
+                            ("grasping.place_position", g.place_position, 3)):
+        if len(values) != n:
+            raise InputValueError(f"{name} must have {n} values, got {len(values)}", field=name)
+        for i, v in enumerate(values):
+            rng(f"{name}[{i}]", v)
+    lo, hi = 20.0, 235.0  # the 2F-85's range (N per pad)
+    for key, driver in scenario.model_drivers.items():
+        if isinstance(driver, SimGripperDriver):
+            p = f"model_drivers.{key}"
+            rng(f"{p}.min_force", driver.min_force, lo=0, lo_open=True)
+            rng(f"{p}.max_force", driver.max_force, lo=driver.min_force)
+            rng(f"{p}.max_speed", driver.max_speed, lo=0, lo_open=True)
+            rng(f"{p}.initial_opening", driver.initial_opening, lo=0, hi=0.085)
+            lo, hi = driver.min_force, driver.max_force
+    if not (math.isfinite(g.force_limit) and lo <= g.force_limit <= hi):
+        raise InputValueError(f"grasping.force_limit must be within the gripper's {lo:g}–{hi:g} "
+                              f"N per pad, got {g.force_limit:g} (the driver would clamp it)",
+                              field="grasping.force_limit")
 
 
 def load_scenario(
@@ -204,14 +264,31 @@ def load_scenario(
     sources = []
     if filename is not None:
         path = Path(filename)
+        if path.is_dir():
+            raise ScenarioError(f"scenario {path}: is a directory, not a file")
         if not path.is_file():
             raise ScenarioError(f"scenario file not found: {path}")
-        sources.append((path.read_text(), str(path)))
+        try:
+            sources.append((path.read_text(), str(path)))
+        except (OSError, UnicodeDecodeError) as e:
+            raise ScenarioError(f"scenario {path}: cannot read it ({e})") from e
+        if not sources[-1][0].strip():
+            raise ScenarioError(f"scenario {path}: the file is empty (a scenario is a YAML "
+                                f"mapping: see diagrams/sim_ur5_robotiq.yaml)")
     if scenario_text.strip():
         sources.append((scenario_text, "scenario_text"))
     for text, source in sources:
+        root = _compose(text)
+        if root is not None and not isinstance(root, yaml.MappingNode):
+            raise ScenarioError(f"{source}: a scenario is a YAML mapping (key: value lines), "
+                                f"got a {root.id}")
         try:
             scenario = yaml_load_typed(schema=Scenario, data=text, defaults=scenario)
         except Exception as e:  # yaml_load_typed raises RuntimeError/ValueError/TypeError
             raise _explain(e, text, source) from e
+    try:
+        validate_scenario(scenario)
+    except InputValueError as e:
+        where = ", ".join(_defined(e.field, sources)) if sources else "scenario"
+        raise ScenarioError(f"{where}: {e}") from e
     return scenario

@@ -157,11 +157,11 @@ def render_depth_png(scenario: Scenario, camera: str, path: Path) -> np.ndarray:
 
 def run_station_demo(scenario: Scenario, out_dir: Path) -> PickResult:
     """``make demo`` until the closed loop lands: scripted pick, HTML recording, depth PNG."""
-    from pydrake.geometry import Meshcat, MeshcatParams
+    from miscgrasp_drake.viz.meshcat_systems import make_meshcat
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    meshcat = Meshcat(MeshcatParams(port=None))
+    meshcat = make_meshcat()  # localhost unless MISCGRASP_MESHCAT_HOST says
     result = run_scripted_pick(scenario, meshcat=meshcat)
     html = out_dir / "station_demo.html"
     tmp = html.with_suffix(".html.tmp")

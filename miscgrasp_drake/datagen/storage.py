@@ -35,6 +35,7 @@ import yaml
 
 from miscgrasp_drake.datagen.config import DataGenConfig
 from miscgrasp_drake.datagen.pipeline import EXTRA_COLUMNS, SceneResult
+from miscgrasp_drake.errors import UserError
 
 logger = logging.getLogger(__name__)
 
@@ -44,7 +45,7 @@ FORMAT = "miscgrasp-datagen"
 FORMAT_VERSION = 1
 
 
-class ConfigMismatchError(RuntimeError):
+class ConfigMismatchError(UserError, RuntimeError):
     """The directory holds a dataset generated with another config."""
 
 

@@ -20,6 +20,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import Context, LeafSystem
 from pydrake.systems.sensors import CameraInfo, ImageDepth32F, ImageLabel16I, ImageRgba8U
 
+from miscgrasp_drake.errors import MissingDependencyError
 from miscgrasp_drake.hardware.config import RealSenseDriver
 
 _log = logging.getLogger(__name__)
@@ -262,8 +263,9 @@ def connect_realsense(config: RealSenseDriver) -> RealSenseFrameSource:
     try:
         import pyrealsense2 as rs
     except ImportError as e:
-        raise ImportError(
-            "the RealSense driver needs pyrealsense2: pip install 'pyrealsense2>=2.55' "
+        raise MissingDependencyError(
+            "the scenario's !RealSenseDriver needs pyrealsense2: "
+            "pip install 'pyrealsense2>=2.55' "
             "(or the project's [hardware] extra)"
         ) from e
     return RealSenseFrameSource(rs, config)

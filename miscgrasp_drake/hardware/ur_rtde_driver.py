@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from pydrake.systems.framework import Context, LeafSystem
 
+from miscgrasp_drake.errors import MissingDependencyError
 from miscgrasp_drake.hardware.config import Ur5RtdeDriver
 from miscgrasp_drake.hardware.safety import (
     ChangeMonitor,
@@ -54,8 +55,9 @@ def connect_ur_rtde(config: Ur5RtdeDriver) -> UrRtdeClients:
         import rtde_control
         import rtde_receive
     except ImportError as e:
-        raise ImportError(
-            "the UR5 hardware driver needs ur-rtde: pip install 'ur-rtde>=1.6' "
+        raise MissingDependencyError(
+            "the scenario's !Ur5RtdeDriver (UR5 hardware driver) needs ur-rtde: "
+            "pip install 'ur-rtde>=1.6' "
             "(or the project's [hardware] extra)"
         ) from e
     config.validate()

@@ -28,6 +28,7 @@ import torch
 from safetensors import SafetensorError, safe_open
 from safetensors.torch import save_file
 
+from miscgrasp_drake.errors import UserError
 from miscgrasp_drake.learning.base import GraspNetwork
 from miscgrasp_drake.learning.config import NetConfig
 from miscgrasp_drake.learning.networks import build_network
@@ -39,7 +40,7 @@ CHECKPOINT_DIR = "checkpoints"
 LATEST = "latest.json"
 
 
-class CheckpointError(RuntimeError):
+class CheckpointError(UserError, RuntimeError):
     """A checkpoint that is malformed, does not match its config, or is not allowed."""
 
 

@@ -37,6 +37,7 @@ import torch
 import yaml
 from scipy.spatial.transform import Rotation
 
+from miscgrasp_drake.errors import UserError
 from miscgrasp_drake.geometry.types import Workspace
 from miscgrasp_drake.learning.detection import tsdf_band_mask
 
@@ -49,7 +50,7 @@ CSV_COLUMNS = ("scene_id", "qx", "qy", "qz", "qw", "x", "y", "z", "width", "labe
 FuseFn = Callable[[np.ndarray, dict, np.ndarray, Workspace], np.ndarray]
 
 
-class DatasetError(RuntimeError):
+class DatasetError(UserError, RuntimeError):
     """A dataset directory that cannot be read."""
 
 

@@ -36,6 +36,8 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from miscgrasp_drake.errors import UserError
+
 log = logging.getLogger(__name__)
 
 #: Default density (kg/m³). VGN's own URDF masses imply 200–700 kg/m³ for its meshes (closed
@@ -56,7 +58,7 @@ _MIN_VOLUME = 1e-9  # m³ (1 mm³): anything smaller is a degenerate mesh, not a
 _MESH_SUFFIXES = {".obj", ".stl", ".ply", ".off", ".glb", ".gltf"}
 
 
-class ObjectImportError(RuntimeError):
+class ObjectImportError(UserError, RuntimeError):
     """An object could not be imported; the message names the offending file."""
 
     def __init__(self, path: Path | str, reason: str):

@@ -3,6 +3,8 @@ grasp. Meshcat is always passed in, never global."""
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.geometry import Box, Meshcat, Rgba
@@ -11,6 +13,23 @@ from pydrake.perception import PointCloud
 from pydrake.systems.framework import LeafSystem
 
 from miscgrasp_drake.geometry import GripperSpec
+
+#: Environment variable naming the interface Meshcat listens on (``miscgrasp demo
+#: --meshcat-host`` sets it); unset: the loopback only.
+MESHCAT_HOST_ENV = "MISCGRASP_MESHCAT_HOST"
+
+
+def meshcat_host() -> str:
+    """Where Meshcat listens: ``$MISCGRASP_MESHCAT_HOST``, else ``localhost`` (Drake's own
+    default, ``*``, would serve every interface)."""
+    return os.environ.get(MESHCAT_HOST_ENV) or "localhost"
+
+
+def make_meshcat() -> Meshcat:
+    """A Meshcat server on :func:`meshcat_host`, on the first free port from 7000."""
+    from pydrake.geometry import MeshcatParams
+
+    return Meshcat(MeshcatParams(host=meshcat_host(), port=None))
 
 
 def quality_color(q: float) -> Rgba:
