@@ -1,9 +1,11 @@
 """Training throughput: label visits per second, the paper's batch against every label.
 
-For each network, two arms side by side in one run on the same real batches (same scenes,
-same seed): ``quotas`` — today's release config, 4 scenes × (8 positive + 16 negative)
-labels, contiguous tensors — and ``all labels`` — the same 4 scenes with every stored label
-(up to ``--labels``, padded) in one pass and ``channels_last_3d``. A step is the trainer's
+For each network, arms side by side in one run on the same real batches (same scenes,
+same seed): ``before`` — the release config, 4 scenes × (8 positive + 16 negative) labels,
+contiguous tensors, heads evaluated densely — and the changes one by one up to ``after``:
+every stored label of the same 4 scenes (up to ``--labels``, padded) in one pass, the heads
+evaluated only at the labelled voxels (``base.conv3d_at_voxels``, same values), and
+``channels_last_3d``. A step is the trainer's
 own: ``TrainModule`` forward (grasp losses, contrast with the memory bank), backward, Adam.
 Prints a table and writes ``benchmarks/results/training.{md,csv}``.
 
@@ -31,11 +33,12 @@ from miscgrasp_drake.learning.train import TrainModule  # noqa: E402
 
 
 def _step_time(model: str, data: GraspDataset, *, labels: int, channels_last: bool,
-               steps: int, seed: int = 0) -> tuple[float, float]:
+               sparse: bool, steps: int, seed: int = 0) -> tuple[float, float]:
     """(median seconds per step, mean real labels per step)."""
     torch.manual_seed(seed)
     cfg = net_config(model, resolution=data.resolution, workspace_size=data.workspace.size)
     net = build_network(cfg)
+    net.sparse_heads = sparse
     contrast = (ContrastiveModule(cfg, net.feature_channels, seed, other_scenes_only=True)
                 if cfg.contrast != "none" else None)
     module = TrainModule(net, contrast, 0.5, channels_last=channels_last)
@@ -73,15 +76,18 @@ def main(argv=None) -> int:
     data = GraspDataset([d for d in args.data.split(",") if d], split="all")
     rows = []
     for model in args.models.split(","):
-        base_t, base_n = _step_time(model, data, labels=0, channels_last=False,
+        base_t, base_n = _step_time(model, data, labels=0, channels_last=False, sparse=False,
                                     steps=args.steps)
         # labels=0 uses the quotas: 8 + 16 per scene, as the release config.
-        for name, labels, cl in (("quotas 8+16, contiguous", 0, False),
-                                 (f"all labels ≤ {args.labels}, contiguous", args.labels, False),
-                                 (f"all labels ≤ {args.labels}, channels_last", args.labels,
-                                  True)):
+        L = args.labels
+        for name, labels, cl, sp in (
+                ("before: quotas 8+16, dense heads", 0, False, False),
+                (f"all labels ≤ {L}, dense heads", L, False, False),
+                (f"all labels ≤ {L}, dense heads, channels_last", L, True, False),
+                (f"all labels ≤ {L}, sparse heads", L, False, True),
+                (f"after: all labels ≤ {L}, sparse heads, channels_last", L, True, True)):
             t, n = (base_t, base_n) if labels == 0 else _step_time(
-                model, data, labels=labels, channels_last=cl, steps=args.steps)
+                model, data, labels=labels, channels_last=cl, sparse=sp, steps=args.steps)
             rows.append({"network": model, "arm": name, "step_ms": t * 1e3,
                          "labels_per_step": n, "label_visits_per_s": n / t,
                          "ratio_vs_quotas": (n / t) / (base_n / base_t)})

@@ -84,3 +84,30 @@ def test_no_positives_gives_zero_loss():
     module = ContrastiveModule(net_config("miscgrasp", resolution=16, bank_size=8), [32, 64, 128])
     loss, z = module.loss(_features(b=1), torch.rand(1, 3, 3) * 15, torch.zeros(1, 3))
     assert loss.item() == 0.0 and z.shape[0] == 0
+
+
+def test_bank_lookup_skips_the_query_scene_and_spread_detects_collapse():
+    from miscgrasp_drake.learning.contrastive import embedding_spread
+
+    bank = NNMemoryBank(size=4, dim=2)
+    entries = torch.tensor([[1.0, 0.0], [0.0, 1.0], [0.8, 0.6], [0.0, -1.0]])
+    bank.update(entries, torch.tensor([7, 3, 5, 3]))
+    q = torch.tensor([[1.0, 0.05], [1.0, 0.05]])
+    # Its own earlier copy (scene 7) is the nearest; skipping scene 7 gives scene 5's entry.
+    assert torch.equal(bank.nearest(q), entries[[0, 0]])
+    assert torch.equal(bank.nearest(q, torch.tensor([7, 5])), entries[[2, 0]])
+    # One direction for every positive: no spread; random directions: about 1/sqrt(D).
+    assert float(embedding_spread(torch.ones(10, 8))) < 1e-6
+    spread = float(embedding_spread(torch.randn(4000, 64)))
+    assert abs(spread - 64 ** -0.5) < 0.01
+
+
+def test_module_passes_scene_ids_to_the_bank():
+    cfg = net_config("miscgrasp", resolution=16, bank_size=8)
+    module = ContrastiveModule(cfg, [32, 64, 128], other_scenes_only=True)
+    labels = torch.tensor([[1, 1, 0], [1, 0, 0.0]])
+    loss, z = module.loss(_features(), torch.rand(2, 3, 3) * 15, labels,
+                          scene=torch.tensor([4, 9]))
+    assert z.shape[0] == 3 and module.last_scene.tolist() == [4, 4, 9]
+    module.update(z, module.last_scene)
+    assert module.bank.scene[:3].tolist() == [4, 4, 9] and module.bank.scene[3] == -1

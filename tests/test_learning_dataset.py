@@ -139,3 +139,14 @@ def test_vgn_layout_with_perception_fusion(vgn_sample_root):
         assert dist[tuple(idx.T)].max() <= 8.0
     s = ds.sample(0, np.random.default_rng(0))
     assert s["tsdf"].shape == (1, 40, 40, 40)
+
+
+def test_every_label_of_a_scene_in_one_sample_padded_and_masked(box_data):
+    ds = GraspDataset([box_data], split="all")
+    n = len(ds.grasps(0).labels)  # 35
+    s = ds.sample(0, np.random.default_rng(0), augment=True, labels=48)
+    assert s["points"].shape == (48, 3) and s["valid"].sum() == n
+    assert s["labels"][s["valid"] == 0].sum() == 0  # padding never counts as a positive
+    assert s["labels"].sum() == ds.grasps(0).labels.sum()
+    few = ds.sample(0, np.random.default_rng(1), augment=False, labels=10)
+    assert few["valid"].all() and few["points"].shape == (10, 3)

@@ -118,6 +118,21 @@ def test_forward_at_matches_dense_volume_at_voxel_centres(name):
         assert torch.allclose(at[key], ref, atol=1e-5), key
 
 
+@pytest.mark.parametrize("name", ["miscgrasp", "vgn"])
+def test_sparse_heads_match_the_dense_pass_at_borders_and_outside(name):
+    torch.manual_seed(1)
+    net = build_network(name, resolution=16).eval()
+    x = torch.rand(2, 1, 16, 16, 16)
+    pts = torch.tensor([[[0.0, 0.0, 0.0], [15.0, 15.0, 15.0], [-3.0, 7.2, 20.0]],
+                        [[0.4, 15.4, 8.6], [7.0, 0.0, 15.0], [30.0, -1.0, 2.0]]])
+    with torch.no_grad():
+        sparse = net.forward_at(x, pts)
+        net.sparse_heads = False
+        dense = net.forward_at(x, pts)
+    for key in ("quality", "width", "rotation"):
+        assert torch.allclose(sparse[key], dense[key], atol=1e-5), key
+
+
 def test_giga_occupancy_head():
     net = build_network("giga", resolution=16)
     out = net.forward_at(torch.rand(2, 1, 16, 16, 16), torch.rand(2, 4, 3) * 15,

@@ -30,6 +30,37 @@ def gather_at_voxels(volume: torch.Tensor, points: torch.Tensor) -> torch.Tensor
     return out.transpose(1, 2)
 
 
+def conv3d_at_voxels(volume: torch.Tensor, conv: nn.Conv3d, points: torch.Tensor
+                     ) -> torch.Tensor:
+    """``conv(volume)`` evaluated only at the nearest voxels of ``points`` (B, M, 3).
+
+    Returns (B, M, C_out), equal to ``gather_at_voxels(conv(volume), points)`` for a stride-1
+    ``conv`` with zero padding ``k // 2`` (the heads of every dense network here): each
+    point's k³ neighbourhood is gathered and multiplied by the flattened kernel. Training
+    needs the heads at a few hundred labelled voxels, not at all N³ of them, and at 40³ the
+    full-resolution heads are most of a step's arithmetic.
+    """
+    B, C, nx, ny, nz = volume.shape
+    k = conv.kernel_size[0]
+    r = k // 2
+    idx = torch.round(points).long()
+    i = idx[..., 0].clamp(0, nx - 1)
+    j = idx[..., 1].clamp(0, ny - 1)
+    kk = idx[..., 2].clamp(0, nz - 1)
+    padded = F.pad(volume, (r, r, r, r, r, r))
+    py, pz = ny + 2 * r, nz + 2 * r
+    off = torch.arange(k, device=volume.device)
+    # Flat indices of the k³ taps in (x, y, z) order, matching the weight's (kx, ky, kz).
+    taps = ((off[:, None, None] * py + off[None, :, None]) * pz + off[None, None, :]).reshape(-1)
+    base = (i * py + j) * pz + kk  # index of the patch's corner in the padded volume
+    flat = (base[..., None] + taps).reshape(B, -1)  # (B, M·k³)
+    patches = torch.gather(padded.reshape(B, C, -1), 2,
+                           flat[:, None, :].expand(B, C, flat.shape[1]))
+    patches = patches.reshape(B, C, -1, k ** 3).permute(0, 2, 1, 3).reshape(B, -1, C * k ** 3)
+    out = patches @ conv.weight.reshape(conv.out_channels, -1).T
+    return out + conv.bias if conv.bias is not None else out
+
+
 def sample_trilinear(volume: torch.Tensor, points: torch.Tensor, resolution: int) -> torch.Tensor:
     """Trilinear interpolation of ``volume`` (B, C, n, n, n) at ``points`` (B, M, 3).
 
@@ -57,6 +88,9 @@ class GraspNetwork(nn.Module):
 
     #: channels of the ``features`` volumes, finest first (set by subclasses).
     feature_channels: list[int]
+    #: ``forward_at`` runs the heads only at the query voxels when the network has a
+    #: ``trunk`` (same values as the dense pass; False keeps the dense pass, for comparison).
+    sparse_heads: bool = True
 
     def __init__(self, config: NetConfig):
         super().__init__()
@@ -74,6 +108,12 @@ class GraspNetwork(nn.Module):
         ``features``. Dense networks read the nearest voxel (VGN's rounding of grasp
         positions to voxel indices); implicit ones (GIGA) query the exact points.
         """
+        if self.sparse_heads and hasattr(self, "trunk"):  # heads at the points only
+            x, features = self.trunk(tsdf)
+            out = self.heads_at(x, points)
+            return {"quality": out["quality"][..., 0],
+                    "rotation": F.normalize(out["rotation"], dim=-1, eps=1e-6),
+                    "width": out["width"][..., 0], "features": features}
         out = self.forward(tsdf)
         return {
             "quality": gather_at_voxels(out["quality"], points)[..., 0],
@@ -131,3 +171,13 @@ class GraspHeads(nn.Module):
             "rotation": F.normalize(self.rotation(x), dim=1, eps=1e-6),
             "width": self.width(x),
         }
+
+    def at_voxels(self, x: torch.Tensor, points: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The heads at the nearest voxels of ``points`` (B, M, 3): (B, M, C) each, the
+        rotation not yet normalised."""
+        out = {}
+        for name in ("quality", "rotation", "width"):
+            conv, act, last = getattr(self, name)
+            h = act(conv3d_at_voxels(x, conv, points))
+            out[name] = h @ last.weight.reshape(last.out_channels, -1).T + last.bias
+        return out

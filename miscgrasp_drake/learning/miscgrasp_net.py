@@ -75,6 +75,16 @@ class MISCGraspNet(GraspNetwork):
         self.feature_channels = [c2, c3, c4]
 
     def forward(self, tsdf: torch.Tensor) -> dict:
+        x, features = self.trunk(tsdf)
+        out = self.heads(x)
+        out["features"] = features
+        return out
+
+    def heads_at(self, x: torch.Tensor, points: torch.Tensor) -> dict[str, torch.Tensor]:
+        return self.heads.at_voxels(x, points)
+
+    def trunk(self, tsdf: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        """The heads' input (B, 32, N, N, N) and the FPN features (finest first)."""
         x0 = self.stem(tsdf)
         f2 = self.stage2(x0)
         f3 = self.stage3(f2)
@@ -104,6 +114,4 @@ class MISCGraspNet(GraspNetwork):
         x = self.up3(x)
         if skip:
             x = x + self.skip1(x0)
-        out = self.heads(x)
-        out["features"] = [f2, f3, f4]
-        return out
+        return x, [f2, f3, f4]

@@ -11,7 +11,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from miscgrasp_drake.learning.base import GraspNetwork, conv3d
+from miscgrasp_drake.learning.base import GraspNetwork, conv3d, conv3d_at_voxels
 from miscgrasp_drake.learning.config import NetConfig
 
 
@@ -25,7 +25,8 @@ class VGNNet(GraspNetwork):
         self.width = conv3d(16, 1, 5)
         self.feature_channels = [16, 32, 64]
 
-    def forward(self, tsdf: torch.Tensor) -> dict:
+    def trunk(self, tsdf: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        """The head input (B, 16, N, N, N) and the encoder features."""
         x = tsdf
         features = []
         for conv in self.enc:
@@ -33,6 +34,14 @@ class VGNNet(GraspNetwork):
             features.append(x)
         for conv in self.dec:
             x = F.interpolate(F.relu(conv(x)), scale_factor=2, mode="nearest")
+        return x, features
+
+    def heads_at(self, x: torch.Tensor, points: torch.Tensor) -> dict[str, torch.Tensor]:
+        return {name: conv3d_at_voxels(x, getattr(self, name), points)
+                for name in ("quality", "rotation", "width")}
+
+    def forward(self, tsdf: torch.Tensor) -> dict:
+        x, features = self.trunk(tsdf)
         return {
             "quality": self.quality(x),
             "rotation": F.normalize(self.rotation(x), dim=1, eps=1e-6),
