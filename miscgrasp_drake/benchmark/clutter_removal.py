@@ -8,6 +8,14 @@ grasp, or ``max_consecutive_failures`` grasps in a row have failed.
 
 Determinism: a round's scene seed depends only on the run seed and the round index
 (``round_seed``), never on the planner or the worker, so every model sees the same scenes.
+Depth noise (``ExperimentConfig.depth_noise``, off in the paper's protocol) is drawn from the
+scene seed and the observation's index in the round.
+
+Look-ahead planners (the oracle, ``benchmark.oracle``): a planner with a ``bind_env(env)``
+method is handed the round's environment before the first observation; ``SimEnv.lookahead``
+runs the benchmark's own grasp trial from the current state and restores that state after
+it. A grasp whose ``extras["lookahead"]`` is set has its look-ahead outcome logged with the
+attempt, and a planner's ``last_stats`` dict after each call goes to ``RoundLog.planner_stats``.
 
 Storage (``run_experiment``): ``OUT/run.json`` (experiment, seed, planner), one atomic
 ``OUT/rounds/round_NNNNN.json`` per completed round (a killed run resumes by skipping those),
@@ -75,6 +83,7 @@ class AttemptLog:
     integration_time: float  # s, rendering + TSDF fusion
     objects_before: int  # objects in the workspace before this grasp
     scene_before: dict | None = None  # SceneDescription (JSON dict) before the grasp
+    lookahead: str | None = None  # the look-ahead trial's outcome (oracle planners)
 
 
 @dc.dataclass
@@ -91,6 +100,7 @@ class RoundLog:
     scene: dict  # the initial SceneDescription (JSON dict)
     wall_time: float = 0.0
     format: str = LOG_FORMAT
+    planner_stats: list[dict] = dc.field(default_factory=list)  # one per planner call, if any
 
     @property
     def successes(self) -> int:
@@ -151,9 +161,16 @@ class GraspEnv(Protocol):
 
 
 def clutter_loop(planner, env: GraspEnv, *, max_consecutive_failures: int,
-                 max_attempts: int) -> tuple[list[AttemptLog], str]:
-    """Runs the protocol on ``env`` until it ends; returns (attempts, end reason)."""
+                 max_attempts: int, planner_stats: list | None = None
+                 ) -> tuple[list[AttemptLog], str]:
+    """Runs the protocol on ``env`` until it ends; returns (attempts, end reason).
+
+    ``planner_stats``, when given, receives the planner's ``last_stats`` after each call.
+    """
     res, trunc = planner_resolution(planner), planner_truncation(planner)
+    bind = getattr(planner, "bind_env", None)
+    if bind is not None:
+        bind(env)
     attempts: list[AttemptLog] = []
     failures = 0
     while True:
@@ -170,6 +187,9 @@ def clutter_loop(planner, env: GraspEnv, *, max_consecutive_failures: int,
         t1 = time.perf_counter()
         grasps = list(planner(obs))
         t2 = time.perf_counter()
+        stats = getattr(planner, "last_stats", None)
+        if planner_stats is not None and stats is not None:
+            planner_stats.append(dict(stats))
         if not grasps:
             return attempts, END_NO_GRASP
         # The planner ranks; take the maximum anyway (first among equals) to be safe.
@@ -182,17 +202,30 @@ def clutter_loop(planner, env: GraspEnv, *, max_consecutive_failures: int,
             outcome=result.outcome.value, success=bool(result.success),
             object_index=result.object_index, object_name=name, n_candidates=len(grasps),
             planning_time=t2 - t1, integration_time=t1 - t0, objects_before=remaining,
-            scene_before=snapshot))
+            scene_before=snapshot, lookahead=grasp.extras.get("lookahead")))
         failures = 0 if result.success else failures + 1
 
 
 class SimEnv:
-    """``GraspEnv`` on a ``GraspWorld``: rig rendering, TSDF fusion and the VGN grasp trial."""
+    """``GraspEnv`` on a ``GraspWorld``: rig rendering, TSDF fusion and the VGN grasp trial.
+
+    Args:
+        world, scene: the round's world and its initial scene.
+        experiment: rig, camera, depth noise, trial and settling settings.
+        tsdf_backend: ``open3d`` or ``torch``.
+        seed: the scene seed (the depth noise's stream).
+    """
 
     def __init__(self, world, scene: SceneDescription, experiment: ExperimentConfig,
-                 tsdf_backend: str = "open3d"):
+                 tsdf_backend: str = "open3d", seed: int = 0):
+        from miscgrasp_drake.perception.depth_noise import make_depth_noise
+
         self.world, self.scene, self.experiment = world, scene, experiment
         self.tsdf_backend = tsdf_backend
+        self.seed = int(seed)
+        self.noise = make_depth_noise(experiment.depth_noise)
+        self.observations = 0
+        self.views: list[tuple[np.ndarray, np.ndarray]] = []  # last (depth, X_WC) per camera
 
     def objects_remaining(self) -> int:
         return len(self.world.objects_in_workspace())
@@ -206,16 +239,59 @@ class SimEnv:
         return json.loads(scene.to_json())
 
     def observe(self, resolution: int, truncation_voxels: float) -> Observation:
+        """Renders the rig (plus depth noise, if any) and fuses it at ``resolution``."""
+        from miscgrasp_drake.perception.depth_noise import apply_depth_noise
+
+        e = self.experiment
+        ws = Workspace(size=e.world.workspace_size, resolution=resolution)
+        rng = np.random.default_rng(np.random.SeedSequence([self.seed, 2, self.observations]))
+        self.observations += 1
+        self.views = []
+        for X_WC in e.rig.poses(ws):
+            depth = self.world.render_depth(X_WC, e.intrinsics)
+            if self.noise is not None:
+                depth = apply_depth_noise(depth, self.noise, rng, focal_px=e.intrinsics.fx)
+            self.views.append((depth, X_WC))
+        return self.fuse(resolution, truncation_voxels)
+
+    def fuse(self, resolution: int, truncation_voxels: float) -> Observation:
+        """The last rendered views fused at another resolution (no new rendering)."""
         from miscgrasp_drake.perception.tsdf import make_tsdf_fuser
 
         e = self.experiment
         ws = Workspace(size=e.world.workspace_size, resolution=resolution)
         trunc = e.truncation_voxels if e.truncation_voxels is not None else truncation_voxels
         fuser = make_tsdf_fuser(self.tsdf_backend, ws, truncation_voxels=trunc)
-        for X_WC in e.rig.poses(ws):
-            fuser.integrate(self.world.render_depth(X_WC, e.intrinsics), e.intrinsics, X_WC)
+        for depth, X_WC in self.views:
+            fuser.integrate(depth, e.intrinsics, X_WC)
         points, normals = fuser.point_cloud()
         return Observation(fuser.grid(), points, normals, ws)
+
+    # -- look-ahead (oracle planners) -------------------------------------------------------
+    def save_state(self):
+        """A copy of the world's state and parameters (object poses, locks, hand, gripper)."""
+        return self.world.context.Clone()
+
+    def restore_state(self, saved) -> None:
+        """Puts the state saved by ``save_state`` back; time runs on (the physics is
+        time-invariant, and the simulator's clock never goes backwards)."""
+        self.world.context.SetStateAndParametersFrom(saved)
+
+    def lookahead(self, grasp: Grasp, saved=None) -> TrialResult:
+        """The benchmark's grasp trial of ``grasp`` from the current state, then the state
+        back as it was (``saved``: a ``save_state`` of the current state, to reuse)."""
+        saved = self.save_state() if saved is None else saved
+        try:
+            result = execute_grasp(self.world, grasp, self.experiment.trial,
+                                   remove_grasped=False)
+            self.last_trial_positions = self.object_positions()
+            return result
+        finally:
+            self.restore_state(saved)
+
+    def object_positions(self) -> np.ndarray:
+        """(n, 3) object positions (removed objects at their parking places)."""
+        return np.array([p for p, _ in self.world.object_poses()])
 
     def execute(self, grasp: Grasp) -> tuple[TrialResult, str | None]:
         result = execute_grasp(self.world, grasp, self.experiment.trial, remove_grasped=True)
@@ -273,15 +349,17 @@ def run_round(planner, scene_seed: int, experiment: ExperimentConfig, *, round_i
     scene, assets, seed = build_round_scene(experiment, object_set, scene_seed, round_index)
     world = GraspWorld(scene, assets, experiment.world, renderer=True)
     world.set_object_poses(scene)
-    env = SimEnv(world, scene, experiment, tsdf_backend)
+    env = SimEnv(world, scene, experiment, tsdf_backend, seed=seed)
     if not log_scenes:
         env.snapshot = lambda: None
     object_count = env.objects_remaining()
+    stats: list[dict] = []
     attempts, reason = clutter_loop(planner, env,
                                     max_consecutive_failures=experiment.max_consecutive_failures,
-                                    max_attempts=experiment.attempt_cap)
+                                    max_attempts=experiment.attempt_cap, planner_stats=stats)
     log = RoundLog(experiment.name, planner_name(planner), round_index, seed, object_count,
-                   attempts, reason, json.loads(scene.to_json()), time.perf_counter() - t0)
+                   attempts, reason, json.loads(scene.to_json()), time.perf_counter() - t0,
+                   planner_stats=stats)
     logger.debug("round %d: %d/%d cleared in %d grasps (%s)", round_index, log.cleared,
                  object_count, len(attempts), reason)
     return log
@@ -317,9 +395,13 @@ def load_rounds(out_dir: str | Path) -> list[RoundLog]:
 
 
 def _run_meta(planner, experiment: ExperimentConfig, seed: int) -> dict:
-    return {"experiment": experiment.to_dict(), "seed": int(seed),
+    meta = {"experiment": experiment.to_dict(), "seed": int(seed),
             "planner": planner_name(planner), "resolution": planner_resolution(planner),
             "truncation_voxels": planner_truncation(planner)}
+    config = getattr(planner, "config", None)
+    if dc.is_dataclass(config):
+        meta["planner_config"] = json.loads(json.dumps(dc.asdict(config), default=str))
+    return meta
 
 
 def run_experiment(planner, experiment: ExperimentConfig, out_dir: str | Path, *,
@@ -341,8 +423,14 @@ def run_experiment(planner, experiment: ExperimentConfig, out_dir: str | Path, *
     meta_file = out / "run.json"
     if meta_file.is_file():
         old = json.loads(meta_file.read_text())
-        if {k: old.get(k) for k in ("experiment", "seed", "planner")} != \
-                {k: json.loads(json.dumps(meta[k])) for k in ("experiment", "seed", "planner")}:
+        # Fields added to ExperimentConfig since the run began compare at their defaults.
+        defaults = json.loads(json.dumps(dc.asdict(ExperimentConfig("x", ("x",)))))
+        old["experiment"] = {**{k: v for k, v in defaults.items() if k != "name"},
+                             **old.get("experiment", {})}
+        keys = ["experiment", "seed", "planner"]
+        if "planner_config" in old and "planner_config" in meta:
+            keys.append("planner_config")
+        if {k: old.get(k) for k in keys} != {k: json.loads(json.dumps(meta[k])) for k in keys}:
             raise ValueError(f"{out} holds a run with another experiment, seed or planner; "
                              f"use a new output folder")
     else:
@@ -412,7 +500,7 @@ def write_tables(logs: list[RoundLog], out_dir: str | Path) -> None:
                    "width": a.width, "score": a.quality, "label": int(a.success),
                    "outcome": a.outcome, "object": a.object_name or "",
                    "n_candidates": a.n_candidates, "planning_time": a.planning_time,
-                   "integration_time": a.integration_time}
+                   "integration_time": a.integration_time, "lookahead": a.lookahead or ""}
                   for r in logs for a in r.attempts]
     for name, rows, cols in (("rounds.csv", round_rows, None), ("grasps.csv", grasp_rows, None)):
         if not rows:

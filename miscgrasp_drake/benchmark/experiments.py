@@ -19,12 +19,27 @@ Choices where the paper is silent:
   paper counts 14: 11 workpieces + 3 irregular objects).
 * ``per scene`` is the number of objects *dropped*; objects that roll out of the workspace
   while settling are removed and not counted in the declutter rate (VGN does the same).
+
+Protocols (``PROTOCOLS``, ``protocol_experiment``): the same experiment under another paper's
+evaluation settings.
+
+* ``paper`` (the default): MISCGrasp's — 10 objects, six noise-free views on a circle
+  (polar π/4, D435-like 386 px camera), the table above.
+* ``giga``: GIGA's (Jiang et al. 2021, also used by Edge-Grasp and OrbitGrasp) for Pile and
+  Packed with the VGN test sets — 5 objects, VGN's object scaling (pile U(0.8, 1.0), packed
+  U(0.7, 0.9) × the set's size), **one** side view at GIGA's pose (polar π/3, azimuth −π/2,
+  distance 2 × the workspace, looking at a point one third of the way up the workspace's
+  centre line), VGN's 540 px camera, and GIGA's "dex" depth noise on that view
+  (``perception.depth_noise.DexNoise.giga``). The workspace stays 0.4 m (the networks' size;
+  GIGA's is 0.3 m) and the rig scales with it. Experiment names get a ``-giga`` suffix so
+  their runs sit beside the paper protocol's.
 """
 
 from __future__ import annotations
 
 import dataclasses as dc
 import logging
+import math
 from pathlib import Path
 
 from miscgrasp_drake.objects.registry import ObjectSet, load_object_set
@@ -60,6 +75,8 @@ class ExperimentConfig:
         truncation_voxels: TSDF truncation; None takes the planner's (else 4 voxels).
         scene_retries: seeds tried (derived from the round seed) when a scene fails to build.
         world, trial: physics and grasp-trial settings.
+        depth_noise: ``perception.depth_noise.make_depth_noise`` name (None: noise-free).
+        protocol: the evaluation protocol this config was built under (``PROTOCOLS``).
     """
 
     name: str
@@ -78,8 +95,14 @@ class ExperimentConfig:
     scene_retries: int = 5
     world: WorldConfig = dc.field(default_factory=WorldConfig)
     trial: TrialConfig = dc.field(default_factory=TrialConfig)
+    depth_noise: str | None = None
+    protocol: str = "paper"
 
     def __post_init__(self):
+        if self.depth_noise is not None:
+            from miscgrasp_drake.perception.depth_noise import make_depth_noise
+
+            make_depth_noise(self.depth_noise)  # raises on an unknown name
         if self.scene_type not in ("single", "pile", "packed"):
             raise ValueError(f"unknown scene type {self.scene_type!r} (single, pile, packed)")
         if self.max_consecutive_failures < 1:
@@ -123,6 +146,72 @@ def paper_experiment(name: str, **overrides) -> ExperimentConfig:
     else:
         raise KeyError(f"unknown experiment {name!r}; paper experiments: "
                        f"{', '.join(PAPER_EXPERIMENTS)} (or use custom_experiment)")
+    return cfg.replace(**overrides) if overrides else cfg
+
+
+@dc.dataclass(frozen=True)
+class Protocol:
+    """An evaluation protocol: how many objects, which cameras, which depth noise.
+
+    Args:
+        name: ``paper`` or ``giga`` (``PROTOCOLS``).
+        object_count: objects dropped per multi-object scene.
+        rig: the evaluation camera rig.
+        intrinsics: its depth camera.
+        depth_noise: noise model name, None for noise-free depth.
+        scale: object scaling per scene type (``sim.scenes.ScaleConfig.mode``); types not
+            named keep the experiment's.
+        experiments: the paper experiments this protocol defines.
+        suffix: appended to experiment names ("" for the paper's).
+        source: where the settings come from.
+    """
+
+    name: str
+    object_count: int
+    rig: EvalRig
+    intrinsics: CameraIntrinsics
+    depth_noise: str | None
+    scale: tuple[tuple[str, str], ...] = ()
+    experiments: tuple[str, ...] = PAPER_EXPERIMENTS
+    suffix: str = ""
+    source: str = ""
+
+    def apply(self, experiment: ExperimentConfig) -> ExperimentConfig:
+        """``experiment`` under this protocol (single-object scenes keep one object)."""
+        scale = dict(self.scale).get(experiment.scene_type)
+        count = experiment.object_count if experiment.scene_type == "single" \
+            else self.object_count
+        return experiment.replace(
+            name=experiment.name + self.suffix, object_count=count, rig=self.rig,
+            intrinsics=self.intrinsics, depth_noise=self.depth_noise, protocol=self.name,
+            scale=ScaleConfig(mode=scale) if scale else experiment.scale)
+
+
+#: GIGA's single side view (``vgn.simulation.ClutterRemovalSim.acquire_tsdf`` with
+#: ``sideview``): polar π/3, azimuth −π/2, radius 2 × size, looking at (s/2, s/2, s/3).
+GIGA_SIDE_VIEW = EvalRig(n_views=1, polar=math.pi / 3, radius_factor=2.0,
+                         azimuth_offset=-math.pi / 2, target_height=1.0 / 3.0)
+
+PROTOCOLS: dict[str, Protocol] = {
+    "paper": Protocol("paper", 10, EvalRig(), CameraIntrinsics.d435(), None,
+                      source="MISCGrasp §IV: 10 objects, six views on a circle, no noise"),
+    "giga": Protocol("giga", 5, GIGA_SIDE_VIEW, CameraIntrinsics.vgn(), "dex-giga",
+                     scale=(("pile", "vgn-pile"), ("packed", "vgn-packed")),
+                     experiments=("pile-pile", "packed-packed"), suffix="-giga",
+                     source="GIGA (Jiang et al., RSS 2021) clutter removal: 5 objects, one "
+                            "side view, dex depth noise, VGN scaling"),
+}
+
+
+def protocol_experiment(name: str, protocol: str = "paper", **overrides) -> ExperimentConfig:
+    """Paper experiment ``name`` under ``protocol`` (``PROTOCOLS``), then ``overrides``."""
+    if protocol not in PROTOCOLS:
+        raise KeyError(f"unknown protocol {protocol!r}; protocols: {', '.join(PROTOCOLS)}")
+    p = PROTOCOLS[protocol]
+    if name not in p.experiments:
+        raise KeyError(f"protocol {protocol!r} defines {', '.join(p.experiments)}, "
+                       f"not {name!r}")
+    cfg = p.apply(paper_experiment(name))
     return cfg.replace(**overrides) if overrides else cfg
 
 
