@@ -14,6 +14,16 @@ Definitions (paper §IV, VGN's ``clutter_removal.Data``):
 * EGAD-Single: per class (easy / medium / hard) SR and DR over the class's rounds, and the
   score Σ wᵢ·clearedᵢ with the class's weights summing to 100, so the overall score is out of
   300 (``egad_classes`` computes the weights).
+
+Intervals (``bootstrap_interval``, ``paired_difference``): 95 % percentile bootstrap over
+rounds. A bootstrap sample draws as many rounds as the run has, with replacement, and
+recomputes the *pooled* rate (Σ numerators / Σ denominators over the drawn rounds), so the
+interval is for the same statistic as the headline number. The paired difference resamples
+the same round indices for both planners (they ran on identical scenes), which removes the
+scene-to-scene variance that both share. The resampling RNG has a fixed seed
+(``BOOTSTRAP_SEED``) and ``BOOTSTRAP_SAMPLES`` draws, so a table is reproducible to the digit.
+Across training seeds (``across_seeds``) there are too few values to bootstrap: that interval
+is Student's t on the per-seed rates.
 """
 
 from __future__ import annotations
@@ -26,10 +36,188 @@ import numpy as np
 from miscgrasp_drake.benchmark.clutter_removal import RoundLog
 
 EGAD_CLASSES = ("easy", "medium", "hard")
+#: Fixed seed and size of every bootstrap in the tables (reproducible intervals).
+BOOTSTRAP_SEED = 18
+BOOTSTRAP_SAMPLES = 10000
+BOOTSTRAP_LEVEL = 0.95
+BOOTSTRAP_METHOD = "95 % percentile bootstrap over rounds (10,000 resamples, seed 18)"
 
 
 def _pct(num: float, den: float) -> float:
     return float(100.0 * num / den) if den > 0 else float("nan")
+
+
+# -- intervals ---------------------------------------------------------------------------------
+@dc.dataclass(frozen=True)
+class Interval:
+    """An estimate with its interval (same units as the estimate).
+
+    ``n`` is the number of rounds (or seeds) the interval is over; ``method`` says how it was
+    computed, for the table notes.
+    """
+
+    estimate: float
+    low: float
+    high: float
+    n: int
+    level: float = BOOTSTRAP_LEVEL
+    method: str = BOOTSTRAP_METHOD
+
+    def scaled(self, k: float) -> Interval:
+        return dc.replace(self, estimate=k * self.estimate, low=k * self.low, high=k * self.high)
+
+    def format(self, digits: int = 1) -> str:
+        """``12.5 [8.1, 17.0]`` (``–`` when undefined)."""
+        if not np.isfinite(self.estimate):
+            return "–"
+        if not (np.isfinite(self.low) and np.isfinite(self.high)):
+            return f"{self.estimate:.{digits}f}"
+        return f"{self.estimate:.{digits}f} [{self.low:.{digits}f}, {self.high:.{digits}f}]"
+
+    def to_dict(self) -> dict:
+        return dc.asdict(self)
+
+
+NAN_INTERVAL = Interval(float("nan"), float("nan"), float("nan"), 0)
+
+
+def bootstrap_indices(n: int, *, samples: int = BOOTSTRAP_SAMPLES,
+                      seed: int = BOOTSTRAP_SEED) -> np.ndarray:
+    """(samples, n) round indices drawn with replacement, from a fixed-seed generator."""
+    return np.random.default_rng(seed).integers(0, n, size=(samples, n))
+
+
+def _ratio_draws(num: np.ndarray, den: np.ndarray | None, idx: np.ndarray) -> np.ndarray:
+    if den is None:
+        return num[idx].mean(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return num[idx].sum(axis=1) / den[idx].sum(axis=1)
+
+
+def _as_arrays(num, den):
+    num = np.asarray(num, dtype=float).reshape(-1)
+    if den is not None:
+        den = np.asarray(den, dtype=float).reshape(-1)
+        if den.shape != num.shape:
+            raise ValueError(f"{len(num)} numerators but {len(den)} denominators")
+    return num, den
+
+
+def _percentiles(draws: np.ndarray, level: float) -> tuple[float, float]:
+    draws = draws[np.isfinite(draws)]  # resamples whose denominator is 0 (no attempts)
+    if len(draws) == 0:
+        return float("nan"), float("nan")
+    a = 100.0 * (1.0 - level) / 2.0
+    lo, hi = np.percentile(draws, [a, 100.0 - a])
+    return float(lo), float(hi)
+
+
+def _estimate(num: np.ndarray, den: np.ndarray | None) -> float:
+    if den is None:
+        return float(num.mean()) if len(num) else float("nan")
+    return float(num.sum() / den.sum()) if den.sum() > 0 else float("nan")
+
+
+def bootstrap_interval(num: Sequence[float], den: Sequence[float] | None = None, *,
+                       level: float = BOOTSTRAP_LEVEL, samples: int = BOOTSTRAP_SAMPLES,
+                       seed: int = BOOTSTRAP_SEED) -> Interval:
+    """Percentile-bootstrap interval over rounds of a pooled rate Σ num / Σ den.
+
+    Args:
+        num, den: one value per round (e.g. successes and attempts, or cleared and objects).
+            Without ``den`` the statistic is the mean of ``num``.
+        level: coverage (0.95).
+        samples, seed: bootstrap resamples and the RNG seed (fixed: reproducible tables).
+
+    Returns:
+        ``Interval`` of the pooled rate (a fraction; ``.scaled(100)`` for percent).
+    """
+    num, den = _as_arrays(num, den)
+    n = len(num)
+    if n == 0:
+        return dc.replace(NAN_INTERVAL, level=level)
+    est = _estimate(num, den)
+    lo, hi = _percentiles(_ratio_draws(num, den, bootstrap_indices(n, samples=samples,
+                                                                   seed=seed)), level)
+    return Interval(est, lo, hi, n, level)
+
+
+def paired_difference(a_num: Sequence[float], a_den: Sequence[float] | None,
+                      b_num: Sequence[float], b_den: Sequence[float] | None, *,
+                      level: float = BOOTSTRAP_LEVEL, samples: int = BOOTSTRAP_SAMPLES,
+                      seed: int = BOOTSTRAP_SEED) -> Interval:
+    """Paired bootstrap of rate(A) − rate(B) over rounds both ran on the same scenes.
+
+    Round ``i`` of A and round ``i`` of B must be the same scene (``pair_rounds``); each
+    resample draws one set of round indices and recomputes both pooled rates on it.
+    """
+    a_num, a_den = _as_arrays(a_num, a_den)
+    b_num, b_den = _as_arrays(b_num, b_den)
+    if len(a_num) != len(b_num):
+        raise ValueError(f"paired rounds differ in number: {len(a_num)} vs {len(b_num)}")
+    n = len(a_num)
+    if n == 0:
+        return dc.replace(NAN_INTERVAL, level=level)
+    idx = bootstrap_indices(n, samples=samples, seed=seed)
+    draws = _ratio_draws(a_num, a_den, idx) - _ratio_draws(b_num, b_den, idx)
+    lo, hi = _percentiles(draws, level)
+    est = _estimate(a_num, a_den) - _estimate(b_num, b_den)
+    return Interval(est, lo, hi, n, level, "paired " + BOOTSTRAP_METHOD)
+
+
+def across_seeds(values: Sequence[float], *, level: float = BOOTSTRAP_LEVEL) -> Interval:
+    """Mean ± Student-t interval of one number over training seeds (no interval for one)."""
+    from scipy import stats
+
+    v = np.asarray([x for x in values if np.isfinite(x)], dtype=float)
+    method = f"mean and {100 * level:.0f} % Student-t interval over training seeds"
+    if len(v) == 0:
+        return Interval(float("nan"), float("nan"), float("nan"), 0, level, method)
+    m = float(v.mean())
+    if len(v) == 1:
+        return Interval(m, float("nan"), float("nan"), 1, level, method)
+    half = float(stats.t.ppf(0.5 + level / 2, len(v) - 1) * v.std(ddof=1) / np.sqrt(len(v)))
+    return Interval(m, m - half, m + half, len(v), level, method)
+
+
+def round_rates(logs: Sequence[RoundLog]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per-round (numerator, denominator) of SR (successes, attempts) and DR (cleared, objects)."""
+    return {"sr": (np.array([r.successes for r in logs], float),
+                   np.array([len(r.attempts) for r in logs], float)),
+            "dr": (np.array([r.cleared for r in logs], float),
+                   np.array([r.object_count for r in logs], float))}
+
+
+def rate_intervals(logs: Sequence[RoundLog], **kw) -> dict[str, Interval]:
+    """SR and DR of ``logs`` in percent, each with its bootstrap interval over the rounds."""
+    return {k: bootstrap_interval(num, den, **kw).scaled(100.0)
+            for k, (num, den) in round_rates(logs).items()}
+
+
+def pair_rounds(logs_a: Sequence[RoundLog], logs_b: Sequence[RoundLog]
+                ) -> tuple[list[RoundLog], list[RoundLog]]:
+    """The rounds both runs completed, aligned by index; raises if their scenes differ."""
+    by_b = {r.round_index: r for r in logs_b}
+    a_out, b_out = [], []
+    for ra in sorted(logs_a, key=lambda r: r.round_index):
+        rb = by_b.get(ra.round_index)
+        if rb is None:
+            continue
+        if ra.scene_seed != rb.scene_seed:
+            raise ValueError(f"round {ra.round_index}: scene seeds differ ({ra.scene_seed} vs "
+                             f"{rb.scene_seed}); the runs used different run seeds or "
+                             f"experiments")
+        a_out.append(ra)
+        b_out.append(rb)
+    return a_out, b_out
+
+
+def paired_comparison(logs_a: Sequence[RoundLog], logs_b: Sequence[RoundLog],
+                      **kw) -> dict[str, Interval]:
+    """SR and DR of A − B in percentage points on their common rounds (paired bootstrap)."""
+    a, b = pair_rounds(logs_a, logs_b)
+    ra, rb = round_rates(a), round_rates(b)
+    return {k: paired_difference(*ra[k], *rb[k], **kw).scaled(100.0) for k in ("sr", "dr")}
 
 
 @dc.dataclass
@@ -50,13 +238,23 @@ class ExperimentMetrics:
     planning_time_mean: float
     planning_time_median: float
     integration_time_mean: float
+    sr_interval: Interval = NAN_INTERVAL  # percent, bootstrap over rounds
+    dr_interval: Interval = NAN_INTERVAL
+    end_reasons: dict[str, int] = dc.field(default_factory=dict)  # rounds per end reason
+    round_time_mean: float = float("nan")  # wall seconds per round
+
+    @property
+    def no_grasp_share(self) -> float:
+        """Percent of rounds that ended because the planner returned no grasp."""
+        return _pct(self.end_reasons.get("no_grasp", 0), self.rounds)
 
     def to_dict(self) -> dict:
         return dc.asdict(self)
 
 
 def summarize(logs: Sequence[RoundLog]) -> ExperimentMetrics:
-    """SR / DR (pooled and per-round means), first-grasp success and timings."""
+    """SR / DR (pooled and per-round means, with bootstrap intervals), first-grasp success,
+    end reasons and timings."""
     grasps = sum(len(r.attempts) for r in logs)
     succ = sum(r.successes for r in logs)
     objects = sum(r.object_count for r in logs)
@@ -67,6 +265,10 @@ def summarize(logs: Sequence[RoundLog]) -> ExperimentMetrics:
     plan = [a.planning_time for r in logs for a in r.attempts]
     integ = [a.integration_time for r in logs for a in r.attempts]
     nan = float("nan")
+    ci = rate_intervals(logs) if logs else {"sr": NAN_INTERVAL, "dr": NAN_INTERVAL}
+    reasons: dict[str, int] = {}
+    for r in logs:
+        reasons[r.end_reason] = reasons.get(r.end_reason, 0) + 1
     return ExperimentMetrics(
         rounds=len(logs), grasps=grasps, successes=succ, objects=objects, cleared=cleared,
         sr=_pct(succ, grasps), dr=_pct(cleared, objects),
@@ -76,7 +278,9 @@ def summarize(logs: Sequence[RoundLog]) -> ExperimentMetrics:
         no_grasp_rounds=sum(1 for r in logs if not r.attempts),
         planning_time_mean=float(np.mean(plan)) if plan else nan,
         planning_time_median=float(np.median(plan)) if plan else nan,
-        integration_time_mean=float(np.mean(integ)) if integ else nan)
+        integration_time_mean=float(np.mean(integ)) if integ else nan,
+        sr_interval=ci["sr"], dr_interval=ci["dr"], end_reasons=reasons,
+        round_time_mean=float(np.mean([r.wall_time for r in logs])) if logs else nan)
 
 
 @dc.dataclass
@@ -89,6 +293,10 @@ class EgadSingleMetrics:
     rounds: dict[str, int]
     overall_score: float
     missing: list[str]  # class-table objects with no round log
+    sr_interval: dict[str, Interval] = dc.field(default_factory=dict)  # percent
+    dr_interval: dict[str, Interval] = dc.field(default_factory=dict)
+    score_interval: dict[str, Interval] = dc.field(default_factory=dict)  # out of 100
+    overall_interval: Interval = NAN_INTERVAL  # out of 300
 
     def to_dict(self) -> dict:
         return dc.asdict(self)
@@ -100,9 +308,28 @@ def egad_single_metrics(logs: Sequence[RoundLog],
 
     Objects of the table without a round (an unfinished run) count as not cleared in the
     score and are listed in ``missing``; each round holds one object (its first name).
+
+    Intervals: SR and DR per class by the bootstrap over the class's rounds; the score per
+    class by resampling the class's objects (missing ones as not cleared) and renormalising
+    their weights to 100, the overall score as the sum of independent per-class resamples.
     """
     by_name = {r.object_names[0]: r for r in logs if r.object_names}
     sr, dr, score, rounds = {}, {}, {}, {}
+    sr_ci, dr_ci, score_ci, score_draws = {}, {}, {}, []
+    for k, cls in enumerate(EGAD_CLASSES):
+        names = [n for n, (c, _) in classes.items() if c == cls]
+        rs = [by_name[n] for n in names if n in by_name]
+        ci = rate_intervals(rs) if rs else {"sr": NAN_INTERVAL, "dr": NAN_INTERVAL}
+        sr_ci[cls], dr_ci[cls] = ci["sr"], ci["dr"]
+        w = np.array([classes[n][1] for n in names], float)
+        c = np.array([float(n in by_name and by_name[n].cleared > 0) for n in names])
+        if len(w):
+            idx = bootstrap_indices(len(w), seed=BOOTSTRAP_SEED + 1 + k)
+            draws = 100.0 * _ratio_draws(w * c, w, idx)
+            lo, hi = _percentiles(draws, BOOTSTRAP_LEVEL)
+            score_ci[cls] = Interval(float(w @ c), lo, hi, len(w),
+                                     method="percentile bootstrap over the class's objects")
+            score_draws.append(draws)
     for cls in EGAD_CLASSES:
         names = [n for n, (c, _) in classes.items() if c == cls]
         rs = [by_name[n] for n in names if n in by_name]
@@ -113,4 +340,11 @@ def egad_single_metrics(logs: Sequence[RoundLog],
                                if n in by_name and by_name[n].cleared > 0))
         rounds[cls] = len(rs)
     missing = sorted(n for n in classes if n not in by_name)
-    return EgadSingleMetrics(sr, dr, score, rounds, float(sum(score.values())), missing)
+    overall = float(sum(score.values()))
+    overall_ci = NAN_INTERVAL
+    if score_draws:
+        lo, hi = _percentiles(np.sum(score_draws, axis=0), BOOTSTRAP_LEVEL)
+        overall_ci = Interval(overall, lo, hi, len(classes),
+                              method="sum of per-class bootstraps over objects")
+    return EgadSingleMetrics(sr, dr, score, rounds, overall, missing, sr_ci, dr_ci, score_ci,
+                             overall_ci)

@@ -1,31 +1,45 @@
-"""Result tables in the paper's layout (Tables I–II), with the paper's numbers alongside.
+"""Result tables in the paper's layout (Tables I–II), with intervals and anchor rows.
 
 Runs are read from ``RUN_ROOT/<experiment>/<method>/`` (``clutter_removal.run_experiment``
 output folders). Written to ``out_dir`` (default ``benchmarks/results/``):
 
-* ``benchmark_multi_object.md`` / ``.csv``: SR / DR per method for EGAD+Adv-Pile, Pile-Pile,
-  Packed-Packed (Table II), plus first-grasp success and planning time;
+* ``benchmark_multi_object.md`` / ``.csv``: the paper protocol's SR / DR per method for
+  EGAD+Adv-Pile, Pile-Pile, Packed-Packed (Table II), each with its 95 % bootstrap interval
+  over rounds and the number of rounds; the paired differences; the oracle's ceiling;
+  first-grasp success and planning time;
+* ``benchmark_giga.md`` / ``.csv``: the same for the ``giga`` protocol (Pile, Packed);
 * ``benchmark_egad_single.md`` / ``.csv``: SR / DR per class and the score (Table I);
-* ``benchmark_results.png``: SR and DR bars per experiment, ours next to the paper's.
+* ``benchmark_results.png``: SR and DR bars with their intervals, ours next to the anchors.
 
-Each of our methods whose name maps to a paper row (``PAPER_NAMES``) is followed by that row.
-The paper's numbers come from PyBullet with models trained on 5,000 scenes per type; ours
-from Drake with whatever checkpoints were given, so they are a reference, not a target.
+Rows: every method folder is a row (a learned checkpoint, ``top-down`` the heuristic,
+``oracle`` the look-ahead ceiling). Folders named ``NAME@sK`` are training seed K of NAME:
+they make one row whose number is the mean over seeds with a Student-t interval, and the
+``seeds`` column says how many. Anchor rows follow ours: the MISCGrasp paper's Tables I–II
+(PyBullet, 100 rounds, FACTS.md) and GIGA's own Table I for the giga protocol. They come from
+other simulators and other checkpoints: a reference, not a target.
 """
 
 from __future__ import annotations
 
 import csv
+import dataclasses as dc
 import json
 import logging
 import math
+import re
 from pathlib import Path
+
+import numpy as np
 
 from miscgrasp_drake.benchmark.clutter_removal import load_rounds
 from miscgrasp_drake.benchmark.metrics import (
+    BOOTSTRAP_METHOD,
     EGAD_CLASSES,
-    ExperimentMetrics,
+    NAN_INTERVAL,
+    Interval,
+    across_seeds,
     egad_single_metrics,
+    paired_comparison,
     summarize,
 )
 
@@ -33,8 +47,19 @@ logger = logging.getLogger(__name__)
 
 DEFAULT_OUT = Path(__file__).resolve().parents[2] / "benchmarks" / "results"
 MULTI = ("egad-adv-pile", "pile-pile", "packed-packed")
+GIGA_MULTI = ("pile-pile-giga", "packed-packed-giga")
 TITLES = {"egad-adv-pile": "EGAD+Adv-Pile", "pile-pile": "Pile-Pile",
-          "packed-packed": "Packed-Packed", "egad-single": "EGAD-Single"}
+          "packed-packed": "Packed-Packed", "egad-single": "EGAD-Single",
+          "pile-pile-giga": "Pile (giga)", "packed-packed-giga": "Packed (giga)"}
+#: Methods that are not learned planners, and how the tables describe them.
+REFERENCE_METHODS = {"top-down": "heuristic (top-down, no learning)",
+                     "oracle": "ceiling (physics look-ahead oracle)"}
+DEFAULT_PAIRS = (("miscgrasp", "vgn"),)
+
+PAPER_SOURCE = "MISCGrasp paper, Table II (PyBullet, 100 rounds; FACTS.md)"
+PAPER_EGAD_SOURCE = "MISCGrasp paper, Table I (PyBullet, 147 rounds; FACTS.md)"
+GIGA_SOURCE = ("GIGA paper (Jiang et al., RSS 2021), its Table I: 5 objects, one side view, "
+               "dex noise, PyBullet; numbers as quoted in issue 18")
 
 #: Paper Table II (SR, DR) and Table I EGAD-Single score (FACTS.md headline numbers).
 PAPER_MULTI: dict[str, dict[str, tuple[float, float]]] = {
@@ -47,6 +72,10 @@ PAPER_MULTI: dict[str, dict[str, tuple[float, float]]] = {
     "GIGA (same data)": {"egad-adv-pile": (14.8, 4.6), "pile-pile": (22.8, 6.4),
                          "packed-packed": (20.1, 5.4)},
 }
+#: GIGA's published clutter removal (its Table I), SR / DR, under the giga protocol.
+GIGA_MULTI_ANCHORS: dict[str, dict[str, tuple[float, float]]] = {
+    "GIGA": {"pile-pile-giga": (69.8, 51.1), "packed-packed-giga": (87.9, 86.0)},
+}
 #: Paper Table I: per class (SR, DR) for easy, medium, hard, and the overall score.
 PAPER_EGAD: dict[str, tuple[tuple[float, float], tuple[float, float], tuple[float, float],
                             float]] = {
@@ -55,9 +84,17 @@ PAPER_EGAD: dict[str, tuple[tuple[float, float], tuple[float, float], tuple[floa
     "VGN (VGN data)": ((92.3, 92.3), (83.3, 65.2), (79.2, 48.7), 194.3),
     "GIGA (same data)": ((88.9, 20.5), (48.9, 31.9), (51.9, 35.9), 87.3),
 }
-#: Our method label → the paper's row.
+#: Our method label → the paper's row (kept for callers; anchors are always listed now).
 PAPER_NAMES = {"miscgrasp": "MISCGrasp", "vgn": "VGN (same data)",
                "vgn-vgn-data": "VGN (VGN data)", "giga": "GIGA (same data)"}
+
+_SEED = re.compile(r"^(?P<base>.+)@s(?P<seed>\d+)$")
+
+
+def split_seed(method: str) -> tuple[str, int | None]:
+    """``miscgrasp@s2`` → (``miscgrasp``, 2); a name without a seed suffix → (name, None)."""
+    m = _SEED.match(method)
+    return (m["base"], int(m["seed"])) if m else (method, None)
 
 
 def collect_runs(run_root: str | Path) -> dict[str, dict[str, list]]:
@@ -70,55 +107,176 @@ def collect_runs(run_root: str | Path) -> dict[str, dict[str, list]]:
     return out
 
 
-def _f(x: float) -> str:
+def _f(x) -> str:
     return "–" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.1f}"
 
 
-def multi_object_rows(runs: dict[str, dict[str, list]]) -> list[dict]:
-    """One row per method (+ its paper row): SR / DR per multi-object experiment."""
-    methods = sorted({m for e in MULTI for m in runs.get(e, {})})
+def _method_order(m: str) -> tuple:
+    return (m in REFERENCE_METHODS, list(REFERENCE_METHODS).index(m)
+            if m in REFERENCE_METHODS else 0, m)
+
+
+def _source(method: str) -> str:
+    return "ours (Drake), " + REFERENCE_METHODS[method] if method in REFERENCE_METHODS \
+        else "ours (Drake)"
+
+
+def grouped(runs_e: dict[str, list]) -> dict[str, dict[int | None, list]]:
+    """``{base method: {training seed: logs}}`` of one experiment's runs."""
+    out: dict[str, dict[int | None, list]] = {}
+    for m, logs in runs_e.items():
+        base, seed = split_seed(m)
+        out.setdefault(base, {})[seed] = logs
+    return out
+
+
+def method_cell(by_seed: dict[int | None, list]) -> dict:
+    """SR / DR intervals of one method on one experiment (over rounds, or over seeds)."""
+    ms = {s: summarize(logs) for s, logs in by_seed.items()}
+    if len(ms) == 1:
+        (m,) = ms.values()
+        sr, dr = m.sr_interval, m.dr_interval
+    else:  # Student's t can leave [0, 100] with few seeds: clip to the possible rates
+        sr, dr = (_clip(across_seeds([getattr(m, k) for m in ms.values()]))
+                  for k in ("sr", "dr"))
+    first = next(iter(ms.values()))
+    return {"sr": sr, "dr": dr, "rounds": min(m.rounds for m in ms.values()),
+            "seeds": len(ms), "first_sr": float(np.mean([m.first_grasp_sr for m in ms.values()])),
+            "plan_ms": 1000 * float(np.mean([m.planning_time_mean for m in ms.values()])),
+            "round_s": float(np.mean([m.round_time_mean for m in ms.values()])),
+            "no_grasp_share": float(np.mean([m.no_grasp_share for m in ms.values()])),
+            "metrics": first}
+
+
+def _clip(iv: Interval, lo: float = 0.0, hi: float = 100.0) -> Interval:
+    return dc.replace(iv, low=float(np.clip(iv.low, lo, hi)), high=float(np.clip(iv.high, lo, hi)))
+
+
+def _interval_cols(prefix: str, iv: Interval) -> dict:
+    return {f"{prefix}": iv.estimate, f"{prefix} low": iv.low, f"{prefix} high": iv.high}
+
+
+def multi_object_rows(runs: dict[str, dict[str, list]],
+                      experiments: tuple[str, ...] = MULTI,
+                      anchors: dict | None = None, anchor_source: str = PAPER_SOURCE
+                      ) -> list[dict]:
+    """One row per method (seeds merged), then the anchor rows: SR / DR with intervals."""
+    groups = {e: grouped(runs.get(e, {})) for e in experiments}
+    methods = sorted({m for e in experiments for m in groups[e]}, key=_method_order)
     rows = []
     for m in methods:
-        row = {"method": m, "source": "ours (Drake)"}
-        for e in MULTI:
-            logs = runs.get(e, {}).get(m)
-            s: ExperimentMetrics | None = summarize(logs) if logs else None
-            row[f"{e} SR"] = s.sr if s else float("nan")
-            row[f"{e} DR"] = s.dr if s else float("nan")
-            row[f"{e} rounds"] = s.rounds if s else 0
-            row[f"{e} first-grasp SR"] = s.first_grasp_sr if s else float("nan")
-            row[f"{e} plan ms"] = 1000 * s.planning_time_mean if s else float("nan")
+        row = {"method": m, "source": _source(m)}
+        for e in experiments:
+            cell = method_cell(groups[e][m]) if m in groups[e] else None
+            row.update(_interval_cols(f"{e} SR", cell["sr"] if cell else NAN_INTERVAL))
+            row.update(_interval_cols(f"{e} DR", cell["dr"] if cell else NAN_INTERVAL))
+            row[f"{e} rounds"] = cell["rounds"] if cell else 0
+            row[f"{e} seeds"] = cell["seeds"] if cell else 0
+            row[f"{e} interval"] = (cell["sr"].method if cell else "")
+            row[f"{e} first-grasp SR"] = cell["first_sr"] if cell else float("nan")
+            row[f"{e} plan ms"] = cell["plan_ms"] if cell else float("nan")
+            row[f"{e} s/round"] = cell["round_s"] if cell else float("nan")
+            row[f"{e} no-grasp rounds %"] = cell["no_grasp_share"] if cell else float("nan")
         rows.append(row)
-        paper = PAPER_NAMES.get(m)
-        if paper:
-            prow = {"method": paper, "source": "paper (PyBullet)"}
-            for e in MULTI:
-                sr, dr = PAPER_MULTI[paper][e]
-                prow.update({f"{e} SR": sr, f"{e} DR": dr, f"{e} rounds": 100,
-                             f"{e} first-grasp SR": float("nan"), f"{e} plan ms": float("nan")})
-            rows.append(prow)
+    anchors = PAPER_MULTI if anchors is None else anchors
+    for name, vals in anchors.items():
+        row = {"method": name, "source": anchor_source}
+        for e in experiments:
+            sr, dr = vals.get(e, (float("nan"), float("nan")))
+            nan = float("nan")
+            row.update({f"{e} SR": sr, f"{e} SR low": nan, f"{e} SR high": nan,
+                        f"{e} DR": dr, f"{e} DR low": nan, f"{e} DR high": nan,
+                        f"{e} rounds": 100 if e in vals and anchor_source == PAPER_SOURCE
+                        else "", f"{e} seeds": "", f"{e} interval": "",
+                        f"{e} first-grasp SR": nan, f"{e} plan ms": nan, f"{e} s/round": nan,
+                        f"{e} no-grasp rounds %": nan})
+        rows.append(row)
+    return rows
+
+
+def _cell(row: dict, key: str) -> str:
+    est, lo, hi = row[key], row[f"{key} low"], row[f"{key} high"]
+    return Interval(est, lo, hi, 0).format() if isinstance(est, float) and not \
+        math.isnan(est) else "–"
+
+
+def paired_rows(runs: dict[str, dict[str, list]], experiments: tuple[str, ...],
+                pairs=DEFAULT_PAIRS) -> list[dict]:
+    """A − B on the rounds both ran (identical scenes), SR and DR in percentage points."""
+    rows = []
+    for a, b in pairs:
+        for e in experiments:
+            ra, rb = runs.get(e, {}).get(a), runs.get(e, {}).get(b)
+            if not ra or not rb:
+                continue
+            try:
+                d = paired_comparison(ra, rb)
+            except ValueError as err:
+                logger.warning("%s: %s − %s not paired: %s", e, a, b, err)
+                continue
+            rows.append({"experiment": e, "a": a, "b": b, "rounds": d["sr"].n,
+                         "SR diff": d["sr"].estimate, "SR diff low": d["sr"].low,
+                         "SR diff high": d["sr"].high, "DR diff": d["dr"].estimate,
+                         "DR diff low": d["dr"].low, "DR diff high": d["dr"].high})
+    return rows
+
+
+def oracle_rows(runs: dict[str, dict[str, list]], experiments: tuple[str, ...]) -> list[dict]:
+    """The oracle's ceiling per experiment: why rounds end, trials per grasp, agreement."""
+    rows = []
+    for e in experiments:
+        for m, logs in sorted(runs.get(e, {}).items()):
+            if split_seed(m)[0] != "oracle":
+                continue
+            s = summarize(logs)
+            stats = [st for r in logs for st in r.planner_stats]
+            found = [st["trials_to_success"] for st in stats if st.get("found")]
+            ends = [r.planner_stats[-1] for r in logs
+                    if r.end_reason == "no_grasp" and r.planner_stats]
+            executed = [a for r in logs for a in r.attempts if a.lookahead == "success"]
+            rows.append({
+                "experiment": e, "method": m, "rounds": s.rounds,
+                "SR": s.sr, "DR": s.dr,
+                "no candidate succeeded %": 100.0 * sum(
+                    1 for st in ends if st.get("trials", 0) > 0) / max(1, s.rounds),
+                "no candidates %": 100.0 * sum(
+                    1 for st in ends if st.get("trials", 0) == 0) / max(1, s.rounds),
+                "trial cap reached %": 100.0 * sum(
+                    1 for st in ends if st.get("unpruned", 0) > st.get("trials", 0))
+                / max(1, s.rounds),
+                "other ends": ", ".join(f"{k} {v}" for k, v in sorted(s.end_reasons.items())
+                                        if k != "no_grasp") or "–",
+                "median trials per grasp": float(np.median(found)) if found else float("nan"),
+                "look-ahead = execution %": 100.0 * np.mean([a.success for a in executed])
+                if executed else float("nan"),
+                "s/round": s.round_time_mean})
     return rows
 
 
 def egad_single_rows(logs_by_method: dict[str, list], classes) -> list[dict]:
-    """Table I layout: per class SR / DR, and the overall score (out of 300)."""
+    """Table I layout: per class SR / DR, and the overall score (out of 300), with intervals."""
     rows = []
-    for m in sorted(logs_by_method):
+    for m in sorted(logs_by_method, key=_method_order):
         r = egad_single_metrics(logs_by_method[m], classes)
-        row = {"method": m, "source": "ours (Drake)"}
+        row = {"method": m, "source": _source(m)}
         for c in EGAD_CLASSES:
-            row[f"{c} SR"], row[f"{c} DR"] = r.sr[c], r.dr[c]
+            for k, vals, ivs in (("SR", r.sr, r.sr_interval), ("DR", r.dr, r.dr_interval)):
+                iv = ivs.get(c, NAN_INTERVAL)
+                row[f"{c} {k}"], row[f"{c} {k} low"], row[f"{c} {k} high"] = \
+                    vals[c], iv.low, iv.high
+        row["score low"], row["score high"] = r.overall_interval.low, r.overall_interval.high
         row["score"] = r.overall_score
         row["rounds"] = sum(r.rounds.values())
         rows.append(row)
-        paper = PAPER_NAMES.get(m)
-        if paper:
-            *per_class, score = PAPER_EGAD[paper]
-            prow = {"method": paper, "source": "paper (PyBullet)"}
-            for c, (sr, dr) in zip(EGAD_CLASSES, per_class, strict=True):
-                prow[f"{c} SR"], prow[f"{c} DR"] = sr, dr
-            prow["score"], prow["rounds"] = score, 147
-            rows.append(prow)
+    for name, (*per_class, score) in PAPER_EGAD.items():
+        nan = float("nan")
+        row = {"method": name, "source": PAPER_EGAD_SOURCE}
+        for c, (sr, dr) in zip(EGAD_CLASSES, per_class, strict=True):
+            row.update({f"{c} SR": sr, f"{c} SR low": nan, f"{c} SR high": nan,
+                        f"{c} DR": dr, f"{c} DR low": nan, f"{c} DR high": nan})
+        row["score low"], row["score high"] = nan, nan
+        row["score"], row["rounds"] = score, 147
+        rows.append(row)
     return rows
 
 
@@ -129,43 +287,114 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
         w.writerows(rows)
 
 
-def _markdown(title: str, header: list[str], body: list[list[str]], notes: str) -> str:
-    lines = [f"# {title}", "", "| " + " | ".join(header) + " |",
-             "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(r) + " |" for r in body]
-    return "\n".join(lines + ["", notes, ""])
+def _md_table(header: list[str], body: list[list[str]]) -> list[str]:
+    return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)] + \
+        ["| " + " | ".join(r) + " |" for r in body]
 
 
 NOTES = ("SR = successful / attempted grasps, DR = removed / all objects, both pooled over the "
-         "rounds (VGN's convention, `benchmark/metrics.py`). Paper rows: PyBullet, Franka hand, "
-         "models trained on 5,000 scenes per type (FACTS.md); ours: Drake, free-floating "
-         "Robotiq 2F-85, the checkpoints named in each run's `run.json`.")
+         "rounds (VGN's convention, `benchmark/metrics.py`). In brackets: "
+         f"{BOOTSTRAP_METHOD}, of the pooled rate; `n` is the number of rounds (× training "
+         "seeds, where a row has several: then the number is the mean over seeds and the "
+         "interval Student's t across them). Anchor rows: other simulators (PyBullet, Franka "
+         "hand) and the authors' checkpoints trained on 5,000+ scenes per type; ours: Drake, "
+         "free-floating Robotiq 2F-85, the checkpoints named in each run's `run.json`.")
+
+
+def _multi_markdown(title: str, rows, experiments, pairs, oracle, protocol_note: str) -> str:
+    header = ["method", "source"] + [f"{TITLES[e]} {k}" for e in experiments
+                                     for k in ("SR", "DR")] + ["n (rounds × seeds)"]
+    body = []
+    for r in rows:
+        ns = [f"{r[f'{e} rounds']}×{r[f'{e} seeds']}" if r[f"{e} seeds"] not in ("", 0)
+              else (str(r[f"{e} rounds"]) if r[f"{e} rounds"] else "–") for e in experiments]
+        body.append([r["method"], r["source"]]
+                    + [_cell(r, f"{e} {k}") for e in experiments for k in ("SR", "DR")]
+                    + [" / ".join(ns)])
+    lines = [f"# {title}", "", protocol_note, ""] + _md_table(header, body) + ["", NOTES, ""]
+    if pairs:
+        lines += ["## Paired differences (A − B, same scenes and seeds)", "",
+                  "Percentage points; both planners ran the same rounds (same scene seeds), "
+                  "so each bootstrap resample draws one set of rounds for both (paired "
+                  f"{BOOTSTRAP_METHOD}). An interval that excludes 0 is a difference these "
+                  "rounds resolve.", ""]
+        lines += _md_table(["experiment", "A − B", "rounds", "SR diff", "DR diff"], [
+            [TITLES.get(p["experiment"], p["experiment"]), f"{p['a']} − {p['b']}",
+             str(p["rounds"]),
+             Interval(p["SR diff"], p["SR diff low"], p["SR diff high"], 0).format(),
+             Interval(p["DR diff"], p["DR diff low"], p["DR diff high"], 0).format()]
+            for p in pairs]) + [""]
+    if oracle:
+        lines += ["## The harness's ceiling (oracle)", "",
+                  "The oracle samples data generation's candidates (VGN points × 6 yaws and "
+                  "antipodal proposals, keypoint pre-pruned) from the current state, tries at "
+                  "most K of them with the benchmark's own grasp trial in a saved copy of the "
+                  "world's state, and executes the first that succeeded (`benchmark/oracle.py`)."
+                  " A round it ends with *no candidate succeeded* is a scene this gripper, "
+                  "contact model and scaling do not let anyone clear (within K trials); "
+                  "*look-ahead = execution* is the share of executed grasps that succeeded "
+                  "again when executed.", ""]
+        keys = ["rounds", "SR", "DR", "no candidate succeeded %", "no candidates %",
+                "trial cap reached %", "other ends", "median trials per grasp",
+                "look-ahead = execution %", "s/round"]
+        lines += _md_table(["experiment", "method"] + keys, [
+            [TITLES.get(o["experiment"], o["experiment"]), o["method"]]
+            + [v if isinstance(v, str) else (str(v) if isinstance(v, int) else _f(v))
+               for v in (o[k] for k in keys)] for o in oracle]) + [""]
+    extra = ["## Timing and first grasps of our runs", "",
+             "First-grasp success (%), mean planning time per grasp (ms), wall time per "
+             "round (s) and the share of rounds that ended because the planner returned no "
+             "grasp (%):", ""]
+    extra += _md_table(["method"] + [f"{TITLES[e]} first SR / plan ms / s per round / "
+                                     "no-grasp %" for e in experiments],
+                       [[r["method"]] + [" / ".join(_f(r[f"{e} {k}"]) for k in (
+                           "first-grasp SR", "plan ms", "s/round", "no-grasp rounds %"))
+                           for e in experiments] for r in rows
+                        if r["source"].startswith("ours")])
+    return "\n".join(lines + extra + [""])
+
+
+PROTOCOL_NOTES = {
+    "paper": "Protocol `paper` (MISCGrasp §IV): 10 objects per scene, six noise-free views "
+             "(polar π/4), D435-like camera; `miscgrasp evaluate --protocol paper`.",
+    "giga": "Protocol `giga` (GIGA's clutter removal): 5 objects, VGN's test sets and object "
+            "scaling, one side view at GIGA's pose (polar π/3, azimuth −π/2, 2 × workspace "
+            "away), 540 px camera, GIGA's dex depth noise (`DexNoise.giga`); `miscgrasp "
+            "evaluate --protocol giga`. The released checkpoints were trained on random 1–6 "
+            "noise-free views with polar angle ≤ π/4 (MODEL_CARD.md): a π/3 side view with "
+            "noise is outside their training distribution.",
+}
 
 
 def write_tables(run_root: str | Path, out_dir: str | Path = DEFAULT_OUT, *,
-                 classes_csv: str | Path | None = None, plot: bool = True) -> list[Path]:
+                 classes_csv: str | Path | None = None, plot: bool = True,
+                 pairs=DEFAULT_PAIRS) -> list[Path]:
     """All tables (and the plot) for the runs under ``run_root``; returns the written files."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     runs = collect_runs(run_root)
     written = []
-    rows = multi_object_rows(runs)
-    if rows:
-        header = ["method", "source"] + [f"{TITLES[e]} {k}" for e in MULTI for k in ("SR", "DR")]
-        body = [[r["method"], r["source"]] + [_f(r[f"{e} {k}"]) for e in MULTI
-                                              for k in ("SR", "DR")] for r in rows]
-        extra = ["", "Rounds, first-grasp success (%) and mean planning time (ms) of our runs:", "",
-                 "| method | " + " | ".join(f"{TITLES[e]} rounds / first SR / plan ms"
-                                            for e in MULTI) + " |",
-                 "|---|" + "---|" * len(MULTI)]
-        extra += ["| " + r["method"] + " | " + " | ".join(
-            f"{r[f'{e} rounds']} / {_f(r[f'{e} first-grasp SR'])} / {_f(r[f'{e} plan ms'])}"
-            for e in MULTI) + " |" for r in rows if r["source"].startswith("ours")]
-        md = _markdown("Multi-object experiments (paper Table II layout)", header, body,
-                       NOTES + "\n" + "\n".join(extra))
-        (out / "benchmark_multi_object.md").write_text(md)
-        _write_csv(out / "benchmark_multi_object.csv", rows)
-        written += [out / "benchmark_multi_object.md", out / "benchmark_multi_object.csv"]
+    for stem, exps, anchors, source, title, protocol in (
+            ("benchmark_multi_object", MULTI, PAPER_MULTI, PAPER_SOURCE,
+             "Multi-object experiments (paper Table II layout)", "paper"),
+            ("benchmark_giga", GIGA_MULTI, GIGA_MULTI_ANCHORS, GIGA_SOURCE,
+             "Pile and Packed under GIGA's protocol", "giga")):
+        if not any(e in runs for e in exps):
+            continue
+        rows = multi_object_rows(runs, exps, anchors, source)
+        md = _multi_markdown(title, rows, exps, paired_rows(runs, exps, pairs),
+                             oracle_rows(runs, exps), PROTOCOL_NOTES[protocol])
+        (out / f"{stem}.md").write_text(md)
+        _write_csv(out / f"{stem}.csv", rows)
+        written += [out / f"{stem}.md", out / f"{stem}.csv"]
+        prs = paired_rows(runs, exps, pairs)
+        if prs:
+            _write_csv(out / f"{stem}_paired.csv", prs)
+            written.append(out / f"{stem}_paired.csv")
+        ors = oracle_rows(runs, exps)
+        if ors:
+            _write_csv(out / f"{stem}_oracle.csv", ors)
+            written.append(out / f"{stem}_oracle.csv")
     if "egad-single" in runs:
         from miscgrasp_drake.benchmark.egad_classes import load_class_table
 
@@ -178,16 +407,19 @@ def write_tables(run_root: str | Path, out_dir: str | Path = DEFAULT_OUT, *,
             rows = egad_single_rows(runs["egad-single"], classes)
             header = ["method", "source"] + [f"{c} {k}" for c in EGAD_CLASSES
                                              for k in ("SR", "DR")] + ["score", "rounds"]
-            body = [[r["method"], r["source"]] + [_f(r[f"{c} {k}"]) for c in EGAD_CLASSES
+            body = [[r["method"], r["source"]] + [_cell(r, f"{c} {k}") for c in EGAD_CLASSES
                                                   for k in ("SR", "DR")]
-                    + [_f(r["score"]), str(r["rounds"])] for r in rows]
-            md = _markdown("EGAD-Single (paper Table I layout)", header, body,
-                           NOTES + f" Classes and weights: `{classes_csv.name}` (score out of "
-                           "300, 100 per class).")
+                    + [_cell(r, "score"), str(r["rounds"])] for r in rows]
+            md = "\n".join([
+                "# EGAD-Single (paper Table I layout)", ""] + _md_table(header, body) + [
+                "", NOTES + f" Classes and weights: `{classes_csv.name}` (score out of 300, "
+                "100 per class); the score's interval resamples each class's objects and "
+                "renormalises their weights, the overall one sums the classes' resamples.",
+                ""])
             (out / "benchmark_egad_single.md").write_text(md)
             _write_csv(out / "benchmark_egad_single.csv", rows)
             written += [out / "benchmark_egad_single.md", out / "benchmark_egad_single.csv"]
-    if plot and runs:
+    if plot and any(e in runs for e in MULTI + GIGA_MULTI):
         written.append(plot_results(runs, out / "benchmark_results.png"))
     (out / "benchmark_runs.json").write_text(json.dumps(
         {e: sorted(ms) for e, ms in runs.items()}, indent=1))
@@ -197,36 +429,40 @@ def write_tables(run_root: str | Path, out_dir: str | Path = DEFAULT_OUT, *,
 
 
 def plot_results(runs: dict[str, dict[str, list]], path: str | Path) -> Path:
-    """Grouped SR / DR bars per multi-object experiment; hatched bars are the paper's."""
+    """SR / DR bars per multi-object experiment with their intervals; hatched: anchors."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    methods = sorted({m for e in MULTI for m in runs.get(e, {})})
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
-    width = 0.8 / max(1, 2 * len(methods))
-    for ax, (k, label) in zip(axes, ((0, "SR (%)"), (1, "DR (%)")), strict=True):
-        for j, m in enumerate(methods):
-            ours = []
-            for e in MULTI:
-                logs = runs.get(e, {}).get(m)
-                s = summarize(logs) if logs else None
-                ours.append((s.sr, s.dr)[k] if s else 0.0)
-            x = [i + (2 * j) * width for i in range(len(MULTI))]
-            bars = ax.bar(x, ours, width, label=f"{m} (ours)")
-            paper = PAPER_NAMES.get(m)
-            if paper:
-                ax.bar([v + width for v in x], [PAPER_MULTI[paper][e][k] for e in MULTI], width,
-                       color=bars[0].get_facecolor(), alpha=0.45, hatch="//",
-                       label=f"{paper} (paper)")
-        ax.set_xticks([i + 0.4 - width / 2 for i in range(len(MULTI))],
-                      [TITLES[e] for e in MULTI])
-        ax.set_ylabel(label)
-        ax.set_ylim(0, 100)
+    exps = [e for e in MULTI + GIGA_MULTI if e in runs]
+    rows = multi_object_rows(runs, tuple(exps), {**PAPER_MULTI, **GIGA_MULTI_ANCHORS})
+    ours = [r for r in rows if r["source"].startswith("ours")]
+    anchors = [r for r in rows if not r["source"].startswith("ours")
+               and any(np.isfinite(r[f"{e} SR"]) for e in exps)]
+    series = ours + anchors
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharey=True)
+    width = 0.8 / max(1, len(series))
+    for ax, k in zip(axes, ("SR", "DR"), strict=True):
+        for j, r in enumerate(series):
+            x = np.arange(len(exps)) + j * width
+            y = np.array([r[f"{e} {k}"] for e in exps], float)
+            lo = np.array([r[f"{e} {k} low"] for e in exps], float)
+            hi = np.array([r[f"{e} {k} high"] for e in exps], float)
+            err = np.vstack([np.where(np.isfinite(lo), y - lo, 0), np.where(np.isfinite(hi),
+                                                                           hi - y, 0)])
+            anchor = not r["source"].startswith("ours")
+            ax.bar(x, np.nan_to_num(y), width, yerr=err, capsize=2,
+                   hatch="//" if anchor else None, alpha=0.5 if anchor else 1.0,
+                   label=r["method"] + (" (published)" if anchor else ""))
+        ax.set_xticks(np.arange(len(exps)) + 0.4 - width / 2, [TITLES[e] for e in exps],
+                      fontsize=8)
+        ax.set_ylabel(f"{k} (%)")
+        ax.set_ylim(0, 105)
         ax.grid(axis="y", alpha=0.3)
-    axes[0].legend(fontsize=7, loc="upper left")
-    fig.suptitle("Clutter removal: Drake (ours) vs the paper's PyBullet numbers")
+    axes[0].legend(fontsize=6, loc="upper left", ncol=2)
+    fig.suptitle("Clutter removal: ours (Drake, 95 % bootstrap intervals) and published "
+                 "numbers (hatched)")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
