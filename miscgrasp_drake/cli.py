@@ -27,6 +27,7 @@ _SUBCOMMAND_MODULES = (
     "miscgrasp_drake.objects.cli",
     "miscgrasp_drake.learning.cli",
     "miscgrasp_drake.datagen.cli",
+    "miscgrasp_drake.datagen.dataset_cli",
     "miscgrasp_drake.benchmark.cli",
     "miscgrasp_drake.hardware.cli",
 )

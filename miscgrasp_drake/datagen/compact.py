@@ -1,0 +1,250 @@
+"""The compact dataset: scene descriptions + labels, from which every volume is rebuilt.
+
+A generated dataset (``storage.DatasetWriter``) stores per scene a ``.npz`` with the TSDF,
+depth images and occupancy samples — about 0.2–0.5 MB a scene, too much for git at paper
+scale. What determines all of it is small: the objects (set, name, scale) with their settled
+poses, the camera rig (poses and intrinsics) and the data-generation config. The compact
+form keeps exactly that plus the labels:
+
+* ``COMPACT_DIR/metadata.yaml`` — the source dataset's metadata (config, counts, format)
+  with ``compact_format_version``;
+* ``COMPACT_DIR/scenes.jsonl.gz`` — one JSON line per scene: ``scene_id``, ``index``,
+  ``seed``, the ``SceneDescription`` and the rig (``X_TC`` 4×4 per view, intrinsics);
+* ``COMPACT_DIR/grasps.csv.gz`` — the labels, every column of ``grasps.csv``.
+
+:func:`rebuild` turns it back into the full layout that training reads (``grasps.csv``,
+``scenes/<id>.npz`` with the 40³ TSDF and occupancy): each scene is rendered again at its
+rig poses with the same renderer and fused with the same fuser, so the TSDF agrees with the
+generator's own (tested: same sign of ``tsdf − 0.5`` at ≥ 99.9 % of voxels). Rebuilt volumes
+are a cache: keep them outside git.
+
+:func:`merge` joins compact shards (separate runs, machines or Ray jobs) and refuses two
+different scenes under one id; :func:`replay_labels` re-runs labels in a fresh world, the
+check that label truth survives the generator's shortcuts.
+"""
+
+from __future__ import annotations
+
+import csv
+import gzip
+import io
+import json
+import logging
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from miscgrasp_drake.datagen.config import DataGenConfig
+from miscgrasp_drake.datagen.storage import ALL_COLUMNS, atomic_write, read_labels
+from miscgrasp_drake.errors import UserError
+
+log = logging.getLogger(__name__)
+
+COMPACT_FORMAT_VERSION = 1
+SCENES_FILE = "scenes.jsonl.gz"
+GRASPS_FILE = "grasps.csv.gz"
+
+
+class CompactDatasetError(UserError, ValueError):
+    """A compact dataset that cannot be written, merged or rebuilt as asked."""
+
+
+def _scene_record(root: Path, scene_id: str) -> dict:
+    with np.load(root / "scenes" / f"{scene_id}.npz", allow_pickle=False) as z:
+        X_TC = np.asarray(z["X_TC"], dtype=float)
+        intrinsics = [float(v) for v in z["intrinsics"]]
+    stats = json.loads((root / "scenes" / f"{scene_id}.stats.json").read_text())
+    scene = json.loads((root / "scenes" / f"{scene_id}.json").read_text())
+    return {"scene_id": scene_id, "index": int(stats["index"]), "seed": int(stats["seed"]),
+            "scene": scene, "X_TC": np.round(X_TC, 9).tolist(), "intrinsics": intrinsics,
+            "stats": {k: v for k, v in stats.items() if k not in ("index", "seed")}}
+
+
+def _write_gz(path: Path, text: str) -> None:
+    # mtime=0: the same content gives the same bytes (clean git diffs, reproducible files).
+    atomic_write(path, lambda f: f.write(gzip.compress(text.encode(), 9, mtime=0)), mode="wb")
+
+
+def _rows_text(rows: Iterable[dict]) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=ALL_COLUMNS, extrasaction="ignore", restval="",
+                       lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    return buf.getvalue()
+
+
+def export_compact(root: str | Path, out: str | Path) -> dict:
+    """Writes the compact form of the generated dataset ``root`` into ``out``; returns counts."""
+    root, out = Path(root), Path(out)
+    meta_path = root / "metadata.yaml"
+    if not meta_path.is_file():
+        raise CompactDatasetError(f"{root}: no metadata.yaml (not a generated dataset)")
+    meta = yaml.safe_load(meta_path.read_text()) or {}
+    rows = read_labels(root)
+    ids = sorted({r["scene_id"] for r in rows})
+    records = [_scene_record(root, sid) for sid in ids]
+    return _write_compact(out, meta, records, rows)
+
+
+def _write_compact(out: Path, meta: dict, records: list[dict], rows: list[dict]) -> dict:
+    out.mkdir(parents=True, exist_ok=True)
+    records = sorted(records, key=lambda r: r["scene_id"])
+    _write_gz(out / SCENES_FILE, "".join(json.dumps(r, separators=(",", ":")) + "\n"
+                                         for r in records))
+    rows = sorted(rows, key=lambda r: r["scene_id"])  # stable: keeps each scene's order
+    _write_gz(out / GRASPS_FILE, _rows_text(rows))
+    counts = {"scenes": len(records), "grasps": len(rows),
+              "positives": sum(int(r["label"]) for r in rows),
+              "power": sum(r["grasp_type"] == "power" for r in rows),
+              "pruned": sum(int(r["pruned"] or 0) for r in rows if r.get("n_trials") == 0),
+              "trials": sum(int(r["n_trials"] or 0) for r in rows)}
+    counts["negatives"] = counts["grasps"] - counts["positives"]
+    counts["pinch"] = counts["grasps"] - counts["power"]
+    meta = {**meta, "compact_format_version": COMPACT_FORMAT_VERSION, "counts": counts}
+    atomic_write(out / "metadata.yaml", lambda f: yaml.safe_dump(meta, f, sort_keys=False))
+    return counts
+
+
+def read_compact(path: str | Path) -> tuple[dict, list[dict], list[dict]]:
+    """(metadata, scene records, label rows as strings) of a compact dataset."""
+    path = Path(path)
+    meta = yaml.safe_load((path / "metadata.yaml").read_text()) or {}
+    version = meta.get("compact_format_version")
+    if version != COMPACT_FORMAT_VERSION:
+        raise CompactDatasetError(f"{path}: compact format version {version!r}, expected "
+                                  f"{COMPACT_FORMAT_VERSION}")
+    records = [json.loads(line) for line in
+               gzip.decompress((path / SCENES_FILE).read_bytes()).decode().splitlines() if line]
+    rows = list(csv.DictReader(io.StringIO(
+        gzip.decompress((path / GRASPS_FILE).read_bytes()).decode())))
+    return meta, records, rows
+
+
+def merge(shards: Sequence[str | Path], out: str | Path) -> dict:
+    """Joins compact shards of one config into ``out``.
+
+    A scene id present in several shards must be the same scene (same seed and objects):
+    then it is kept once; two different scenes under one id are refused, as are shards
+    generated with different configs.
+    """
+    if not shards:
+        raise CompactDatasetError("merge needs at least one shard")
+    base_meta, by_id, rows_by_id = None, {}, {}
+    for shard in shards:
+        meta, records, rows = read_compact(shard)
+        identity = DataGenConfig.from_dict(meta.get("config", {})).identity()
+        if base_meta is None:
+            base_meta, base_identity = meta, identity
+        elif identity != base_identity:
+            raise CompactDatasetError(f"{shard}: generated with another config than "
+                                      f"{shards[0]}")
+        shard_rows: dict[str, list[dict]] = {}
+        for r in rows:
+            shard_rows.setdefault(r["scene_id"], []).append(r)
+        for rec in records:
+            sid = rec["scene_id"]
+            if sid in by_id:
+                if (by_id[sid]["seed"], by_id[sid]["scene"]) != (rec["seed"], rec["scene"]):
+                    raise CompactDatasetError(f"scene id {sid} names different scenes in "
+                                              f"{shard} and an earlier shard")
+                continue
+            by_id[sid] = rec
+            rows_by_id[sid] = shard_rows.get(sid, [])
+    rows = [r for sid in sorted(rows_by_id) for r in rows_by_id[sid]]
+    return _write_compact(Path(out), base_meta, list(by_id.values()), rows)
+
+
+def _world_for(scene, config: DataGenConfig, objects_root: str | None, renderer: bool):
+    from miscgrasp_drake.datagen.pipeline import _object_set, scene_config
+    from miscgrasp_drake.sim.world import GraspWorld
+
+    assets = [_object_set(o.set_name, objects_root)[o.name].load() for o in scene.objects]
+    world = GraspWorld(scene, assets, scene_config(config).world, renderer=renderer)
+    world.set_object_poses(scene)
+    return world, assets
+
+
+def rebuild(compact: str | Path, out: str | Path, *, objects_root: str | None = None,
+            progress: bool = True) -> dict:
+    """Rebuilds the training layout (``grasps.csv``, ``scenes/<id>.npz``) from a compact set.
+
+    Scenes already rebuilt in ``out`` are skipped (so an interrupted rebuild resumes).
+    Returns ``{"scenes": n, "rebuilt": k, "skipped_existing": s}``.
+    """
+    from tqdm.auto import tqdm
+
+    from miscgrasp_drake.datagen.occupancy import sample_occupancy
+    from miscgrasp_drake.datagen.pipeline import _intrinsics, _vgn_extrinsics
+    from miscgrasp_drake.geometry import Workspace
+    from miscgrasp_drake.perception.tsdf import make_tsdf_fuser
+    from miscgrasp_drake.sim.scene import SceneDescription
+
+    meta, records, rows = read_compact(compact)
+    config = DataGenConfig.from_dict(meta["config"])
+    out = Path(out)
+    (out / "scenes").mkdir(parents=True, exist_ok=True)
+    K = _intrinsics(config.rig.intrinsics)
+    ws = Workspace(size=config.workspace_size, resolution=config.resolution)
+    rebuilt = existing = 0
+    for rec in tqdm(records, desc=f"rebuild {Path(compact).name}", disable=not progress,
+                    unit="scene"):
+        target = out / "scenes" / f"{rec['scene_id']}.npz"
+        if target.is_file():
+            existing += 1
+            continue
+        scene = SceneDescription.from_json(json.dumps(rec["scene"]))
+        world, assets = _world_for(scene, config, objects_root, renderer=True)
+        X_TC = np.asarray(rec["X_TC"], dtype=float)
+        fuser = make_tsdf_fuser(config.tsdf_backend, ws,
+                                truncation_voxels=config.truncation_voxels)
+        for X in X_TC:
+            fuser.integrate(world.render_depth(X, K), K, X)
+        arrays = {"tsdf": fuser.grid().astype(np.float32), "X_TC": X_TC,
+                  "extrinsics": _vgn_extrinsics(X_TC),
+                  "intrinsics": np.asarray(rec["intrinsics"], dtype=np.float64), "K": K.K}
+        if config.occupancy_points > 0:
+            # The occupancy stream of the generator (4th child of the scene's seed sequence).
+            occ_rng = np.random.default_rng(
+                np.random.SeedSequence([rec["seed"], 1]).spawn(4)[3])
+            arrays["occupancy_points"], arrays["occupancy"] = sample_occupancy(
+                scene, assets, config.occupancy_points, ws.size, occ_rng)
+        atomic_write(target, lambda f, a=arrays: np.savez_compressed(f, **a), mode="wb")
+        rebuilt += 1
+    atomic_write(out / "grasps.csv", lambda f: f.write(_rows_text(rows)))
+    m = {k: v for k, v in meta.items() if k != "compact_format_version"}
+    m["rebuilt_from"] = str(compact)
+    atomic_write(out / "metadata.yaml", lambda f: yaml.safe_dump(m, f, sort_keys=False))
+    return {"scenes": len(records), "rebuilt": rebuilt, "skipped_existing": existing}
+
+
+def replay_labels(root: str | Path, rows: Sequence[dict], *,
+                  objects_root: str | None = None) -> list[bool]:
+    """Re-runs each label's grasp in a fresh world of its scene; True where the outcome
+    (success or not) matches the stored label. Pruned free negatives are replayed too (their
+    label says the grasp fails)."""
+    from scipy.spatial.transform import Rotation
+
+    from miscgrasp_drake.datagen.pipeline import _trial
+    from miscgrasp_drake.sim.scene import SceneDescription
+
+    root = Path(root)
+    meta = yaml.safe_load((root / "metadata.yaml").read_text()) or {}
+    config = DataGenConfig.from_dict(meta["config"])
+    by_scene: dict[str, list[tuple[int, dict]]] = {}
+    for k, r in enumerate(rows):
+        by_scene.setdefault(r["scene_id"], []).append((k, r))
+    out: dict[int, bool] = {}
+    for sid, items in sorted(by_scene.items()):
+        scene = SceneDescription.load(root / "scenes" / f"{sid}.json")
+        world, _ = _world_for(scene, config, objects_root, renderer=False)
+        for k, r in items:
+            R = Rotation.from_quat([float(r["qx"]), float(r["qy"]), float(r["qz"]),
+                                    float(r["qw"])]).as_matrix()
+            p = np.array([float(r["x"]), float(r["y"]), float(r["z"])])
+            res = _trial(world, scene, R, p)
+            out[k] = bool(res.success) == bool(int(r["label"]))
+    return [out[k] for k in range(len(rows))]

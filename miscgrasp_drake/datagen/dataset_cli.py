@@ -1,0 +1,60 @@
+"""``miscgrasp dataset``: the compact form of generated datasets (``datagen.compact``).
+
+    miscgrasp dataset export data/ap_pile datasets/ap_pile      # scenes + labels, ~5 KB/scene
+    miscgrasp dataset rebuild datasets/ap_pile data/ap_pile_rebuilt   # volumes for training
+    miscgrasp dataset merge datasets/ap_pile shard_a shard_b    # shards of one config
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+
+log = logging.getLogger(__name__)
+
+
+def _export(args) -> int:
+    from miscgrasp_drake.datagen.compact import export_compact
+
+    counts = export_compact(args.dataset, args.out)
+    print(f"wrote {args.out}: {counts}")
+    return 0
+
+
+def _rebuild(args) -> int:
+    from miscgrasp_drake.datagen.compact import rebuild
+
+    result = rebuild(args.compact, args.out, objects_root=args.objects_root,
+                     progress=not args.no_progress)
+    print(f"rebuilt {args.out}: {result}")
+    return 0
+
+
+def _merge(args) -> int:
+    from miscgrasp_drake.datagen.compact import merge
+
+    counts = merge(args.shards, args.out)
+    print(f"merged {len(args.shards)} shards into {args.out}: {counts}")
+    return 0
+
+
+def register_cli(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("dataset", help="compact datasets: export, rebuild, merge",
+                              description=__doc__,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="dataset_command", required=True)
+    e = sub.add_parser("export", help="write the compact form of a generated dataset")
+    e.add_argument("dataset")
+    e.add_argument("out")
+    e.set_defaults(func=_export)
+    r = sub.add_parser("rebuild", help="render and fuse a compact dataset's volumes again")
+    r.add_argument("compact")
+    r.add_argument("out")
+    r.add_argument("--objects-root", dest="objects_root")
+    r.add_argument("--no-progress", action="store_true")
+    r.set_defaults(func=_rebuild)
+    m = sub.add_parser("merge", help="join compact shards of one config")
+    m.add_argument("out")
+    m.add_argument("shards", nargs="+")
+    m.set_defaults(func=_merge)
+    return p

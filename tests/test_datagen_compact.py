@@ -1,0 +1,100 @@
+"""Antipodal proposals, free negatives, and the compact dataset (export, rebuild, merge)."""
+
+import gzip
+import json
+
+import numpy as np
+import pytest
+
+from miscgrasp_drake.datagen import candidates as cand
+from miscgrasp_drake.datagen.compact import (
+    CompactDatasetError,
+    export_compact,
+    merge,
+    read_compact,
+    rebuild,
+)
+from miscgrasp_drake.datagen.config import DataGenConfig
+from miscgrasp_drake.datagen.runner import run
+from miscgrasp_drake.datagen.storage import read_labels
+from miscgrasp_drake.geometry import GripperSpec
+from miscgrasp_drake.learning.dataset import GraspDataset
+
+
+def _sphere_cloud(n=4000, radius=0.025, centre=(0.2, 0.2, 0.03), seed=0):
+    rng = np.random.default_rng(seed)
+    v = rng.normal(size=(n, 3))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    return np.asarray(centre) + radius * v, v
+
+
+def test_antipodal_proposals_close_across_the_object_above_the_table():
+    pts, nrm = _sphere_cloud()
+    spec = GripperSpec()
+    pos, rot, depth, width = cand.sample_antipodal_grasps(pts, nrm, 50,
+                                                          np.random.default_rng(1), spec)
+    assert len(pos) == 50
+    for p, R, w in zip(pos, rot, width, strict=True):
+        assert np.allclose(R.T @ R, np.eye(3), atol=1e-9) and np.isclose(np.linalg.det(R), 1)
+        assert w <= spec.max_opening - 0.02 + 1e-9  # room for the pads
+        y, z = R[:, 1], R[:, 2]
+        # The closing axis runs through the sphere's centre (antipodal on a sphere) ...
+        c = np.array([0.2, 0.2, 0.03]) - p
+        assert np.linalg.norm(c - (c @ y) * y - (c @ z) * z) < 0.01
+        # ... the approach comes from above and the pads stay above the table (z = 0).
+        assert z[2] < 0
+        tips = p + spec.finger_depth * z + np.outer([-1, 1], y) * (spec.max_opening / 2)
+        assert tips[:, 2].min() > 0.0
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    config = DataGenConfig(scene_type="pile", num_scenes=2, seed=5, grasp_points=3,
+                           antipodal_grasps=10, keep_all=True, prune_sweep_samples=3,
+                           occupancy_points=300, progress=False)
+    out = tmp_path_factory.mktemp("ap")
+    run(config, out)
+    return config, out
+
+
+def test_every_candidate_is_a_label_and_free_negatives_are_not_trials(small):
+    config, out = small
+    rows = read_labels(out)
+    stats = [json.loads(p.read_text()) for p in sorted((out / "scenes").glob("*.stats.json"))]
+    assert len(rows) == sum(config.grasp_points + s["antipodal"] for s in stats)
+    assert sum(r["n_trials"] for r in rows) == sum(s["trials"] for s in stats)
+    free = [r for r in rows if r["n_trials"] == 0]
+    assert free and all(r["pruned"] == 1 and r["label"] == 0 for r in free)
+    ap = [r for r in rows if r["proposal"] == "antipodal"]
+    assert len(ap) == sum(s["antipodal"] for s in stats)
+    assert all(r["n_trials"] <= 1 for r in ap)
+
+
+def test_compact_rebuild_reproduces_the_volumes_and_merge_keeps_ids_once(small, tmp_path):
+    _, out = small
+    counts = export_compact(out, tmp_path / "c")
+    size = sum(f.stat().st_size for f in (tmp_path / "c").iterdir())
+    assert counts["scenes"] == 2 and size / 2 < 10_000  # ≤ 10 KB a scene, labels included
+    rebuild(tmp_path / "c", tmp_path / "full", progress=False)
+    for sid in ("pile_000000", "pile_000001"):
+        a, b = (np.load(d / "scenes" / f"{sid}.npz") for d in (out, tmp_path / "full"))
+        same_sign = np.mean(np.sign(a["tsdf"] - 0.5) == np.sign(b["tsdf"] - 0.5))
+        assert same_sign >= 0.999, (sid, same_sign)
+        assert np.array_equal(a["occupancy"], b["occupancy"])
+    # The rebuilt layout is what training reads, with the same labels.
+    g0, g1 = GraspDataset([out], split="all"), GraspDataset([tmp_path / "full"], split="all")
+    assert np.array_equal(g0.grasps(0).labels, g1.grasps(0).labels)
+
+    merged = merge([tmp_path / "c", tmp_path / "c"], tmp_path / "m")
+    assert merged["scenes"] == 2 and merged["grasps"] == counts["grasps"]
+    # A shard whose scene of the same id is another scene is refused.
+    meta, records, rows = read_compact(tmp_path / "c")
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "metadata.yaml").write_text((tmp_path / "c" / "metadata.yaml").read_text())
+    (bad / "grasps.csv.gz").write_bytes((tmp_path / "c" / "grasps.csv.gz").read_bytes())
+    records[0]["seed"] += 1
+    (bad / "scenes.jsonl.gz").write_bytes(gzip.compress(
+        "".join(json.dumps(r) + "\n" for r in records).encode()))
+    with pytest.raises(CompactDatasetError, match="different scenes"):
+        merge([tmp_path / "c", bad], tmp_path / "m2")
