@@ -3,11 +3,17 @@
 Examples::
 
     miscgrasp evaluate --experiment pile-pile --checkpoint runs/misc --name miscgrasp
+    miscgrasp evaluate --experiment pile-pile --protocol giga --checkpoint runs/misc
+    miscgrasp evaluate --experiment pile-pile --planner oracle --oracle-trials 100
     miscgrasp evaluate --scene packed --objects vgn-packed-test --count 5 --planner top-down
     miscgrasp egad-classes --points 3 --workers 2        # writes benchmarks/results/egad_classes.*
     miscgrasp benchmark-tables --runs out/benchmark      # Markdown, CSV and PNG tables
 
 Runs go to ``OUT/<experiment>/<name>/`` and resume when that folder holds completed rounds.
+Protocols: ``paper`` (10 objects, six noise-free views; the default) and ``giga`` (5 objects,
+GIGA's single side view with its dex depth noise; Pile-Pile and Packed-Packed only, run
+folders ``pile-pile-giga`` / ``packed-packed-giga``). ``--planner oracle`` is the physics
+look-ahead ceiling (``benchmark.oracle``).
 """
 
 from __future__ import annotations
@@ -21,11 +27,20 @@ logger = logging.getLogger(__name__)
 # benchmarks/results of the repository (tables.DEFAULT_OUT; not imported: it pulls in Drake).
 DEFAULT_OUT = Path(__file__).resolve().parents[2] / "benchmarks" / "results"
 _EXPERIMENTS = ("egad-single", "pile-pile", "packed-packed", "egad-adv-pile")
+_PROTOCOLS = ("paper", "giga")  # experiments.PROTOCOLS (not imported: it pulls in Drake)
 
 
 def _planner(args):
     from miscgrasp_drake.benchmark.planners import TopDownPlanner, network_planner
 
+    if args.checkpoint and args.planner:
+        raise SystemExit("evaluate: give --checkpoint PATH or --planner, not both")
+    if args.planner == "oracle":
+        from miscgrasp_drake.benchmark.oracle import OracleConfig, OraclePlanner
+
+        config = OracleConfig(max_trials=args.oracle_trials, select=args.oracle_select,
+                              views=args.oracle_views)
+        return OraclePlanner(config, name=args.name or "oracle")
     if args.checkpoint:
         return network_planner(args.checkpoint, args.device, name=args.name,
                                truncation_voxels=args.truncation_voxels,
@@ -33,11 +48,15 @@ def _planner(args):
                                band_dilation=args.band_dilation)
     if args.planner == "top-down":
         return TopDownPlanner(resolution=args.resolution)
-    raise SystemExit("evaluate: give --checkpoint PATH or --planner top-down")
+    raise SystemExit("evaluate: give --checkpoint PATH or --planner top-down|oracle")
 
 
 def _experiment(args):
-    from miscgrasp_drake.benchmark.experiments import custom_experiment, paper_experiment
+    from miscgrasp_drake.benchmark.experiments import (
+        PROTOCOLS,
+        custom_experiment,
+        protocol_experiment,
+    )
 
     if args.scene:
         if not args.objects:
@@ -45,8 +64,15 @@ def _experiment(args):
         exp = custom_experiment(args.scene, args.objects, count=args.count, scale=args.scale,
                                 rounds=args.rounds or 100,
                                 max_consecutive_failures=args.max_failures)
+        if args.protocol != "paper":  # the protocol's cameras and noise, the custom scenes
+            p = PROTOCOLS[args.protocol]
+            exp = exp.replace(name=exp.name + p.suffix, rig=p.rig, intrinsics=p.intrinsics,
+                              depth_noise=p.depth_noise, protocol=p.name)
     else:
-        exp = paper_experiment(args.experiment or "pile-pile")
+        try:
+            exp = protocol_experiment(args.experiment or "pile-pile", args.protocol)
+        except KeyError as e:
+            raise SystemExit(f"evaluate: {e.args[0]}") from None
         if args.max_failures:
             exp = exp.replace(max_consecutive_failures=args.max_failures)
     return exp
@@ -64,8 +90,10 @@ def _evaluate(args) -> int:
                           objects_root=args.objects_root, tsdf_backend=args.tsdf_backend)
     m = summarize(logs)
     print(f"{exp.name} / {planner_name(planner)}: {m.rounds} rounds, {m.grasps} grasps, "
-          f"SR {m.sr:.1f} %, DR {m.dr:.1f} %, first-grasp SR {m.first_grasp_sr:.1f} %, "
-          f"planning {1000 * m.planning_time_mean:.0f} ms/grasp → {out}")
+          f"SR {m.sr_interval.format()} %, DR {m.dr_interval.format()} % (95 % bootstrap "
+          f"over rounds), first-grasp SR {m.first_grasp_sr:.1f} %, planning "
+          f"{1000 * m.planning_time_mean:.0f} ms/grasp, {m.round_time_mean:.1f} s/round, "
+          f"ended with no grasp {m.no_grasp_share:.0f} % → {out}")
     return 0
 
 
@@ -83,7 +111,8 @@ def _egad_classes(args) -> int:
 def _tables(args) -> int:
     from miscgrasp_drake.benchmark.tables import write_tables
 
-    for p in write_tables(args.runs, args.out, classes_csv=args.classes):
+    pairs = [tuple(x.split(":", 1)) for x in args.pairs.split(",") if ":" in x]
+    for p in write_tables(args.runs, args.out, classes_csv=args.classes, pairs=pairs):
         print(f"wrote {p}")
     return 0
 
@@ -102,7 +131,22 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--max-failures", type=int, dest="max_failures",
                    help="consecutive failures that end a round (default 1 single, 2 else)")
     p.add_argument("--checkpoint", help="checkpoint file or training run folder")
-    p.add_argument("--planner", choices=("top-down",), help="a heuristic planner instead")
+    p.add_argument("--protocol", choices=_PROTOCOLS, default="paper",
+                   help="evaluation protocol: paper (10 objects, six views, no noise) or giga "
+                        "(5 objects, one side view, dex noise; pile-pile and packed-packed)")
+    p.add_argument("--planner", choices=("top-down", "oracle"),
+                   help="instead of a checkpoint: the top-down heuristic, or the oracle "
+                        "(data generation's candidates tried with physics look-ahead)")
+    p.add_argument("--oracle-trials", type=int, default=100, dest="oracle_trials",
+                   help="oracle: look-ahead trials per grasp (K)")
+    p.add_argument("--oracle-select", choices=("first", "least-disturbance"),
+                   default="first", dest="oracle_select",
+                   help="oracle: first success, or the success of K that moves the others "
+                        "least")
+    p.add_argument("--oracle-views", choices=("clean", "protocol"), default="clean",
+                   dest="oracle_views",
+                   help="oracle: sample from six noise-free views (the scenes' ceiling) or "
+                        "from the protocol's own cameras and noise")
     p.add_argument("--resolution", type=int, default=40, help="TSDF resolution (heuristic)")
     p.add_argument("--truncation-voxels", type=float, dest="truncation_voxels",
                    help="TSDF truncation (default: the checkpoint's, else 4)")
@@ -139,6 +183,8 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
 
     p = subparsers.add_parser("benchmark-tables", help="result tables from benchmark runs")
     p.add_argument("--runs", default="out/benchmark", help="run root of `evaluate`")
+    p.add_argument("--pairs", default="miscgrasp:vgn",
+                   help="paired comparisons A:B[,C:D] (method names of the run folders)")
     p.add_argument("--classes", help="egad_classes.csv (default: in --out)")
     p.add_argument("--out", default=str(DEFAULT_OUT))
     p.set_defaults(func=_tables)

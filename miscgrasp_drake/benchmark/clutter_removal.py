@@ -240,30 +240,38 @@ class SimEnv:
 
     def observe(self, resolution: int, truncation_voxels: float) -> Observation:
         """Renders the rig (plus depth noise, if any) and fuses it at ``resolution``."""
-        from miscgrasp_drake.perception.depth_noise import apply_depth_noise
-
         e = self.experiment
-        ws = Workspace(size=e.world.workspace_size, resolution=resolution)
         rng = np.random.default_rng(np.random.SeedSequence([self.seed, 2, self.observations]))
         self.observations += 1
-        self.views = []
-        for X_WC in e.rig.poses(ws):
-            depth = self.world.render_depth(X_WC, e.intrinsics)
-            if self.noise is not None:
-                depth = apply_depth_noise(depth, self.noise, rng, focal_px=e.intrinsics.fx)
-            self.views.append((depth, X_WC))
+        self.views = self.render(e.rig, e.intrinsics, noise_rng=rng)
         return self.fuse(resolution, truncation_voxels)
 
-    def fuse(self, resolution: int, truncation_voxels: float) -> Observation:
-        """The last rendered views fused at another resolution (no new rendering)."""
+    def render(self, rig, intrinsics, *, noise_rng: np.random.Generator | None = None
+               ) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(depth, X_WC) of each camera of ``rig``; depth noise only with ``noise_rng``."""
+        from miscgrasp_drake.perception.depth_noise import apply_depth_noise
+
+        ws = Workspace(size=self.experiment.world.workspace_size)
+        views = []
+        for X_WC in rig.poses(ws):
+            depth = self.world.render_depth(X_WC, intrinsics)
+            if self.noise is not None and noise_rng is not None:
+                depth = apply_depth_noise(depth, self.noise, noise_rng, focal_px=intrinsics.fx)
+            views.append((depth, X_WC))
+        return views
+
+    def fuse(self, resolution: int, truncation_voxels: float, views=None,
+             intrinsics=None) -> Observation:
+        """``views`` (default: the last observation's) fused at ``resolution``, no rendering."""
         from miscgrasp_drake.perception.tsdf import make_tsdf_fuser
 
         e = self.experiment
         ws = Workspace(size=e.world.workspace_size, resolution=resolution)
         trunc = e.truncation_voxels if e.truncation_voxels is not None else truncation_voxels
         fuser = make_tsdf_fuser(self.tsdf_backend, ws, truncation_voxels=trunc)
-        for depth, X_WC in self.views:
-            fuser.integrate(depth, e.intrinsics, X_WC)
+        K = e.intrinsics if intrinsics is None else intrinsics
+        for depth, X_WC in (self.views if views is None else views):
+            fuser.integrate(depth, K, X_WC)
         points, normals = fuser.point_cloud()
         return Observation(fuser.grid(), points, normals, ws)
 
