@@ -37,6 +37,19 @@ class InputValueError(UserError, ValueError):
         super().__init__(message)
         self.field = field
 
+    def named(self, flag: str) -> InputValueError:
+        """The same error, naming the flag (or file) the value came from:
+        ``num_scenes must be ≥ 1`` → ``--scenes (num_scenes) must be ≥ 1``."""
+        text, field = str(self), self.field or ""
+        if flag.endswith(":"):  # a file: "--config x.yaml: lr_max must be …"
+            return InputValueError(f"{flag} {text}", field=self.field)
+        if field and text.startswith(field) and text[len(field):len(field) + 1] in " [:":
+            same = flag.lstrip("-").replace("-", "_") == field
+            text = f"{flag}{'' if same else f' ({field})'}{text[len(field):]}"
+        else:
+            text = f"{flag}: {text}"
+        return InputValueError(text, field=self.field)
+
 
 class MissingDependencyError(UserError, ImportError):
     """An optional package that this input (a driver, a backend) needs is not installed."""
@@ -114,13 +127,13 @@ def check_grid(name: str, resolution: Any, *, grids: int = 1,
     Raises:
         InputValueError: naming ``name`` and, for memory, the bytes needed and available.
     """
-    check_range(name, resolution, lo=multiple_of or 1, integer=True, field=field)
+    check_range(name, resolution, lo=1, integer=True, field=field)
     if multiple_of and resolution % multiple_of:
         below = resolution - resolution % multiple_of
+        near = " or ".join(str(n) for n in (below, below + multiple_of) if n > 0)
         raise InputValueError(
             f"{name} must be a multiple of {multiple_of} (the networks' three stride-2 "
-            f"levels), got {resolution} (try {below or multiple_of} or {below + multiple_of})",
-            field=field)
+            f"levels), got {resolution} (try {near})", field=field)
     need = grids * resolution**3 * bytes_per_voxel + others
     avail = available_memory()
     if need > avail:
@@ -145,14 +158,14 @@ def check_device(name: str, device: str) -> str:
     try:
         d = torch.device(device)
     except (RuntimeError, TypeError) as e:
-        raise InputValueError(f"{name}: {device!r} is not a device ({e})") from e
+        raise InputValueError(f"{name} {device!r} is not a device ({e})", field=name) from e
     if d.type == "cuda":
         if not torch.cuda.is_available():
             raise InputValueError(f"{name} {device}: CUDA is not available here (this PyTorch "
-                                  f"build or machine has no GPU); use cpu or auto")
+                                  f"build or machine has no GPU); use cpu or auto", field=name)
         if d.index is not None and d.index >= torch.cuda.device_count():
             raise InputValueError(f"{name} {device}: only {torch.cuda.device_count()} CUDA "
-                                  f"device(s)")
+                                  f"device(s)", field=name)
     return device
 
 

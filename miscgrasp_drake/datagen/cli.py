@@ -49,33 +49,66 @@ def register_cli(subparsers: argparse._SubParsersAction) -> argparse.ArgumentPar
 
 
 def config_from_args(args: argparse.Namespace):
-    """The ``DataGenConfig`` described by parsed arguments (YAML first, then flags)."""
+    """The ``DataGenConfig`` described by parsed arguments (YAML first, then flags).
+
+    Raises:
+        UserError: a value is refused; the message names its flag, or the ``--config`` file
+            and its field.
+    """
     import yaml
 
     from miscgrasp_drake.datagen.config import DataGenConfig
+    from miscgrasp_drake.errors import InputValueError, UserError, check_input_file
 
     base = DataGenConfig().to_dict()
+    from_file: set[str] = set()
     if args.config:
-        with open(args.config) as f:
-            base.update(yaml.safe_load(f) or {})
+        path = check_input_file("--config", args.config)
+        try:
+            loaded = yaml.safe_load(path.read_text())
+        except (yaml.YAMLError, UnicodeDecodeError) as e:
+            raise UserError(f"--config {args.config}: not YAML ({e})") from e
+        if loaded is not None and not isinstance(loaded, dict):
+            raise UserError(f"--config {args.config}: a DataGenConfig file is a mapping of "
+                            f"fields, got {type(loaded).__name__}")
+        base.update(loaded or {})
+        from_file = set(loaded or {})
+    given = {}
     for dest in [d for d, _ in _FLAGS.values()] + ["prune", "save_depth", "progress"]:
         value = getattr(args, dest, None)
         if value is not None:
             base[dest] = value
-    if args.object_sets:
+            given[dest] = _FLAG_OF.get(dest, dest)
+    if args.object_sets is not None:
         base["object_sets"] = [s for s in args.object_sets.split(",") if s]
-    return DataGenConfig.from_dict(base)
+        given["object_sets"] = "--object-sets"
+    try:
+        return DataGenConfig.from_dict(base)
+    except InputValueError as e:
+        field = (e.field or "").split(".")[0].split("[")[0]
+        if field in given:
+            raise e.named(given[field]) from e
+        if args.config and (field in from_file or not field):
+            raise e.named(f"--config {args.config}:") from e
+        raise
+
+
+#: DataGenConfig field → its flag
+_FLAG_OF = {dest: flag for flag, (dest, _) in _FLAGS.items()}
 
 
 def run_generate(args: argparse.Namespace) -> int:
-    from miscgrasp_drake.datagen.runner import run
-    from miscgrasp_drake.datagen.storage import ConfigMismatchError
+    from miscgrasp_drake.datagen.runner import check_object_sets, run
+    from miscgrasp_drake.errors import InputValueError, check_output_dir
 
     config = config_from_args(args)
+    check_output_dir("out", args.out)
     try:
-        summary = run(config, args.out)
-    except ConfigMismatchError as e:
-        log.error("%s", e)
-        return 2
+        check_object_sets(config)
+    except InputValueError as e:
+        where = "--object-sets" if args.object_sets is not None else f"--config {args.config}"
+        raise InputValueError(f"{where}: {str(e).removeprefix('object_sets: ')}",
+                              field=e.field) from e
+    summary = run(config, args.out)
     log.info("done: %s", summary.text())
     return 0

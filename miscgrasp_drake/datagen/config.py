@@ -12,8 +12,20 @@ from __future__ import annotations
 
 import dataclasses as dc
 import math
+import os
 from typing import Any
 
+from miscgrasp_drake.errors import (
+    TSDF_BYTES_PER_VOXEL,
+    InputValueError,
+    check_choice,
+    check_grid,
+    check_range,
+    check_types,
+)
+
+#: ``sim.scenes.ScaleConfig.mode`` values (not imported: that module pulls in Drake).
+SCALE_MODES = ("paper", "vgn-pile", "vgn-packed", "fixed")
 #: Fields that say how a run executes, not what it generates: they may differ on resume.
 EXECUTION_FIELDS = ("num_scenes", "workers", "ray_address", "objects_root", "merge_every_s",
                     "progress")
@@ -93,21 +105,61 @@ class DataGenConfig:
     progress: bool = True
 
     def __post_init__(self):
-        if self.scene_type not in ("pile", "packed", "single"):
-            raise ValueError(f"scene_type must be pile, packed or single, got {self.scene_type!r}")
-        if not self.object_sets:
-            raise ValueError("object_sets is empty")
-        if self.yaws < 1 or self.grasp_points < 0:
-            raise ValueError("yaws must be ≥ 1 and grasp_points ≥ 0")
-        if self.antipodal_grasps < 0:
-            raise ValueError(f"antipodal_grasps must be ≥ 0, got {self.antipodal_grasps}")
-        if self.grasp_points + self.antipodal_grasps < 1:
-            raise ValueError("grasp_points + antipodal_grasps must be ≥ 1")
-        if self.prune_grid not in ("train", "highres"):
-            raise ValueError(f"prune_grid must be train or highres, got {self.prune_grid!r}")
-        self.object_sets = tuple(self.object_sets)
+        """Refuses values no run can use; each message names the field (``InputValueError``,
+        a ``ValueError``, with ``.field``), before anything is allocated or written."""
+        if isinstance(self.object_sets, str | os.PathLike):
+            self.object_sets = (self.object_sets,)
+        if isinstance(self.object_sets, list | tuple):  # folders may come as paths
+            self.object_sets = tuple(os.fspath(x) if isinstance(x, os.PathLike) else x
+                                     for x in self.object_sets)
+        if isinstance(self.objects_root, os.PathLike):
+            self.objects_root = os.fspath(self.objects_root)
         if isinstance(self.rig, dict):
             self.rig = RigConfig(**_tuples(RigConfig, self.rig))
+        check_types(self)
+        check_types(self.rig, "rig.")
+        check_choice("scene_type", self.scene_type, ("pile", "packed", "single"),
+                     field="scene_type")
+        if not self.object_sets:
+            raise InputValueError("object_sets is empty", field="object_sets")
+        check_choice("scale_mode", self.scale_mode, SCALE_MODES, field="scale_mode")
+        check_choice("tsdf_backend", self.tsdf_backend, ("open3d", "torch"), field="tsdf_backend")
+        check_choice("prune_grid", self.prune_grid, ("train", "highres"), field="prune_grid")
+        check_choice("rig.intrinsics", self.rig.intrinsics, ("d435", "vgn"),
+                     field="rig.intrinsics")
+        at_least = {"num_scenes": 1, "workers": 1, "seed": 0, "min_objects": 1, "yaws": 1,
+                    "grasp_points": 0, "antipodal_grasps": 0, "prune_finger_samples": 1,
+                    "prune_sweep_samples": 0, "positives": 0, "negatives": 0,
+                    "occupancy_points": 0}
+        for name, lo in at_least.items():
+            check_range(name, getattr(self, name), lo=lo, integer=True, field=name)
+        check_range("max_objects", self.max_objects, lo=self.min_objects, integer=True,
+                    field="max_objects")
+        positive = ("workspace_size", "truncation_voxels", "highres_truncation_voxels",
+                    "merge_every_s")
+        for name in positive:
+            check_range(name, getattr(self, name), lo=0, lo_open=True, field=name)
+        for name in ("poisson_mean", "settle_time", "surface_margin"):
+            check_range(name, getattr(self, name), lo=0, field=name)
+        check_range("pinch_width_fraction", self.pinch_width_fraction, lo=0, hi=1,
+                    field="pinch_width_fraction")
+        check_range("normal_z_min", self.normal_z_min, lo=-1, hi=1, field="normal_z_min")
+        if self.grasp_points + self.antipodal_grasps < 1:
+            raise InputValueError("grasp_points + antipodal_grasps must be ≥ 1",
+                                  field="grasp_points")
+        _check_interval("depth_range", self.depth_range)
+        r = self.rig
+        check_range("rig.min_views", r.min_views, lo=1, integer=True, field="rig.min_views")
+        check_range("rig.max_views", r.max_views, lo=r.min_views, integer=True,
+                    field="rig.max_views")
+        _check_interval("rig.radius_range", r.radius_range, lo=0)
+        _check_interval("rig.polar_range", r.polar_range, lo=0, hi=math.pi / 2)
+        check_range("rig.target_height", r.target_height, lo=0, hi=1, field="rig.target_height")
+        # Grids: the stored one (the networks need a multiple of 8, so `train` can read the
+        # data) and the high-resolution one, both held at once by a scene's two fusers.
+        check_grid("resolution", self.resolution, multiple_of=8, field="resolution")
+        check_grid("highres_resolution", self.highres_resolution, field="highres_resolution",
+                   others=self.resolution**3 * TSDF_BYTES_PER_VOXEL)
 
     # -- (de)serialisation ------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -117,10 +169,13 @@ class DataGenConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> DataGenConfig:
         """The inverse of :meth:`to_dict`; unknown keys raise ``ValueError``."""
+        if not isinstance(data, dict):
+            raise InputValueError(f"a DataGenConfig is a mapping of fields, got {data!r}")
         known = {f.name for f in dc.fields(cls)}
         unknown = set(data) - known
         if unknown:
-            raise ValueError(f"unknown DataGenConfig keys: {sorted(unknown)}")
+            raise InputValueError(f"unknown DataGenConfig keys: {sorted(unknown)}",
+                                  field=sorted(unknown)[0])
         return cls(**_tuples(cls, data))
 
     def identity(self) -> dict[str, Any]:
@@ -129,6 +184,15 @@ class DataGenConfig:
         for k in EXECUTION_FIELDS:
             d.pop(k, None)
         return d
+
+
+def _check_interval(name: str, pair, *, lo: float | None = None,
+                    hi: float | None = None) -> None:
+    for i, v in enumerate(pair):
+        check_range(f"{name}[{i}]", v, lo=lo, hi=hi, field=name)
+    if pair[0] > pair[1]:
+        raise InputValueError(f"{name} must be (low, high) with low ≤ high, got {list(pair)}",
+                              field=name)
 
 
 def _plain(x):

@@ -18,8 +18,32 @@ from pathlib import Path
 from miscgrasp_drake.datagen.config import DataGenConfig
 from miscgrasp_drake.datagen.pipeline import SceneResult, generate_scene
 from miscgrasp_drake.datagen.storage import DatasetWriter
+from miscgrasp_drake.errors import InputValueError, UserError
 
 logger = logging.getLogger(__name__)
+
+#: A run stops when this many scenes in a row fail: a scene fails for physics now and then
+#: (none in 117 scenes of the shipped data), but a streak means no scene can be built (an
+#: object set whose meshes are all rejected) and would otherwise never end.
+MAX_CONSECUTIVE_FAILURES = 20
+
+
+class DataGenStalledError(UserError, RuntimeError):
+    """``MAX_CONSECUTIVE_FAILURES`` scenes in a row failed; the message says why."""
+
+
+def check_object_sets(config: DataGenConfig) -> None:
+    """Each of ``config.object_sets`` names a known set or a folder with objects (checked
+    before any work; the objects themselves are imported by the scenes)."""
+    from miscgrasp_drake.objects.registry import PROCEDURAL, load_object_set
+
+    for name in config.object_sets:
+        if name == PROCEDURAL:
+            continue
+        try:
+            load_object_set(name, root=config.objects_root)
+        except UserError as e:
+            raise InputValueError(f"object_sets: {e}", field="object_sets") from e
 
 
 @dc.dataclass
@@ -134,6 +158,7 @@ def run(config: DataGenConfig, out_dir: str | Path) -> RunSummary:
     """Generates (or completes) the dataset of ``config`` in ``out_dir``."""
     from tqdm.auto import tqdm
 
+    check_object_sets(config)
     writer = DatasetWriter(out_dir, config)
     done = writer.done()
     n_ok = sum(done.values())
@@ -146,6 +171,10 @@ def run(config: DataGenConfig, out_dir: str | Path) -> RunSummary:
     last_merge = time.monotonic()
     bar = tqdm(total=target, initial=min(n_ok, target), unit="scene", desc=Path(out_dir).name,
                disable=not config.progress, dynamic_ncols=True)
+    # Failed scenes are written when a later scene succeeds (or the run ends): a run stopped
+    # by a streak of failures leaves no marker of them, so a rerun after the fix retries them.
+    streak: list[SceneResult] = []
+    stalled = False
     try:
         while True:
             while n_ok + in_flight < target:
@@ -158,24 +187,40 @@ def run(config: DataGenConfig, out_dir: str | Path) -> RunSummary:
                 break
             result = pool.next_result()
             in_flight -= 1
-            writer.write(result)
             done[result.index] = result.ok
-            if result.ok:
-                n_ok += 1
-                new_scenes += 1
-                new_labels += len(result.rows)
-                new_trials += result.stats.get("trials", 0)
-                bar.update(1)
-                dt = time.perf_counter() - t0
-                bar.set_postfix_str(f"{new_scenes / dt:.3f} scenes/s, "
-                                    f"{new_labels / dt:.2f} labels/s")
+            if not result.ok:
+                streak.append(result)
+                if len(streak) >= MAX_CONSECUTIVE_FAILURES:
+                    stalled = True
+                    break
+                continue
+            for r in streak:
+                writer.write(r)
+            streak.clear()
+            writer.write(result)
+            n_ok += 1
+            new_scenes += 1
+            new_labels += len(result.rows)
+            new_trials += result.stats.get("trials", 0)
+            bar.update(1)
+            dt = time.perf_counter() - t0
+            bar.set_postfix_str(f"{new_scenes / dt:.3f} scenes/s, {new_labels / dt:.2f} labels/s")
             if time.monotonic() - last_merge > config.merge_every_s:
                 writer.merge()
                 last_merge = time.monotonic()
     finally:
         bar.close()
         pool.close()
+        if not stalled:
+            for r in streak:
+                writer.write(r)
         counts = writer.merge()
     summary = RunSummary(counts, new_scenes, new_labels, new_trials, time.perf_counter() - t0)
+    if stalled:
+        reasons = sorted({r.reason[:200] for r in streak})
+        raise DataGenStalledError(
+            f"{out_dir}: stopped after {len(streak)} scenes in a row failed ({counts['scenes']} "
+            f"of {target} done); {'reason' if len(reasons) == 1 else 'reasons'}: "
+            f"{'; '.join(reasons[:3])}")
     logger.info("%s: %s", out_dir, summary.text())
     return summary

@@ -51,6 +51,8 @@ CACHE_VERSION = 1
 #: Meshes whose largest extent exceeds this (in file units) are taken as millimetres by
 #: ``units="auto"``: no graspable object is 5 m long, and none of the mm meshes is under 5 mm.
 _AUTO_MM_THRESHOLD = 5.0
+#: ``units="auto"`` refuses meshes larger than this (file units): 1 m even as millimetres.
+_AUTO_MAX_MM = 1000.0
 #: A given piece counts as convex when its volume is within this fraction of its hull's.
 _CONVEX_TOLERANCE = 0.05
 _MIN_VOLUME = 1e-9  # m³ (1 mm³): anything smaller is a degenerate mesh, not an object
@@ -107,6 +109,8 @@ class ObjectAsset:
         content_hash: the cache key.
         cache_path: the cache directory of this asset.
         from_cache: whether this import was served from the cache.
+        repairs: what the import changed in the input beyond the documented processing
+            (vertices dropped with ``accept_repairs``); empty for a file taken as it is.
     """
 
     name: str
@@ -125,6 +129,7 @@ class ObjectAsset:
     content_hash: str
     cache_path: Path
     from_cache: bool = field(default=False, compare=False)
+    repairs: tuple[str, ...] = ()
 
     @property
     def mass(self) -> float:
@@ -231,12 +236,33 @@ def default_cache_dir() -> Path:
 # ----------------------------------------------------------------------------- reading inputs
 
 
-def read_obj_groups(path: Path) -> list[trimesh.Trimesh]:
+def _drop_nonfinite(path: Path, v: np.ndarray, faces: list[np.ndarray],
+                    repairs: list[str] | None) -> list[np.ndarray]:
+    """``faces`` without those that use a vertex with a NaN/inf coordinate. Such a vertex
+    cannot be trusted, so it is refused unless ``repairs`` is a list (the caller accepted
+    repairs), which then names what was dropped."""
+    bad = ~np.isfinite(v).all(axis=1)
+    if not bad.any():
+        return faces
+    kept = [f[~bad[f].any(axis=1)] for f in faces]
+    n_faces = sum(len(f) for f in faces) - sum(len(f) for f in kept)
+    what = (f"{int(bad.sum())} of {len(v)} vertices with NaN/inf coordinates (used by "
+            f"{n_faces} faces)")
+    if repairs is None:
+        raise ObjectImportError(path, f"{what}: fix the file, or drop them with `miscgrasp "
+                                      f"objects import --accept-repairs` (accept_repairs=True)")
+    repairs.append(f"dropped {what}")
+    log.warning("%s: dropped %s", path, what)
+    return kept
+
+
+def read_obj_groups(path: Path, repairs: list[str] | None = None) -> list[trimesh.Trimesh]:
     """Meshes of the ``o``/``g`` groups of an OBJ file (the whole file if it has no groups).
 
     Only ``v`` and ``f`` records are used; polygons are fan-triangulated, face indices may be
     ``v/vt/vn`` and negative. Duplicate vertices are merged, so texture seams do not break
-    watertightness.
+    watertightness. Vertices with NaN/inf coordinates are refused (``ObjectImportError``)
+    unless ``repairs`` is a list: then their faces are dropped and the list says so.
     """
     verts: list[list[float]] = []
     groups: list[list[list[int]]] = [[]]
@@ -244,45 +270,60 @@ def read_obj_groups(path: Path) -> list[trimesh.Trimesh]:
         text = path.read_text(errors="replace")
     except OSError as e:
         raise ObjectImportError(path, f"cannot read ({e})") from e
-    for line in text.splitlines():
-        if line.startswith("v "):
-            verts.append([float(x) for x in line.split()[1:4]])
-        elif line.startswith(("o ", "g ")):
-            if groups[-1]:
-                groups.append([])
-        elif line.startswith("f "):
-            idx = []
-            for tok in line.split()[1:]:
-                i = int(tok.split("/")[0])
-                idx.append(i - 1 if i > 0 else len(verts) + i)
-            groups[-1].extend([idx[0], idx[k], idx[k + 1]] for k in range(1, len(idx) - 1))
+    for number, line in enumerate(text.splitlines(), 1):
+        try:
+            if line.startswith("v "):
+                xyz = [float(x) for x in line.split()[1:4]]
+                if len(xyz) != 3:
+                    raise ValueError("a vertex needs 3 coordinates")
+                verts.append(xyz)
+            elif line.startswith(("o ", "g ")):
+                if groups[-1]:
+                    groups.append([])
+            elif line.startswith("f "):
+                idx = []
+                for tok in line.split()[1:]:
+                    i = int(tok.split("/")[0])
+                    idx.append(i - 1 if i > 0 else len(verts) + i)
+                groups[-1].extend([idx[0], idx[k], idx[k + 1]] for k in range(1, len(idx) - 1))
+        except ValueError as e:
+            raise ObjectImportError(path, f"line {number}: cannot read {line[:40]!r} ({e})") from e
     if not verts or not any(groups):
         raise ObjectImportError(path, "no vertices or faces")
     v = np.asarray(verts, dtype=float)
-    meshes = []
-    for faces in groups:
-        if not faces:
-            continue
-        f = np.asarray(faces, dtype=np.int64)
+    faces = [np.asarray(f, dtype=np.int64).reshape(-1, 3) for f in groups if f]
+    for f in faces:
         if f.min() < 0 or f.max() >= len(v):
             raise ObjectImportError(path, "face index out of range")
+    meshes = []
+    for f in _drop_nonfinite(path, v, faces, repairs):
+        if len(f) == 0:
+            continue
         used, inv = np.unique(f, return_inverse=True)
         meshes.append(trimesh.Trimesh(v[used], inv.reshape(-1, 3), process=True))
+    if not meshes:
+        raise ObjectImportError(path, "no faces left")
     return meshes
 
 
-def _load_mesh_pieces(path: Path) -> list[trimesh.Trimesh]:
+def _load_mesh_pieces(path: Path, repairs: list[str] | None = None) -> list[trimesh.Trimesh]:
     if not path.is_file():
         raise ObjectImportError(path, "file not found")
     if path.suffix.lower() == ".obj":
-        return read_obj_groups(path)
+        return read_obj_groups(path, repairs)
     try:
-        m = trimesh.load(path, force="mesh", process=True)
+        m = trimesh.load(path, force="mesh", process=False)
     except Exception as e:  # trimesh raises many types for bad files
         raise ObjectImportError(path, f"cannot load mesh ({e})") from e
     if len(m.faces) == 0:
         raise ObjectImportError(path, "no faces")
-    return [m]
+    (f,) = _drop_nonfinite(path, np.asarray(m.vertices), [np.asarray(m.faces)], repairs)
+    if len(f) == 0:
+        raise ObjectImportError(path, "no faces left")
+    if len(f) < len(m.faces):
+        m = trimesh.Trimesh(np.asarray(m.vertices), f, process=False)
+        m.remove_unreferenced_vertices()
+    return [m.process()]  # what trimesh.load(process=True) does
 
 
 @dataclass
@@ -308,7 +349,7 @@ def _origin_matrix(elem: ET.Element | None) -> np.ndarray:
 
 
 def _urdf_geometry(
-    urdf: Path, elem: ET.Element, files: list[Path]
+    urdf: Path, elem: ET.Element, files: list[Path], repairs: list[str] | None = None
 ) -> tuple[list[trimesh.Trimesh], str]:
     """Meshes of one ``<visual>`` or ``<collision>`` element and their kind."""
     geom = elem.find("geometry")
@@ -323,7 +364,7 @@ def _urdf_geometry(
                 raise ObjectImportError(urdf, f"unsupported mesh filename {fn!r}")
             p = (urdf.parent / fn.removeprefix("file://")).resolve()
             files.append(p)
-            meshes = _load_mesh_pieces(p)
+            meshes = _load_mesh_pieces(p, repairs)
             if g.get("scale"):
                 S = np.diag([*(float(x) for x in g.get("scale").split()), 1.0])
                 meshes = [m.copy().apply_transform(S) for m in meshes]
@@ -345,7 +386,7 @@ def _urdf_geometry(
     return [m.copy().apply_transform(T) for m in meshes], kind
 
 
-def _read_urdf(path: Path) -> _Inputs:
+def _read_urdf(path: Path, repairs: list[str] | None = None) -> _Inputs:
     try:
         root = ET.parse(path).getroot()
     except (ET.ParseError, OSError) as e:
@@ -356,26 +397,26 @@ def _read_urdf(path: Path) -> _Inputs:
     files = [path]
     visual: list[trimesh.Trimesh] = []
     for v in links[0].findall("visual"):
-        visual += _urdf_geometry(path, v, files)[0]
+        visual += _urdf_geometry(path, v, files, repairs)[0]
     pieces: list[trimesh.Trimesh] = []
     kinds = set()
     for c in links[0].findall("collision"):
-        ms, kind = _urdf_geometry(path, c, files)
+        ms, kind = _urdf_geometry(path, c, files, repairs)
         pieces += ms
         kinds.add(kind)
     decomposition = "primitive" if kinds == {"primitive"} else "given"
     return _Inputs(files, visual, pieces or None, decomposition, visual_is_pieces=False)
 
 
-def _read_inputs(path: Path) -> _Inputs:
+def _read_inputs(path: Path, repairs: list[str] | None = None) -> _Inputs:
     suffix = path.suffix.lower()
     if suffix == ".urdf":
         if not path.is_file():
             raise ObjectImportError(path, "file not found")
-        return _read_urdf(path)
+        return _read_urdf(path, repairs)
     if suffix not in _MESH_SUFFIXES:
         raise ObjectImportError(path, f"unsupported file type {suffix!r}")
-    groups = _load_mesh_pieces(path)
+    groups = _load_mesh_pieces(path, repairs)
     # Several groups that are each convex = a given decomposition (Berkeley adversarial set).
     given = len(groups) > 1 and all(_convexity_excess(g) <= _CONVEX_TOLERANCE for g in groups)
     return _Inputs([path], groups, groups if given else None, "given" if given else "coacd", given)
@@ -492,6 +533,10 @@ def _content_hash(files: list[Path], units: str, params: DecompositionParams) ->
 
 
 def _unit_factor(path: Path, units: str, inputs: _Inputs) -> float:
+    """Metres per file unit. ``auto``: URDF is SI; a mesh whose largest extent is at most
+    ``_AUTO_MM_THRESHOLD`` is metres, one up to ``_AUTO_MAX_MM`` millimetres (said at WARNING
+    level, so the guess is never silent); anything larger is no graspable object in either
+    unit and is refused: pass ``units`` explicitly."""
     if units == "m":
         return 1.0
     if units == "mm":
@@ -501,9 +546,15 @@ def _unit_factor(path: Path, units: str, inputs: _Inputs) -> float:
     if path.suffix.lower() == ".urdf":
         return 1.0  # URDF is SI by definition
     extent = float(np.ptp(np.vstack([m.vertices for m in inputs.visual]), axis=0).max())
+    if extent > _AUTO_MAX_MM:
+        raise ObjectImportError(
+            path, f"largest extent {extent:.4g} file units: {extent:.4g} m or "
+                  f"{extent / 1000:.4g} m if millimetres, neither a graspable object; check the "
+                  f"file's units and pass them (`--units m|mm`, import_object(units=...))")
     if extent > _AUTO_MM_THRESHOLD:
-        log.info("%s: largest extent %.3g > %g, reading as millimetres", path, extent,
-                 _AUTO_MM_THRESHOLD)  # fmt: skip
+        log.warning("%s: largest extent %.4g > %g, read as millimetres (%.4g m); pass "
+                    "units='m' (--units m) if it is metres", path, extent, _AUTO_MM_THRESHOLD,
+                    extent / 1000)
         return 1e-3
     return 1.0
 
@@ -623,6 +674,7 @@ def import_object(
     name: str | None = None,
     set_name: str = "",
     decomposition: DecompositionParams | None = None,
+    accept_repairs: bool = False,
 ) -> ObjectAsset:
     """Import a URDF (VGN layout or primitives) or a bare mesh, using the cache when possible.
 
@@ -634,6 +686,9 @@ def import_object(
         name: asset name (default: the file stem).
         set_name: name of the set the object belongs to.
         decomposition: CoACD settings for meshes without a convex decomposition.
+        accept_repairs: drop vertices with NaN/inf coordinates (and their faces) instead of
+            refusing the file; ``ObjectAsset.repairs`` says what was dropped. A cache entry
+            made with it serves later imports of the same bytes.
 
     Raises:
         ObjectImportError: unreadable/broken input, degenerate or zero-volume mesh.
@@ -653,9 +708,11 @@ def import_object(
 
         def write(tmp: Path) -> None:
             t0 = time.perf_counter()
-            inputs = _read_inputs(path)
+            repairs: list[str] | None = [] if accept_repairs else None
+            inputs = _read_inputs(path, repairs)
             unit = _unit_factor(path, units, inputs)
             meta = _build(path, inputs, unit, params, tmp)
+            meta["repairs"] = repairs or []
             meta["content_hash"] = key
             meta["build_s"] = round(time.perf_counter() - t0, 4)  # for reports of cold imports
             (tmp / "asset.json").write_text(json.dumps(meta, indent=1))  # written last
@@ -680,4 +737,5 @@ def import_object(
         content_hash=key,
         cache_path=entry,
         from_cache=from_cache,
+        repairs=tuple(meta.get("repairs", ())),
     )

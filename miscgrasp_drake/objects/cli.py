@@ -28,6 +28,12 @@ def register_cli(subparsers) -> None:
     imp.add_argument("--root", type=Path, default=None, help=f"data root (default ${ENV_ROOT})")
     imp.add_argument("--cache-dir", type=Path, default=None, help="import cache directory")
     imp.add_argument("--report", type=Path, default=None, help="write a CSV report here")
+    imp.add_argument("--units", choices=("auto", "m", "mm"), default=None,
+                     help="units of a folder's meshes (default auto: metres up to 5 units, "
+                          "millimetres up to 1000, larger refused)")
+    imp.add_argument("--accept-repairs", action="store_true", dest="accept_repairs",
+                     help="drop vertices with NaN/inf coordinates (and their faces) instead "
+                          "of refusing the mesh; the report names what was dropped")
     imp.set_defaults(func=_cmd_import)
 
     ls = sub.add_parser("list", help="list the known object sets")
@@ -36,15 +42,19 @@ def register_cli(subparsers) -> None:
 
 
 def _cmd_import(args: argparse.Namespace) -> int:
-    objects = load_object_set(args.target, root=args.root, cache_dir=args.cache_dir)
+    objects = load_object_set(args.target, root=args.root, cache_dir=args.cache_dir,
+                              units=args.units)
     t = time.perf_counter()
-    assets, rejected = objects.import_all(progress=True)
+    assets, rejected = objects.import_all(progress=True, accept_repairs=args.accept_repairs)
     dt = time.perf_counter() - t
     sys.stdout.write(
         f"{objects.name}: {len(assets)} imported, {len(rejected)} rejected in {dt:.1f} s\n"
     )
     for path, reason in rejected:
         sys.stdout.write(f"  rejected {path}: {reason}\n")
+    for a in assets:
+        for repair in a.repairs:
+            sys.stdout.write(f"  repaired {a.source_path}: {repair}\n")
     if args.report:
         args.report.parent.mkdir(parents=True, exist_ok=True)
         with args.report.open("w", newline="") as f:
@@ -52,8 +62,9 @@ def _cmd_import(args: argparse.Namespace) -> int:
             w.writerow(["name", "status", "mass_kg", "pieces", "mass_source", "file_or_reason"])
             for a in assets:
                 w.writerow(
-                    [a.name, "ok", f"{a.mass:.4g}", len(a.collision_pieces), a.mass_source,
-                     a.source_path]
+                    [a.name, "repaired" if a.repairs else "ok", f"{a.mass:.4g}",
+                     len(a.collision_pieces), a.mass_source,
+                     f"{a.source_path}: {'; '.join(a.repairs)}" if a.repairs else a.source_path]
                 )  # fmt: skip
             for path, reason in rejected:
                 w.writerow([Path(path).stem, "rejected", "", "", "", f"{path}: {reason}"])

@@ -146,19 +146,61 @@ def objects_root(root: str | Path | None = None) -> Path:
     return path
 
 
-def _folder_entries(folder: Path, set_name: str) -> list[ObjectEntry]:
-    """URDFs if the folder has any (VGN layout), else every bare mesh file."""
-    if not folder.is_dir():
-        raise ObjectImportError(folder, "object folder not found")
+def _object_files(folder: Path) -> list[Path]:
+    """URDFs if the folder has any (VGN layout), else every bare mesh file (not recursive)."""
     urdfs = sorted(folder.glob("*.urdf"))
-    files = urdfs or sorted(
+    return urdfs or sorted(
         p
         for p in folder.iterdir()
-        if p.suffix.lower() in _MESH_SUFFIXES and not p.stem.endswith(("_visual", "_collision"))
+        if p.is_file() and p.suffix.lower() in _MESH_SUFFIXES
+        and not p.stem.endswith(("_visual", "_collision"))
     )
-    if not files:
-        raise ObjectImportError(folder, "no .urdf or mesh files in folder")
-    return [ObjectEntry(p.stem, set_name, p) for p in files]
+
+
+#: Preference among several mesh files of one object folder (after URDFs and depth).
+_SUFFIX_ORDER = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf")
+
+
+def _subfolder_object(sub: Path) -> Path | None:
+    """The one file that stands for the object in ``sub`` (searched recursively): a URDF
+    first, then the shallowest mesh, ``.obj`` before other formats, then by path (YCB's
+    ``google_16k/textured.obj`` before ``poisson/`` and ``tsdf/``; GraspNet's
+    ``textured.obj`` before ``nontextured.ply``)."""
+    candidates = [
+        p for p in sub.rglob("*")
+        if p.is_file() and not any(part.startswith(".") for part in p.relative_to(sub).parts)
+        and (p.suffix.lower() == ".urdf" or (p.suffix.lower() in _MESH_SUFFIXES
+                                              and not p.stem.endswith(("_visual", "_collision"))))
+    ]
+    if not candidates:
+        return None
+
+    def rank(p: Path):
+        suffix = p.suffix.lower()
+        return (suffix != ".urdf", len(p.relative_to(sub).parts),
+                _SUFFIX_ORDER.index(suffix) if suffix in _SUFFIX_ORDER else 99, str(p))
+
+    best = min(candidates, key=rank)
+    if len(candidates) > 1:
+        log.debug("%s: %d mesh files, using %s", sub, len(candidates), best.relative_to(sub))
+    return best
+
+
+def _folder_entries(folder: Path, set_name: str, units: str = "auto") -> list[ObjectEntry]:
+    """URDFs if the folder has any (VGN layout), else every bare mesh file; a folder with
+    neither but with subfolders holds one object per subfolder (YCB, GraspNet-1Billion:
+    ``NAME/…/mesh.obj``), each named by its subfolder."""
+    if not folder.is_dir():
+        raise ObjectImportError(folder, "object folder not found")
+    files = _object_files(folder)
+    if files:
+        return [ObjectEntry(p.stem, set_name, p, units=units) for p in files]
+    subs = sorted(d for d in folder.iterdir() if d.is_dir() and not d.name.startswith("."))
+    entries = [ObjectEntry(d.name, set_name, f, units=units)
+               for d in subs if (f := _subfolder_object(d)) is not None]
+    if not entries:
+        raise ObjectImportError(folder, "no .urdf or mesh files in the folder or its subfolders")
+    return entries
 
 
 def _egad_entries(folder: Path, set_name: str) -> list[ObjectEntry]:
@@ -181,6 +223,7 @@ def load_object_set(
     *,
     root: str | Path | None = None,
     cache_dir: str | Path | None = None,
+    units: str | None = None,
 ) -> ObjectSet:
     """An object set by name (see :func:`list_object_sets`) or from a folder path.
 
@@ -188,6 +231,8 @@ def load_object_set(
         name_or_path: a set name, or a folder in the VGN layout (``*.urdf``) or of bare meshes.
         root: data root for named sets (default ``$MISCGRASP_OBJECTS_ROOT``).
         cache_dir: import cache (default :func:`~.assets.default_cache_dir`).
+        units: the units of a folder's meshes ("m", "mm"; default "auto", see
+            :func:`~.assets.import_object`). Named sets know their own.
     """
     cache = Path(cache_dir).expanduser() if cache_dir is not None else None
     name = str(name_or_path)
@@ -207,4 +252,5 @@ def load_object_set(
         raise ObjectImportError(
             folder, f"neither a known object set ({', '.join(list_object_sets())}) nor a folder"
         )
-    return ObjectSet(folder.name, tuple(_folder_entries(folder, folder.name)), folder, cache)
+    entries = _folder_entries(folder, folder.name, units or "auto")
+    return ObjectSet(folder.name, tuple(entries), folder, cache)
