@@ -87,7 +87,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="interface the Meshcat server listens on (default localhost; "
                             "'*' or an address exposes it to the network)")
         if name == "demo":
-            p.add_argument("--seed", type=int, default=0, help="scene seed")
+            p.add_argument("--seed", type=int_at_least(0), default=0, help="scene seed")
             p.add_argument("--objects", type=int_at_least(1), default=5,
                            help="objects in the pile")
             p.add_argument("--objects-set", default="procedural",

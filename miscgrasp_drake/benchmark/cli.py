@@ -22,6 +22,15 @@ import argparse
 import logging
 from pathlib import Path
 
+from miscgrasp_drake.errors import (
+    UserError,
+    check_device,
+    check_input_dir,
+    float_between,
+    grid_resolution,
+    int_at_least,
+)
+
 logger = logging.getLogger(__name__)
 
 # benchmarks/results of the repository (tables.DEFAULT_OUT; not imported: it pulls in Drake).
@@ -34,7 +43,7 @@ def _planner(args):
     from miscgrasp_drake.benchmark.planners import TopDownPlanner, network_planner
 
     if args.checkpoint and args.planner:
-        raise SystemExit("evaluate: give --checkpoint PATH or --planner, not both")
+        raise UserError("give --checkpoint PATH or --planner, not both")
     if args.planner == "oracle":
         from miscgrasp_drake.benchmark.oracle import OracleConfig, OraclePlanner
 
@@ -42,13 +51,14 @@ def _planner(args):
                               views=args.oracle_views)
         return OraclePlanner(config, name=args.name or "oracle")
     if args.checkpoint:
+        check_device("--device", args.device)
         return network_planner(args.checkpoint, args.device, name=args.name,
                                truncation_voxels=args.truncation_voxels,
                                threshold=args.threshold, geometric_check=args.geometric_check,
                                band_dilation=args.band_dilation)
     if args.planner == "top-down":
         return TopDownPlanner(resolution=args.resolution)
-    raise SystemExit("evaluate: give --checkpoint PATH or --planner top-down|oracle")
+    raise UserError("give --checkpoint PATH or --planner top-down|oracle")
 
 
 def _experiment(args):
@@ -60,7 +70,7 @@ def _experiment(args):
 
     if args.scene:
         if not args.objects:
-            raise SystemExit("evaluate: --scene needs --objects SET|PATH")
+            raise UserError("--scene needs --objects SET|PATH")
         exp = custom_experiment(args.scene, args.objects, count=args.count, scale=args.scale,
                                 rounds=args.rounds or 100,
                                 max_consecutive_failures=args.max_failures)
@@ -72,7 +82,7 @@ def _experiment(args):
         try:
             exp = protocol_experiment(args.experiment or "pile-pile", args.protocol)
         except KeyError as e:
-            raise SystemExit(f"evaluate: {e.args[0]}") from None
+            raise UserError(f"{e.args[0]}") from None
         if args.max_failures:
             exp = exp.replace(max_consecutive_failures=args.max_failures)
     return exp
@@ -111,6 +121,9 @@ def _egad_classes(args) -> int:
 def _tables(args) -> int:
     from miscgrasp_drake.benchmark.tables import write_tables
 
+    check_input_dir("--runs", args.runs)
+    if not any(Path(args.runs).glob("*/*/run.json")):
+        raise UserError(f"--runs {args.runs}: no `evaluate` runs in it (EXPERIMENT/NAME/run.json)")
     pairs = [tuple(x.split(":", 1)) for x in args.pairs.split(",") if ":" in x]
     for p in write_tables(args.runs, args.out, classes_csv=args.classes, pairs=pairs):
         print(f"wrote {p}")
@@ -125,10 +138,10 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--experiment", choices=_EXPERIMENTS, help="a paper experiment")
     p.add_argument("--scene", choices=("single", "pile", "packed"), help="custom experiment")
     p.add_argument("--objects", help="custom: object set name or folder")
-    p.add_argument("--count", type=int, default=5, help="custom: objects per scene")
+    p.add_argument("--count", type=int_at_least(1), default=5, help="custom: objects per scene")
     p.add_argument("--scale", default="fixed",
                    choices=("fixed", "paper", "vgn-pile", "vgn-packed"), help="custom: scaling")
-    p.add_argument("--max-failures", type=int, dest="max_failures",
+    p.add_argument("--max-failures", type=int_at_least(1), dest="max_failures",
                    help="consecutive failures that end a round (default 1 single, 2 else)")
     p.add_argument("--checkpoint", help="checkpoint file or training run folder")
     p.add_argument("--protocol", choices=_PROTOCOLS, default="paper",
@@ -137,7 +150,7 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--planner", choices=("top-down", "oracle"),
                    help="instead of a checkpoint: the top-down heuristic, or the oracle "
                         "(data generation's candidates tried with physics look-ahead)")
-    p.add_argument("--oracle-trials", type=int, default=100, dest="oracle_trials",
+    p.add_argument("--oracle-trials", type=int_at_least(1), default=100, dest="oracle_trials",
                    help="oracle: look-ahead trials per grasp (K)")
     p.add_argument("--oracle-select", choices=("first", "least-disturbance"),
                    default="first", dest="oracle_select",
@@ -147,21 +160,25 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
                    dest="oracle_views",
                    help="oracle: sample from six noise-free views (the scenes' ceiling) or "
                         "from the protocol's own cameras and noise")
-    p.add_argument("--resolution", type=int, default=40, help="TSDF resolution (heuristic)")
-    p.add_argument("--truncation-voxels", type=float, dest="truncation_voxels",
+    p.add_argument("--resolution", type=grid_resolution(), default=40,
+                   help="TSDF resolution (heuristic)")
+    p.add_argument("--truncation-voxels", type=float_between(0, lo_open=True),
+                   dest="truncation_voxels",
                    help="TSDF truncation (default: the checkpoint's, else 4)")
-    p.add_argument("--threshold", type=float, default=0.9,
+    p.add_argument("--threshold", type=float_between(0, 1), default=0.9,
                    help="detection quality threshold (paper and VGN: 0.9)")
-    p.add_argument("--band-dilation", type=int, dest="band_dilation",
+    p.add_argument("--band-dilation", type=int_at_least(0), dest="band_dilation",
                    help="valid-band dilation in voxels (default: up to one finger depth from "
                         "the surface; VGN's rule at 40³ is 2)")
     p.add_argument("--geometric-check", action="store_true", dest="geometric_check",
                    help="drop grasps that close on nothing or collide (not in the paper)")
     p.add_argument("--name", help="method label in outputs (default: network name)")
     p.add_argument("--device", default="cpu")
-    p.add_argument("--rounds", type=int, help="default: the experiment's (147 or 100)")
-    p.add_argument("--seed", type=int, default=0, help="run seed (same scenes for every model)")
-    p.add_argument("--workers", type=int, default=1, help="parallel rounds")
+    p.add_argument("--rounds", type=int_at_least(1),
+                   help="default: the experiment's (147 or 100)")
+    p.add_argument("--seed", type=int_at_least(0), default=0,
+                   help="run seed (same scenes for every model)")
+    p.add_argument("--workers", type=int_at_least(1), default=1, help="parallel rounds")
     p.add_argument("--backend", choices=("local", "ray"), default="local")
     p.add_argument("--tsdf-backend", choices=("open3d", "torch"), default="open3d",
                    dest="tsdf_backend")
@@ -170,11 +187,12 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_evaluate)
 
     p = subparsers.add_parser("egad-classes", help="compute the EGAD-Single class table")
-    p.add_argument("--points", type=int, default=8, help="surface points per object")
-    p.add_argument("--resolution", type=int, default=80, help="sampling TSDF resolution")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--workers", type=int, default=1)
-    p.add_argument("--limit", type=int, help="first N objects only (a quick check)")
+    p.add_argument("--points", type=int_at_least(1), default=8, help="surface points per object")
+    p.add_argument("--resolution", type=grid_resolution(), default=80,
+                   help="sampling TSDF resolution")
+    p.add_argument("--seed", type=int_at_least(0), default=0)
+    p.add_argument("--workers", type=int_at_least(1), default=1)
+    p.add_argument("--limit", type=int_at_least(1), help="first N objects only (a quick check)")
     p.add_argument("--objects-root", dest="objects_root")
     p.add_argument("--work-dir", dest="work_dir", default="out/egad_trials",
                    help="per-object results (resume)")

@@ -46,6 +46,7 @@ from miscgrasp_drake.benchmark.planners import (
     planner_resolution,
     planner_truncation,
 )
+from miscgrasp_drake.errors import UserError
 from miscgrasp_drake.geometry import Grasp, Workspace
 from miscgrasp_drake.objects.registry import ObjectSet
 from miscgrasp_drake.sim.scene import SceneDescription
@@ -412,6 +413,23 @@ def _run_meta(planner, experiment: ExperimentConfig, seed: int) -> dict:
     return meta
 
 
+class RunMismatchError(UserError, ValueError):
+    """The output folder holds rounds of another experiment, seed or planner."""
+
+
+def _differences(old: dict, new: dict, keys: list[str]) -> str:
+    """``experiment.count 5 → 3, seed 0 → 1``: what a resumed run would change."""
+    diffs = []
+    for k in keys:
+        a, b = old.get(k), new.get(k)
+        if isinstance(a, dict) and isinstance(b, dict):
+            diffs += [f"{k}.{f} {a.get(f)!r} → {b.get(f)!r}" for f in sorted({*a, *b})
+                      if a.get(f) != b.get(f)]
+        elif a != b:
+            diffs.append(f"{k} {a!r} → {b!r}")
+    return ", ".join(diffs[:4]) + (", …" if len(diffs) > 4 else "")
+
+
 def run_experiment(planner, experiment: ExperimentConfig, out_dir: str | Path, *,
                    seed: int = 0, rounds: int | None = None, workers: int = 1,
                    backend: str = "local", objects_root: str | Path | None = None,
@@ -438,9 +456,11 @@ def run_experiment(planner, experiment: ExperimentConfig, out_dir: str | Path, *
         keys = ["experiment", "seed", "planner"]
         if "planner_config" in old and "planner_config" in meta:
             keys.append("planner_config")
-        if {k: old.get(k) for k in keys} != {k: json.loads(json.dumps(meta[k])) for k in keys}:
-            raise ValueError(f"{out} holds a run with another experiment, seed or planner; "
-                             f"use a new output folder")
+        new = {k: json.loads(json.dumps(meta[k])) for k in keys}
+        if {k: old.get(k) for k in keys} != new:
+            raise RunMismatchError(f"{out} holds a run with another experiment, seed or "
+                                   f"planner ({_differences(old, new, keys)}); use a new "
+                                   f"output folder (--out or --name)")
     else:
         _atomic_write_text(meta_file, json.dumps(meta, indent=1))
     todo = [i for i in range(n) if not round_path(out, i).is_file()]

@@ -50,7 +50,7 @@ def register_cli(subparsers: argparse._SubParsersAction) -> argparse.ArgumentPar
                    help="grid resolution (needed for VGN raw data)")
     p.add_argument("--fuse", choices=["torch", "open3d"],
                    help="TSDF backend that fuses VGN raw data (depth images, no grid)")
-    p.add_argument("--seed", type=int)
+    p.add_argument("--seed", type=int_at_least(0))
     p.add_argument("--device", help="auto, cpu, cuda, cuda:1 ...")
     p.add_argument("--val-every", type=int_at_least(1), dest="val_every")
     p.add_argument("--checkpoint-every", type=int_at_least(1), dest="checkpoint_every")

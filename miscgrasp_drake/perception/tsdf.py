@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from miscgrasp_drake.errors import InputValueError
 from miscgrasp_drake.geometry.types import Workspace
 from miscgrasp_drake.perception.rigs import CameraIntrinsics
 
@@ -124,12 +125,19 @@ def as_pose_matrix(X_WC: Any, *, name: str = "X_WC") -> np.ndarray:
 def sanitize_depth(depth: Any, intrinsics: CameraIntrinsics) -> np.ndarray:
     """Depth (H, W) in metres as float32 with every unusable reading set to 0.
 
-    Raises ``ValueError`` when the image is not 2-D or its size differs from the intrinsics.
-    Accepts a Drake ``ImageDepth32F`` (via its ``.data``) as well as arrays.
+    Raises ``ValueError`` when the image is not 2-D, its size differs from the intrinsics, or
+    it holds integers (a sensor's uint16 millimetres, never metres); warns when no reading is
+    within the camera's range but some lie beyond it (millimetres as floats). Accepts a Drake ``ImageDepth32F`` (via its ``.data``) as well as arrays.
     """
     if hasattr(depth, "data") and not isinstance(depth, np.ndarray):
         depth = depth.data
-    d = np.asarray(depth, dtype=np.float32)
+    raw = np.asarray(depth)
+    if raw.dtype.kind in "iub":
+        raise InputValueError(
+            f"depth image has dtype {raw.dtype}: expected floating-point metres (a uint16 "
+            f"sensor image is millimetres × depth_scale: convert it, e.g. "
+            f"depth.astype(np.float32) * 0.001)", field="depth")
+    d = np.asarray(raw, dtype=np.float32)
     if d.ndim == 3 and d.shape[2] == 1:
         d = d[:, :, 0]
     if d.ndim != 2:
@@ -139,6 +147,11 @@ def sanitize_depth(depth: Any, intrinsics: CameraIntrinsics) -> np.ndarray:
             f"depth image size {d.shape[1]}×{d.shape[0]} (W×H) does not match the intrinsics "
             f"{intrinsics.width}×{intrinsics.height}")
     ok = np.isfinite(d) & (d > 0) & (d >= intrinsics.depth_min) & (d <= intrinsics.depth_max)
+    if not ok.any() and (np.isfinite(d) & (d > intrinsics.depth_max)).any():
+        far = float(np.nanmedian(np.where(np.isfinite(d) & (d > 0), d, np.nan)))
+        logger.warning("depth image: no reading within [%g, %g] m (median %.4g): the image "
+                       "adds nothing to the TSDF; is it in millimetres?", intrinsics.depth_min,
+                       intrinsics.depth_max, far)
     return np.where(ok, d, np.float32(0.0)).astype(np.float32, copy=False)
 
 
