@@ -165,8 +165,9 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--truncation-voxels", type=float_between(0, lo_open=True),
                    dest="truncation_voxels",
                    help="TSDF truncation (default: the checkpoint's, else 4)")
-    p.add_argument("--threshold", type=float_between(0, 1), default=0.9,
-                   help="detection quality threshold (paper and VGN: 0.9)")
+    p.add_argument("--threshold", type=float_between(0, 1), default=None,
+                   help="detection quality threshold (default: the checkpoint's calibrated "
+                        "threshold, else the paper's 0.9)")
     p.add_argument("--band-dilation", type=int_at_least(0), dest="band_dilation",
                    help="valid-band dilation in voxels (default: up to one finger depth from "
                         "the surface; VGN's rule at 40³ is 2)")

@@ -96,7 +96,7 @@ class TopDownPlanner:
 
 @dc.dataclass
 class NetworkPlanner:
-    """A trained grasp network + VGN detection (threshold 0.9, NMS, ranking).
+    """A trained grasp network + VGN detection (threshold, NMS, ranking).
 
     The resolution and workspace size come from the checkpoint's ``NetConfig``; the network
     is loaded on first use (and again in each worker process, as it is not pickled).
@@ -104,7 +104,8 @@ class NetworkPlanner:
     Args:
         checkpoint: a checkpoint file or run directory (``learning.checkpoint``).
         device: torch device for inference.
-        threshold: detection quality threshold.
+        threshold: detection quality threshold; None: the checkpoint's calibrated one
+            (``checkpoint.checkpoint_threshold``), else the paper's 0.9.
         max_width: widest grasp kept (m); None is the gripper's maximum opening (0.085 m
             for the 2F-85; the detector's own default, VGN's 70 mm, would mask the widest
             grasps of a gripper that opens 85 mm).
@@ -119,7 +120,7 @@ class NetworkPlanner:
 
     checkpoint: str
     device: str = "cpu"
-    threshold: float = 0.9
+    threshold: float | None = None
     max_width: float | None = None
     truncation_voxels: float | None = None
     name: str | None = None
@@ -133,6 +134,12 @@ class NetworkPlanner:
         self.checkpoint = str(self.checkpoint)
         config, train_config, _, _ = read_checkpoint(self.checkpoint)
         self.net_config = config
+        if self.threshold is None:
+            from miscgrasp_drake.learning.checkpoint import checkpoint_threshold
+
+            self.threshold, source = checkpoint_threshold(self.checkpoint)
+            logger.info("%s: detection threshold %.2f, %s", self.checkpoint, self.threshold,
+                        source)
         if self.truncation_voxels is None:
             self.truncation_voxels = float(_find_key(train_config, "truncation_voxels")
                                            or DEFAULT_TRUNCATION_VOXELS)

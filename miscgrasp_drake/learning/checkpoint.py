@@ -163,6 +163,45 @@ def read_checkpoint(path: str | Path) -> tuple[NetConfig, dict[str, Any], int,
     return config, train_config, step, tensors
 
 
+def detection_calibration(path: str | Path) -> dict[str, Any] | None:
+    """The detection threshold a released checkpoint carries, with how it was chosen.
+
+    ``{"threshold": t, "method": ..., ...}`` from the safetensors header's
+    ``detection_calibration`` (written by ``models/tools/release_checkpoint.py``), or None
+    for checkpoints without one (training checkpoints, older releases).
+    """
+    path = _resolve(path)
+    if path.suffix != ".safetensors":
+        return None
+    try:
+        with safe_open(str(path), framework="pt", device="cpu") as f:
+            meta = f.metadata() or {}
+    except (SafetensorError, OSError, ValueError) as e:
+        raise CheckpointError(f"{path} is not a readable safetensors file: {e}") from e
+    if "detection_calibration" not in meta:
+        return None
+    try:
+        cal = json.loads(meta["detection_calibration"])
+        cal["threshold"] = float(cal["threshold"])
+    except (KeyError, ValueError, TypeError) as e:
+        raise CheckpointError(f"{path}: malformed detection_calibration: {e}") from e
+    if not 0.0 < cal["threshold"] < 1.0:
+        raise CheckpointError(f"{path}: detection threshold {cal['threshold']} outside (0, 1)")
+    return cal
+
+
+#: Detection threshold of checkpoints that carry none: the paper's and VGN's.
+PAPER_THRESHOLD = 0.9
+
+
+def checkpoint_threshold(path: str | Path) -> tuple[float, str]:
+    """(threshold, where it came from) for detection with checkpoint ``path``."""
+    cal = detection_calibration(path)
+    if cal is None:
+        return PAPER_THRESHOLD, "paper default (the checkpoint carries no calibration)"
+    return cal["threshold"], f"calibrated ({cal.get('method', 'unknown method')})"
+
+
 def load_state_checked(net: torch.nn.Module, tensors: dict[str, torch.Tensor],
                        source: str = "checkpoint") -> None:
     """Load a state dict after checking names and shapes, with one clear error."""

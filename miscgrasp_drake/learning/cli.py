@@ -60,6 +60,8 @@ def register_cli(subparsers: argparse._SubParsersAction) -> argparse.ArgumentPar
     p.add_argument("--no-resume", action="store_false", dest="resume", default=None,
                    help="start afresh even if --out holds a checkpoint")
     p.add_argument("--no-amp", action="store_false", dest="amp", default=None)
+    p.add_argument("--channels-last", action="store_true", dest="channels_last", default=None,
+                   help="channels_last_3d memory format (faster for VGN on CPU)")
     p.add_argument("--no-progress", action="store_false", dest="progress", default=None)
     p.set_defaults(func=run_train)
     return p
@@ -98,7 +100,8 @@ def config_from_args(args: argparse.Namespace):
             raise UserError(f"--config {args.config}: {e}") from e
     given = set()
     for key in ("model", "out", "steps", "epochs", "seed", "device", "val_every",
-                "checkpoint_every", "num_threads", "init_weights", "resume", "amp", "progress"):
+                "checkpoint_every", "num_threads", "init_weights", "resume", "amp", "progress",
+                "channels_last"):
         value = getattr(args, key, None)
         if value is not None:
             base[key] = value

@@ -1,18 +1,23 @@
-# Training configuration of the released CPU checkpoints (MISCGrasp and VGN, same data, same
-# budget). Flags on the command line (--model, --data, --out, --steps) complete it.
+# Training configuration of the released CPU checkpoints (MISCGrasp and VGN: same data, same
+# seed, same wall-clock budget). Flags on the command line (--model, --data, --out, --steps)
+# complete it; models/tools/make_release.sh gives the exact commands.
 scenes_per_batch: 4
-positives_per_scene: 8
-negatives_per_scene: 16
+# Every label of a scene in the one forward pass (antipodal scenes hold ~80), heads only at
+# the labelled voxels: 15x (VGN) / 8x (MISCGrasp) the label visits per second of the paper's
+# 8 + 16 quotas (benchmarks/results/training.md).
+labels_per_scene: 128
+channels_last: false  # the release scripts turn it on for VGN only (it slows MISCGrasp)
+contrast_other_scenes: true
 lr_initial: 4.0e-5
 lr_max: 4.0e-4
 pct_start: 0.3
 contrast_weight: 0.5
-val_fraction: 0.1
-val_every: 200
-val_max_scenes: 20
-checkpoint_every: 100
+val_fraction: 0.05
+val_every: 500
+val_max_scenes: 40
+checkpoint_every: 250
 keep_checkpoints: 2
-log_every: 10
+log_every: 25
 augment: true
 seed: 0
 device: cpu

@@ -2,52 +2,57 @@
 # Rebuilds the released CPU checkpoints (models/checkpoints/MODEL_CARD.md) from nothing.
 # Every stage resumes after a kill: rerun the same command.
 #
-#   models/tools/make_release.sh data    # pile and packed training scenes, one process each
-#   models/tools/make_release.sh train   # MISCGrasp, then VGN: same data, same steps
-#   models/tools/make_release.sh release # float16 safetensors into models/checkpoints/
+#   models/tools/make_release.sh data     # pile and packed scenes (antipodal proposals), one process each
+#   models/tools/make_release.sh train    # MISCGrasp and VGN side by side, 1 thread each: same data, same wall time
+#   models/tools/make_release.sh release  # float16 safetensors + calibrated threshold into models/checkpoints/
 #
-# Environment: PILE (285) and PACKED (235) scene indices, STEPS (1200), THREADS (nproc),
-# DATA (data), RUNS (runs), MISCGRASP_OBJECTS_ROOT (../shared/objects: needs the VGN
-# pile/packed training meshes).
+# Environment: SCENES (scene indices per type, 2500), MISC_STEPS / VGN_STEPS (steps that fit
+# the same wall time), DATA (data), RUNS (runs), MISCGRASP_OBJECTS_ROOT (../shared/objects:
+# needs the VGN pile/packed training meshes). The shipped compact datasets (datasets/) give
+# the same scenes without generating: miscgrasp dataset rebuild datasets/ap_pile data/ap_pile.
 set -eu
 cd "$(dirname "$0")/../.."
 PY=${PY:-.venv/bin/python}
-PILE=${PILE:-285}
-PACKED=${PACKED:-235}
-STEPS=${STEPS:-1200}
-THREADS=${THREADS:-$(nproc)}
+SCENES=${SCENES:-2500}
+MISC_STEPS=${MISC_STEPS:-1300}
+VGN_STEPS=${VGN_STEPS:-5000}
 DATA=${DATA:-data}
 RUNS=${RUNS:-runs}
+TRAIN_DATA=${TRAIN_DATA:-$DATA/ap_pile,$DATA/ap_packed}
 export MISCGRASP_OBJECTS_ROOT="${MISCGRASP_OBJECTS_ROOT:-$(pwd)/../shared/objects}"
 
-generate() {  # $1 = pile | packed, $2 = scene indices
-  OMP_NUM_THREADS=1 "$PY" -m miscgrasp_drake.cli generate-data "$DATA/train_$1" --scene-type "$1" \
-    --scenes "$2" --object-sets "procedural,vgn-$1-train" --workers 1 --seed 0 --no-progress
+generate() {  # $1 = pile | packed
+  OMP_NUM_THREADS=1 "$PY" -m miscgrasp_drake.cli generate-data "$DATA/ap_$1" \
+    --config models/datagen/antipodal.yaml --scene-type "$1" --scenes "$SCENES" \
+    --object-sets "procedural,vgn-$1-train" --workers 1 --seed 1 --no-progress
 }
 
-train() {  # $1 = network name
-  "$PY" -m miscgrasp_drake.cli train --model "$1" --data "$DATA/train_pile,$DATA/train_packed" \
-    --out "$RUNS/release_$1_40" --config models/checkpoints/train_cpu_40.yaml \
-    --steps "$STEPS" --num-threads "$THREADS" --no-progress
+train() {  # $1 = network name, $2 = steps, $3... extra flags
+  m=$1; s=$2; shift 2
+  OMP_NUM_THREADS=1 "$PY" -m miscgrasp_drake.cli train --model "$m" --data "$TRAIN_DATA" \
+    --out "$RUNS/release_${m}_40" --config models/checkpoints/train_cpu_40.yaml \
+    --steps "$s" --num-threads 1 --no-progress "$@"
 }
 
 case "${1:-}" in
   data)
     mkdir -p "$DATA"
-    generate pile "$PILE" >> "$DATA/pile.log" 2>&1 & a=$!
-    generate packed "$PACKED" >> "$DATA/packed.log" 2>&1 & b=$!
+    generate pile >> "$DATA/ap_pile.log" 2>&1 & a=$!
+    generate packed >> "$DATA/ap_packed.log" 2>&1 & b=$!
     wait "$a"; wait "$b" ;;
   train)
     mkdir -p "$RUNS"
-    # One after the other with all cores: on 2 cores that beats two 1-thread runs.
-    train miscgrasp >> "$RUNS/release_miscgrasp_40.log" 2>&1
-    train vgn >> "$RUNS/release_vgn_40.log" 2>&1 ;;
+    # Side by side, one thread each, for the same wall time: on 2 cores this beats two
+    # 2-thread runs in turn, and neither network gets more of the machine.
+    train miscgrasp "$MISC_STEPS" >> "$RUNS/release_miscgrasp_40.log" 2>&1 & a=$!
+    train vgn "$VGN_STEPS" --channels-last >> "$RUNS/release_vgn_40.log" 2>&1 & b=$!
+    wait "$a"; wait "$b" ;;
   release)
     for m in miscgrasp vgn; do
       "$PY" models/tools/release_checkpoint.py "$RUNS/release_${m}_40" \
         "models/checkpoints/${m}_40.safetensors"
     done ;;
   *)
-    sed -n '2,10p' "$0"
+    sed -n '2,12p' "$0"
     exit 2 ;;
 esac

@@ -1,11 +1,16 @@
-"""Turns a training checkpoint into a released one: float16 weights, same metadata.
+"""Turns a training checkpoint into a released one: float16 weights, same metadata, and
+the detection threshold calibrated on the run's own validation scenes.
 
     .venv/bin/python models/tools/release_checkpoint.py runs/release_miscgrasp_40 \
-        models/checkpoints/miscgrasp_40.safetensors
+        models/checkpoints/miscgrasp_40.safetensors [--no-calibration]
 
 Float16 halves the file (the released files stay a few MB to ~15 MB); ``load_network`` casts
 back to float32. The script checks that the released file loads with ``load_network`` and
 prints the largest quality difference against the float32 weights on a sample TSDF.
+Calibration (``learning.calibration``): the run's validation split (its data, fraction and
+seed from the checkpoint's ``train_config``) is scored with the released weights and the
+threshold of best F0.5 is written into the header as ``detection_calibration``, which the
+benchmark, ``GraspInference`` and the scenario use unless told otherwise.
 """
 
 from __future__ import annotations
@@ -27,7 +32,19 @@ from miscgrasp_drake.learning.checkpoint import (
 from miscgrasp_drake.learning.inference import predict_volumes
 
 
-def main(src: str, dst: str) -> None:
+def _calibration(path, train_config) -> dict:
+    from miscgrasp_drake.learning.calibration import calibrate_threshold, validation_scores
+    from miscgrasp_drake.learning.dataset import GraspDataset
+
+    data = GraspDataset(train_config["data"], split="val",
+                        val_fraction=train_config["val_fraction"], seed=train_config["seed"])
+    q, y = validation_scores(load_network(path), data)
+    cal = calibrate_threshold(q, y)
+    cal["validation_scenes"] = len(data)
+    return cal
+
+
+def main(src: str, dst: str, calibrate: bool = True) -> None:
     config, train_config, step, tensors = read_checkpoint(src)
     half = {k: (v.half() if v.is_floating_point() else v).contiguous() for k, v in
             tensors.items()}
@@ -35,6 +52,13 @@ def main(src: str, dst: str) -> None:
             "train_config": json.dumps(train_config), "step": str(step)}
     out = Path(dst)
     atomic_write(out, lambda p: save_file(half, str(p), metadata=meta))
+    if calibrate:
+        cal = _calibration(out, train_config)
+        meta["detection_calibration"] = json.dumps(cal)
+        atomic_write(out, lambda p: save_file(half, str(p), metadata=meta))
+        print(f"{out}: detection threshold {cal['threshold']} ({cal['method']}: precision "
+              f"{cal['precision']:.3f}, recall {cal['recall']:.3f} on {cal['grasps']} grasps "
+              f"of {cal['validation_scenes']} validation scenes)")
     full, released = load_network(src), load_network(out)
     rng = np.random.default_rng(0)
     n = config.resolution
@@ -47,4 +71,4 @@ def main(src: str, dst: str) -> None:
 
 if __name__ == "__main__":
     torch.set_num_threads(1)
-    main(*sys.argv[1:3])
+    main(sys.argv[1], sys.argv[2], calibrate="--no-calibration" not in sys.argv[3:])

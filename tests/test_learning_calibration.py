@@ -1,0 +1,52 @@
+"""Detection-threshold calibration and the threshold a checkpoint carries."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from safetensors.torch import save_file
+
+from miscgrasp_drake.learning.calibration import calibrate_threshold, threshold_table
+from miscgrasp_drake.learning.checkpoint import (
+    FORMAT,
+    PAPER_THRESHOLD,
+    CheckpointError,
+    checkpoint_threshold,
+)
+from miscgrasp_drake.learning.networks import build_network
+
+
+def test_calibration_picks_the_best_f_half_on_a_hand_made_case():
+    # Positives score 0.62–0.8, negatives mostly below 0.6 with two strays at 0.72 and 0.9.
+    q = np.array([0.8, 0.75, 0.7, 0.66, 0.62, 0.9, 0.72, 0.55, 0.4, 0.3, 0.2, 0.1])
+    y = np.array([1, 1, 1, 1, 1, 0, 0, 0, 0, 0, 0, 0], dtype=bool)
+    rows = {r["threshold"]: r for r in threshold_table(q, y)}
+    assert rows[0.6]["precision"] == pytest.approx(5 / 7) and rows[0.6]["recall"] == 1.0
+    assert rows[0.7]["precision"] == pytest.approx(2 / 4)  # 0.9, 0.8, 0.75, 0.72 > 0.7
+    cal = calibrate_threshold(q, y)
+    # F0.5 at 0.55 and 0.60: 1.25·(5/7)/(0.25·5/7 + 1) = 0.7576; the tie goes to the higher.
+    assert cal["threshold"] == 0.6 and cal["f0.5"] == pytest.approx(0.7576, abs=1e-4)
+    with pytest.raises(ValueError):
+        calibrate_threshold(q, np.zeros_like(y))
+
+
+def test_checkpoint_threshold_reads_the_header_or_falls_back(tmp_path):
+    net = build_network("vgn", resolution=16)
+    tensors = {k: v.contiguous() for k, v in net.state_dict().items()}
+    meta = {"format": FORMAT, "net_config": json.dumps(net.config.to_dict()),
+            "train_config": "{}", "step": "1"}
+    plain = tmp_path / "plain.safetensors"
+    save_file(tensors, str(plain), metadata=meta)
+    assert checkpoint_threshold(plain)[0] == PAPER_THRESHOLD
+    cal = tmp_path / "cal.safetensors"
+    save_file(tensors, str(cal), metadata={**meta, "detection_calibration": json.dumps(
+        {"threshold": 0.65, "method": "max F0.5 on validation labels"})})
+    t, source = checkpoint_threshold(cal)
+    assert t == 0.65 and "F0.5" in source
+    bad = tmp_path / "bad.safetensors"
+    save_file(tensors, str(bad), metadata={**meta, "detection_calibration": json.dumps(
+        {"threshold": 1.5})})
+    with pytest.raises(CheckpointError, match="outside"):
+        checkpoint_threshold(bad)
+    assert torch.is_tensor(next(iter(tensors.values())))
