@@ -22,6 +22,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from miscgrasp_drake import MODELS_DIR
+from miscgrasp_drake.errors import check_device
 from miscgrasp_drake.geometry import Workspace
 from miscgrasp_drake.robot_plant import make_parser, make_robot_plant
 from miscgrasp_drake.scenario import Scenario, ScenarioError
@@ -101,7 +102,8 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
         raise ScenarioError(f"grasping.cameras: unknown camera(s) {missing}; cameras: "
                             f"{sorted(scenario.cameras)}")
     if net is None and planner is None:
-        net = load_network(resolve_checkpoint(g.checkpoint), device=g.device)
+        net = load_network(resolve_checkpoint(g.checkpoint),
+                           device=check_device("grasping.device", g.device))
     X_WT, ws = workspace_in_world(scenario)
     if net is not None and net.config.resolution != ws.resolution:
         raise ScenarioError(f"workspace.resolution {ws.resolution} ≠ the checkpoint's "

@@ -162,7 +162,7 @@ def check_device(name: str, device: str) -> str:
     if d.type == "cuda":
         if not torch.cuda.is_available():
             raise InputValueError(f"{name} {device}: CUDA is not available here (this PyTorch "
-                                  f"build or machine has no GPU); use cpu or auto", field=name)
+                                  f"build or machine has no GPU); use cpu", field=name)
         if d.index is not None and d.index >= torch.cuda.device_count():
             raise InputValueError(f"{name} {device}: only {torch.cuda.device_count()} CUDA "
                                   f"device(s)", field=name)
