@@ -12,13 +12,17 @@
 # ROUNDS (empty = the paper's 147 / 100; set e.g. 10 for a quick look),
 # EXPERIMENTS (all four), BACKEND (local | ray), TABLES_OUT (benchmarks/results),
 # THRESHOLD (detection threshold, 0.9), GEOMETRIC_CHECK (1: drop grasps that close on
-# nothing or collide, not in the paper), MISCGRASP_OBJECTS_ROOT (../shared/objects).
+# nothing or collide, not in the paper), MISCGRASP_OBJECTS_ROOT (../shared/objects),
+# PROTOCOL (paper | giga: GIGA's 5 objects, one noisy side view; giga defines pile-pile and
+# packed-packed only, the default EXPERIMENTS then). Oracle and heuristic rows:
+# benchmarks/run_oracle.sh with the same RUNS and SEED. Training seeds: name the runs
+# NAME@s0, NAME@s1, ... (one checkpoint each) and the tables merge them into one row.
 # The EGAD-Single score needs benchmarks/results/egad_classes.csv (`miscgrasp egad-classes`).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 if [ "$#" -eq 0 ]; then
-  sed -n '2,15p' "$0"
+  sed -n '2,20p' "$0"
   exit 2
 fi
 PY=${PY:-.venv/bin/python}
@@ -27,7 +31,12 @@ WORKERS=${WORKERS:-2}
 DEVICE=${DEVICE:-cpu}
 RUNS=${RUNS:-out/benchmark}
 BACKEND=${BACKEND:-local}
-EXPERIMENTS=${EXPERIMENTS:-"egad-single pile-pile packed-packed egad-adv-pile"}
+PROTOCOL=${PROTOCOL:-paper}
+if [ "$PROTOCOL" = giga ]; then
+  EXPERIMENTS=${EXPERIMENTS:-"pile-pile packed-packed"}
+else
+  EXPERIMENTS=${EXPERIMENTS:-"egad-single pile-pile packed-packed egad-adv-pile"}
+fi
 export MISCGRASP_OBJECTS_ROOT=${MISCGRASP_OBJECTS_ROOT:-../shared/objects}
 rounds_flag=()
 if [ -n "${ROUNDS:-}" ]; then rounds_flag=(--rounds "$ROUNDS"); fi
@@ -38,7 +47,8 @@ for spec in "$@"; do
   ckpt=${spec#*=}
   for exp in $EXPERIMENTS; do
     echo "== $exp / $name ($ckpt)"
-    nice "$PY" -m miscgrasp_drake.cli evaluate --experiment "$exp" --checkpoint "$ckpt" \
+    nice "$PY" -m miscgrasp_drake.cli evaluate --experiment "$exp" --protocol "$PROTOCOL" \
+      --checkpoint "$ckpt" \
       --name "$name" --device "$DEVICE" --seed "$SEED" --workers "$WORKERS" \
       --backend "$BACKEND" --out "$RUNS" --threshold "${THRESHOLD:-0.9}" "${rounds_flag[@]}"
   done

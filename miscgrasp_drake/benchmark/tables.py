@@ -111,14 +111,20 @@ def _f(x) -> str:
     return "–" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.1f}"
 
 
+def _reference(method: str) -> str | None:
+    """``top-down`` or ``oracle`` for the reference planners (``oracle-protocol`` included)."""
+    base = split_seed(method)[0]
+    return next((r for r in REFERENCE_METHODS if base == r or base.startswith(r + "-")), None)
+
+
 def _method_order(m: str) -> tuple:
-    return (m in REFERENCE_METHODS, list(REFERENCE_METHODS).index(m)
-            if m in REFERENCE_METHODS else 0, m)
+    ref = _reference(m)
+    return (ref is not None, list(REFERENCE_METHODS).index(ref) if ref else 0, m)
 
 
 def _source(method: str) -> str:
-    return "ours (Drake), " + REFERENCE_METHODS[method] if method in REFERENCE_METHODS \
-        else "ours (Drake)"
+    ref = _reference(method)
+    return "ours (Drake), " + REFERENCE_METHODS[ref] if ref else "ours (Drake)"
 
 
 def grouped(runs_e: dict[str, list]) -> dict[str, dict[int | None, list]]:
@@ -226,7 +232,7 @@ def oracle_rows(runs: dict[str, dict[str, list]], experiments: tuple[str, ...]) 
     rows = []
     for e in experiments:
         for m, logs in sorted(runs.get(e, {}).items()):
-            if split_seed(m)[0] != "oracle":
+            if _reference(m) != "oracle":
                 continue
             s = summarize(logs)
             stats = [st for r in logs for st in r.planner_stats]
@@ -452,7 +458,7 @@ def plot_results(runs: dict[str, dict[str, list]], path: str | Path) -> Path:
             err = np.vstack([np.where(np.isfinite(lo), y - lo, 0), np.where(np.isfinite(hi),
                                                                            hi - y, 0)])
             anchor = not r["source"].startswith("ours")
-            ax.bar(x, np.nan_to_num(y), width, yerr=err, capsize=2,
+            ax.bar(x, np.nan_to_num(y), width, yerr=None if anchor else err, capsize=2,
                    hatch="//" if anchor else None, alpha=0.5 if anchor else 1.0,
                    label=r["method"] + (" (published)" if anchor else ""))
         ax.set_xticks(np.arange(len(exps)) + 0.4 - width / 2, [TITLES[e] for e in exps],
@@ -460,10 +466,11 @@ def plot_results(runs: dict[str, dict[str, list]], path: str | Path) -> Path:
         ax.set_ylabel(f"{k} (%)")
         ax.set_ylim(0, 105)
         ax.grid(axis="y", alpha=0.3)
-    axes[0].legend(fontsize=6, loc="upper left", ncol=2)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=7, loc="lower center", ncol=min(5, len(labels)))
     fig.suptitle("Clutter removal: ours (Drake, 95 % bootstrap intervals) and published "
                  "numbers (hatched)")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.06 + 0.035 * math.ceil(len(labels) / 5), 1, 1))
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return Path(path)
