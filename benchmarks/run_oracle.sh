@@ -4,13 +4,13 @@
 # experiments, then rewrites the result tables (benchmarks/results/benchmark_*.md), where
 # both are rows beside the checkpoints' runs under the same RUNS folder.
 #
-#   benchmarks/run_oracle.sh                       # paper protocol, all three multi-object
+#   benchmarks/run_oracle.sh                       # paper protocol, all four experiments
 #   PROTOCOL=giga benchmarks/run_oracle.sh         # GIGA's protocol (pile-pile, packed-packed)
 #   ROUNDS=3 EXPERIMENTS=pile-pile benchmarks/run_oracle.sh   # a quick look
 #
-# Environment: PROTOCOL (paper | giga | both; paper), EXPERIMENTS (paper: egad-adv-pile
-# pile-pile packed-packed; giga: pile-pile packed-packed), ROUNDS (empty = the experiment's
-# 100), SEED (0: the same scenes as run_paper_experiments.sh), WORKERS (2), RUNS
+# Environment: PROTOCOL (paper | giga | both; paper), EXPERIMENTS (paper: egad-single
+# egad-adv-pile pile-pile packed-packed; giga: pile-pile packed-packed), ROUNDS (empty = the
+# experiment's 147 / 100), SEED (0: the same scenes as run_paper_experiments.sh), WORKERS (2), RUNS
 # (out/benchmark), ORACLE_TRIALS (K = 100 look-ahead trials per grasp), ORACLE_VIEWS (clean:
 # six noise-free views; protocol: the protocol's cameras and noise), HEURISTIC (1: also the
 # top-down heuristic; 0: not), TABLES_OUT (benchmarks/results), MISCGRASP_OBJECTS_ROOT
@@ -37,7 +37,7 @@ protocols=$PROTOCOL
 if [ "$PROTOCOL" = both ]; then protocols="paper giga"; fi
 for protocol in $protocols; do
   if [ "$protocol" = giga ]; then default_exps="pile-pile packed-packed"
-  else default_exps="egad-adv-pile pile-pile packed-packed"; fi
+  else default_exps="egad-single egad-adv-pile pile-pile packed-packed"; fi
   for exp in ${EXPERIMENTS:-$default_exps}; do
     echo "== $exp ($protocol) / oracle (K=$ORACLE_TRIALS, $ORACLE_VIEWS views)"
     nice "$PY" -m miscgrasp_drake.cli evaluate --experiment "$exp" --protocol "$protocol" \
