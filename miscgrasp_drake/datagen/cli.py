@@ -102,7 +102,7 @@ def run_generate(args: argparse.Namespace) -> int:
     from miscgrasp_drake.errors import InputValueError, check_output_dir
 
     config = config_from_args(args)
-    check_output_dir("out", args.out)
+    check_output_dir("OUT", args.out)
     try:
         check_object_sets(config)
     except InputValueError as e:
