@@ -47,6 +47,8 @@ def _planner(args):
     if args.planner == "oracle":
         from miscgrasp_drake.benchmark.oracle import OracleConfig, OraclePlanner
 
+        if args.oracle_trials < 1:
+            raise UserError(f"--oracle-trials must be ≥ 1, got {args.oracle_trials}")
         config = OracleConfig(max_trials=args.oracle_trials, select=args.oracle_select,
                               views=args.oracle_views)
         return OraclePlanner(config, name=args.name or "oracle")
