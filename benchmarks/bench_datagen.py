@@ -52,6 +52,7 @@ ANTIPODAL_CONFIG = Path(__file__).resolve().parents[1] / "models" / "datagen" / 
 
 
 def compare_generators(scenes: int, replay: int, seed: int = 11) -> None:
+    import json
     import random
 
     import yaml
@@ -72,12 +73,14 @@ def compare_generators(scenes: int, replay: int, seed: int = 11) -> None:
                 out = Path(tmp) / f"{scene_type}_{name}"
                 summary = run(cfg, out)
                 c = summary.counts
+                cpu = sum(json.loads(p.read_text()).get("cpu_seconds", 0.0)
+                          for p in (out / "scenes").glob("*.stats.json"))
                 rows.append({
                     "scene_type": scene_type, "generator": name, "scenes": summary.new_scenes,
                     "labels": c["grasps"], "positives": c["positives"], "trials": c["trials"],
-                    "wall_s": summary.wall_s, "s_per_scene": summary.wall_s / max(
-                        summary.new_scenes, 1), "labels_per_s": summary.labels_per_s,
-                    "positives_per_core_s": c["positives"] / summary.wall_s,
+                    "cpu_s": cpu, "cpu_s_per_scene": cpu / max(summary.new_scenes, 1),
+                    "labels_per_core_s": c["grasps"] / cpu,
+                    "positives_per_core_s": c["positives"] / cpu,
                     "trials_per_positive": c["trials"] / max(c["positives"], 1),
                     "positive_share": c["positives"] / max(c["grasps"], 1)})
                 print(rows[-1], flush=True)
@@ -109,8 +112,9 @@ def compare_generators(scenes: int, replay: int, seed: int = 11) -> None:
         by_kind[k] = (n + 1, m + int(a))
     notes.append(
         f"Same run seed {seed}, scene indices 0..{scenes - 1} and object sets per type; one "
-        "process, one after the other, on 2 shared cores (other jobs running: absolute times "
-        "are noisy, ratios are side by side). Label truth: "
+        "process, one after the other; core-seconds are the CPU time of the generating "
+        "process (all its threads), so other jobs on the machine do not inflate them. Label "
+        "truth: "
         f"{sum(agree)} of {len(agree)} replayed labels of the antipodal arm agree "
         f"({sum(agree) / max(len(agree), 1):.1%}) when each is re-run alone in a fresh world; "
         "by kind: " + "; ".join(f"{k} {m}/{n}" for k, (n, m) in sorted(by_kind.items())) + ".")

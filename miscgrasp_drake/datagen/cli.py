@@ -26,6 +26,7 @@ _FLAGS = {
     "--occupancy-points": ("occupancy_points", int), "--workers": ("workers", int),
     "--ray-address": ("ray_address", str), "--objects-root": ("objects_root", str),
     "--tsdf-backend": ("tsdf_backend", str),
+    "--antipodal-grasps": ("antipodal_grasps", int),
 }
 
 
@@ -43,6 +44,8 @@ def register_cli(subparsers: argparse._SubParsersAction) -> argparse.ArgumentPar
                    help="run every candidate through physics (no TSDF pre-pruning)")
     p.add_argument("--no-depth", dest="save_depth", action="store_false", default=None,
                    help="do not store the depth images")
+    p.add_argument("--keep-all", dest="keep_all", action="store_true", default=None,
+                   help="keep every labelled candidate (no quotas, no early stop)")
     p.add_argument("--no-progress", dest="progress", action="store_false", default=None)
     p.set_defaults(func=run_generate)
     return p
@@ -74,7 +77,8 @@ def config_from_args(args: argparse.Namespace):
         base.update(loaded or {})
         from_file = set(loaded or {})
     given = {}
-    for dest in [d for d, _ in _FLAGS.values()] + ["prune", "save_depth", "progress"]:
+    for dest in [d for d, _ in _FLAGS.values()] + ["prune", "save_depth", "progress",
+                                                   "keep_all"]:
         value = getattr(args, dest, None)
         if value is not None:
             base[dest] = value

@@ -265,7 +265,7 @@ def generate_scene(config: DataGenConfig, index: int) -> SceneResult:
     """Generates scene ``index``; physics failures give a skipped (``ok=False``) result."""
     from miscgrasp_drake.sim.scenes import SceneError
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     sid, seed = scene_id(config, index), scene_seed(config.seed, index)
     try:
         prep = prepare_scene(config, index)
@@ -303,7 +303,10 @@ def generate_scene(config: DataGenConfig, index: int) -> SceneResult:
              "antipodal_positives": len(ap_pos), "positives": sum(
                  r["label"] for r in rows), "negatives": sum(1 - r["label"] for r in rows),
              "power": sum(r["grasp_type"] == "power" for r in rows),
-             "seconds": time.perf_counter() - t0}
+             "seconds": time.perf_counter() - t0,
+             # CPU time of this process (all its threads): core-seconds, robust to other
+             # jobs sharing the machine, unlike the wall time above.
+             "cpu_seconds": time.process_time() - c0}
     return SceneResult(index, sid, seed, True, scene_json=prep.scene.to_json(),
                        arrays=prep.arrays, rows=rows, stats=stats)
 
