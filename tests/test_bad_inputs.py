@@ -272,6 +272,22 @@ def test_hardware_scenario_without_its_packages(f, capsys):
     assert_one_line(rc, out, err, dt, needle=["!Ur5RtdeDriver", "pip install"])
 
 
+def test_ray_backends_without_ray(f, capsys):
+    try:
+        import ray  # noqa: F401
+
+        pytest.skip("ray is installed")
+    except ImportError:
+        pass
+    rc, out, err, dt = run_cli(["evaluate", "--scene", "pile", "--objects", "procedural",
+                                "--planner", "top-down", "--rounds", "2", "--workers", "2",
+                                "--backend", "ray", "--out", f"{f['tmp']}/ray"], capsys)
+    assert_one_line(rc, out, err, dt, needle=["--backend ray", "pip install ray"])
+    rc, out, err, dt = run_cli(["generate-data", f"{f['tmp']}/ray-data", "--ray-address",
+                                "local", "--no-progress"], capsys)
+    assert_one_line(rc, out, err, dt, needle=["'ray'", "not installed"])
+
+
 def test_evaluate_resumed_with_another_count(f, capsys):
     base = (f"evaluate --scene pile --objects {f['empty_objects']} --planner top-down "
             f"--rounds 1 --out {f['tmp']}/resume").split()

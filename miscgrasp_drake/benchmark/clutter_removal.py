@@ -46,7 +46,7 @@ from miscgrasp_drake.benchmark.planners import (
     planner_resolution,
     planner_truncation,
 )
-from miscgrasp_drake.errors import UserError
+from miscgrasp_drake.errors import MissingDependencyError, UserError
 from miscgrasp_drake.geometry import Grasp, Workspace
 from miscgrasp_drake.objects.registry import ObjectSet
 from miscgrasp_drake.sim.scene import SceneDescription
@@ -503,7 +503,7 @@ def _run_ray(planner, args, todo, out, root, tsdf_backend, workers, bar) -> None
     try:
         import ray
     except ImportError as e:
-        raise RuntimeError("backend='ray' needs `pip install ray==2.60.0`") from e
+        raise MissingDependencyError("--backend ray needs `pip install ray==2.60.0`") from e
     ray.init(ignore_reinit_error=True, num_cpus=workers, log_to_driver=False)
     job = ray.remote(num_cpus=1)(_round_job)
     pending = [job.remote(planner, *args, i, str(out), root, tsdf_backend) for i in todo]
