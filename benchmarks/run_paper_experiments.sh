@@ -11,7 +11,7 @@
 # Environment: SEED (0), WORKERS (parallel rounds, 2), DEVICE (cpu), RUNS (out/benchmark),
 # ROUNDS (empty = the paper's 147 / 100; set e.g. 10 for a quick look),
 # EXPERIMENTS (all four), BACKEND (local | ray), TABLES_OUT (benchmarks/results),
-# THRESHOLD (detection threshold, 0.9), GEOMETRIC_CHECK (1: drop grasps that close on
+# THRESHOLD (detection threshold; default: each checkpoint's calibrated one, else 0.9), GEOMETRIC_CHECK (1: drop grasps that close on
 # nothing or collide, not in the paper), MISCGRASP_OBJECTS_ROOT (../shared/objects),
 # PROTOCOL (paper | giga: GIGA's 5 objects, one noisy side view; giga defines pile-pile and
 # packed-packed only, the default EXPERIMENTS then). Oracle and heuristic rows:
@@ -41,6 +41,7 @@ export MISCGRASP_OBJECTS_ROOT=${MISCGRASP_OBJECTS_ROOT:-../shared/objects}
 rounds_flag=()
 if [ -n "${ROUNDS:-}" ]; then rounds_flag=(--rounds "$ROUNDS"); fi
 if [ -n "${GEOMETRIC_CHECK:-}" ]; then rounds_flag+=(--geometric-check); fi
+if [ -n "${THRESHOLD:-}" ]; then rounds_flag+=(--threshold "$THRESHOLD"); fi
 
 for spec in "$@"; do
   name=${spec%%=*}
@@ -50,7 +51,7 @@ for spec in "$@"; do
     nice "$PY" -m miscgrasp_drake.cli evaluate --experiment "$exp" --protocol "$PROTOCOL" \
       --checkpoint "$ckpt" \
       --name "$name" --device "$DEVICE" --seed "$SEED" --workers "$WORKERS" \
-      --backend "$BACKEND" --out "$RUNS" --threshold "${THRESHOLD:-0.9}" "${rounds_flag[@]}"
+      --backend "$BACKEND" --out "$RUNS" "${rounds_flag[@]}"
   done
 done
 "$PY" -m miscgrasp_drake.cli benchmark-tables --runs "$RUNS" --out "${TABLES_OUT:-benchmarks/results}"
