@@ -34,6 +34,7 @@ from pydrake.systems.primitives import ConstantValueSource, Demultiplexer
 from pydrake.systems.sensors import CameraConfig, RgbdSensor
 from pydrake.visualization import ApplyVisualizationConfig
 
+from miscgrasp_drake import station_ports as ports
 from miscgrasp_drake.robot_plant import (
     GRIPPER_JOINTS,
     add_gripper_coupler,
@@ -132,11 +133,12 @@ def _add_camera(builder, plant, scene_graph, name: str, config: CameraConfig) ->
         f"{name}.info",
         ConstantValueSource(AbstractValue.Make(depth_camera.core().intrinsics())),
     )
-    builder.ExportOutput(sensor.color_image_output_port(), f"{name}.rgb_image")
-    builder.ExportOutput(sensor.depth_image_32F_output_port(), f"{name}.depth_image")
-    builder.ExportOutput(sensor.label_image_output_port(), f"{name}.label_image")
-    builder.ExportOutput(pose.get_output_port(), f"{name}.X_WC")
-    builder.ExportOutput(info.get_output_port(), f"{name}.camera_info")
+    for pattern, port in ((ports.CAMERA_RGB_IMAGE, sensor.color_image_output_port()),
+                          (ports.CAMERA_DEPTH_IMAGE, sensor.depth_image_32F_output_port()),
+                          (ports.CAMERA_LABEL_IMAGE, sensor.label_image_output_port()),
+                          (ports.CAMERA_X_WC, pose.get_output_port()),
+                          (ports.CAMERA_INFO, info.get_output_port())):
+        builder.ExportOutput(port, ports.camera_port(pattern, name))
 
 
 def _add_sim_arm(builder, plant, scenario, arm, driver: SimUr5Driver) -> None:
@@ -155,12 +157,12 @@ def _add_sim_arm(builder, plant, scenario, arm, driver: SimUr5Driver) -> None:
     builder.Connect(interp.get_output_port(), plant.get_desired_state_input_port(arm))
     builder.Connect(plant.get_state_output_port(arm), comp.get_input_port())
     builder.Connect(comp.get_output_port(), plant.get_actuation_input_port(arm))
-    builder.ExportInput(interp.get_input_port(), "ur5.position")
+    builder.ExportInput(interp.get_input_port(), ports.UR5_POSITION)
     demux = builder.AddNamedSystem("ur5.state_demux", Demultiplexer([n, n]))
     builder.Connect(plant.get_state_output_port(arm), demux.get_input_port())
-    builder.ExportOutput(demux.get_output_port(0), "ur5.position_measured")
-    builder.ExportOutput(demux.get_output_port(1), "ur5.velocity_estimated")
-    builder.ExportOutput(plant.get_state_output_port(arm), "ur5.state_estimated")
+    builder.ExportOutput(demux.get_output_port(0), ports.UR5_POSITION_MEASURED)
+    builder.ExportOutput(demux.get_output_port(1), ports.UR5_VELOCITY_ESTIMATED)
+    builder.ExportOutput(plant.get_state_output_port(arm), ports.UR5_STATE_ESTIMATED)
 
 
 def _add_sim_gripper(builder, plant, gripper, driver: SimGripperDriver) -> None:
@@ -170,10 +172,11 @@ def _add_sim_gripper(builder, plant, gripper, driver: SimGripperDriver) -> None:
     builder.Connect(plant.get_state_output_port(gripper), controller.GetInputPort("finger_state"))
     builder.Connect(controller.GetOutputPort("desired_state"),
                     plant.get_desired_state_input_port(gripper))
-    builder.ExportInput(controller.GetInputPort("position"), "gripper.position")
-    builder.ExportInput(controller.GetInputPort("force_limit"), "gripper.force_limit")
-    builder.ExportOutput(controller.GetOutputPort("opening"), "gripper.position_measured")
-    builder.ExportOutput(controller.GetOutputPort("object_detected"), "gripper.object_detected")
+    builder.ExportInput(controller.GetInputPort("position"), ports.GRIPPER_POSITION)
+    builder.ExportInput(controller.GetInputPort("force_limit"), ports.GRIPPER_FORCE_LIMIT)
+    builder.ExportOutput(controller.GetOutputPort("opening"), ports.GRIPPER_POSITION_MEASURED)
+    builder.ExportOutput(controller.GetOutputPort("object_detected"),
+                         ports.GRIPPER_OBJECT_DETECTED)
 
 
 def _add_pd_actuators(plant, instance, kp, kd, effort, what: str) -> None:
@@ -270,8 +273,8 @@ def make_station(
     for name, config in scenario.cameras.items():
         _add_camera(builder, plant, scene_graph, name, config)
 
-    builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
-    builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
+    builder.ExportOutput(plant.get_body_poses_output_port(), ports.BODY_POSES)
+    builder.ExportOutput(scene_graph.get_query_output_port(), ports.QUERY_OBJECT)
     if meshcat is not None:
         ApplyVisualizationConfig(scenario.visualization, builder, meshcat=meshcat)
     diagram = builder.Build()
@@ -314,8 +317,8 @@ def make_hardware_station_from_scenario(scenario: Scenario, meshcat: Meshcat | N
         builder, scenario, arm_name, gripper_name,
         drivers.GetOutputPort(f"{arm_name}.position_measured"),
         drivers.GetOutputPort(f"{gripper_name}.position_measured"))
-    builder.ExportOutput(body_poses.get_output_port(), "body_poses")
-    builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
+    builder.ExportOutput(body_poses.get_output_port(), ports.BODY_POSES)
+    builder.ExportOutput(scene_graph.get_query_output_port(), ports.QUERY_OBJECT)
     if meshcat is not None:
         from pydrake.geometry import MeshcatVisualizer
 

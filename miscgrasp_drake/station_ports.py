@@ -25,30 +25,54 @@ class PortSpec:
         return isinstance(self.shape, int)
 
 
+#: Port names, one constant each: stations, the closed loop and the tests name ports by these.
+#: A ``{camera}`` name is filled in by :func:`camera_port`.
+UR5_POSITION = "ur5.position"
+GRIPPER_POSITION = "gripper.position"
+GRIPPER_FORCE_LIMIT = "gripper.force_limit"
+UR5_POSITION_MEASURED = "ur5.position_measured"
+UR5_VELOCITY_ESTIMATED = "ur5.velocity_estimated"
+UR5_STATE_ESTIMATED = "ur5.state_estimated"
+GRIPPER_POSITION_MEASURED = "gripper.position_measured"
+GRIPPER_OBJECT_DETECTED = "gripper.object_detected"
+CAMERA_RGB_IMAGE = "{camera}.rgb_image"
+CAMERA_DEPTH_IMAGE = "{camera}.depth_image"
+CAMERA_LABEL_IMAGE = "{camera}.label_image"
+CAMERA_X_WC = "{camera}.X_WC"
+CAMERA_INFO = "{camera}.camera_info"
+BODY_POSES = "body_poses"
+QUERY_OBJECT = "query_object"
+
+
+def camera_port(pattern: str, camera: str) -> str:
+    """The name of one camera's port: ``camera_port(CAMERA_X_WC, "left") == "left.X_WC"``."""
+    return pattern.format(camera=camera)
+
+
 STATION_INPUT_PORTS: tuple[PortSpec, ...] = (
-    PortSpec("ur5.position", 6, "commanded joint positions (rad)"),
-    PortSpec("gripper.position", 1, "commanded opening (m), 0 to 0.085"),
-    PortSpec("gripper.force_limit", 1, "grip force limit (N)"),
+    PortSpec(UR5_POSITION, 6, "commanded joint positions (rad)"),
+    PortSpec(GRIPPER_POSITION, 1, "commanded opening (m), 0 to 0.085"),
+    PortSpec(GRIPPER_FORCE_LIMIT, 1, "grip force limit (N)"),
 )
 
 STATION_OUTPUT_PORTS: tuple[PortSpec, ...] = (
-    PortSpec("ur5.position_measured", 6, "joint positions (rad)"),
-    PortSpec("ur5.velocity_estimated", 6, "joint velocities (rad/s)"),
-    PortSpec("ur5.state_estimated", 12, "q then v"),
-    PortSpec("gripper.position_measured", 1, "opening (m)"),
-    PortSpec("gripper.object_detected", 1, "1.0 when the jaws stopped on an object, else 0.0"),
-    PortSpec("{camera}.rgb_image", "ImageRgba8U"),
-    PortSpec("{camera}.depth_image", "ImageDepth32F", "metres; 0 or NaN = no data"),
-    PortSpec("{camera}.label_image", "ImageLabel16I", "hardware: all RenderLabel.kEmpty"),
-    PortSpec("{camera}.X_WC", "RigidTransform", "optical frame (z fwd, x right, y down) in W"),
-    PortSpec("{camera}.camera_info", "CameraInfo"),
+    PortSpec(UR5_POSITION_MEASURED, 6, "joint positions (rad)"),
+    PortSpec(UR5_VELOCITY_ESTIMATED, 6, "joint velocities (rad/s)"),
+    PortSpec(UR5_STATE_ESTIMATED, 12, "q then v"),
+    PortSpec(GRIPPER_POSITION_MEASURED, 1, "opening (m)"),
+    PortSpec(GRIPPER_OBJECT_DETECTED, 1, "1.0 when the jaws stopped on an object, else 0.0"),
+    PortSpec(CAMERA_RGB_IMAGE, "ImageRgba8U"),
+    PortSpec(CAMERA_DEPTH_IMAGE, "ImageDepth32F", "metres; 0 or NaN = no data"),
+    PortSpec(CAMERA_LABEL_IMAGE, "ImageLabel16I", "hardware: all RenderLabel.kEmpty"),
+    PortSpec(CAMERA_X_WC, "RigidTransform", "optical frame (z fwd, x right, y down) in W"),
+    PortSpec(CAMERA_INFO, "CameraInfo"),
 )
 
 #: Model outputs (from the plant) rather than driver outputs; the hardware station gets them
 #: from a robot-only plant posed by the measured joints (``hardware/model_ports.py``).
 STATION_MODEL_OUTPUT_PORTS: tuple[PortSpec, ...] = (
-    PortSpec("body_poses", "list"),
-    PortSpec("query_object", "QueryObject"),
+    PortSpec(BODY_POSES, "list"),
+    PortSpec(QUERY_OBJECT, "QueryObject"),
 )
 
 INPUT = "input"
