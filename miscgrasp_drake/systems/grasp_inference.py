@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import time
 
@@ -12,6 +13,36 @@ from pydrake.systems.framework import LeafSystem
 from miscgrasp_drake.geometry import Workspace
 
 logger = logging.getLogger(__name__)
+
+#: Intra-op threads the network runs with inside the diagram (the process's setting is
+#: restored afterwards). PyTorch's CPU convolutions split their sums by thread count, so the
+#: same TSDF gives outputs that differ in the last bits between 1, 2, 3 … threads (measured
+#: on the released MISCGrasp: up to 1.8e-7 in quality and quaternions, every count different),
+#: and the simulated contact of the executed grasp amplifies that: the next scans and grasps
+#: of a round then differ. The thread count is process-global state that other code sets
+#: (``torch.set_num_threads`` in the training code, test modules, benchmark workers), so the
+#: diagram fixes its own. One thread also gives the same bits on machines with other core
+#: counts (the same CPU kind and PyTorch build assumed) and costs ≈ 0.25 s a scan at 40³.
+INFERENCE_THREADS = 1
+
+
+@contextlib.contextmanager
+def torch_threads(threads: int | None):
+    """Runs the block with ``threads`` intra-op PyTorch threads (None: as the process has
+    them), restoring the process's setting afterwards."""
+    if threads is None:
+        yield
+        return
+    import torch
+
+    before = torch.get_num_threads()
+    if before != threads:
+        torch.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        if torch.get_num_threads() != before:
+            torch.set_num_threads(before)
 
 
 class GraspDetections:
@@ -42,7 +73,9 @@ class GraspInference(LeafSystem):
     ``tsdf`` is the N³ grid of ``TsdfFusion`` (VGN's [0, 1] convention, the workspace's axes);
     ``grasps`` is a ``GraspDetections`` (world-frame ``Grasp`` list, best first, plus the
     planning time); ``quality`` is the smoothed N³ quality volume (for display). The network
-    runs only when the TSDF changes (Drake caches the output on its input).
+    runs only when the TSDF changes (Drake caches the output on its input), with a fixed
+    number of PyTorch threads (``threads``), so the grasps do not depend on what earlier code
+    set the process's thread count to.
 
     Args:
         net: a grasp network (``learning.checkpoint.load_network``).
@@ -55,12 +88,14 @@ class GraspInference(LeafSystem):
         truncation_voxels: the TSDF's truncation, for the valid band's extent.
         band_dilation: voxels the valid band extends past the outside band; None:
             ``detection.gripper_band_dilation`` (up to one finger depth from the surface).
+        threads: PyTorch intra-op threads for the network (``INFERENCE_THREADS``; None: the
+            process's current setting, whatever earlier code left it at).
     """
 
     def __init__(self, net, *, workspace: Workspace, threshold: float = 0.9,
                  device: str = "cpu", max_grasps: int | None = 32, planner=None,
                  geometric_check: bool = False, truncation_voxels: float = 4.0,
-                 band_dilation: int | None = None):
+                 band_dilation: int | None = None, threads: int | None = INFERENCE_THREADS):
         super().__init__()
         # ``planner`` (tsdf grid → ranked grasps) replaces the network: baselines, tests.
         self._planner = planner
@@ -75,6 +110,7 @@ class GraspInference(LeafSystem):
         self._geometric_check = geometric_check
         self._truncation_voxels = truncation_voxels
         self._band_dilation = band_dilation
+        self._threads = threads
         n = workspace.resolution
         self.DeclareAbstractInputPort("tsdf", AbstractValue.Make(np.zeros((n, n, n), np.float32)))
         self.DeclareAbstractOutputPort("grasps", lambda: AbstractValue.Make(GraspDetections()),
@@ -94,7 +130,8 @@ class GraspInference(LeafSystem):
         if self._planner is not None:
             grasps = list(self._planner(tsdf))
             return GraspDetections(grasps, None, time.perf_counter() - start)
-        quality, rotation, width = predict_volumes(self._net, tsdf, device=self._device)
+        with torch_threads(self._threads):
+            quality, rotation, width = predict_volumes(self._net, tsdf, device=self._device)
         # The same detection as the benchmark's NetworkPlanner.
         grasps = detect_gripper_grasps(quality, rotation, width, tsdf, self._workspace,
                                        threshold=self._threshold,
