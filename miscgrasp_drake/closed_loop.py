@@ -22,6 +22,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from miscgrasp_drake import MODELS_DIR
+from miscgrasp_drake import station_ports as ports
 from miscgrasp_drake.errors import check_device
 from miscgrasp_drake.geometry import Workspace
 from miscgrasp_drake.robot_plant import make_parser, make_robot_plant
@@ -120,11 +121,11 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
         num_cameras=len(g.cameras), workspace=ws, backend=g.tsdf_backend,
         truncation_voxels=g.truncation_voxels))
     for i, cam in enumerate(g.cameras):
-        builder.Connect(station.GetOutputPort(f"{cam}.depth_image"),
-                        fusion.GetInputPort(f"depth_image_{i}"))
-        builder.Connect(station.GetOutputPort(f"{cam}.X_WC"), fusion.GetInputPort(f"X_WC_{i}"))
-        builder.Connect(station.GetOutputPort(f"{cam}.camera_info"),
-                        fusion.GetInputPort(f"camera_info_{i}"))
+        for pattern, fusion_port in ((ports.CAMERA_DEPTH_IMAGE, f"depth_image_{i}"),
+                                     (ports.CAMERA_X_WC, f"X_WC_{i}"),
+                                     (ports.CAMERA_INFO, f"camera_info_{i}")):
+            builder.Connect(station.GetOutputPort(ports.camera_port(pattern, cam)),
+                            fusion.GetInputPort(fusion_port))
     inference = builder.AddNamedSystem("grasp_inference", GraspInference(
         net, workspace=ws, threshold=g.quality_threshold, device=g.device, planner=planner,
         geometric_check=g.geometric_grasp_check, truncation_voxels=g.truncation_voxels))
@@ -135,19 +136,18 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
                              max_attempts=g.max_attempts, table_height=float(X_WT.translation()[2]))
     executive = builder.AddNamedSystem("grasp_executive", GraspExecutive(
         Ur5Kinematics(scenario), config))
-    builder.Connect(station.GetOutputPort("ur5.position_measured"),
-                    executive.GetInputPort("ur5.position_measured"))
-    builder.Connect(station.GetOutputPort("gripper.position_measured"),
-                    executive.GetInputPort("gripper.position_measured"))
+    for port in (ports.UR5_POSITION_MEASURED, ports.GRIPPER_POSITION_MEASURED):
+        builder.Connect(station.GetOutputPort(port), executive.GetInputPort(port))
     builder.Connect(inference.GetOutputPort("grasps"), executive.GetInputPort("grasps"))
     builder.Connect(fusion.GetOutputPort("point_cloud"), executive.GetInputPort("point_cloud"))
     builder.Connect(executive.GetOutputPort("tsdf_command"), fusion.GetInputPort("command"))
-    for port in ("ur5.position", "gripper.position", "gripper.force_limit"):
+    for port in (ports.UR5_POSITION, ports.GRIPPER_POSITION, ports.GRIPPER_FORCE_LIMIT):
         builder.Connect(executive.GetOutputPort(port), station.GetInputPort(port))
     if meshcat is not None:
         from miscgrasp_drake.viz.meshcat_systems import GraspVisualizer
 
-        viz = builder.AddNamedSystem("grasp_visualizer", GraspVisualizer(meshcat))
+        viz = builder.AddNamedSystem("grasp_visualizer", GraspVisualizer(
+            meshcat, period=executive.period))
         builder.Connect(fusion.GetOutputPort("point_cloud"), viz.GetInputPort("point_cloud"))
         builder.Connect(inference.GetOutputPort("grasps"), viz.GetInputPort("grasps"))
         builder.Connect(executive.GetOutputPort("mode"), viz.GetInputPort("mode"))
@@ -158,7 +158,14 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
 
 @dc.dataclass
 class RoundResult:
-    """What a declutter round did."""
+    """What a declutter round did.
+
+    ``removed`` counts objects removed by successful grasps, as the benchmark counts them
+    (VGN's "cleared"); objects that left the workspace any other way (knocked off, dropped
+    outside it) are ``fallen`` and never raise the declutter rate. Each attempt's dict (the
+    executive's log) also names the objects it ``removed`` and those that ``fell`` while it
+    ran (or after its outcome, before the next attempt).
+    """
 
     attempts: list[dict]
     objects: int
@@ -166,6 +173,9 @@ class RoundResult:
     stop_reason: str
     sim_time: float
     wall_time: float
+    fallen: int = 0
+    removed_objects: list[str] = dc.field(default_factory=list)
+    fallen_objects: list[str] = dc.field(default_factory=list)
 
     @property
     def successes(self) -> int:
@@ -180,16 +190,85 @@ class RoundResult:
         return self.removed / self.objects if self.objects else 0.0
 
 
+class _RemovalTracker:
+    """Which objects left the workspace, and whether a successful grasp took them.
+
+    Polled between simulator steps. An object first seen outside the workspace's footprint
+    belongs to the attempt in progress (or the last one); once that attempt's outcome is
+    known, a SUCCESS takes the one of them nearest the place position (the carried object),
+    and every other one fell.
+    """
+
+    def __init__(self, plant, plant_context, scene: SceneDescription, workspace: Workspace,
+                 place_position):
+        self._plant, self._context = plant, plant_context
+        self._bodies = {i: plant.GetBodyByName("body", plant.GetModelInstanceByName(
+            f"object_{i:02d}")) for i in scene.active_objects}
+        self._names = {i: scene.objects[i].name for i in scene.active_objects}
+        self._lo = np.asarray(workspace.origin)[:2]
+        self._hi = self._lo + workspace.size
+        self._place = np.asarray(place_position, float)[:2]
+        self.left: dict[int, int | None] = {}  # object → attempt index it left during
+        self.removed: dict[int, int] = {}  # object → the successful attempt that took it
+        self._resolved: set[int] = set()  # attempts whose objects are attributed
+
+    def _xy(self, i: int) -> np.ndarray:
+        return self._plant.EvalBodyPoseInWorld(self._context, self._bodies[i]).translation()[:2]
+
+    def poll(self, attempts: list[dict]) -> None:
+        current = len(attempts) - 1 if attempts else None
+        for i in self._bodies:
+            if i not in self.left:
+                p = self._xy(i)
+                if np.all(np.isfinite(p)) and not (np.all(p >= self._lo) and
+                                                   np.all(p <= self._hi)):
+                    self.left[i] = current
+        for k, a in enumerate(attempts):
+            if k in self._resolved or a["outcome"] is None:
+                continue
+            self._resolved.add(k)
+            if a["outcome"] == "SUCCESS":
+                gone = [i for i, j in self.left.items() if j == k and i not in self.removed]
+                if gone:
+                    carried = min(gone, key=lambda i: np.linalg.norm(self._xy(i) - self._place))
+                    self.removed[carried] = k
+
+    def annotate(self, attempts: list[dict]) -> tuple[list[str], list[str]]:
+        """Adds ``removed`` and ``fell`` name lists to each attempt; returns the round's."""
+        for a in attempts:
+            a["removed"], a["fell"] = [], []
+        removed, fallen = [], []
+        for i, k in sorted(self.left.items(), key=lambda item: (item[1] is not None,
+                                                                 item[1] or 0, item[0])):
+            name = self._names[i]
+            if i in self.removed:
+                removed.append(name)
+                attempts[k]["removed"].append(name)
+            else:
+                fallen.append(name)
+                if k is not None:
+                    attempts[k]["fell"].append(name)
+        return removed, fallen
+
+
 def run_declutter_round(scenario: Scenario, scene: SceneDescription, assets, *,
                         meshcat=None, net=None, planner=None,
                         max_sim_time: float = 240.0) -> RoundResult:
-    """Simulates the closed loop until the executive stops (or ``max_sim_time``)."""
+    """Simulates the closed loop until the executive stops (or ``max_sim_time``).
+
+    The same scenario, scene and network give the same round, attempt for attempt, whatever
+    ran before in the process (``GraspInference`` fixes its PyTorch thread count; nothing
+    draws from a global random generator); ``tests/test_determinism.py`` checks it.
+    """
     h = build_declutter_diagram(scenario, scene, assets, meshcat=meshcat, net=net,
                                 planner=planner)
     simulator = Simulator(h.diagram)
     ApplySimulatorConfig(scenario.simulator_config, simulator)
     context = simulator.get_mutable_context()
     exec_context = h.executive.GetMyContextFromRoot(context)
+    plant = h.station.GetSubsystemByName("plant")
+    tracker = _RemovalTracker(plant, plant.GetMyContextFromRoot(context), scene, h.workspace,
+                              scenario.grasping.place_position)
     if meshcat is not None:
         meshcat.StartRecording(set_visualizations_while_recording=False)
     start = time.perf_counter()
@@ -208,28 +287,24 @@ def run_declutter_round(scenario: Scenario, scene: SceneDescription, assets, *,
             diverged = str(e).splitlines()[0]
             logger.warning("declutter round: the simulation diverged at t=%.1f s (%s); "
                            "ending the round", context.get_time(), diverged)
-            break
-        if h.executive.state(exec_context).mode == Mode.DONE:
+        state = h.executive.state(exec_context)
+        tracker.poll(state.attempts_log)  # non-finite poses are skipped
+        if diverged is not None or state.mode == Mode.DONE:
             break
     wall = time.perf_counter() - start
+    state = h.executive.state(exec_context)
+    attempts = [dict(a) for a in state.attempts_log]
+    removed_objects, fallen_objects = tracker.annotate(attempts)
+    removed = len(removed_objects)
+    if diverged is not None:
+        # The state holds NaNs: a success the tracker had not seen yet still counts.
+        removed = sum(a["outcome"] == "SUCCESS" for a in attempts)
     if meshcat is not None:
+        from miscgrasp_drake.viz.meshcat_systems import draw_attempts
+
+        draw_attempts(meshcat, attempts, end_time=context.get_time())
         meshcat.StopRecording()
         meshcat.PublishRecording()
-    state = h.executive.state(exec_context)
-    plant = h.station.GetSubsystemByName("plant")
-    plant_context = plant.GetMyContextFromRoot(context)
-    removed, total = 0, 0
-    lo = np.asarray(h.workspace.origin)
-    for i in scene.active_objects:
-        total += 1
-        if diverged is not None:
-            continue  # the state holds NaNs: count only the grasps that succeeded
-        body = plant.GetBodyByName("body", plant.GetModelInstanceByName(f"object_{i:02d}"))
-        p = plant.EvalBodyPoseInWorld(plant_context, body).translation()
-        if not (np.all(p[:2] >= lo[:2]) and np.all(p[:2] <= lo[:2] + h.workspace.size)):
-            removed += 1
-    if diverged is not None:
-        removed = sum(a["outcome"] == "SUCCESS" for a in state.attempts_log)
     reason = state.policy.stop_reason
     if diverged is not None:
         reason_name = "SIMULATION_DIVERGED"
@@ -237,45 +312,70 @@ def run_declutter_round(scenario: Scenario, scene: SceneDescription, assets, *,
         reason_name = "TIME_LIMIT"
     else:
         reason_name = reason.name
-    return RoundResult([dict(a) for a in state.attempts_log], total, removed, reason_name,
-                       context.get_time(), wall)
+    return RoundResult(attempts, len(scene.active_objects), removed, reason_name,
+                       context.get_time(), wall, fallen=len(fallen_objects),
+                       removed_objects=removed_objects, fallen_objects=fallen_objects)
 
 
-def format_round(result: RoundResult, scene: SceneDescription) -> str:
-    """A readable table of the round's attempts and its rates."""
-    lines = [f"{'#':>2}  {'t (s)':>6}  {'quality':>7}  {'grasp position (m)':<26} outcome"]
+def format_round(result: RoundResult, scene: SceneDescription | None = None) -> str:
+    """A readable table of the round's attempts and its rates (the demo prints it and its
+    recording shows it)."""
+    lines = [f"{'#':>2}  {'t (s)':>6}  {'quality':>7}  {'grasp position (m)':<26} "
+             f"{'outcome':<11} objects"]
     for k, a in enumerate(result.attempts, 1):
         q = f"{a['quality']:.3f}" if a["quality"] is not None else "-"
         p = ("[" + ", ".join(f"{v:.3f}" for v in a["position"]) + "]") if a["position"] else "-"
-        lines.append(f"{k:>2}  {a['time']:>6.1f}  {q:>7}  {p:<26} {a['outcome']}")
-    lines.append(f"objects {result.objects}, removed {result.removed}; success rate "
-                 f"{100 * result.success_rate:.1f} % ({result.successes}/{len(result.attempts)}), "
-                 f"declutter rate {100 * result.declutter_rate:.1f} %; stopped: "
-                 f"{result.stop_reason}")
+        what = [f"removed {n}" for n in a.get("removed", [])] + \
+            [f"fell {n}" for n in a.get("fell", [])]
+        lines.append(f"{k:>2}  {a['time']:>6.1f}  {q:>7}  {p:<26} {a['outcome'] or '-':<11} "
+                     + (", ".join(what) or "-"))
+    attributed = sum(len(a.get("fell", [])) for a in result.attempts)
+    if result.fallen > attributed:
+        lines.append(f"{'':>2}  fell before the first attempt: {result.fallen - attributed}")
+    lines.append(f"objects {result.objects}, removed by grasps {result.removed}, fallen "
+                 f"{result.fallen}; success rate {100 * result.success_rate:.1f} % "
+                 f"({result.successes}/{len(result.attempts)}), declutter rate "
+                 f"{100 * result.declutter_rate:.1f} %; stopped: {result.stop_reason}")
     lines.append(f"simulated {result.sim_time:.1f} s in {result.wall_time:.1f} s wall")
     return "\n".join(lines)
 
 
 def run_demo(scenario: Scenario, out_dir: Path, *, seed: int = 0, objects: int = 5,
-             object_set: str = "procedural") -> RoundResult:
-    """``make demo``: one declutter round on a pile from the embedded procedural set."""
+             object_set: str = "procedural", meshcat=None) -> RoundResult:
+    """``make demo``: one declutter round on a pile from the embedded procedural set.
+
+    Prints the round's table and writes ``out_dir/demo.html``: the Meshcat recording, its
+    camera on the workspace and the arm, each scan's grasp candidates and each attempt's
+    chosen grasp (coloured by its outcome), and the same table beside it.
+    """
     from miscgrasp_drake.objects.registry import load_object_set
     from miscgrasp_drake.sim.scenes import SceneConfig, build_scene
-    from miscgrasp_drake.viz.meshcat_systems import make_meshcat
+    from miscgrasp_drake.viz.meshcat_systems import (
+        frame_workspace,
+        make_meshcat,
+        with_story_overlay,
+    )
 
     resolve_checkpoint(scenario.grasping.checkpoint)  # fail before any work
     scene, assets = build_scene(load_object_set(object_set),
                                 SceneConfig(scene_type="pile", fixed_count=objects), seed)
-    print(f"pile of {len(scene.active_objects)} objects from '{object_set}' (seed {seed}): "
-          + ", ".join(scene.objects[i].name for i in scene.active_objects))
-    meshcat = make_meshcat()  # localhost unless MISCGRASP_MESHCAT_HOST says
+    title = (f"pile of {len(scene.active_objects)} objects from '{object_set}' (seed {seed}): "
+             + ", ".join(scene.objects[i].name for i in scene.active_objects))
+    print(title)
+    if meshcat is None:
+        meshcat = make_meshcat()  # localhost unless MISCGRASP_MESHCAT_HOST says
+    _, ws = workspace_in_world(scenario)
+    frame_workspace(meshcat, ws, place_position=scenario.grasping.place_position)
     result = run_declutter_round(scenario, scene, assets, meshcat=meshcat)
-    print(format_round(result, scene))
+    # Again: the diagram's visualizers re-created their folders (contact forces shown).
+    frame_workspace(meshcat, ws, place_position=scenario.grasping.place_position)
+    table = format_round(result, scene)
+    print(table)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     html = out_dir / "demo.html"
     tmp = html.with_name(".demo.html.tmp")
-    tmp.write_text(meshcat.StaticHtml())
+    tmp.write_text(with_story_overlay(meshcat.StaticHtml(), title, table))
     tmp.replace(html)
     print(f"wrote {html} (Meshcat recording: open it in a browser)")
     return result

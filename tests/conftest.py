@@ -27,3 +27,15 @@ def vgn_sample_root() -> Path:
     if not root.is_dir():
         pytest.skip(f"VGN sample dataset not found at {root}")
     return root
+
+
+def pytest_configure(config):
+    config.addinivalue_line(
+        "markers", "run_last: run after every other selected test (the determinism check "
+        "runs the demo round after whatever the rest of the suite left behind)")
+
+
+def pytest_collection_modifyitems(session, config, items):
+    last = [item for item in items if item.get_closest_marker("run_last")]
+    if last:
+        items[:] = [item for item in items if not item.get_closest_marker("run_last")] + last

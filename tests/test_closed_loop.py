@@ -1,15 +1,22 @@
 """The closed loop: the declutter policy, the executive system, and the full UR5 diagram."""
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
+from pydrake.math import RigidTransform
 
 from miscgrasp_drake import DIAGRAMS_DIR
 from miscgrasp_drake.closed_loop import (
+    RoundResult,
+    _RemovalTracker,
     build_declutter_diagram,
+    format_round,
     resolve_checkpoint,
     run_declutter_round,
     workspace_in_world,
 )
+from miscgrasp_drake.geometry import Workspace
 from miscgrasp_drake.learning.heuristics import top_down_planner
 from miscgrasp_drake.objects.registry import load_object_set
 from miscgrasp_drake.scenario import ScenarioError, load_scenario
@@ -89,6 +96,68 @@ def test_closed_loop_removes_objects_with_a_top_down_planner():
     assert result.successes >= 1 and result.attempts[0]["outcome"] == "SUCCESS", result
     assert result.stop_reason in ("WORKSPACE_CLEAR", "FAILURE_LIMIT", "NO_GRASP")
     assert np.isfinite(result.wall_time)
+    # Objects are removed only by successful grasps, one each; the rest that left fell.
+    assert result.removed <= result.successes
+    assert result.removed + result.fallen <= result.objects
+    for a in result.attempts:
+        assert len(a["removed"]) == (1 if a["outcome"] == "SUCCESS" else 0), a
+    assert sorted(result.removed_objects) == sorted(n for a in result.attempts
+                                                    for n in a["removed"])
+
+
+class _FakePlant:
+    """Object poses for ``_RemovalTracker`` (model instance ``object_NN`` → body NN)."""
+
+    def __init__(self, xy):
+        self.xy = {i: np.asarray(p, float) for i, p in enumerate(xy)}
+
+    def GetModelInstanceByName(self, name):
+        return int(name.split("_")[1])
+
+    def GetBodyByName(self, name, instance):
+        return instance
+
+    def EvalBodyPoseInWorld(self, context, body):
+        return RigidTransform([*self.xy[body], 0.05])
+
+
+def test_a_round_counts_only_grasped_objects_as_removed_and_reports_fallen_ones():
+    """Issue 16: an object that falls out of the workspace (dropped, knocked off) is not
+    removed; the declutter rate counts objects removed by successful grasps, as the
+    benchmark does."""
+    ws = Workspace(origin=(0.3, -0.2, 0.0), size=0.4, resolution=40)
+    names = ["ring", "cone", "disk", "prism"]
+    scene = SimpleNamespace(active_objects=[0, 1, 2, 3],
+                            objects=[SimpleNamespace(name=n) for n in names])
+    plant = _FakePlant([(0.4, 0.0), (0.5, 0.1), (0.6, -0.1), (0.45, -0.05)])
+    tracker = _RemovalTracker(plant, None, scene, ws, place_position=[0.45, 0.42, 0.25])
+    log = []
+    tracker.poll(log)
+    plant.xy[3] = np.array([0.45, -0.3])  # prism slides off while the pile settles
+    tracker.poll(log)
+    log.append({"outcome": None})
+    plant.xy[0] = np.array([0.75, 0.0])  # ring: lifted, then dropped outside
+    tracker.poll(log)
+    log[0]["outcome"] = "DROPPED"
+    tracker.poll(log)
+    log.append({"outcome": None})
+    plant.xy[1] = np.array([0.46, 0.41])  # cone: carried to the place position
+    plant.xy[2] = np.array([0.72, -0.1])  # disk: knocked off by the same grasp
+    tracker.poll(log)
+    log[1]["outcome"] = "SUCCESS"
+    tracker.poll(log)
+    attempts = [dict(a, time=1.0 + 5 * k, quality=0.8, position=[0.4, 0.0, 0.05])
+                for k, a in enumerate(log)]
+    removed, fallen = tracker.annotate(attempts)
+    assert removed == ["cone"] and fallen == ["prism", "ring", "disk"]
+    assert attempts[0]["removed"] == [] and attempts[0]["fell"] == ["ring"]
+    assert attempts[1]["removed"] == ["cone"] and attempts[1]["fell"] == ["disk"]
+    result = RoundResult(attempts, 4, len(removed), "FAILURE_LIMIT", 12.0, 3.0,
+                         fallen=len(fallen), removed_objects=removed, fallen_objects=fallen)
+    assert result.declutter_rate == pytest.approx(0.25)
+    table = format_round(result)
+    assert "removed by grasps 1, fallen 3" in table and "declutter rate 25.0 %" in table
+    assert "removed cone, fell disk" in table and "fell before the first attempt: 1" in table
 
 
 
@@ -116,18 +185,34 @@ def test_a_diverging_simulation_ends_the_round_with_a_named_reason(monkeypatch):
     assert result.removed == result.successes
 
 
-def test_released_checkpoint_removes_an_object_in_the_closed_loop():
-    """The main job with the released MISCGrasp checkpoint and a fixed seed: the diagram
-    scans, infers, grasps and removes at least one of three objects, by the protocol's rules.
-    (Seeds 0-7 on this machine: objects removed by a grasp in 4 of 8 rounds; MODEL_CARD.md.)"""
+#: Seeds of the released checkpoint's closed-loop check, and how many of those rounds must
+#: remove an object by a grasp. A bar that any working checkpoint clears by a margin (a good
+#: one removes objects in nearly every round; the CPU release of December 2026 did in 3 of
+#: these 6), not a tuned figure of one checkpoint: a different release must not flip it.
+RELEASE_SEEDS = range(6)
+RELEASE_MIN_ROUNDS = 2
+
+
+def test_released_checkpoint_removes_objects_in_the_closed_loop():
+    """The main job with the released MISCGrasp checkpoint (whatever the scenario names:
+    ``grasping.checkpoint``) on six 3-object piles: objects removed by successful grasps in
+    at least RELEASE_MIN_ROUNDS rounds, by the protocol's rules."""
+    from miscgrasp_drake.learning.checkpoint import load_network
+
     scenario = load_scenario(SCENARIO)
-    resolve_checkpoint(scenario.grasping.checkpoint)  # shipped in models/checkpoints
-    scene, assets = build_scene(load_object_set("procedural"),
-                                SceneConfig(scene_type="pile", fixed_count=3), seed=0)
-    result = run_declutter_round(scenario, scene, assets, max_sim_time=60.0)
-    assert result.objects == 3
-    assert result.removed >= 1, result
-    assert result.successes >= 1, result
-    assert result.stop_reason in ("WORKSPACE_CLEAR", "FAILURE_LIMIT", "NO_GRASP")
-    assert all(a["quality"] is None or a["quality"] >= scenario.grasping.quality_threshold
-               for a in result.attempts)
+    net = load_network(resolve_checkpoint(scenario.grasping.checkpoint),
+                       device=scenario.grasping.device)
+    results = []
+    for seed in RELEASE_SEEDS:
+        scene, assets = build_scene(load_object_set("procedural"),
+                                    SceneConfig(scene_type="pile", fixed_count=3), seed)
+        result = run_declutter_round(scenario, scene, assets, net=net, max_sim_time=60.0)
+        assert result.objects == len(scene.active_objects) >= 1  # a pile may lose one
+        assert result.stop_reason in ("WORKSPACE_CLEAR", "FAILURE_LIMIT", "NO_GRASP"), result
+        assert result.removed <= result.successes, result
+        assert all(a["quality"] is None or a["quality"] >= scenario.grasping.quality_threshold
+                   for a in result.attempts)
+        results.append(result)
+    rounds = sum(r.removed >= 1 for r in results)
+    summary = [(r.removed, r.fallen, [a["outcome"] for a in r.attempts]) for r in results]
+    assert rounds >= RELEASE_MIN_ROUNDS, summary

@@ -21,6 +21,7 @@ from pydrake.perception import PointCloud
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from miscgrasp_drake.geometry import Grasp
+from miscgrasp_drake.systems.tsdf_fusion import IDLE, INTEGRATE, RESET
 from miscgrasp_drake.systems.ur5_motion import Ur5Kinematics, joint_trajectory
 
 logger = logging.getLogger(__name__)
@@ -164,8 +165,12 @@ class GraspExecutive(LeafSystem):
         - done
 
     ``grasps`` is ``GraspInference``'s ``GraspDetections``; ``point_cloud`` the fused surface
-    (``TsdfFusion``) used to tell a clear workspace. ``counters`` = [attempts, successes,
-    failures, consecutive failures, stop reason]. All state is in the Context (abstract
+    (``TsdfFusion``) used to tell a clear workspace. ``tsdf_command`` drives ``TsdfFusion``'s
+    ``command`` port with its constants (``RESET``, then ``INTEGRATE``, then ``IDLE`` once per
+    scan). ``counters`` = [attempts, successes, failures, consecutive failures, stop reason].
+    The attempts log (``state(context).attempts_log``) holds one dict per attempt: ``time``
+    (start), ``end_time``, ``quality``, ``position``, ``rotation`` (R_WG), ``width`` and
+    ``outcome`` (an ``AttemptOutcome`` name; None while running). All state is in the Context (abstract
     state), so Monte Carlo runs and resets are sound.
     """
 
@@ -180,7 +185,7 @@ class GraspExecutive(LeafSystem):
         self.DeclareVectorInputPort("gripper.position_measured", 1)
         self.DeclareAbstractInputPort("grasps", AbstractValue.Make(object()))
         self.DeclareAbstractInputPort("point_cloud", AbstractValue.Make(PointCloud()))
-        initial = _State(Mode.OBSERVE, 0.0, None, q0, self._cfg.max_opening, 0,
+        initial = _State(Mode.OBSERVE, 0.0, None, q0, self._cfg.max_opening, IDLE,
                          DeclutterPolicy(self._cfg.max_consecutive_failures,
                                          self._cfg.max_attempts))
         self._state = self.DeclareAbstractState(AbstractValue.Make(initial))
@@ -198,6 +203,11 @@ class GraspExecutive(LeafSystem):
             ("done", 1, lambda c, o: o.SetAtIndex(0, float(self._s(c).mode == Mode.DONE))),
         ):
             self.DeclareVectorOutputPort(name, size, calc, prerequisites_of_calc=deps)
+
+    @property
+    def period(self) -> float:
+        """The state machine's update period (s)."""
+        return self._period
 
     # -- helpers --------------------------------------------------------------------------
     def _s(self, context) -> _State:
@@ -263,11 +273,12 @@ class GraspExecutive(LeafSystem):
                 go(Mode.OBSERVE, self._joint_move(q, cfg.observe_joints, t),
                    gripper=cfg.max_opening)
             elif self._finished(s, t, cfg.settle_time):
-                go(Mode.FUSE_RESET, None, q_hold=np.asarray(cfg.observe_joints), tsdf_command=2)
+                go(Mode.FUSE_RESET, None, q_hold=np.asarray(cfg.observe_joints),
+                   tsdf_command=RESET)
         elif s.mode == Mode.FUSE_RESET and t >= s.t_start + cfg.fuse_time:
-            go(Mode.FUSE_INTEGRATE, None, tsdf_command=1)
+            go(Mode.FUSE_INTEGRATE, None, tsdf_command=INTEGRATE)
         elif s.mode == Mode.FUSE_INTEGRATE and t >= s.t_start + cfg.fuse_time:
-            go(Mode.INFER, None, tsdf_command=0)
+            go(Mode.INFER, None, tsdf_command=IDLE)
         elif s.mode == Mode.INFER:
             s = self._infer(context, s, q, t)
         elif s.mode == Mode.PREGRASP and self._finished(s, t, cfg.settle_time):
@@ -332,7 +343,10 @@ class GraspExecutive(LeafSystem):
             return self._record(dc.replace(s, policy=policy), AttemptOutcome.UNREACHABLE, t, q)
         grasp, _X_pre, _X, q_pre = plan
         log = s.attempts_log + [{"time": t, "quality": grasp.quality,
-                                 "position": grasp.position.tolist(), "outcome": None}]
+                                 "position": grasp.position.tolist(),
+                                 "rotation": np.asarray(grasp.rotation).tolist(),
+                                 "width": float(grasp.width), "outcome": None,
+                                 "end_time": None}]
         return dc.replace(s, mode=Mode.PREGRASP, t_start=t, policy=policy, grasp=grasp,
                           trajectory=self._joint_move(q, q_pre, t), attempts_log=log,
                           gripper=cfg.max_opening)
@@ -342,9 +356,11 @@ class GraspExecutive(LeafSystem):
         policy.record(outcome)
         log = [dict(entry) for entry in s.attempts_log]
         if outcome is AttemptOutcome.UNREACHABLE:
-            log.append({"time": t, "quality": None, "position": None, "outcome": outcome.name})
+            log.append({"time": t, "quality": None, "position": None, "rotation": None,
+                        "width": None, "outcome": outcome.name, "end_time": t})
         elif log:
             log[-1]["outcome"] = outcome.name
+            log[-1]["end_time"] = t
         logger.info("executive: attempt %d → %s", policy.attempts, outcome.name)
         failed = list(s.failed_positions)
         if outcome is not AttemptOutcome.SUCCESS and s.grasp is not None:

@@ -32,6 +32,17 @@ def make_meshcat() -> Meshcat:
     return Meshcat(MeshcatParams(host=meshcat_host(), port=None))
 
 
+#: Outcome colours of a chosen grasp (the demo's legend says the same).
+OUTCOME_COLORS = {
+    "SUCCESS": Rgba(0.1, 0.8, 0.2, 1.0),
+    "MISS": Rgba(0.9, 0.1, 0.1, 1.0),
+    "DROPPED": Rgba(1.0, 0.55, 0.0, 1.0),
+}
+CHOSEN_COLOR = Rgba(0.1, 0.6, 1.0, 1.0)  # the grasp being executed, outcome not yet known
+CANDIDATE_THICKNESS = 0.006  # m: bars of a candidate's outline (readable at the demo's view)
+CHOSEN_THICKNESS = 0.010
+
+
 def quality_color(q: float) -> Rgba:
     """Red (0.5) → yellow → green (1.0)."""
     s = float(np.clip((q - 0.5) / 0.5, 0.0, 1.0))
@@ -39,17 +50,18 @@ def quality_color(q: float) -> Rgba:
 
 
 def draw_grasp(meshcat: Meshcat, path: str, grasp, color: Rgba,
-               gripper: GripperSpec | None = None) -> None:
-    """A two-finger gripper outline at the grasp pose (palm bar and two fingers)."""
+               gripper: GripperSpec | None = None, *,
+               thickness: float = CANDIDATE_THICKNESS) -> None:
+    """A two-finger gripper outline at the grasp pose (palm bar, two fingers and a stem)."""
     g = gripper or GripperSpec()
     w = max(float(grasp.width), 0.01)
     X = RigidTransform(RotationMatrix(np.asarray(grasp.rotation)), np.asarray(grasp.position))
-    t = 0.004
+    t = float(thickness)
     parts = {
         "palm": (Box(t, w + 2 * t, t), [0, 0, -t / 2]),
         "left": (Box(t, t, g.finger_depth), [0, w / 2 + t / 2, g.finger_depth / 2]),
         "right": (Box(t, t, g.finger_depth), [0, -w / 2 - t / 2, g.finger_depth / 2]),
-        "stem": (Box(t, t, 0.03), [0, 0, -0.015 - t]),
+        "stem": (Box(t, t, 0.04), [0, 0, -0.02 - t]),
     }
     for name, (shape, p) in parts.items():
         meshcat.SetObject(f"{path}/{name}", shape, color)
@@ -62,8 +74,82 @@ def draw_grasps(meshcat: Meshcat, path: str, grasps, *, max_grasps: int = 12) ->
         draw_grasp(meshcat, f"{path}/{k:02d}", grasp, quality_color(grasp.quality))
 
 
+def show_between(meshcat: Meshcat, path: str, start: float, end: float | None = None) -> None:
+    """``path`` visible from ``start`` to ``end`` (s; None: to the end) of the recording, when
+    one is running, and hidden before and after (the live view: as at ``end``)."""
+    meshcat.SetProperty(path, "visible", False, 0.0)
+    meshcat.SetProperty(path, "visible", True, float(start))
+    if end is not None and end > start:
+        meshcat.SetProperty(path, "visible", False, float(end))
+
+
+class _AttemptGrasp:
+    def __init__(self, attempt: dict):
+        self.rotation = np.asarray(attempt["rotation"], float)
+        self.position = np.asarray(attempt["position"], float)
+        self.width = float(attempt["width"])
+
+
+def draw_attempts(meshcat: Meshcat, attempts: list[dict], *, end_time: float,
+                  prefix: str = "miscgrasp") -> None:
+    """Each attempt's chosen grasp into the recording: blue while it runs, then in its
+    outcome's colour (``OUTCOME_COLORS``) until the next attempt starts."""
+    meshcat.Delete(f"{prefix}/attempts")
+    starts = [a["time"] for a in attempts] + [end_time]
+    for k, a in enumerate(attempts):
+        if a.get("rotation") is None:  # nothing was tried (UNREACHABLE)
+            continue
+        grasp, path = _AttemptGrasp(a), f"{prefix}/attempts/{k + 1:02d}"
+        done = a.get("end_time")
+        draw_grasp(meshcat, f"{path}/running", grasp, CHOSEN_COLOR, thickness=CHOSEN_THICKNESS)
+        show_between(meshcat, f"{path}/running", a["time"], done if done is not None else None)
+        if done is not None and a["outcome"] in OUTCOME_COLORS:
+            draw_grasp(meshcat, f"{path}/outcome", grasp, OUTCOME_COLORS[a["outcome"]],
+                       thickness=CHOSEN_THICKNESS)
+            last = k + 1 == len(attempts)  # the last outcome stays to the end
+            show_between(meshcat, f"{path}/outcome", done,
+                         None if last else max(starts[k + 1], done + 0.5))
+
+
+def frame_workspace(meshcat: Meshcat, workspace, *, robot_base=(0.0, 0.0, 0.0),
+                    place_position=None, distance: float = 1.0) -> None:
+    """Points Meshcat's camera at the workspace and the arm (instead of the whole ground
+    plane): from the front right, above the table, ``distance`` (m) from a target between
+    the robot's base, the workspace and the place position."""
+    lo = np.asarray(workspace.origin, float)
+    centre = lo + np.array([0.5, 0.5, 0.25]) * workspace.size
+    points = [centre, np.asarray(robot_base, float)]
+    if place_position is not None:
+        points.append(np.asarray(place_position, float))
+    target = np.mean(points, axis=0)
+    direction = np.array([1.0, -0.8, 0.75])
+    camera = target + distance * direction / np.linalg.norm(direction)
+    meshcat.SetCameraPose(camera, target)
+    # Drake's contact-force lines (metres per 10 N) would cross the whole view; the Controls
+    # menu can show them again.
+    meshcat.SetProperty("/drake/contact_forces", "visible", False)
+
+
+def with_story_overlay(html: str, title: str, table: str) -> str:
+    """Meshcat's static HTML with the round's printed table (and a legend) overlaid, so the
+    recording and the terminal tell the same story."""
+    import html as html_lib
+
+    legend = ("candidates of a scan: red (quality 0.5) to green (1.0); chosen grasp: blue "
+              "while it runs, then green SUCCESS, red MISS, orange DROPPED")
+    box = (
+        '<div id="miscgrasp-story" style="position: fixed; left: 8px; bottom: 8px; '
+        'z-index: 10; max-width: calc(100vw - 36px); overflow-x: auto; padding: 6px 10px; '
+        'background: rgba(255,255,255,0.85);'
+        ' font: 12px/1.35 monospace; color: #111; border-radius: 4px; pointer-events: none">'
+        f"<b>{html_lib.escape(title)}</b><pre style=\"margin: 4px 0\">{html_lib.escape(table)}"
+        f"</pre><i>{html_lib.escape(legend)}</i></div>\n")
+    i = html.rfind("</body>")
+    return html[:i] + box + html[i:] if i >= 0 else html + box
+
+
 class GraspVisualizer(LeafSystem):
-    """Publishes the TSDF surface and the detected grasps to Meshcat when they change.
+    """Publishes each scan's TSDF surface and detected grasps to Meshcat.
 
     .. pydrake_system::
 
@@ -72,12 +158,18 @@ class GraspVisualizer(LeafSystem):
         - point_cloud
         - grasps
         - mode
+
+    Each scan goes to its own folder (``<prefix>/scans/NN``), shown in a recording from its
+    time to the next scan's. ``period`` should be the executive's: the executive is in
+    ``INFER`` for one of its periods, and a slower publish would miss scans.
     """
 
-    def __init__(self, meshcat: Meshcat, *, period: float = 0.25, prefix: str = "miscgrasp"):
+    def __init__(self, meshcat: Meshcat, *, period: float = 0.05, prefix: str = "miscgrasp",
+                 max_grasps: int = 12):
         super().__init__()
         self._meshcat = meshcat
         self._prefix = prefix
+        self._max_grasps = max_grasps
         self.DeclareAbstractInputPort("point_cloud", AbstractValue.Make(PointCloud()))
         self.DeclareAbstractInputPort("grasps", AbstractValue.Make(object()))
         self.DeclareVectorInputPort("mode", 1)
@@ -92,10 +184,20 @@ class GraspVisualizer(LeafSystem):
             return
         cloud = self.get_input_port(0).Eval(context)
         detections = self.get_input_port(1).Eval(context)
-        if self._last.get("cloud") is not cloud and cloud.size() > 0:
-            self._meshcat.SetObject(f"{self._prefix}/tsdf_surface", cloud, point_size=0.004,
+        if self._last.get("grasps") is detections:
+            return
+        t = context.get_time()
+        scans = self._last.get("scans", 0)
+        if scans == 0:
+            self._meshcat.Delete(f"{self._prefix}/scans")
+        else:
+            self._meshcat.SetProperty(f"{self._prefix}/scans/{scans - 1:02d}", "visible",
+                                      False, t)
+        path = f"{self._prefix}/scans/{scans:02d}"
+        if cloud.size() > 0:
+            self._meshcat.SetObject(f"{path}/tsdf_surface", cloud, point_size=0.004,
                                     rgba=Rgba(0.2, 0.5, 0.9, 1.0))
-            self._last["cloud"] = cloud
-        if self._last.get("grasps") is not detections:
-            draw_grasps(self._meshcat, f"{self._prefix}/grasps", detections.grasps)
-            self._last["grasps"] = detections
+        draw_grasps(self._meshcat, f"{path}/grasps", detections.grasps,
+                    max_grasps=self._max_grasps)
+        show_between(self._meshcat, path, t)
+        self._last.update(grasps=detections, scans=scans + 1)
