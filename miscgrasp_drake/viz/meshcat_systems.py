@@ -44,9 +44,10 @@ CHOSEN_THICKNESS = 0.010
 
 
 def quality_color(q: float) -> Rgba:
-    """Red (0.5) → yellow → green (1.0)."""
+    """A candidate's colour: dark violet (quality 0.5) → light lavender (1.0); apart from the
+    chosen grasp's blue and the outcome colours."""
     s = float(np.clip((q - 0.5) / 0.5, 0.0, 1.0))
-    return Rgba(1.0 - s, 0.3 + 0.7 * s, 0.1, 0.9)
+    return Rgba(0.3 + 0.6 * s, 0.1 + 0.65 * s, 0.45 + 0.55 * s, 0.9)
 
 
 def draw_grasp(meshcat: Meshcat, path: str, grasp, color: Rgba,
@@ -135,8 +136,8 @@ def with_story_overlay(html: str, title: str, table: str) -> str:
     recording and the terminal tell the same story."""
     import html as html_lib
 
-    legend = ("candidates of a scan: red (quality 0.5) to green (1.0); chosen grasp: blue "
-              "while it runs, then green SUCCESS, red MISS, orange DROPPED")
+    legend = ("candidates of a scan: dark violet (quality 0.5) to light lavender (1.0); the "
+              "chosen grasp: blue while it runs, then green SUCCESS, red MISS, orange DROPPED")
     box = (
         '<div id="miscgrasp-story" style="position: fixed; left: 8px; bottom: 8px; '
         'z-index: 10; max-width: calc(100vw - 36px); overflow-x: auto; padding: 6px 10px; '
