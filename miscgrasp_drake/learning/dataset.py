@@ -306,14 +306,15 @@ class GraspDataset:
     def sample(self, index: int, rng: np.random.Generator, *, positives: int = 8,
                negatives: int = 16, augment: bool = True,
                occupancy_points: int = 0, band_queries: int = 0,
-               labels: int = 0) -> dict[str, np.ndarray]:
+               labels: int = 0, rotate: bool = True) -> dict[str, np.ndarray]:
         """One scene with ``positives + negatives`` grasps (with replacement when short).
 
         A scene lacking positives (negatives) fills those slots with the other label.
         ``labels`` > 0 replaces the quotas: every grasp of the scene (a random ``labels`` of
         them when it has more), padded to ``labels`` slots with ``valid`` 0. The network's
         dense pass costs the same for 24 labels as for several hundred, so this multiplies
-        the label visits of a step at almost no cost.
+        the label visits of a step at almost no cost. ``rotate`` False keeps the z shift but
+        not the k·90° turn.
         Augmentation (VGN): a random k·90° rotation about z and an integer z shift that keeps
         the chosen grasps within [0.15, 0.85] of the height, applied to the grid, the grasp
         positions and orientations, and the occupancy points alike.
@@ -351,6 +352,8 @@ class GraspDataset:
             occ_pts, occ_lab = occ[0][oi].astype(np.float64), occ[1][oi]
         if augment:
             k = int(rng.integers(4))
+            if not rotate:  # draw anyway, so the z shifts do not depend on this switch
+                k = 0
             n = grid.shape[0]
             both = np.concatenate([points, occ_pts]) if occ is not None else points
             grid, both = rotate_z90(grid, both, k)

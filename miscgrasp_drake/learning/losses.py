@@ -14,12 +14,14 @@ import torch.nn.functional as F
 
 @dataclass(frozen=True)
 class LossWeights:
-    """Args: positive/negative quality weights, width factor (0.01 in VGN), occupancy."""
+    """Args: positive/negative quality weights, rotation factor (1 in VGN and the paper),
+    width factor (0.01 in VGN), occupancy."""
 
     positive: float = 2.0
     negative: float = 1.0
     width: float = 0.01
     occupancy: float = 1.0
+    rotation: float = 1.0
 
 
 def flip_quaternion(q: torch.Tensor) -> torch.Tensor:
@@ -68,7 +70,7 @@ def grasp_losses(pred: dict[str, torch.Tensor], batch: dict[str, torch.Tensor],
     out["loss_rotation"] = (pos * rot).sum() / n_pos
     err_w = (pred["width"].float() - batch["widths"].float()) ** 2
     out["loss_width"] = weights.width * (pos * err_w).sum() / n_pos
-    total = out["loss_quality"] + out["loss_rotation"] + out["loss_width"]
+    total = out["loss_quality"] + weights.rotation * out["loss_rotation"] + out["loss_width"]
     if "occupancy" in pred and "occupancy" in batch:
         out["loss_occupancy"] = weights.occupancy * F.binary_cross_entropy_with_logits(
             pred["occupancy"].float(), batch["occupancy"].float())

@@ -48,7 +48,7 @@ from miscgrasp_drake.learning.config import NetConfig, to_network_input
 from miscgrasp_drake.learning.contrastive import ContrastiveModule, embedding_spread
 from miscgrasp_drake.learning.dataset import FuseFn, GraspDataset, collate
 from miscgrasp_drake.learning.grasp_checks import closing_lattice, geometric_failure_mask
-from miscgrasp_drake.learning.losses import grasp_losses, rotation_error_deg
+from miscgrasp_drake.learning.losses import LossWeights, grasp_losses, rotation_error_deg
 from miscgrasp_drake.learning.networks import build_network, net_config
 
 log = logging.getLogger(__name__)
@@ -108,6 +108,12 @@ class TrainConfig:
             fast 3-D convolutions on CPU).
         contrast_other_scenes: the memory bank's nearest neighbour of a positive comes from
             another scene (``contrastive.NNMemoryBank``); False is the paper's lookup.
+        rotation_weight: factor of the rotation loss (1 in the paper; ``LossWeights``).
+        augment_rotation: with ``augment``, also turn scenes by k·90° about z (VGN). Off,
+            only the z shift: measured at CPU scale, the turns keep VGN's rotation head at
+            the constant-predictor loss (0.11–0.14 after 300 steps even on 6 scenes, against
+            0.03 with a fixed turn), since an ordinary CNN must learn to turn its quaternion
+            output with its input (MODEL_CARD.md).
     """
 
     model: str = "miscgrasp"
@@ -145,6 +151,8 @@ class TrainConfig:
     labels_per_scene: int = 0
     channels_last: bool = False
     contrast_other_scenes: bool = False
+    rotation_weight: float = 1.0
+    augment_rotation: bool = True
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -183,8 +191,9 @@ class TrainModule(nn.Module):
 
     def __init__(self, net: nn.Module, contrast: ContrastiveModule | None, contrast_weight: float,
                  geometric_weight: float = 1.0, geometric_hardest: int = 0,
-                 channels_last: bool = False):
+                 channels_last: bool = False, loss_weights: LossWeights | None = None):
         super().__init__()
+        self.loss_weights = loss_weights or LossWeights()
         self.channels_last = channels_last
         self.net = net
         self.contrast = contrast
@@ -231,7 +240,7 @@ class TrainModule(nn.Module):
             q_band, rot_band = pred["quality"][:, m:], pred["rotation"][:, m:]
             pred = {**pred, "quality": pred["quality"][:, :m],
                     "rotation": pred["rotation"][:, :m], "width": pred["width"][:, :m]}
-        losses = grasp_losses(pred, batch)
+        losses = grasp_losses(pred, batch, self.loss_weights)
         z_pos = None
         total = losses["loss_grasp"]
         if band_points is not None:
@@ -434,7 +443,8 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
                                   other_scenes_only=cfg.contrast_other_scenes).to(device)
                 if config.contrast != "none" else None)
     module = TrainModule(net, contrast, cfg.contrast_weight, cfg.geometric_weight,
-                         cfg.geometric_hardest_per_scene, cfg.channels_last).to(device)
+                         cfg.geometric_hardest_per_scene, cfg.channels_last,
+                         LossWeights(rotation=cfg.rotation_weight)).to(device)
     if cfg.channels_last:
         module = module.to(memory_format=torch.channels_last_3d)
     optimizer = torch.optim.Adam(module.parameters(), lr=cfg.lr_initial)
@@ -521,7 +531,7 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
                 int(i), rng, positives=cfg.positives_per_scene,
                 negatives=cfg.negatives_per_scene, augment=cfg.augment,
                 occupancy_points=occ_points, band_queries=cfg.geometric_queries_per_scene,
-                labels=cfg.labels_per_scene)
+                labels=cfg.labels_per_scene, rotate=cfg.augment_rotation)
                 for i in scenes])
             batch["scene"] = torch.from_numpy(scenes.astype(np.int64))
             batch = {k: v.to(device, non_blocking=True) for k, v in batch.items()}
