@@ -104,3 +104,20 @@ def test_near_the_table_counts_as_not_empty(grid):
 def test_bad_grid_is_refused():
     with pytest.raises(ValueError, match="resolution"):
         empty_grasps([top_down((0.3, 0.0), 0.2)], np.zeros((20, 20, 20)), WORKSPACE)
+
+
+def test_refine_yaw_turns_a_colliding_grasp_across_the_narrow_side(grid):
+    from miscgrasp_drake.learning.grasp_checks import refine_yaw
+
+    x, y = BOX.xyz[0], BOX.xyz[1]
+    good = top_down((x, y), TOP + 0.02)  # already closes across the 6 cm side: kept as is
+    wrong = top_down((x, y), TOP + 0.02, yaw=YAW + np.pi / 2)  # across 10 cm: collides
+    air = top_down((x, y), TOP + 0.07)  # no yaw makes it close on the box: dropped
+    out = refine_yaw([good, wrong, air], grid, WORKSPACE)
+    assert len(out) == 2 and out[0].extras["yaw_turn"] == 0.0
+    # The turned grasp keeps position, approach and quality, and closes along the short side.
+    assert np.allclose(out[1].position, wrong.position) and out[1].quality == wrong.quality
+    assert np.allclose(out[1].rotation[:, 2], wrong.rotation[:, 2])
+    short_axis = np.array([-np.sin(YAW), np.cos(YAW), 0.0])
+    assert abs(out[1].rotation[:, 1] @ short_axis) > np.cos(np.pi / 8) - 1e-9
+    assert not colliding_grasps(out, grid, WORKSPACE).any()

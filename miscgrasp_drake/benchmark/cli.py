@@ -57,6 +57,7 @@ def _planner(args):
         return network_planner(args.checkpoint, args.device, name=args.name,
                                truncation_voxels=args.truncation_voxels,
                                threshold=args.threshold, geometric_check=args.geometric_check,
+                               refine_yaw=args.refine_yaw,
                                band_dilation=args.band_dilation)
     if args.planner == "top-down":
         return TopDownPlanner(resolution=args.resolution)
@@ -175,6 +176,9 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
                         "the surface; VGN's rule at 40³ is 2)")
     p.add_argument("--geometric-check", action="store_true", dest="geometric_check",
                    help="drop grasps that close on nothing or collide (not in the paper)")
+    p.add_argument("--refine-yaw", action="store_true", dest="refine_yaw",
+                   help="turn each grasp about its approach to the nearest closing yaw that "
+                        "passes those checks (not in the paper)")
     p.add_argument("--name", help="method label in outputs (default: network name)")
     p.add_argument("--device", default="cpu")
     p.add_argument("--rounds", type=int_at_least(1),

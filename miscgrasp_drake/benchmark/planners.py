@@ -116,6 +116,11 @@ class NetworkPlanner:
             gripper into one (``learning.grasp_checks``); off by default, as in the paper.
         band_dilation: voxels the valid band extends past the TSDF's outside band; None:
             ``detection.gripper_band_dilation`` (up to one finger depth from the surface).
+        refine_yaw: turn each detected grasp about its approach axis to the nearest closing
+            yaw that neither closes on nothing nor collides (``grasp_checks.refine_yaw``);
+            not in the paper.
+        threads: PyTorch threads for the network (``inference.INFERENCE_THREADS``: rounds
+            do not depend on what the process set before).
     """
 
     checkpoint: str
@@ -126,6 +131,8 @@ class NetworkPlanner:
     name: str | None = None
     geometric_check: bool = False
     band_dilation: int | None = None
+    refine_yaw: bool = False
+    threads: int | None = 1
     _net: object = dc.field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
@@ -165,17 +172,23 @@ class NetworkPlanner:
         return self._net
 
     def __call__(self, obs: Observation) -> list[Grasp]:
-        from miscgrasp_drake.learning.inference import detect_gripper_grasps, predict_volumes
+        from miscgrasp_drake.learning.inference import (
+            detect_gripper_grasps,
+            predict_volumes,
+            torch_threads,
+        )
 
         if not np.isclose(obs.workspace.size, self.net_config.workspace_size):
             raise ValueError(f"{self.name} was trained on a {self.net_config.workspace_size} m "
                              f"workspace, the benchmark's is {obs.workspace.size} m")
-        q, rot, width = predict_volumes(self._network(), obs.tsdf, device=self.device)
+        with torch_threads(self.threads):
+            q, rot, width = predict_volumes(self._network(), obs.tsdf, device=self.device)
         return detect_gripper_grasps(q, rot, width, obs.tsdf, obs.workspace,
                                      threshold=self.threshold,
                                      truncation_voxels=self.truncation_voxels,
                                      max_width=self.max_width, band_dilation=self.band_dilation,
-                                     geometric_check=self.geometric_check)
+                                     geometric_check=self.geometric_check,
+                                     refine_yaw=self.refine_yaw)
 
 
 def _find_key(d, key: str):

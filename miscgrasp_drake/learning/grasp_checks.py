@@ -157,3 +157,40 @@ def geometric_failure_mask(unit_grid: torch.Tensor, points: torch.Tensor, quats:
     coll = np.stack([tsdf_collision_mask(R[b].astype(np.float64), p[b], grids[b], workspace,
                                          gripper) for b in range(len(grids))])
     return empty | torch.from_numpy(coll).to(empty.device)
+
+
+#: Closing-yaw turns tried about a grasp's approach axis, nearest to the network's first.
+REFINE_YAWS = tuple(np.pi / 8 * k for k in (0, 1, -1, 2, -2, 3, -3, 4))
+
+
+def refine_yaw(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Workspace,
+               gripper: GripperSpec | None = None, yaws: Sequence[float] = REFINE_YAWS
+               ) -> list[Grasp]:
+    """Each grasp turned about its own approach axis to the nearest yaw (of ``yaws``, in
+    that order) at which it neither closes on nothing nor collides; grasps with no such yaw
+    are dropped (order kept).
+
+    The network keeps the position, the approach direction, the width and the quality; only
+    the closing direction about the approach is chosen by the geometric checks that data
+    generation's pre-pruning also uses. At CPU scale the rotation head stays near a
+    constant (MODEL_CARD.md), and a constant closing direction collides or closes on air in
+    most of the voxels it is asked about.
+    """
+    if not grasps:
+        return []
+    yaws = list(yaws)
+    turned = []
+    for g in grasps:
+        for a in yaws:
+            c, s_ = np.cos(a), np.sin(a)
+            Rz = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
+            turned.append(Grasp(g.rotation @ Rz, g.position, g.width, g.quality,
+                                dict(g.extras, yaw_turn=float(a))))
+    bad = (empty_grasps(turned, unit_grid, workspace, gripper)
+           | colliding_grasps(turned, unit_grid, workspace, gripper)).reshape(len(grasps), -1)
+    out = []
+    for i in range(len(grasps)):
+        ok = np.flatnonzero(~bad[i])
+        if len(ok):
+            out.append(turned[i * len(yaws) + int(ok[0])])
+    return out

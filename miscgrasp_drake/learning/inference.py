@@ -7,6 +7,8 @@ The grid convention is the network's ``NetConfig.input_convention`` (``"unit"``:
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 import torch
 
@@ -14,6 +16,35 @@ from miscgrasp_drake.geometry import Grasp, GripperSpec, Workspace
 from miscgrasp_drake.learning.base import GraspNetwork
 from miscgrasp_drake.learning.config import InputConvention, to_network_input
 from miscgrasp_drake.learning.detection import detect_grasps, gripper_band_dilation
+
+#: Intra-op threads the network runs with for detection (the process's setting is restored
+#: afterwards). PyTorch's CPU convolutions split their sums by thread count, so the same TSDF
+#: gives outputs that differ in the last bits between 1, 2, 3 … threads (measured on the
+#: released MISCGrasp: up to 1.8e-7 in quality and quaternions, every count different), and
+#: the simulated contact of the executed grasp amplifies that: the next scans and grasps of a
+#: round then differ. The thread count is process-global state that other code sets
+#: (``torch.set_num_threads`` in the training code, test modules, benchmark workers), so
+#: detection fixes its own — in the diagram (``GraspInference``) and in the benchmark
+#: (``NetworkPlanner``) alike. One thread also gives the same bits on machines with other core
+#: counts (the same CPU kind and PyTorch build assumed) and costs ≈ 0.25 s a scan at 40³.
+INFERENCE_THREADS = 1
+
+
+@contextlib.contextmanager
+def torch_threads(threads: int | None):
+    """Runs the block with ``threads`` intra-op PyTorch threads (None: as the process has
+    them), restoring the process's setting afterwards."""
+    if threads is None:
+        yield
+        return
+    before = torch.get_num_threads()
+    if before != threads:
+        torch.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        if torch.get_num_threads() != before:
+            torch.set_num_threads(before)
 
 
 def predict_volumes(net: GraspNetwork, tsdf_grid: np.ndarray | torch.Tensor, *,
@@ -58,7 +89,7 @@ def detect_gripper_grasps(quality: np.ndarray, rotation: np.ndarray, width: np.n
                           tsdf: np.ndarray, workspace: Workspace, *, threshold: float,
                           truncation_voxels: float, gripper: GripperSpec | None = None,
                           max_width: float | None = None, band_dilation: int | None = None,
-                          geometric_check: bool = False,
+                          geometric_check: bool = False, refine_yaw: bool = False,
                           max_grasps: int | None = None) -> list[Grasp]:
     """VGN's detection on ``predict_volumes``' output, sized for the gripper.
 
@@ -66,7 +97,9 @@ def detect_gripper_grasps(quality: np.ndarray, rotation: np.ndarray, width: np.n
     2F-85's widest grasps); the valid band up to one finger depth from the surface unless
     ``band_dilation`` is given (``detection.gripper_band_dilation``); with
     ``geometric_check``, grasps that close on nothing or collide are dropped
-    (``learning.grasp_checks``) before ``max_grasps`` is applied.
+    (``learning.grasp_checks``) before ``max_grasps`` is applied; with ``refine_yaw``, each
+    grasp is instead turned about its approach axis to the nearest closing yaw that passes
+    those checks (``grasp_checks.refine_yaw``), and dropped if none does.
     """
     gripper = gripper or GripperSpec()
     if band_dilation is None:
@@ -76,7 +109,12 @@ def detect_gripper_grasps(quality: np.ndarray, rotation: np.ndarray, width: np.n
                            tsdf=tsdf, threshold=threshold,
                            max_width=gripper.max_opening if max_width is None else max_width,
                            band_dilation=band_dilation,
-                           max_grasps=None if geometric_check else max_grasps)
+                           max_grasps=None if (geometric_check or refine_yaw) else max_grasps)
+    if refine_yaw:
+        from miscgrasp_drake.learning.grasp_checks import refine_yaw as _refine
+
+        return _refine(grasps[:4 * max_grasps] if max_grasps else grasps, tsdf, workspace,
+                       gripper)[:max_grasps]
     if geometric_check:
         from miscgrasp_drake.learning.grasp_checks import drop_failing_grasps
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import time
 
@@ -11,39 +10,9 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from miscgrasp_drake.geometry import Workspace
+from miscgrasp_drake.learning.inference import INFERENCE_THREADS, torch_threads
 
 logger = logging.getLogger(__name__)
-
-#: Intra-op threads the network runs with inside the diagram (the process's setting is
-#: restored afterwards). PyTorch's CPU convolutions split their sums by thread count, so the
-#: same TSDF gives outputs that differ in the last bits between 1, 2, 3 … threads (measured
-#: on the released MISCGrasp: up to 1.8e-7 in quality and quaternions, every count different),
-#: and the simulated contact of the executed grasp amplifies that: the next scans and grasps
-#: of a round then differ. The thread count is process-global state that other code sets
-#: (``torch.set_num_threads`` in the training code, test modules, benchmark workers), so the
-#: diagram fixes its own. One thread also gives the same bits on machines with other core
-#: counts (the same CPU kind and PyTorch build assumed) and costs ≈ 0.25 s a scan at 40³.
-INFERENCE_THREADS = 1
-
-
-@contextlib.contextmanager
-def torch_threads(threads: int | None):
-    """Runs the block with ``threads`` intra-op PyTorch threads (None: as the process has
-    them), restoring the process's setting afterwards."""
-    if threads is None:
-        yield
-        return
-    import torch
-
-    before = torch.get_num_threads()
-    if before != threads:
-        torch.set_num_threads(threads)
-    try:
-        yield
-    finally:
-        if torch.get_num_threads() != before:
-            torch.set_num_threads(before)
-
 
 class GraspDetections:
     """The output value: ranked grasps (best first) and the volumes behind them."""

@@ -8,8 +8,11 @@ scenes_per_batch: 4
 labels_per_scene: 128
 channels_last: false  # the release scripts turn it on for VGN only (it slows MISCGrasp)
 contrast_other_scenes: true
-lr_initial: 4.0e-5
-lr_max: 4.0e-4
+# The paper's 4e-4 peak is for ~265k steps; a run of a few thousand learns quality faster
+# at 1e-3 (VGN pilot on 140 scenes: quality loss 0.64 at step 350 vs 0.80 at 4e-4).
+lr_initial: 1.0e-4
+lr_max: 1.0e-3
+grad_clip: 1.0
 pct_start: 0.3
 contrast_weight: 0.5
 val_fraction: 0.05

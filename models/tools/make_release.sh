@@ -18,7 +18,7 @@ MISC_STEPS=${MISC_STEPS:-1300}
 VGN_STEPS=${VGN_STEPS:-5000}
 DATA=${DATA:-data}
 RUNS=${RUNS:-runs}
-TRAIN_DATA=${TRAIN_DATA:-$DATA/ap_pile,$DATA/ap_packed}
+TRAIN_DATA=${TRAIN_DATA:-$DATA/ap_pile,$DATA/ap_packed,$DATA/train_pile,$DATA/train_packed}
 export MISCGRASP_OBJECTS_ROOT="${MISCGRASP_OBJECTS_ROOT:-$(pwd)/../shared/objects}"
 
 generate() {  # $1 = pile | packed
