@@ -92,7 +92,11 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
         net: a grasp network to use instead of loading ``scenario.grasping.checkpoint``.
         planner: a callable (TSDF grid → ranked world-frame grasps) used instead of a network.
     """
-    from miscgrasp_drake.learning.checkpoint import load_network
+    from miscgrasp_drake.learning.checkpoint import (
+        PAPER_THRESHOLD,
+        checkpoint_threshold,
+        load_network,
+    )
 
     g = scenario.grasping
     if not g.cameras:
@@ -102,9 +106,15 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
     if missing:
         raise ScenarioError(f"grasping.cameras: unknown camera(s) {missing}; cameras: "
                             f"{sorted(scenario.cameras)}")
+    threshold = g.quality_threshold
     if net is None and planner is None:
-        net = load_network(resolve_checkpoint(g.checkpoint),
-                           device=check_device("grasping.device", g.device))
+        path = resolve_checkpoint(g.checkpoint)
+        net = load_network(path, device=check_device("grasping.device", g.device))
+        if threshold is None:
+            threshold, source = checkpoint_threshold(path)
+            logger.info("detection threshold %.2f: %s", threshold, source)
+    if threshold is None:
+        threshold = PAPER_THRESHOLD
     X_WT, ws = workspace_in_world(scenario)
     if net is not None and net.config.resolution != ws.resolution:
         raise ScenarioError(f"workspace.resolution {ws.resolution} ≠ the checkpoint's "
@@ -127,8 +137,9 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
             builder.Connect(station.GetOutputPort(ports.camera_port(pattern, cam)),
                             fusion.GetInputPort(fusion_port))
     inference = builder.AddNamedSystem("grasp_inference", GraspInference(
-        net, workspace=ws, threshold=g.quality_threshold, device=g.device, planner=planner,
-        geometric_check=g.geometric_grasp_check, truncation_voxels=g.truncation_voxels))
+        net, workspace=ws, threshold=threshold, device=g.device, planner=planner,
+        geometric_check=g.geometric_grasp_check, truncation_voxels=g.truncation_voxels,
+        refine_yaw=g.refine_yaw))
     builder.Connect(fusion.GetOutputPort("tsdf"), inference.GetInputPort("tsdf"))
     config = ExecutiveConfig(observe_joints=list(g.observe_joints),
                              place_position=list(g.place_position), force_limit=g.force_limit,

@@ -113,10 +113,15 @@ class GraspingConfig:
     cameras: list[str] = dc.field(default_factory=list)
     tsdf_backend: str = "open3d"
     truncation_voxels: float = 4.0
-    quality_threshold: float = 0.9
+    # Detection threshold; None: the checkpoint's calibrated one (learning.checkpoint
+    # .checkpoint_threshold), else the paper's 0.9.
+    quality_threshold: float | None = None
     # Skip detected grasps whose fingers would close on no object voxel of the TSDF or whose
     # gripper would enter one (learning/grasp_checks.py): not part of VGN's detection.
     geometric_grasp_check: bool = False
+    # Turn each detected grasp about its approach to the nearest closing yaw that passes
+    # those checks (learning.grasp_checks.refine_yaw): not part of VGN's detection.
+    refine_yaw: bool = False
     max_consecutive_failures: int = 2
     max_attempts: int = 12
     force_limit: float = 40.0
@@ -226,7 +231,8 @@ def validate_scenario(scenario: "Scenario") -> None:
     rng("simulation_duration", scenario.simulation_duration, lo=0)
     rng("workspace.size", ws.size, lo=0, lo_open=True)
     check_grid("workspace.resolution", ws.resolution, field="workspace.resolution")
-    rng("grasping.quality_threshold", g.quality_threshold, lo=0, hi=1)
+    if g.quality_threshold is not None:
+        rng("grasping.quality_threshold", g.quality_threshold, lo=0, hi=1)
     rng("grasping.truncation_voxels", g.truncation_voxels, lo=0, lo_open=True)
     rng("grasping.max_consecutive_failures", g.max_consecutive_failures, lo=1, integer=True)
     rng("grasping.max_attempts", g.max_attempts, lo=1, integer=True)

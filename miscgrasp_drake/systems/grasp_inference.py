@@ -59,12 +59,15 @@ class GraspInference(LeafSystem):
             ``detection.gripper_band_dilation`` (up to one finger depth from the surface).
         threads: PyTorch intra-op threads for the network (``INFERENCE_THREADS``; None: the
             process's current setting, whatever earlier code left it at).
+        refine_yaw: turn each grasp about its approach to the nearest closing yaw that
+            passes the geometric checks (``grasp_checks.refine_yaw``; not in VGN's detection).
     """
 
     def __init__(self, net, *, workspace: Workspace, threshold: float = 0.9,
                  device: str = "cpu", max_grasps: int | None = 32, planner=None,
                  geometric_check: bool = False, truncation_voxels: float = 4.0,
-                 band_dilation: int | None = None, threads: int | None = INFERENCE_THREADS):
+                 band_dilation: int | None = None, threads: int | None = INFERENCE_THREADS,
+                 refine_yaw: bool = False):
         super().__init__()
         # ``planner`` (tsdf grid → ranked grasps) replaces the network: baselines, tests.
         self._planner = planner
@@ -77,6 +80,7 @@ class GraspInference(LeafSystem):
         self._device = device
         self._max_grasps = max_grasps
         self._geometric_check = geometric_check
+        self._refine_yaw = refine_yaw
         self._truncation_voxels = truncation_voxels
         self._band_dilation = band_dilation
         self._threads = threads
@@ -107,6 +111,7 @@ class GraspInference(LeafSystem):
                                        truncation_voxels=self._truncation_voxels,
                                        band_dilation=self._band_dilation,
                                        geometric_check=self._geometric_check,
+                                       refine_yaw=self._refine_yaw,
                                        max_grasps=self._max_grasps)
         elapsed = time.perf_counter() - start
         logger.info("inference: %d grasps in %.0f ms (best q=%.3f)", len(grasps), 1000 * elapsed,
