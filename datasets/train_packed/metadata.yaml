@@ -1,0 +1,102 @@
+format: miscgrasp-datagen
+format_version: 1
+workspace_size: 0.4
+resolution: 40
+tsdf_convention: unit
+scene_type: packed
+seed: 0
+csv_columns:
+- scene_id
+- qx
+- qy
+- qz
+- qw
+- x
+- y
+- z
+- width
+- label
+- grasp_type
+- opening
+- extent
+- depth
+- yaw_index
+- outcome
+- outcomes
+- pruned
+- n_pruned
+- n_trials
+- proposal
+created: '2026-12-16T15:07:40'
+updated: '2026-12-16T16:03:33'
+versions:
+  miscgrasp_drake: 0.1.0
+  drake: 1.51.1
+  numpy: 2.4.6
+  open3d: 0.20.0
+  torch: 2.13.0+cpu
+  trimesh: 5.2.5
+  scipy: 1.17.1
+counts:
+  scenes: 12
+  grasps: 862
+  positives: 94
+  power: 645
+  pruned: 200
+  trials: 2396
+  negatives: 768
+  pinch: 217
+config:
+  scene_type: packed
+  object_sets:
+  - procedural
+  - vgn-packed-train
+  scale_mode: paper
+  poisson_mean: 4.0
+  min_objects: 2
+  max_objects: 12
+  settle_time: 1.5
+  num_scenes: 2500
+  seed: 0
+  workspace_size: 0.4
+  resolution: 40
+  truncation_voxels: 4.0
+  highres_resolution: 120
+  highres_truncation_voxels: 4.0
+  tsdf_backend: open3d
+  rig:
+    min_views: 6
+    max_views: 6
+    radius_range:
+    - 1.6
+    - 2.4
+    polar_range:
+    - 0.0
+    - 0.7853981633974483
+    target_height: 0.5
+    intrinsics: d435
+  grasp_points: 120
+  yaws: 6
+  depth_range:
+  - -0.1
+  - 1.1
+  normal_z_min: -0.1
+  antipodal_grasps: 0
+  surface_margin: 0.02
+  prune: true
+  prune_grid: train
+  prune_finger_samples: 2
+  prune_sweep_samples: 0
+  positives: 8
+  negatives: 64
+  stop_when_balanced: true
+  keep_all: false
+  pinch_width_fraction: 0.5
+  occupancy_points: 10000
+  save_depth: true
+  workers: 1
+  ray_address: null
+  objects_root: null
+  merge_every_s: 30.0
+  progress: false
+compact_format_version: 1
