@@ -23,6 +23,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from miscgrasp_drake import MODELS_DIR
 from miscgrasp_drake import station_ports as ports
+from miscgrasp_drake.atomic import atomic_write_text
 from miscgrasp_drake.errors import check_device
 from miscgrasp_drake.geometry import Workspace
 from miscgrasp_drake.robot_plant import make_parser, make_robot_plant
@@ -385,8 +386,6 @@ def run_demo(scenario: Scenario, out_dir: Path, *, seed: int = 0, objects: int =
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     html = out_dir / "demo.html"
-    tmp = html.with_name(".demo.html.tmp")
-    tmp.write_text(with_story_overlay(meshcat.StaticHtml(), title, table))
-    tmp.replace(html)
+    atomic_write_text(html, with_story_overlay(meshcat.StaticHtml(), title, table))
     print(f"wrote {html} (Meshcat recording: open it in a browser)")
     return result

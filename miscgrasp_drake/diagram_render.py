@@ -6,6 +6,7 @@ import shutil
 import subprocess
 from pathlib import Path
 
+from miscgrasp_drake.atomic import atomic_write_path
 from miscgrasp_drake.scenario import load_scenario
 from miscgrasp_drake.station import make_station
 
@@ -28,7 +29,6 @@ def render_scenario_diagram(scenario_file: Path, out: Path, *, depth: int = 1) -
     if exe is None:
         raise RuntimeError("Graphviz 'dot' not found: install the Debian package 'graphviz' "
                            "or write a .dot file")
-    tmp = out.with_name(out.name + ".tmp")
-    subprocess.run([exe, f"-T{fmt}", "-o", str(tmp)], input=dot.encode(), check=True)
-    tmp.replace(out)
+    atomic_write_path(out, lambda tmp: subprocess.run([exe, f"-T{fmt}", "-o", str(tmp)],
+                                                      input=dot.encode(), check=True))
     return out

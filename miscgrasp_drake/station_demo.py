@@ -21,6 +21,7 @@ from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from miscgrasp_drake import MODELS_DIR
+from miscgrasp_drake.atomic import atomic_write_text
 from miscgrasp_drake.scenario import Scenario
 from miscgrasp_drake.station import get_plant, make_station
 from miscgrasp_drake.systems.ur5_motion import UR5_HOME, Ur5Kinematics, joint_trajectory
@@ -164,8 +165,6 @@ def run_station_demo(scenario: Scenario, out_dir: Path) -> PickResult:
     meshcat = make_meshcat()  # localhost unless MISCGRASP_MESHCAT_HOST says
     result = run_scripted_pick(scenario, meshcat=meshcat)
     html = out_dir / "station_demo.html"
-    tmp = html.with_suffix(".html.tmp")
-    tmp.write_text(meshcat.StaticHtml())
-    tmp.replace(html)
+    atomic_write_text(html, meshcat.StaticHtml())
     render_depth_png(scenario, "scene_camera", out_dir / "scene_camera_depth.png")
     return result

@@ -31,7 +31,6 @@ import json
 import logging
 import multiprocessing
 import os
-import tempfile
 import time
 from pathlib import Path
 from typing import Protocol
@@ -39,6 +38,7 @@ from typing import Protocol
 import numpy as np
 from tqdm.auto import tqdm
 
+from miscgrasp_drake.atomic import atomic_write, atomic_write_text
 from miscgrasp_drake.benchmark.experiments import ExperimentConfig, resolve_object_set
 from miscgrasp_drake.benchmark.planners import (
     Observation,
@@ -128,24 +128,11 @@ class RoundLog:
         return cls(**d)
 
     def save(self, path: str | Path) -> Path:
-        return _atomic_write_text(Path(path), json.dumps(self.to_dict(), indent=1))
+        return atomic_write_text(path, json.dumps(self.to_dict(), indent=1))
 
     @classmethod
     def load(cls, path: str | Path) -> RoundLog:
         return cls.from_dict(json.loads(Path(path).read_text()))
-
-
-def _atomic_write_text(path: Path, text: str) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
 
 
 # -- the loop ----------------------------------------------------------------------------------
@@ -462,7 +449,7 @@ def run_experiment(planner, experiment: ExperimentConfig, out_dir: str | Path, *
                                    f"planner ({_differences(old, new, keys)}); use a new "
                                    f"output folder (--out or --name)")
     else:
-        _atomic_write_text(meta_file, json.dumps(meta, indent=1))
+        atomic_write_text(meta_file, json.dumps(meta, indent=1))
     todo = [i for i in range(n) if not round_path(out, i).is_file()]
     if len(todo) < n:
         logger.info("%s: resuming, %d of %d rounds already done", out, n - len(todo), n)
@@ -534,10 +521,9 @@ def write_tables(logs: list[RoundLog], out_dir: str | Path) -> None:
         if not rows:
             continue
         cols = cols or list(rows[0])
-        path = out / name
-        tmp = path.with_name(f".{name}.tmp{os.getpid()}")
-        with open(tmp, "w", newline="") as f:
+
+        def write_csv(f, cols=cols, rows=rows):
             w = csv.DictWriter(f, fieldnames=cols)
             w.writeheader()
             w.writerows(rows)
-        os.replace(tmp, path)
+        atomic_write(out / name, write_csv)

@@ -30,12 +30,13 @@ import dataclasses as dc
 import json
 import logging
 import multiprocessing
-import os
 import time
 from pathlib import Path
 
 import numpy as np
 from tqdm.auto import tqdm
+
+from miscgrasp_drake.atomic import atomic_write_text
 
 logger = logging.getLogger(__name__)
 
@@ -239,9 +240,7 @@ def run_egad_classes(config: EgadClassConfig, out_dir: str | Path, *,
 
     def done(k: int, r: ObjectDifficulty) -> None:
         results[k] = r
-        tmp = work / f".{r.name}.{tag}.tmp"
-        tmp.write_text(json.dumps(dc.asdict(r)))
-        os.replace(tmp, work / f"{r.name}.{tag}.json")
+        atomic_write_text(work / f"{r.name}.{tag}.json", json.dumps(dc.asdict(r)))
         bar.update()
 
     bar = tqdm(total=len(entries), initial=len(entries) - len(todo), desc="egad difficulty",

@@ -11,7 +11,7 @@ Layout (read by ``learning.dataset.GraspDataset``, the "project" layout)::
     DIR/labels/<id>.csv        the scene's label rows: written last, the completion marker
     DIR/skipped/<id>.json      a skipped scene's reason: its completion marker
 
-Every file is written to a temp name and ``os.replace``d into place, so a kill (even
+Every file is written with :func:`miscgrasp_drake.atomic.atomic_write`, so a kill (even
 ``kill -9``) leaves whole files or none. A scene counts as done only once its marker exists;
 files of unfinished scenes are simply rewritten (identically: same seed) on resume.
 ``grasps.csv`` is re-merged from the markers, atomically, every ``merge_every_s`` and at the
@@ -25,14 +25,12 @@ import datetime
 import io
 import json
 import logging
-import os
-import tempfile
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import yaml
 
+from miscgrasp_drake.atomic import atomic_write  # re-exported: datagen.compact imports it here
 from miscgrasp_drake.datagen.config import DataGenConfig
 from miscgrasp_drake.datagen.pipeline import EXTRA_COLUMNS, SceneResult
 from miscgrasp_drake.errors import UserError
@@ -47,22 +45,6 @@ FORMAT_VERSION = 1
 
 class ConfigMismatchError(UserError, RuntimeError):
     """The directory holds a dataset generated with another config."""
-
-
-def atomic_write(path: Path, write: Callable[[object], None], mode: str = "w") -> Path:
-    """Calls ``write(file)`` on a temp file next to ``path``, then renames it into place."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, mode) as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
 
 
 def _rows_csv(rows: list[dict], header: bool) -> str:

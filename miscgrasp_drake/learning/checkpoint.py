@@ -19,8 +19,6 @@ from __future__ import annotations
 
 import json
 import logging
-import os
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +26,8 @@ import torch
 from safetensors import SafetensorError, safe_open
 from safetensors.torch import save_file
 
+# ``atomic_write`` here takes a path-writer (re-exported: learning.train and the release tool).
+from miscgrasp_drake.atomic import atomic_write_path as atomic_write
 from miscgrasp_drake.errors import UserError
 from miscgrasp_drake.learning.base import GraspNetwork
 from miscgrasp_drake.learning.config import NetConfig
@@ -42,20 +42,6 @@ LATEST = "latest.json"
 
 class CheckpointError(UserError, RuntimeError):
     """A checkpoint that is malformed, does not match its config, or is not allowed."""
-
-
-def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
-    """Write through a temporary file in the same directory, fsync, then rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    try:
-        write(tmp)
-        with open(tmp, "rb+") as f:
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
 
 
 def save_checkpoint(run_dir: str | Path, net: GraspNetwork, *, step: int,

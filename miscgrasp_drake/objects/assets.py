@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from miscgrasp_drake.atomic import atomic_write_path
 from miscgrasp_drake.errors import UserError
 
 log = logging.getLogger(__name__)
@@ -660,9 +661,8 @@ def _ensure_visual_normals(visual: Path) -> None:
         if any(line.startswith("vn ") for line in f):
             return
     mesh = trimesh.load(visual, force="mesh", process=False)
-    tmp = visual.with_name(f".{visual.name}.tmp{os.getpid()}")
-    mesh.export(tmp, file_type="obj", include_normals=True, include_texture=False)
-    os.replace(tmp, visual)
+    atomic_write_path(visual, lambda tmp: mesh.export(tmp, file_type="obj", include_normals=True,
+                                                      include_texture=False))
 
 
 def import_object(

@@ -15,12 +15,13 @@ than the opening on some sides and graspable only across their narrow side.
 from __future__ import annotations
 
 import logging
-import os
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import trimesh
+
+from miscgrasp_drake.atomic import atomic_write_text
 
 log = logging.getLogger(__name__)
 
@@ -194,9 +195,7 @@ def _pieces_obj(pieces: list[trimesh.Trimesh]) -> str:
 def _write_if_changed(path: Path, text: str) -> None:
     if path.is_file() and path.read_text() == text:
         return
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)  # atomic: readers never see a partial file
+    atomic_write_text(path, text)  # readers never see a partial file
 
 
 def write_procedural_set(cache_dir: str | Path | None = None) -> list[Path]:

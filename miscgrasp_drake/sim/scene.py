@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import dataclasses as dc
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from miscgrasp_drake.atomic import atomic_write_text
 
 SCENE_FORMAT_VERSION = 1
 
@@ -70,13 +70,7 @@ class SceneDescription:
 
     def save(self, path: str | Path) -> Path:
         """Writes the JSON atomically (a temp file renamed into place)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        with os.fdopen(fd, "w") as f:
-            f.write(self.to_json())
-        os.replace(tmp, path)
-        return path
+        return atomic_write_text(path, self.to_json())
 
     @classmethod
     def load(cls, path: str | Path) -> SceneDescription:

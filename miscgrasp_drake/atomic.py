@@ -1,0 +1,70 @@
+"""Atomic file writes: the one definition every writer of the package uses.
+
+A file is written to a temp name next to its destination (``.<name>.<pid>-<token>.tmp``, so
+``glob(".*.tmp")`` finds leftovers of a killed process), fsynced, and ``os.replace``d into
+place: readers, and a kill (even ``kill -9``), see the whole old file, the whole new one, or
+no file; never a partial one. The temp file is removed on any failure. Missing parent
+folders are created. Files get the usual permissions (``0o666`` less the umask).
+
+Standard library only: ``learning`` (Drake-free) and every other layer may import it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import secrets
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import IO, Any
+
+__all__ = ["atomic_path", "atomic_write", "atomic_write_bytes", "atomic_write_path",
+           "atomic_write_text"]
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """Yields a fresh (empty, exclusively created) temp path next to ``path``; on a clean
+    exit fsyncs it and renames it onto ``path``, on an exception removes it."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    while True:
+        tmp = path.with_name(f".{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp")
+        try:
+            os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+            break
+        except FileExistsError:  # pragma: no cover - 32 random bits collided
+            continue
+    try:
+        yield tmp
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def atomic_write(path: str | Path, write: Callable[[IO[Any]], object], mode: str = "w") -> Path:
+    """Calls ``write(file)`` on the temp file opened with ``mode`` ("w" text, "wb" binary),
+    then renames it onto ``path``. Returns ``path``."""
+    path = Path(path)
+    with atomic_path(path) as tmp, open(tmp, mode) as f:
+        write(f)
+    return path
+
+
+def atomic_write_path(path: str | Path, write: Callable[[Path], object]) -> Path:
+    """Calls ``write(temp_path)`` (for writers that take a path: safetensors, ``torch.save``,
+    ``savefig``, a subprocess), then renames the temp file onto ``path``. Returns ``path``."""
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        write(tmp)
+    return path
+
+
+def atomic_write_text(path: str | Path, text: str) -> Path:
+    return atomic_write(path, lambda f: f.write(text))
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
+    return atomic_write(path, lambda f: f.write(data), mode="wb")
