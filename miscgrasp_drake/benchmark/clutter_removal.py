@@ -49,6 +49,7 @@ from miscgrasp_drake.benchmark.planners import (
 from miscgrasp_drake.errors import MissingDependencyError, UserError
 from miscgrasp_drake.geometry import Grasp, Workspace
 from miscgrasp_drake.objects.registry import ObjectSet
+from miscgrasp_drake.seeds import derive_seed
 from miscgrasp_drake.sim.scene import SceneDescription
 from miscgrasp_drake.sim.scenes import SceneError, build_scene
 from miscgrasp_drake.sim.trial import TrialResult, execute_grasp
@@ -60,9 +61,8 @@ END_CLEARED, END_NO_GRASP, END_FAILURES, END_MAX_ATTEMPTS = (
     "cleared", "no_grasp", "max_failures", "max_attempts")
 
 
-def round_seed(run_seed: int, round_index: int) -> int:
-    """The scene seed of round ``round_index`` of a run (planner- and worker-independent)."""
-    return int(np.random.SeedSequence([int(run_seed), int(round_index)]).generate_state(1)[0])
+#: The scene seed of round ``round_index`` of a run (planner- and worker-independent).
+round_seed = derive_seed
 
 
 # -- logs --------------------------------------------------------------------------------------

@@ -29,6 +29,7 @@ from miscgrasp_drake.datagen.config import DataGenConfig
 from miscgrasp_drake.datagen.occupancy import sample_occupancy
 from miscgrasp_drake.geometry import Grasp, GripperSpec, Workspace
 from miscgrasp_drake.geometry.keypoints import tsdf_collision_mask
+from miscgrasp_drake.seeds import derive_seed as scene_seed  # the seed of scene i
 
 logger = logging.getLogger(__name__)
 
@@ -53,11 +54,6 @@ class SceneResult:
     arrays: dict = dc.field(default_factory=dict)  # the scene's .npz content
     rows: list = dc.field(default_factory=list)  # label dicts, VGN columns then EXTRA_COLUMNS
     stats: dict = dc.field(default_factory=dict)
-
-
-def scene_seed(run_seed: int, index: int) -> int:
-    """The seed of scene ``index``: a function of (run seed, index) only."""
-    return int(np.random.SeedSequence([int(run_seed), int(index)]).generate_state(1)[0])
 
 
 def scene_id(config: DataGenConfig, index: int) -> str:
