@@ -91,7 +91,8 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
         scene, assets: the objects on the table (workspace frame), e.g. from
             ``sim.scenes.build_scene``.
         net: a grasp network to use instead of loading ``scenario.grasping.checkpoint``.
-        planner: a callable (TSDF grid → ranked world-frame grasps) used instead of a network.
+        planner: a ``planning.Planner`` (observation → ranked world-frame grasps, e.g.
+            ``planning.TopDownPlanner``) used instead of a network.
     """
     from miscgrasp_drake.learning.checkpoint import (
         PAPER_THRESHOLD,

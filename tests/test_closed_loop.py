@@ -14,11 +14,10 @@ from miscgrasp_drake.closed_loop import (
     format_round,
     resolve_checkpoint,
     run_declutter_round,
-    workspace_in_world,
 )
 from miscgrasp_drake.geometry import Workspace
-from miscgrasp_drake.learning.heuristics import top_down_planner
 from miscgrasp_drake.objects.registry import load_object_set
+from miscgrasp_drake.planning import TopDownPlanner
 from miscgrasp_drake.scenario import ScenarioError, load_scenario
 from miscgrasp_drake.sim.scenes import SceneConfig, build_scene
 from miscgrasp_drake.systems.grasp_executive import (
@@ -29,6 +28,11 @@ from miscgrasp_drake.systems.grasp_executive import (
 
 SCENARIO = DIAGRAMS_DIR / "sim_ur5_robotiq.yaml"
 S, M, D = AttemptOutcome.SUCCESS, AttemptOutcome.MISS, AttemptOutcome.DROPPED
+
+#: The benchmark's top-down heuristic as the diagram's plumbing check: one grasp, the palm
+#: 1 cm above the highest surface voxel whatever its normal, the fingertips clear of the table
+#: (the former ``learning.heuristics.top_down_planner``, grasp for grasp).
+TOP_DOWN = TopDownPlanner(depth=0.01, max_grasps=1, min_normal_z=-1.0, table_clearance=0.005)
 
 
 def test_policy_retries_after_a_failure_and_resets_the_streak():
@@ -86,10 +90,9 @@ def test_unknown_fusion_camera_is_named():
 def test_closed_loop_removes_objects_with_a_top_down_planner():
     """The whole UR5 diagram (fusion → planner → executive → station) clears objects."""
     scenario = load_scenario(SCENARIO)
-    _, ws = workspace_in_world(scenario)
     scene, assets = build_scene(load_object_set("procedural"),
                                 SceneConfig(scene_type="pile", fixed_count=3), seed=0)
-    result = run_declutter_round(scenario, scene, assets, planner=top_down_planner(ws),
+    result = run_declutter_round(scenario, scene, assets, planner=TOP_DOWN,
                                  max_sim_time=60.0)
     assert result.objects == 3
     assert result.removed >= 1, result
@@ -166,7 +169,6 @@ def test_a_diverging_simulation_ends_the_round_with_a_named_reason(monkeypatch):
     from pydrake.systems.analysis import Simulator
 
     scenario = load_scenario(SCENARIO)
-    _, ws = workspace_in_world(scenario)
     scene, assets = build_scene(load_object_set("procedural"),
                                 SceneConfig(scene_type="pile", fixed_count=3), seed=0)
     advance = Simulator.AdvanceTo
@@ -178,7 +180,7 @@ def test_a_diverging_simulation_ends_the_round_with_a_named_reason(monkeypatch):
         return advance(self, t)
 
     monkeypatch.setattr(Simulator, "AdvanceTo", diverge_after_12s)
-    result = run_declutter_round(scenario, scene, assets, planner=top_down_planner(ws),
+    result = run_declutter_round(scenario, scene, assets, planner=TOP_DOWN,
                                  max_sim_time=60.0)
     assert result.stop_reason == "SIMULATION_DIVERGED"
     assert result.sim_time == pytest.approx(12.0)

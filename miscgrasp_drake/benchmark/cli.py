@@ -40,7 +40,7 @@ _PROTOCOLS = ("paper", "giga")  # experiments.PROTOCOLS (not imported: it pulls 
 
 
 def _planner(args):
-    from miscgrasp_drake.benchmark.planners import TopDownPlanner, network_planner
+    from miscgrasp_drake.planning import TopDownPlanner, network_planner
 
     if args.checkpoint and args.planner:
         raise UserError("give --checkpoint PATH or --planner, not both")
@@ -94,7 +94,7 @@ def _experiment(args):
 def _evaluate(args) -> int:
     from miscgrasp_drake.benchmark.clutter_removal import run_experiment
     from miscgrasp_drake.benchmark.metrics import summarize
-    from miscgrasp_drake.benchmark.planners import planner_name
+    from miscgrasp_drake.planning import planner_name
 
     planner, exp = _planner(args), _experiment(args)
     out = Path(args.out) / exp.name / (args.name or planner_name(planner))

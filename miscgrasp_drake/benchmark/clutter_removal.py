@@ -40,15 +40,15 @@ from tqdm.auto import tqdm
 
 from miscgrasp_drake.atomic import atomic_write, atomic_write_text
 from miscgrasp_drake.benchmark.experiments import ExperimentConfig, resolve_object_set
-from miscgrasp_drake.benchmark.planners import (
+from miscgrasp_drake.errors import MissingDependencyError, UserError
+from miscgrasp_drake.geometry import Grasp, Workspace
+from miscgrasp_drake.objects.registry import ObjectSet
+from miscgrasp_drake.planning import (
     Observation,
     planner_name,
     planner_resolution,
     planner_truncation,
 )
-from miscgrasp_drake.errors import MissingDependencyError, UserError
-from miscgrasp_drake.geometry import Grasp, Workspace
-from miscgrasp_drake.objects.registry import ObjectSet
 from miscgrasp_drake.seeds import derive_seed
 from miscgrasp_drake.sim.scene import SceneDescription
 from miscgrasp_drake.sim.scenes import SceneError, build_scene

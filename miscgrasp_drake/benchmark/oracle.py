@@ -36,8 +36,8 @@ import time
 
 import numpy as np
 
-from miscgrasp_drake.benchmark.planners import Observation
 from miscgrasp_drake.geometry import Grasp, GripperSpec
+from miscgrasp_drake.planning import Observation
 from miscgrasp_drake.sim.trial import Outcome
 
 logger = logging.getLogger(__name__)

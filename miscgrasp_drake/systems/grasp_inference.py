@@ -1,4 +1,5 @@
-"""``GraspInference``: a TSDF in, ranked world-frame grasps out, from a checkpoint."""
+"""``GraspInference``: a TSDF in, ranked world-frame grasps out, from a planner
+(``miscgrasp_drake.planning``: a network's ``NetworkPlanner`` or any other)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from miscgrasp_drake.geometry import Workspace
-from miscgrasp_drake.learning.inference import INFERENCE_THREADS, torch_threads
+from miscgrasp_drake.learning.inference import INFERENCE_THREADS
+from miscgrasp_drake.planning import NetworkPlanner, observation_from_tsdf
 
 logger = logging.getLogger(__name__)
 
@@ -28,7 +30,8 @@ class GraspDetections:
 
 
 class GraspInference(LeafSystem):
-    """Runs a grasp network on the TSDF and detects grasps (VGN's detection).
+    """Runs a planner on the TSDF's observation: by default a grasp network with VGN's
+    detection (``planning.NetworkPlanner``, the benchmark's network path).
 
     .. pydrake_system::
 
@@ -41,13 +44,16 @@ class GraspInference(LeafSystem):
 
     ``tsdf`` is the N³ grid of ``TsdfFusion`` (VGN's [0, 1] convention, the workspace's axes);
     ``grasps`` is a ``GraspDetections`` (world-frame ``Grasp`` list, best first, plus the
-    planning time); ``quality`` is the smoothed N³ quality volume (for display). The network
-    runs only when the TSDF changes (Drake caches the output on its input), with a fixed
-    number of PyTorch threads (``threads``), so the grasps do not depend on what earlier code
-    set the process's thread count to.
+    planning time); ``quality`` is the smoothed N³ quality volume (for display; a planner
+    without volumes leaves it at zeros). The planner runs only when the TSDF changes (Drake
+    caches the output on its input); the network with a fixed number of PyTorch threads
+    (``threads``), so the grasps do not depend on what earlier code set the process's thread
+    count to. The planner sees ``planning.observation_from_tsdf`` of the input: the grid,
+    its surface voxels with gradient normals, and the world-placed workspace.
 
     Args:
-        net: a grasp network (``learning.checkpoint.load_network``).
+        net: a grasp network (``learning.checkpoint.load_network``); ignored with
+            ``planner``.
         workspace: the TSDF's placement in the world (origin = lower corner).
         threshold: detection threshold on quality (VGN: 0.9).
         device: torch device for the network.
@@ -61,6 +67,9 @@ class GraspInference(LeafSystem):
             process's current setting, whatever earlier code left it at).
         refine_yaw: turn each grasp about its approach to the nearest closing yaw that
             passes the geometric checks (``grasp_checks.refine_yaw``; not in VGN's detection).
+        planner: a ``planning.Planner`` (observation → ranked grasps) used instead of the
+            network: baselines (``planning.TopDownPlanner``), tests. A planner with a
+            ``detect(obs) -> (grasps, quality)`` method also fills ``quality``.
     """
 
     def __init__(self, net, *, workspace: Workspace, threshold: float = 0.9,
@@ -69,21 +78,16 @@ class GraspInference(LeafSystem):
                  band_dilation: int | None = None, threads: int | None = INFERENCE_THREADS,
                  refine_yaw: bool = False):
         super().__init__()
-        # ``planner`` (tsdf grid → ranked grasps) replaces the network: baselines, tests.
+        if planner is None:
+            if net.config.resolution != workspace.resolution:
+                raise ValueError(f"network resolution {net.config.resolution} ≠ TSDF "
+                                 f"resolution {workspace.resolution}")
+            planner = NetworkPlanner.from_network(
+                net, threshold=threshold, device=device, max_grasps=max_grasps,
+                geometric_check=geometric_check, truncation_voxels=truncation_voxels,
+                band_dilation=band_dilation, threads=threads, refine_yaw=refine_yaw)
         self._planner = planner
-        if planner is None and net.config.resolution != workspace.resolution:
-            raise ValueError(f"network resolution {net.config.resolution} ≠ TSDF resolution "
-                             f"{workspace.resolution}")
-        self._net = net
         self._workspace = workspace
-        self._threshold = threshold
-        self._device = device
-        self._max_grasps = max_grasps
-        self._geometric_check = geometric_check
-        self._refine_yaw = refine_yaw
-        self._truncation_voxels = truncation_voxels
-        self._band_dilation = band_dilation
-        self._threads = threads
         n = workspace.resolution
         self.DeclareAbstractInputPort("tsdf", AbstractValue.Make(np.zeros((n, n, n), np.float32)))
         self.DeclareAbstractOutputPort("grasps", lambda: AbstractValue.Make(GraspDetections()),
@@ -94,25 +98,15 @@ class GraspInference(LeafSystem):
 
     def detect(self, tsdf: np.ndarray) -> GraspDetections:
         """The pure computation behind the ``grasps`` port."""
-        from miscgrasp_drake.learning.inference import detect_gripper_grasps, predict_volumes
-
         start = time.perf_counter()
         tsdf = np.asarray(tsdf, np.float32)
         if not np.any(tsdf > 0):
             return GraspDetections([], np.zeros_like(tsdf), 0.0)
-        if self._planner is not None:
-            grasps = list(self._planner(tsdf))
-            return GraspDetections(grasps, None, time.perf_counter() - start)
-        with torch_threads(self._threads):
-            quality, rotation, width = predict_volumes(self._net, tsdf, device=self._device)
-        # The same detection as the benchmark's NetworkPlanner.
-        grasps = detect_gripper_grasps(quality, rotation, width, tsdf, self._workspace,
-                                       threshold=self._threshold,
-                                       truncation_voxels=self._truncation_voxels,
-                                       band_dilation=self._band_dilation,
-                                       geometric_check=self._geometric_check,
-                                       refine_yaw=self._refine_yaw,
-                                       max_grasps=self._max_grasps)
+        obs = observation_from_tsdf(tsdf, self._workspace)
+        if hasattr(self._planner, "detect"):
+            grasps, quality = self._planner.detect(obs)
+        else:
+            grasps, quality = list(self._planner(obs)), None
         elapsed = time.perf_counter() - start
         logger.info("inference: %d grasps in %.0f ms (best q=%.3f)", len(grasps), 1000 * elapsed,
                     grasps[0].quality if grasps else float("nan"))

@@ -1,0 +1,58 @@
+"""The one planner contract (planning.py): the diagram's observation of a TSDF, the top-down
+heuristic, and the benchmark's re-exports."""
+
+import numpy as np
+
+from miscgrasp_drake.geometry import GripperSpec, Workspace
+from miscgrasp_drake.planning import (
+    Observation,
+    Planner,
+    TopDownPlanner,
+    observation_from_tsdf,
+    tsdf_surface,
+)
+
+
+def _ball_tsdf(ws: Workspace, centre, radius) -> np.ndarray:
+    c = (np.arange(ws.resolution) + 0.5) * ws.voxel_size
+    x, y, z = np.meshgrid(c, c, c, indexing="ij")
+    d = np.sqrt((x - centre[0]) ** 2 + (y - centre[1]) ** 2 + (z - centre[2]) ** 2) - radius
+    return np.clip(0.5 + 0.5 * d / (4 * ws.voxel_size), 0.0, 1.0).astype(np.float32)
+
+
+def test_tsdf_surface_points_lie_on_the_zero_crossing_with_outward_normals():
+    ws = Workspace(origin=(0.3, -0.2, 0.1), size=0.3, resolution=40)
+    centre, r = np.array([0.15, 0.15, 0.05]), 0.04
+    points, normals = tsdf_surface(_ball_tsdf(ws, centre, r), ws)
+    assert len(points) > 100
+    radial = points - (centre + ws.origin)
+    dist = np.linalg.norm(radial, axis=1)
+    assert np.all(np.abs(dist - r) <= ws.voxel_size)  # the last voxels before the surface
+    assert np.allclose(np.linalg.norm(normals, axis=1), 1.0)
+    assert np.all(np.sum(normals * radial / dist[:, None], axis=1) > 0.9)
+    assert tsdf_surface(np.zeros((40, 40, 40), np.float32), ws)[0].shape == (0, 3)
+
+
+def test_top_down_grasps_the_top_of_the_ball_and_keeps_the_fingertips_off_the_table():
+    ws = Workspace(origin=(0.3, -0.2, 0.1), size=0.3, resolution=40)
+    obs = observation_from_tsdf(_ball_tsdf(ws, (0.15, 0.15, 0.05), 0.04), ws)
+    assert isinstance(obs, Observation) and isinstance(TopDownPlanner(), Planner)
+    grasps = TopDownPlanner()(obs)
+    assert 1 <= len(grasps) <= 10 and grasps[0].quality == 1.0
+    assert [g.quality for g in grasps] == sorted((g.quality for g in grasps), reverse=True)
+    top = obs.points[np.argmax(obs.points[:, 2])]
+    assert np.allclose(grasps[0].position, top + [0, 0, 0.02])
+    assert np.allclose(grasps[0].rotation, np.diag([1.0, -1.0, -1.0]))
+    # A low object: the palm stops finger depth + clearance above the table (workspace floor).
+    low = observation_from_tsdf(_ball_tsdf(ws, (0.15, 0.15, 0.015), 0.015), ws)
+    g = TopDownPlanner(depth=0.01, max_grasps=1, table_clearance=0.005)(low)[0]
+    assert g.position[2] == np.float64(0.1 + GripperSpec().finger_depth + 0.005)
+
+
+def test_benchmark_planners_re_exports_the_planning_module():
+    from miscgrasp_drake import planning
+    from miscgrasp_drake.benchmark import planners
+
+    for name in ("Observation", "TopDownPlanner", "NetworkPlanner", "FunctionPlanner",
+                 "network_planner", "planner_name"):
+        assert getattr(planners, name) is getattr(planning, name)
