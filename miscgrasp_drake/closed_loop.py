@@ -108,15 +108,14 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
     if missing:
         raise ScenarioError(f"grasping.cameras: unknown camera(s) {missing}; cameras: "
                             f"{sorted(scenario.cameras)}")
-    threshold = g.quality_threshold
     if net is None and planner is None:
-        path = resolve_checkpoint(g.checkpoint)
-        net = load_network(path, device=check_device("grasping.device", g.device))
-        if threshold is None:
-            threshold, source = checkpoint_threshold(path)
-            logger.info("detection threshold %.2f: %s", threshold, source)
+        net = load_network(resolve_checkpoint(g.checkpoint),
+                           device=check_device("grasping.device", g.device))
+    threshold = g.quality_threshold
     if threshold is None:
-        threshold = PAPER_THRESHOLD
+        threshold, source = (checkpoint_threshold(net) if net is not None
+                             else (PAPER_THRESHOLD, "paper default"))
+        logger.info("detection threshold %.2f: %s", threshold, source)
     X_WT, ws = workspace_in_world(scenario)
     if net is not None and net.config.resolution != ws.resolution:
         raise ScenarioError(f"workspace.resolution {ws.resolution} ≠ the checkpoint's "

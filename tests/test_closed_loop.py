@@ -199,11 +199,14 @@ def test_released_checkpoint_removes_objects_in_the_closed_loop():
     """The main job with the released MISCGrasp checkpoint (whatever the scenario names:
     ``grasping.checkpoint``) on six 3-object piles: objects removed by successful grasps in
     at least RELEASE_MIN_ROUNDS rounds, by the protocol's rules."""
-    from miscgrasp_drake.learning.checkpoint import load_network
+    from miscgrasp_drake.learning.checkpoint import checkpoint_threshold, load_network
 
     scenario = load_scenario(SCENARIO)
     net = load_network(resolve_checkpoint(scenario.grasping.checkpoint),
                        device=scenario.grasping.device)
+    threshold = (scenario.grasping.quality_threshold
+                 if scenario.grasping.quality_threshold is not None
+                 else checkpoint_threshold(net)[0])
     results = []
     for seed in RELEASE_SEEDS:
         scene, assets = build_scene(load_object_set("procedural"),
@@ -212,8 +215,7 @@ def test_released_checkpoint_removes_objects_in_the_closed_loop():
         assert result.objects == len(scene.active_objects) >= 1  # a pile may lose one
         assert result.stop_reason in ("WORKSPACE_CLEAR", "FAILURE_LIMIT", "NO_GRASP"), result
         assert result.removed <= result.successes, result
-        assert all(a["quality"] is None or a["quality"] >= scenario.grasping.quality_threshold
-                   for a in result.attempts)
+        assert all(a["quality"] is None or a["quality"] >= threshold for a in result.attempts)
         results.append(result)
     rounds = sum(r.removed >= 1 for r in results)
     summary = [(r.removed, r.fallen, [a["outcome"] for a in r.attempts]) for r in results]

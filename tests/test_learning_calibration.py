@@ -44,6 +44,11 @@ def test_checkpoint_threshold_reads_the_header_or_falls_back(tmp_path):
         {"threshold": 0.65, "method": "max F0.5 on validation labels"})})
     t, source = checkpoint_threshold(cal)
     assert t == 0.65 and "F0.5" in source
+    # The threshold travels with the loaded network (the diagram gets a network, not a path).
+    from miscgrasp_drake.learning.checkpoint import load_network
+
+    assert checkpoint_threshold(load_network(cal))[0] == 0.65
+    assert checkpoint_threshold(load_network(plain))[0] == PAPER_THRESHOLD
     bad = tmp_path / "bad.safetensors"
     save_file(tensors, str(bad), metadata={**meta, "detection_calibration": json.dumps(
         {"threshold": 1.5})})

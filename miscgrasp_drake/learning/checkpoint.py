@@ -180,9 +180,11 @@ def detection_calibration(path: str | Path) -> dict[str, Any] | None:
 PAPER_THRESHOLD = 0.9
 
 
-def checkpoint_threshold(path: str | Path) -> tuple[float, str]:
-    """(threshold, where it came from) for detection with checkpoint ``path``."""
-    cal = detection_calibration(path)
+def checkpoint_threshold(path_or_net) -> tuple[float, str]:
+    """(threshold, where it came from) for detection with a checkpoint path or a network
+    from ``load_network``."""
+    cal = (getattr(path_or_net, "detection_calibration", None)
+           if isinstance(path_or_net, torch.nn.Module) else detection_calibration(path_or_net))
     if cal is None:
         return PAPER_THRESHOLD, "paper default (the checkpoint carries no calibration)"
     return cal["threshold"], f"calibrated ({cal.get('method', 'unknown method')})"
@@ -208,6 +210,8 @@ def load_network(path: str | Path, device: str | torch.device = "cpu") -> GraspN
     config, _, _, tensors = read_checkpoint(path)
     net = build_network(config)
     load_state_checked(net, tensors, str(path))
+    # The calibrated detection threshold travels with the loaded network (None: none).
+    net.detection_calibration = detection_calibration(path)
     return net.to(device).eval()
 
 
