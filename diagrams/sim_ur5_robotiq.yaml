@@ -110,15 +110,18 @@ workspace:
   size: 0.4
   resolution: 40
 grasping:
-  # The released MISCGrasp checkpoint (models/checkpoints/MODEL_CARD.md).
-  checkpoint: package://miscgrasp_models/checkpoints/miscgrasp_40.safetensors
+  # The released VGN checkpoint: at CPU scale it grasps best of the two releases (the
+  # MISCGrasp release got a fifth of its steps in the same wall time and its rotation head is
+  # still near a constant; models/checkpoints/MODEL_CARD.md). The paper's network is one
+  # line away: package://miscgrasp_models/checkpoints/miscgrasp_40.safetensors
+  checkpoint: package://miscgrasp_models/checkpoints/vgn_40.safetensors
   device: cpu
   cameras: [scene_camera, left_camera, right_camera]
   tsdf_backend: open3d
   truncation_voxels: 4
-  # 0.9 in the paper; the CPU-trained release (520 scenes, 1,200 steps) peaks below 0.9 on
-  # held-out scenes (MISCGrasp 0.87, VGN 0.90), see models/checkpoints/MODEL_CARD.md.
-  quality_threshold: 0.7
+  # null: the threshold calibrated on the checkpoint's validation scenes, stored in its
+  # header (VGN 0.6, MISCGrasp 0.5; the paper's 0.9 is for networks trained at scale).
+  quality_threshold: null
   # Skip grasps that would close on no object voxel or put the gripper into one (not in
   # VGN's detection). Off: with the six-view benchmark TSDF it raised top-1 success
   # (MISCGrasp 0.16 -> 0.20, VGN 0.33 -> 0.39; benchmarks/results/grasp_checks.md), but in

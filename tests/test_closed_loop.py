@@ -213,10 +213,15 @@ def test_released_checkpoint_removes_objects_in_the_closed_loop():
                                     SceneConfig(scene_type="pile", fixed_count=3), seed)
         result = run_declutter_round(scenario, scene, assets, net=net, max_sim_time=60.0)
         assert result.objects == len(scene.active_objects) >= 1  # a pile may lose one
-        assert result.stop_reason in ("WORKSPACE_CLEAR", "FAILURE_LIMIT", "NO_GRASP"), result
+        # A diverging contact (Drake's NaN poses) ends a round by name; it must stay rare.
+        assert result.stop_reason in ("WORKSPACE_CLEAR", "FAILURE_LIMIT", "NO_GRASP",
+                                      "SIMULATION_DIVERGED"), result
         assert result.removed <= result.successes, result
         assert all(a["quality"] is None or a["quality"] >= threshold for a in result.attempts)
         results.append(result)
     rounds = sum(r.removed >= 1 for r in results)
-    summary = [(r.removed, r.fallen, [a["outcome"] for a in r.attempts]) for r in results]
+    summary = [(r.removed, r.fallen, r.stop_reason, [a["outcome"] for a in r.attempts])
+               for r in results]
+    print(summary)
     assert rounds >= RELEASE_MIN_ROUNDS, summary
+    assert sum(r.stop_reason == "SIMULATION_DIVERGED" for r in results) <= 1, summary
