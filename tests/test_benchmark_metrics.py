@@ -166,3 +166,24 @@ def test_experiment_configs():
     assert c.max_consecutive_failures == 1 and c.object_count == 1
     with pytest.raises(KeyError):
         paper_experiment("nope")
+
+
+def test_a_diverging_simulation_ends_the_round_by_name_and_keeps_earlier_attempts():
+    from miscgrasp_drake.benchmark.clutter_removal import END_DIVERGED
+
+    class DivergingEnv(ScriptedEnv):
+        def execute(self, grasp):
+            if self.script and self.script[0] == "X":
+                raise RuntimeError("SceneGraph encountered a non-finite value (e.g., NaN)")
+            return super().execute(grasp)
+
+    logs, end = clutter_loop(_planner(), DivergingEnv(5, "SFX"), max_consecutive_failures=2,
+                             max_attempts=50)
+    assert end == END_DIVERGED and [a.success for a in logs] == [True, False]
+
+    class BrokenEnv(ScriptedEnv):
+        def execute(self, grasp):
+            raise RuntimeError("some other failure")
+
+    with pytest.raises(RuntimeError, match="other"):
+        clutter_loop(_planner(), BrokenEnv(2, "S"), max_consecutive_failures=2, max_attempts=5)

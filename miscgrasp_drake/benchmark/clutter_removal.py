@@ -59,6 +59,13 @@ logger = logging.getLogger(__name__)
 LOG_FORMAT = "miscgrasp-round/1"
 END_CLEARED, END_NO_GRASP, END_FAILURES, END_MAX_ATTEMPTS = (
     "cleared", "no_grasp", "max_failures", "max_attempts")
+#: Drake's contact diverged (non-finite poses) during a grasp or the settling after it: the
+#: round ends there, the unfinished attempt is not counted, earlier removals are.
+END_DIVERGED = "simulation_diverged"
+
+
+def _diverged(e: RuntimeError) -> bool:
+    return "non-finite" in str(e) or "NaN" in str(e)
 
 
 #: The scene seed of round ``round_index`` of a run (planner- and worker-independent).
@@ -182,7 +189,13 @@ def clutter_loop(planner, env: GraspEnv, *, max_consecutive_failures: int,
             return attempts, END_NO_GRASP
         # The planner ranks; take the maximum anyway (first among equals) to be safe.
         grasp = max(grasps, key=lambda g: g.quality)
-        result, name = env.execute(grasp)
+        try:
+            result, name = env.execute(grasp)
+        except RuntimeError as e:
+            if not _diverged(e):
+                raise
+            logger.warning("round ended: the simulation diverged during a grasp (%s)", e)
+            return attempts, END_DIVERGED
         attempts.append(AttemptLog(
             index=len(attempts), position=[float(x) for x in grasp.position],
             quaternion_xyzw=[float(x) for x in grasp.quaternion_xyzw],
