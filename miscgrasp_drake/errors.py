@@ -342,3 +342,19 @@ class RunLock:
 
     def __exit__(self, *exc) -> None:
         self.release()
+
+
+def load_config_mapping(flag: str, path: str | Path, what: str) -> dict:
+    """The YAML mapping of a ``--config`` file (``{}`` when empty), or one clear UserError:
+    missing or unreadable file, not YAML, or not a mapping of ``what``'s fields."""
+    import yaml
+
+    p = check_input_file(flag, path)
+    try:
+        loaded = yaml.safe_load(p.read_text())
+    except (yaml.YAMLError, UnicodeDecodeError) as e:
+        raise UserError(f"{flag} {path}: not YAML ({e})") from e
+    if loaded is not None and not isinstance(loaded, dict):
+        raise UserError(f"{flag} {path}: a {what} file is a mapping of fields, got "
+                        f"{type(loaded).__name__}")
+    return loaded or {}

@@ -58,24 +58,16 @@ def config_from_args(args: argparse.Namespace):
         UserError: a value is refused; the message names its flag, or the ``--config`` file
             and its field.
     """
-    import yaml
 
     from miscgrasp_drake.datagen.config import DataGenConfig
-    from miscgrasp_drake.errors import InputValueError, UserError, check_input_file
+    from miscgrasp_drake.errors import InputValueError, load_config_mapping
 
     base = DataGenConfig().to_dict()
     from_file: set[str] = set()
     if args.config:
-        path = check_input_file("--config", args.config)
-        try:
-            loaded = yaml.safe_load(path.read_text())
-        except (yaml.YAMLError, UnicodeDecodeError) as e:
-            raise UserError(f"--config {args.config}: not YAML ({e})") from e
-        if loaded is not None and not isinstance(loaded, dict):
-            raise UserError(f"--config {args.config}: a DataGenConfig file is a mapping of "
-                            f"fields, got {type(loaded).__name__}")
-        base.update(loaded or {})
-        from_file = set(loaded or {})
+        loaded = load_config_mapping("--config", args.config, "DataGenConfig")
+        base.update(loaded)
+        from_file = set(loaded)
     given = {}
     for dest in [d for d, _ in _FLAGS.values()] + ["prune", "save_depth", "progress",
                                                    "keep_all"]:

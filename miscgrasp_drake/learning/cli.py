@@ -28,6 +28,7 @@ from miscgrasp_drake.errors import (
     float_between,
     grid_resolution,
     int_at_least,
+    load_config_mapping,
 )
 from miscgrasp_drake.learning.networks import available_networks
 
@@ -80,22 +81,14 @@ def config_from_args(args: argparse.Namespace):
     Raises:
         UserError: a value is refused; the message names its flag or ``--config`` field.
     """
-    import yaml
 
     from miscgrasp_drake.learning.train import TrainConfig
 
     base = TrainConfig().to_dict()
     if args.config:
-        path = check_input_file("--config", args.config)
+        loaded = load_config_mapping("--config", args.config, "TrainConfig")
         try:
-            loaded = yaml.safe_load(path.read_text())
-        except (yaml.YAMLError, UnicodeDecodeError) as e:
-            raise UserError(f"--config {args.config}: not YAML ({e})") from e
-        if loaded is not None and not isinstance(loaded, dict):
-            raise UserError(f"--config {args.config}: a TrainConfig file is a mapping of "
-                            f"fields, got {type(loaded).__name__}")
-        try:
-            base = TrainConfig.from_dict(loaded or {}).to_dict()
+            base = TrainConfig.from_dict(loaded).to_dict()
         except (TypeError, ValueError) as e:
             raise UserError(f"--config {args.config}: {e}") from e
     given = set()
