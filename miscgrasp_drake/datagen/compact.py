@@ -30,14 +30,14 @@ import gzip
 import io
 import json
 import logging
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 import yaml
 
 from miscgrasp_drake.datagen.config import DataGenConfig
-from miscgrasp_drake.datagen.storage import ALL_COLUMNS, atomic_write, read_labels
+from miscgrasp_drake.datagen.storage import atomic_write, read_labels, rows_csv
 from miscgrasp_drake.errors import UserError
 
 log = logging.getLogger(__name__)
@@ -67,16 +67,6 @@ def _write_gz(path: Path, text: str) -> None:
     atomic_write(path, lambda f: f.write(gzip.compress(text.encode(), 9, mtime=0)), mode="wb")
 
 
-def _rows_text(rows: Iterable[dict]) -> str:
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=ALL_COLUMNS, extrasaction="ignore", restval="",
-                       lineterminator="\n")
-    w.writeheader()
-    for r in rows:
-        w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
-    return buf.getvalue()
-
-
 def export_compact(root: str | Path, out: str | Path) -> dict:
     """Writes the compact form of the generated dataset ``root`` into ``out``; returns counts."""
     root, out = Path(root), Path(out)
@@ -96,7 +86,7 @@ def _write_compact(out: Path, meta: dict, records: list[dict], rows: list[dict])
     _write_gz(out / SCENES_FILE, "".join(json.dumps(r, separators=(",", ":")) + "\n"
                                          for r in records))
     rows = sorted(rows, key=lambda r: r["scene_id"])  # stable: keeps each scene's order
-    _write_gz(out / GRASPS_FILE, _rows_text(rows))
+    _write_gz(out / GRASPS_FILE, rows_csv(rows, header=True))
     counts = {"scenes": len(records), "grasps": len(rows),
               "positives": sum(int(r["label"]) for r in rows),
               "power": sum(r["grasp_type"] == "power" for r in rows),
@@ -178,9 +168,9 @@ def rebuild(compact: str | Path, out: str | Path, *, objects_root: str | None = 
     from tqdm.auto import tqdm
 
     from miscgrasp_drake.datagen.occupancy import sample_occupancy
-    from miscgrasp_drake.datagen.pipeline import _intrinsics, _vgn_extrinsics
+    from miscgrasp_drake.datagen.pipeline import _intrinsics, _vgn_extrinsics, scene_streams
     from miscgrasp_drake.geometry import Workspace
-    from miscgrasp_drake.perception.tsdf import make_tsdf_fuser
+    from miscgrasp_drake.perception.tsdf import fuse_views
     from miscgrasp_drake.sim.scene import SceneDescription
 
     meta, records, rows = read_compact(compact)
@@ -199,22 +189,19 @@ def rebuild(compact: str | Path, out: str | Path, *, objects_root: str | None = 
         scene = SceneDescription.from_json(json.dumps(rec["scene"]))
         world, assets = _world_for(scene, config, objects_root, renderer=True)
         X_TC = np.asarray(rec["X_TC"], dtype=float)
-        fuser = make_tsdf_fuser(config.tsdf_backend, ws,
-                                truncation_voxels=config.truncation_voxels)
-        for X in X_TC:
-            fuser.integrate(world.render_depth(X, K), K, X)
+        fuser = fuse_views([world.render_depth(X, K) for X in X_TC], K, X_TC,
+                           backend=config.tsdf_backend, workspace=ws,
+                           truncation_voxels=config.truncation_voxels)
         arrays = {"tsdf": fuser.grid().astype(np.float32), "X_TC": X_TC,
                   "extrinsics": _vgn_extrinsics(X_TC),
                   "intrinsics": np.asarray(rec["intrinsics"], dtype=np.float64), "K": K.K}
         if config.occupancy_points > 0:
-            # The occupancy stream of the generator (4th child of the scene's seed sequence).
-            occ_rng = np.random.default_rng(
-                np.random.SeedSequence([rec["seed"], 1]).spawn(4)[3])
+            occ_rng = scene_streams(rec["seed"])[3]  # the generator's occupancy stream
             arrays["occupancy_points"], arrays["occupancy"] = sample_occupancy(
                 scene, assets, config.occupancy_points, ws.size, occ_rng)
         atomic_write(target, lambda f, a=arrays: np.savez_compressed(f, **a), mode="wb")
         rebuilt += 1
-    atomic_write(out / "grasps.csv", lambda f: f.write(_rows_text(rows)))
+    atomic_write(out / "grasps.csv", lambda f: f.write(rows_csv(rows, header=True)))
     m = {k: v for k, v in meta.items() if k != "compact_format_version"}
     m["rebuilt_from"] = str(compact)
     atomic_write(out / "metadata.yaml", lambda f: yaml.safe_dump(m, f, sort_keys=False))

@@ -87,6 +87,16 @@ def scene_config(config: DataGenConfig):
                        world=WorldConfig(workspace_size=config.workspace_size))
 
 
+def scene_streams(seed: int) -> tuple[np.random.Generator, ...]:
+    """The random streams of a scene: object set, rig, VGN points, occupancy, antipodal.
+
+    Independent streams for each step, so adding a step later keeps the others; spawn(5)'s
+    first four children are spawn(4)'s, so older datasets keep their streams. The compact
+    dataset's rebuild draws the occupancy samples from the same stream.
+    """
+    return tuple(np.random.default_rng(s) for s in np.random.SeedSequence([seed, 1]).spawn(5))
+
+
 @dc.dataclass
 class PreparedScene:
     """A built, rendered and fused scene with its sampled candidates (before any trial)."""
@@ -116,10 +126,7 @@ def prepare_scene(config: DataGenConfig, index: int) -> PreparedScene:
     from miscgrasp_drake.sim.world import GraspWorld
 
     seed = scene_seed(config.seed, index)
-    # Independent streams for each step, so adding a step later keeps the others.
-    # spawn(5)'s first four children are spawn(4)'s: older datasets keep their streams.
-    set_rng, rig_rng, grasp_rng, occ_rng, ap_rng = (
-        np.random.default_rng(s) for s in np.random.SeedSequence([seed, 1]).spawn(5))
+    set_rng, rig_rng, grasp_rng, occ_rng, ap_rng = scene_streams(seed)
     set_name = config.object_sets[int(set_rng.integers(len(config.object_sets)))]
     objects = _object_set(set_name, config.objects_root)
     scene, assets = build_scene(objects, scene_config(config), seed,

@@ -47,7 +47,8 @@ class ConfigMismatchError(UserError, RuntimeError):
     """The directory holds a dataset generated with another config."""
 
 
-def _rows_csv(rows: list[dict], header: bool) -> str:
+def rows_csv(rows: list[dict], header: bool) -> str:
+    """Label rows as CSV text in ``ALL_COLUMNS`` order (floats to 6 significant digits)."""
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=ALL_COLUMNS, extrasaction="ignore", lineterminator="\n")
     if header:
@@ -143,7 +144,7 @@ class DatasetWriter:
         # Stats (trials, pruned counts) sit beside the scene; the marker is written last.
         atomic_write(self.root / "scenes" / f"{sid}.stats.json", lambda f: f.write(stats))
         atomic_write(self.root / "labels" / f"{sid}.csv",
-                     lambda f: f.write(_rows_csv(result.rows, header=True)))
+                     lambda f: f.write(rows_csv(result.rows, header=True)))
 
     def merge(self) -> dict:
         """Re-merges ``grasps.csv`` and ``skipped.csv`` from the markers; returns counts."""
@@ -157,7 +158,7 @@ class DatasetWriter:
             if text.split("\n", 1)[0] == ",".join(ALL_COLUMNS):
                 parts.append(text.split("\n", 1)[1])
             else:  # written before a column was added: re-emit under today's header
-                parts.append(_rows_csv(rows, header=False))
+                parts.append(rows_csv(rows, header=False))
             counts["scenes"] += 1
             counts["grasps"] += len(rows)
             counts["positives"] += sum(r["label"] == "1" for r in rows)
