@@ -46,12 +46,28 @@ def test_extra_csv_columns_are_ignored_and_bad_headers_refused(tmp_path):
         read_grasps_csv(p)
 
 
+def _split_ids(root, split, fraction=0.3, seed=1):
+    ds = GraspDataset([root], split=split, val_fraction=fraction, seed=seed)
+    return {ds.scene_id(i) for i in range(len(ds))}
+
+
 def test_split_is_by_scene_and_disjoint(box_data):
-    train = GraspDataset([box_data], split="train", val_fraction=0.3, seed=1)
-    val = GraspDataset([box_data], split="val", val_fraction=0.3, seed=1)
-    ids_t = {train.scene_id(i) for i in range(len(train))}
-    ids_v = {val.scene_id(i) for i in range(len(val))}
-    assert len(ids_v) == 2 and len(ids_t) == 4 and not ids_t & ids_v
+    ids_t, ids_v = _split_ids(box_data, "train"), _split_ids(box_data, "val")
+    assert ids_v and ids_t and not ids_t & ids_v
+    assert ids_t | ids_v == _split_ids(box_data, "all")
+    assert _split_ids(box_data, "val", seed=1) == ids_v  # same seed, same split
+
+
+def test_split_is_stable_as_the_dataset_grows(tmp_path):
+    """Adding scenes never moves an existing scene between training and validation."""
+    small = write_box_dataset(tmp_path / "d", n_scenes=12, resolution=8, positives=1,
+                              negatives=2)
+    val_small, train_small = _split_ids(small, "val"), _split_ids(small, "train")
+    grown = write_box_dataset(tmp_path / "g" / "d", n_scenes=40, resolution=8, positives=1,
+                              negatives=2)
+    val_grown, train_grown = _split_ids(grown, "val"), _split_ids(grown, "train")
+    assert val_small <= val_grown and train_small <= train_grown
+    assert 0.1 < len(val_grown) / 40 < 0.5  # about the fraction asked for
 
 
 def test_sample_shape_and_replacement_when_short(box_data):

@@ -24,6 +24,7 @@ reproducible and resumable without saving sampler state.
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import logging
 import math
@@ -179,13 +180,26 @@ def shift_z(grid: np.ndarray, dz: int, fill: float) -> np.ndarray:
     return out
 
 
+def split_draw(seed: int, dataset_name: str, scene_id: str) -> float:
+    """A scene's uniform draw in [0, 1) for the train/validation split.
+
+    A hash of (seed, dataset directory name, scene id), not a permutation of the scene
+    list: a permutation reshuffles every scene when a dataset grows, which leaks earlier
+    validation scenes into training and makes thresholds calibrated on them optimistic.
+    """
+    digest = hashlib.blake2b(f"{seed}/{dataset_name}/{scene_id}".encode(), digest_size=8)
+    return int.from_bytes(digest.digest(), "little") / 2.0**64
+
+
 class GraspDataset:
     """Scenes of one or more dataset directories, split by scene into train/validation.
 
     Args:
         roots: dataset directories (all must share workspace size and resolution).
         split: ``"train"``, ``"val"`` or ``"all"``.
-        val_fraction: fraction of scenes held out (by scene, seeded permutation).
+        val_fraction: expected fraction of scenes held out. A scene is held out when its
+            :func:`split_draw` is below the fraction, so the split is by scene and stable
+            as a dataset grows: no scene ever moves between training and validation.
         seed: seed of the split.
         resolution: grid resolution (required for the VGN layout; checked otherwise).
         fuse: fuses VGN-layout depth images (see :data:`FuseFn`).
@@ -219,11 +233,15 @@ class GraspDataset:
             for scene_id, rows in read_grasps_csv(info.root / "grasps.csv").items():
                 scenes.append((d, scene_id, self._to_voxels(rows, info.workspace)))
         scenes.sort(key=lambda s: (s[0], s[1]))
-        n_val = 0
+        chosen = [] if split == "val" else range(len(scenes))
         if split != "all" and val_fraction > 0 and len(scenes) > 1:
-            n_val = min(len(scenes) - 1, max(1, math.ceil(val_fraction * len(scenes))))
-        order = np.random.default_rng(seed).permutation(len(scenes))
-        chosen = {"train": order[n_val:], "val": order[:n_val], "all": order}[split]
+            u = [split_draw(seed, self.infos[d].root.name, sid) for d, sid, _ in scenes]
+            is_val = [x < val_fraction for x in u]
+            if not any(is_val):  # tiny datasets: still one validation scene
+                is_val[int(np.argmin(u))] = True
+            if all(is_val):
+                is_val[int(np.argmax(u))] = False
+            chosen = [i for i, v in enumerate(is_val) if v == (split == "val")]
         self.scenes = [scenes[i] for i in sorted(chosen)]
         log.info("%s split: %d scenes, %d grasps", split, len(self.scenes),
                  sum(len(s[2].labels) for s in self.scenes))
