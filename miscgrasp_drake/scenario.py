@@ -102,6 +102,35 @@ def _default_simulator_config() -> SimulatorConfig:
 
 
 @dc.dataclass
+class WristScanConfig:
+    """Observe with the wrist camera: move it through ``views`` poses on a horizontal circle
+    around the workspace (the paper's six-view circle, closer in so the UR5 reaches it) and
+    fuse each depth frame at the pose measured at that frame (``systems/wrist_scan.py``)."""
+
+    # The wrist camera (a simulated camera on a robot frame, or a !RealSenseDriver).
+    camera: str = "wrist_camera"
+    views: int = 6
+    # Distance (m) of the camera from the look-at point and its angle from vertical (deg).
+    radius: float = 0.45
+    polar_deg: float = 25.0
+    azimuth_offset_deg: float = 0.0
+    # Look-at point on the workspace's vertical centre line, as a fraction of its height.
+    target_height: float = 0.0
+
+
+@dc.dataclass
+class AsyncPerceptionConfig:
+    """Fusion and inference on a worker thread, off the drivers' tick
+    (``systems/async_perception.py``)."""
+
+    enabled: bool = False
+    # Simulated seconds after a request at which its result enters the diagram (the
+    # diagram waits for the worker if it is not done): the same round for the same seed.
+    # null: as soon as the worker is done (real time, on hardware).
+    latency: float | None = 0.5
+
+
+@dc.dataclass
 class GraspingConfig:
     """The closed loop: which network, which cameras, how to execute (see ``closed_loop``)."""
 
@@ -128,6 +157,10 @@ class GraspingConfig:
     observe_joints: list[float] = dc.field(
         default_factory=lambda: [3.14159265, -2.6, 2.6, -1.5707963, -1.5707963, 0.0])
     place_position: list[float] = dc.field(default_factory=lambda: [0.45, 0.42, 0.25])
+    # Observe by a wrist-camera scan instead of the fixed ``cameras`` (null: fixed cameras).
+    wrist_scan: WristScanConfig | None = None
+    # Fusion and inference off the drivers' tick (required on hardware).
+    asynchronous: AsyncPerceptionConfig = dc.field(default_factory=AsyncPerceptionConfig)
 
 
 @dc.dataclass
@@ -242,6 +275,10 @@ def validate_scenario(scenario: "Scenario") -> None:
             raise InputValueError(f"{name} must have {n} values, got {len(values)}", field=name)
         for i, v in enumerate(values):
             rng(f"{name}[{i}]", v)
+    if g.wrist_scan is not None:
+        w = g.wrist_scan
+        rng("grasping.wrist_scan.views", w.views, lo=1, integer=True)
+        rng("grasping.wrist_scan.radius", w.radius, lo=0, lo_open=True)
     lo, hi = 20.0, 235.0  # the 2F-85's range (N per pad)
     for key, driver in scenario.model_drivers.items():
         if isinstance(driver, SimGripperDriver):

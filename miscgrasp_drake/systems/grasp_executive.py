@@ -21,7 +21,7 @@ from pydrake.perception import PointCloud
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from miscgrasp_drake.geometry import Grasp
-from miscgrasp_drake.systems.tsdf_fusion import IDLE, INTEGRATE, RESET
+from miscgrasp_drake.systems.tsdf_fusion import IDLE, INTEGRATE, PROCESS, RESET
 from miscgrasp_drake.systems.ur5_motion import Ur5Kinematics, joint_trajectory
 
 logger = logging.getLogger(__name__)
@@ -39,6 +39,8 @@ class Mode(enum.IntEnum):
     PLACE = 8
     RELEASE = 9
     DONE = 10
+    SCAN_MOVE = 11  # moving the wrist camera to the scan's next view
+    PERCEIVE = 12  # waiting for the asynchronous fusion and inference of the scan
 
 
 class AttemptOutcome(enum.IntEnum):
@@ -141,6 +143,8 @@ class _State:
     q_grasp: np.ndarray | None = None
     attempts_log: list = dc.field(default_factory=list)
     failed_positions: list = dc.field(default_factory=list)
+    view: int = 0  # the scan's current view
+    scans: int = 0  # scans started (RESET commands sent)
 
 
 class GraspExecutive(LeafSystem):
@@ -172,14 +176,24 @@ class GraspExecutive(LeafSystem):
     (start), ``end_time``, ``quality``, ``position``, ``rotation`` (R_WG), ``width`` and
     ``outcome`` (an ``AttemptOutcome`` name; None while running). All state is in the Context (abstract
     state), so Monte Carlo runs and resets are sound.
+
+    A scan visits ``scan_joints`` in order (default: ``observe_joints`` alone, for fixed
+    cameras): RESET at the first view, then at each view, once the arm has settled,
+    INTEGRATE; between views ``SCAN_MOVE`` sends IDLE. With ``wait_for_perception`` (an
+    ``AsyncPerception`` upstream) the scan ends with ``PROCESS`` and the executive waits in
+    ``PERCEIVE``, the arm held, until ``grasps`` carries this scan's number (its ``scan``
+    attribute: the count of RESETs sent); otherwise it reads ``grasps`` at once (``INFER``).
     """
 
     def __init__(self, kinematics: Ur5Kinematics, config: ExecutiveConfig | None = None, *,
-                 period: float = 0.05, q_initial: np.ndarray | None = None):
+                 period: float = 0.05, q_initial: np.ndarray | None = None,
+                 scan_joints: list | None = None, wait_for_perception: bool = False):
         super().__init__()
         self._kin = kinematics
         self._cfg = config or ExecutiveConfig()
         self._period = period
+        self._views = [np.asarray(q, float) for q in (scan_joints or [self._cfg.observe_joints])]
+        self._wait = wait_for_perception
         q0 = np.asarray(q_initial if q_initial is not None else self._cfg.observe_joints, float)
         self.DeclareVectorInputPort("ur5.position_measured", 6)
         self.DeclareVectorInputPort("gripper.position_measured", 1)
@@ -270,15 +284,27 @@ class GraspExecutive(LeafSystem):
 
         if s.mode == Mode.OBSERVE:
             if s.trajectory is None:
-                go(Mode.OBSERVE, self._joint_move(q, cfg.observe_joints, t),
+                go(Mode.OBSERVE, self._joint_move(q, self._views[0], t),
                    gripper=cfg.max_opening)
             elif self._finished(s, t, cfg.settle_time):
-                go(Mode.FUSE_RESET, None, q_hold=np.asarray(cfg.observe_joints),
-                   tsdf_command=RESET)
+                go(Mode.FUSE_RESET, None, q_hold=self._views[0].copy(), tsdf_command=RESET,
+                   view=0, scans=s.scans + 1)
         elif s.mode == Mode.FUSE_RESET and t >= s.t_start + cfg.fuse_time:
             go(Mode.FUSE_INTEGRATE, None, tsdf_command=INTEGRATE)
         elif s.mode == Mode.FUSE_INTEGRATE and t >= s.t_start + cfg.fuse_time:
-            go(Mode.INFER, None, tsdf_command=IDLE)
+            if s.view + 1 < len(self._views):
+                go(Mode.SCAN_MOVE, self._joint_move(q, self._views[s.view + 1], t),
+                   tsdf_command=IDLE, view=s.view + 1)
+            elif self._wait:
+                go(Mode.PERCEIVE, None, tsdf_command=PROCESS)
+            else:
+                go(Mode.INFER, None, tsdf_command=IDLE)
+        elif s.mode == Mode.SCAN_MOVE and self._finished(s, t, cfg.settle_time):
+            go(Mode.FUSE_INTEGRATE, None, q_hold=self._views[s.view].copy(),
+               tsdf_command=INTEGRATE)
+        elif s.mode == Mode.PERCEIVE:
+            if getattr(self.get_input_port(2).Eval(context), "scan", None) == s.scans:
+                s = self._infer(context, s, q, t)
         elif s.mode == Mode.INFER:
             s = self._infer(context, s, q, t)
         elif s.mode == Mode.PREGRASP and self._finished(s, t, cfg.settle_time):
@@ -320,7 +346,7 @@ class GraspExecutive(LeafSystem):
                 AttemptOutcome.DROPPED
             s = self._record(s, outcome, t, q)
         elif s.mode == Mode.RELEASE and t >= s.t_start + cfg.release_time:
-            go(Mode.OBSERVE, self._joint_move(q, cfg.observe_joints, t))
+            go(Mode.OBSERVE, self._joint_move(q, self._views[0], t))
         if s.mode != Mode.DONE and s.policy.done and s.mode == Mode.OBSERVE:
             go(Mode.DONE, None, q_hold=q.copy())
         state.get_mutable_abstract_state(self._state).set_value(s)

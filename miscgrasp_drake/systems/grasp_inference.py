@@ -17,12 +17,14 @@ from miscgrasp_drake.planning import NetworkPlanner, observation_from_tsdf
 logger = logging.getLogger(__name__)
 
 class GraspDetections:
-    """The output value: ranked grasps (best first) and the volumes behind them."""
+    """The output value: ranked grasps (best first) and the volumes behind them; ``scan``
+    numbers the scan they came from where the producer counts scans (``AsyncPerception``)."""
 
-    def __init__(self, grasps=(), quality=None, planning_time=0.0):
+    def __init__(self, grasps=(), quality=None, planning_time=0.0, scan=None):
         self.grasps = list(grasps)
         self.quality = quality
         self.planning_time = planning_time
+        self.scan = scan
 
     @property
     def best(self):

@@ -20,6 +20,8 @@ logger = logging.getLogger(__name__)
 
 #: Values of the ``command`` input port.
 IDLE, INTEGRATE, RESET = 0, 1, 2
+#: The command that ``AsyncPerception`` adds: fuse and infer the captured scan.
+PROCESS = 3
 
 
 @dataclass

@@ -1,0 +1,74 @@
+"""Why a planner's grasps fail: outcomes, approach tilt and closing-direction spread of the
+grasps a clutter-removal run executed, per planner, side by side.
+
+    .venv/bin/python benchmarks/diagnose_grasps.py out/benchmark pile-pile packed-packed
+
+Reads ``<runs>/<experiment>/<planner>/grasps.csv`` (written by ``miscgrasp evaluate``) and
+writes ``benchmarks/results/grasp_diagnosis.md``. The closing-direction concentration is the
+largest eigenvalue of the mean dyad ``y yᵀ`` of the closing axes (a closing axis and its
+opposite are the same grasp): 1 when every grasp closes along one world direction, 0.5 for
+closing directions spread evenly in the horizontal plane. A planner whose rotation head never
+learned closes along one direction whatever the object (third release's MISCGrasp: 0.97).
+"""
+
+from __future__ import annotations
+
+import csv
+import sys
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _results import write_table  # noqa: E402
+
+OUTCOMES = ("success", "collision_approach", "collision_pregrasp", "slipped",
+            "nothing_grasped")
+
+
+def diagnose(grasps_csv: Path) -> dict:
+    with open(grasps_csv, newline="") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return {}
+    q = np.array([[float(r[k]) for k in ("qx", "qy", "qz", "qw")] for r in rows])
+    m = Rotation.from_quat(q).as_matrix()
+    approach, closing = m[:, :, 2], m[:, :, 1]
+    tilt = np.degrees(np.arccos(np.clip(-approach[:, 2], -1.0, 1.0)))
+    dyad = np.einsum("ni,nj->ij", closing, closing) / len(rows)
+    counts = Counter(r["outcome"] for r in rows)
+    out = {"grasps": len(rows)}
+    for o in OUTCOMES:
+        out[f"{o} %"] = round(100.0 * counts.get(o, 0) / len(rows), 1)
+    out["tilt from vertical (deg)"] = round(float(tilt.mean()), 1)
+    out["closing concentration"] = round(float(np.linalg.eigvalsh(dyad)[-1]), 2)
+    return out
+
+
+def main(argv: list[str]) -> int:
+    if len(argv) < 2:
+        print(__doc__.strip().splitlines()[2].strip())
+        return 2
+    runs, experiments = Path(argv[0]), argv[1:]
+    table = []
+    for exp in experiments:
+        for planner_dir in sorted((runs / exp).glob("*/grasps.csv")):
+            d = diagnose(planner_dir)
+            if d:
+                table.append({"experiment": exp, "planner": planner_dir.parent.name, **d})
+    if not table:
+        print(f"no grasps.csv under {runs}/{{{','.join(experiments)}}}/*/")
+        return 1
+    write_table("grasp_diagnosis", "Executed grasps: outcomes, approach tilt, closing spread",
+                table, notes=(
+                    "Rounds as run (seed 0; each planner's own rounds, see the benchmark "
+                    "tables for SR/DR with intervals). Closing concentration: 1 = every "
+                    "grasp closes along one world axis, 0.5 = spread evenly in the "
+                    "horizontal plane (benchmarks/diagnose_grasps.py)."))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))
