@@ -62,3 +62,32 @@ workspace:
   frame: table::workspace
   size: 0.4
   resolution: 40
+# The drivers pace the loop (servoJ's waitPeriod on the robot); a dry run against stand-ins
+# (hardware/hil_dry_run.py) sets target_realtime_rate 1 instead.
+simulator_config:
+  target_realtime_rate: 0.0
+  publish_every_time_step: false
+grasping:
+  checkpoint: package://miscgrasp_models/checkpoints/vgn_40.safetensors
+  device: cpu
+  # The real cell has the wrist camera only: scan with it (same defaults as in simulation:
+  # six views on a circle 0.45 m from the table centre, 25 degrees from vertical).
+  cameras: []
+  wrist_scan:
+    camera: wrist_camera
+    views: 6
+    radius: 0.45
+    polar_deg: 25.0
+  # Required on hardware: nothing slow may run inside the drivers' tick (UR watchdog 50 ms).
+  # latency null: results enter the diagram as soon as the worker has them.
+  asynchronous:
+    enabled: true
+    latency: null
+  tsdf_backend: open3d
+  truncation_voxels: 4
+  quality_threshold: null
+  max_attempts: 12
+  observe_joints: [3.14159265, -2.6, 2.6, -1.5707963, -1.5707963, 0.0]
+  # Grasped objects are dropped here (world frame = the UR base frame, m): outside the
+  # workspace, inside the driver's workspace box.
+  place_position: [0.45, 0.42, 0.25]

@@ -135,3 +135,16 @@ grasping:
   observe_joints: [3.14159265, -2.6, 2.6, -1.5707963, -1.5707963, 0.0]
   # Grasped objects are dropped here, outside the workspace (world frame, m).
   place_position: [0.45, 0.42, 0.25]
+  # The real cell's observation: null fuses the fixed cameras above; a mapping scans with
+  # the wrist camera alone (K views on a circle around the workspace, each fused at the
+  # pose measured at that frame; systems/wrist_scan.py), e.g.
+  #   miscgrasp demo --scenario-text "grasping: {wrist_scan: {}}"
+  # with the defaults: camera wrist_camera, views 6, radius 0.45 m, polar_deg 25,
+  # target_height 0 (the table centre). Unreachable views fail when the diagram is built.
+  wrist_scan: null
+  # Fusion and inference on a worker thread (systems/async_perception.py), their result
+  # applied `latency` simulated seconds after the request (the same round for the same
+  # seed); null latency applies it when ready (real time, as on hardware).
+  asynchronous:
+    enabled: false
+    latency: 0.5

@@ -26,11 +26,13 @@ from miscgrasp_drake import station_ports as ports
 from miscgrasp_drake.atomic import atomic_write_text
 from miscgrasp_drake.errors import check_device
 from miscgrasp_drake.geometry import Workspace
-from miscgrasp_drake.robot_plant import make_parser, make_robot_plant
+from miscgrasp_drake.hardware.config import Ur5RtdeDriver
+from miscgrasp_drake.robot_plant import driver_instance_names, make_parser, make_robot_plant
 from miscgrasp_drake.scenario import Scenario, ScenarioError
 from miscgrasp_drake.sim.scene import SceneDescription
 from miscgrasp_drake.sim.world import add_scene_objects
 from miscgrasp_drake.station import find_frame, make_station
+from miscgrasp_drake.systems.async_perception import AsyncPerception
 from miscgrasp_drake.systems.grasp_executive import (
     ExecutiveConfig,
     GraspExecutive,
@@ -38,8 +40,9 @@ from miscgrasp_drake.systems.grasp_executive import (
     StopReason,
 )
 from miscgrasp_drake.systems.grasp_inference import GraspInference
-from miscgrasp_drake.systems.tsdf_fusion import TsdfFusion
+from miscgrasp_drake.systems.tsdf_fusion import DRAKE_VTK_PIXEL_OFFSET, TsdfFusion
 from miscgrasp_drake.systems.ur5_motion import Ur5Kinematics
+from miscgrasp_drake.systems.wrist_scan import wrist_scan_joints
 
 logger = logging.getLogger(__name__)
 
@@ -76,15 +79,17 @@ def workspace_in_world(scenario: Scenario) -> tuple[RigidTransform, Workspace]:
 class DeclutterHandles:
     diagram: object
     station: object
-    fusion: TsdfFusion
-    inference: GraspInference
+    fusion: TsdfFusion | None  # None with asynchronous perception
+    inference: GraspInference  # in the diagram only when perception is synchronous
     executive: GraspExecutive
     X_WT: RigidTransform
     workspace: Workspace
+    perception: AsyncPerception | None = None  # with grasping.asynchronous.enabled
 
 
 def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets, *,
-                            meshcat=None, net=None, planner=None) -> DeclutterHandles:
+                            meshcat=None, net=None, planner=None,
+                            hardware_clients=None) -> DeclutterHandles:
     """station + cameras → TSDF fusion → inference → executive → station commands.
 
     Args:
@@ -93,6 +98,13 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
         net: a grasp network to use instead of loading ``scenario.grasping.checkpoint``.
         planner: a ``planning.Planner`` (observation → ranked world-frame grasps, e.g.
             ``planning.TopDownPlanner``) used instead of a network.
+        hardware_clients: for a hardware scenario, device clients by name (stand-ins:
+            ``hardware/hil_dry_run.py``); the scene is then only what they show.
+
+    ``grasping.wrist_scan`` observes by a wrist-camera scan (``systems/wrist_scan.py``;
+    unreachable views fail here), else the fixed ``grasping.cameras``;
+    ``grasping.asynchronous`` puts fusion and inference on a worker thread
+    (``AsyncPerception``) instead of ``TsdfFusion`` → ``GraspInference`` in the events.
     """
     from miscgrasp_drake.learning.checkpoint import (
         PAPER_THRESHOLD,
@@ -101,13 +113,18 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
     )
 
     g = scenario.grasping
-    if not g.cameras:
-        raise ScenarioError("grasping.cameras is empty: name the cameras to fuse")
-    missing = [c for c in g.cameras if c not in scenario.cameras
+    cameras = [g.wrist_scan.camera] if g.wrist_scan is not None else list(g.cameras)
+    if not cameras:
+        raise ScenarioError("grasping.cameras is empty: name the cameras to fuse (or set "
+                            "grasping.wrist_scan)")
+    missing = [c for c in cameras if c not in scenario.cameras
                and c not in scenario.model_drivers]
     if missing:
         raise ScenarioError(f"grasping.cameras: unknown camera(s) {missing}; cameras: "
                             f"{sorted(scenario.cameras)}")
+    # Rendered cameras carry Drake VTK's half-pixel principal point; real ones OpenCV's.
+    pixel_offset = 0.0 if any(c in scenario.model_drivers for c in cameras) else \
+        DRAKE_VTK_PIXEL_OFFSET
     if net is None and planner is None:
         net = load_network(resolve_checkpoint(g.checkpoint),
                            device=check_device("grasping.device", g.device))
@@ -127,32 +144,55 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
     builder = DiagramBuilder()
     station = builder.AddNamedSystem(
         "station", make_station(scenario, meshcat, extra_models=add_scene_objects(
-            scene, assets, X_WT)))
-    fusion = builder.AddNamedSystem("tsdf_fusion", TsdfFusion(
-        num_cameras=len(g.cameras), workspace=ws, backend=g.tsdf_backend,
-        truncation_voxels=g.truncation_voxels))
-    for i, cam in enumerate(g.cameras):
+            scene, assets, X_WT), hardware_clients=hardware_clients))
+    inference = GraspInference(
+        net, workspace=ws, threshold=threshold, device=g.device, planner=planner,
+        geometric_check=g.geometric_grasp_check, truncation_voxels=g.truncation_voxels,
+        refine_yaw=g.refine_yaw)
+    inference.set_name("grasp_inference")
+    perception = None
+    if g.asynchronous.enabled:
+        fusion = None
+        perception = builder.AddNamedSystem("perception", AsyncPerception(
+            num_cameras=len(cameras), workspace=ws, detect=inference.detect,
+            backend=g.tsdf_backend, truncation_voxels=g.truncation_voxels,
+            latency=g.asynchronous.latency, pixel_offset=pixel_offset))
+        images, grasps_out = perception, perception
+    else:
+        fusion = builder.AddNamedSystem("tsdf_fusion", TsdfFusion(
+            num_cameras=len(cameras), workspace=ws, backend=g.tsdf_backend,
+            truncation_voxels=g.truncation_voxels, pixel_offset=pixel_offset))
+        builder.AddSystem(inference)
+        builder.Connect(fusion.GetOutputPort("tsdf"), inference.GetInputPort("tsdf"))
+        images, grasps_out = fusion, inference
+    for i, cam in enumerate(cameras):
         for pattern, fusion_port in ((ports.CAMERA_DEPTH_IMAGE, f"depth_image_{i}"),
                                      (ports.CAMERA_X_WC, f"X_WC_{i}"),
                                      (ports.CAMERA_INFO, f"camera_info_{i}")):
             builder.Connect(station.GetOutputPort(ports.camera_port(pattern, cam)),
-                            fusion.GetInputPort(fusion_port))
-    inference = builder.AddNamedSystem("grasp_inference", GraspInference(
-        net, workspace=ws, threshold=threshold, device=g.device, planner=planner,
-        geometric_check=g.geometric_grasp_check, truncation_voxels=g.truncation_voxels,
-        refine_yaw=g.refine_yaw))
-    builder.Connect(fusion.GetOutputPort("tsdf"), inference.GetInputPort("tsdf"))
+                            images.GetInputPort(fusion_port))
     config = ExecutiveConfig(observe_joints=list(g.observe_joints),
                              place_position=list(g.place_position), force_limit=g.force_limit,
                              max_consecutive_failures=g.max_consecutive_failures,
                              max_attempts=g.max_attempts, table_height=float(X_WT.translation()[2]))
+    arm_driver = scenario.model_drivers[driver_instance_names(scenario)[0]]
+    if isinstance(arm_driver, Ur5RtdeDriver):
+        # Plan no faster than the driver streams: its per-tick step cap would make the arm
+        # lag the plan, and the executive's timing assumes it does not.
+        config = dc.replace(config, joint_speed=min(config.joint_speed,
+                                                    arm_driver.max_joint_speed))
+    kinematics = Ur5Kinematics(scenario)
+    scan_joints = None
+    if g.wrist_scan is not None:
+        scan_joints = wrist_scan_joints(scenario, kinematics, ws, config.observe_joints)
     executive = builder.AddNamedSystem("grasp_executive", GraspExecutive(
-        Ur5Kinematics(scenario), config))
+        kinematics, config, scan_joints=scan_joints,
+        wait_for_perception=perception is not None))
     for port in (ports.UR5_POSITION_MEASURED, ports.GRIPPER_POSITION_MEASURED):
         builder.Connect(station.GetOutputPort(port), executive.GetInputPort(port))
-    builder.Connect(inference.GetOutputPort("grasps"), executive.GetInputPort("grasps"))
-    builder.Connect(fusion.GetOutputPort("point_cloud"), executive.GetInputPort("point_cloud"))
-    builder.Connect(executive.GetOutputPort("tsdf_command"), fusion.GetInputPort("command"))
+    builder.Connect(grasps_out.GetOutputPort("grasps"), executive.GetInputPort("grasps"))
+    builder.Connect(images.GetOutputPort("point_cloud"), executive.GetInputPort("point_cloud"))
+    builder.Connect(executive.GetOutputPort("tsdf_command"), images.GetInputPort("command"))
     for port in (ports.UR5_POSITION, ports.GRIPPER_POSITION, ports.GRIPPER_FORCE_LIMIT):
         builder.Connect(executive.GetOutputPort(port), station.GetInputPort(port))
     if meshcat is not None:
@@ -160,12 +200,13 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
 
         viz = builder.AddNamedSystem("grasp_visualizer", GraspVisualizer(
             meshcat, period=executive.period))
-        builder.Connect(fusion.GetOutputPort("point_cloud"), viz.GetInputPort("point_cloud"))
-        builder.Connect(inference.GetOutputPort("grasps"), viz.GetInputPort("grasps"))
+        builder.Connect(images.GetOutputPort("point_cloud"), viz.GetInputPort("point_cloud"))
+        builder.Connect(grasps_out.GetOutputPort("grasps"), viz.GetInputPort("grasps"))
         builder.Connect(executive.GetOutputPort("mode"), viz.GetInputPort("mode"))
     diagram = builder.Build()
     diagram.set_name("declutter")
-    return DeclutterHandles(diagram, station, fusion, inference, executive, X_WT, ws)
+    return DeclutterHandles(diagram, station, fusion, inference, executive, X_WT, ws,
+                            perception)
 
 
 @dc.dataclass

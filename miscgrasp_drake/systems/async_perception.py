@@ -1,0 +1,280 @@
+"""``AsyncPerception``: capture depth frames in the tick, fuse and infer on a worker thread.
+
+The synchronous pair ``TsdfFusion`` → ``GraspInference`` integrates and runs the network
+inside the diagram's events: 0.2–0.6 s on a CPU, during which no driver ticks (the UR
+driver's host watchdog allows 50 ms). Here the tick only copies the frames; the fusion of a
+whole scan, its surface points and the planner run on an ``AsyncWorker`` thread, and the
+result enters the Context as state when the system decides (see ``latency``).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses as dc
+import logging
+import time
+from collections.abc import Callable
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.perception import BaseField, Fields, PointCloud
+from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.sensors import ImageDepth32F
+
+from miscgrasp_drake.geometry import Workspace
+from miscgrasp_drake.perception.rigs import CameraIntrinsics
+from miscgrasp_drake.perception.tsdf import make_tsdf_fuser, vgn_grid
+from miscgrasp_drake.systems.async_worker import AsyncWorker
+from miscgrasp_drake.systems.grasp_inference import GraspDetections
+from miscgrasp_drake.systems.tsdf_fusion import (
+    DRAKE_VTK_PIXEL_OFFSET,
+    IDLE,
+    INTEGRATE,
+    PROCESS,
+    RESET,
+    camera_info_from_intrinsics,
+    intrinsics_from_camera_info,
+)
+
+logger = logging.getLogger(__name__)
+
+
+
+@dc.dataclass(frozen=True)
+class Frame:
+    """One captured depth frame: image (m), intrinsics and the camera pose X_WC (4×4) read
+    in the same tick."""
+
+    depth: np.ndarray
+    intrinsics: CameraIntrinsics
+    X_WC: np.ndarray
+
+
+@dc.dataclass(frozen=True)
+class PerceptionResult:
+    """What a job computed from one scan's frames."""
+
+    tsdf: np.ndarray
+    points: np.ndarray  # (n, 3) surface points, world frame
+    normals: np.ndarray  # (n, 3)
+    detections: GraspDetections
+    fusion_time: float  # wall seconds of the job's fusion
+    job_time: float  # wall seconds of the whole job
+
+
+@dc.dataclass(frozen=True)
+class PerceptionState:
+    """The system's abstract state."""
+
+    scan: int = 0  # RESET commands seen (the scan being captured)
+    frames: tuple = ()  # Frames of this scan
+    job: int = 0  # id of the submitted job (0: none pending)
+    job_scan: int = 0  # the scan that job belongs to
+    requested_at: float = 0.0  # simulated time of the request
+    result: PerceptionResult | None = None
+    result_scan: int = 0  # the scan ``result`` belongs to
+    last_command: int = IDLE
+
+
+def fuse_and_detect(frames, *, workspace: Workspace, backend: str, truncation_voxels: float,
+                    device, detect: Callable[[np.ndarray], GraspDetections]
+                    ) -> PerceptionResult:
+    """The job: a TSDF of ``frames``, its surface, and ``detect`` on it (pure)."""
+    start = time.perf_counter()
+    fuser = make_tsdf_fuser(backend, workspace, truncation_voxels=truncation_voxels,
+                            device=device)
+    for f in frames:
+        fuser.integrate(f.depth, f.intrinsics, f.X_WC)
+    tsdf = vgn_grid(fuser.state())
+    points, normals = fuser.point_cloud()
+    fused = time.perf_counter()
+    detections = detect(tsdf)
+    return PerceptionResult(tsdf, np.asarray(points), np.asarray(normals), detections,
+                            fused - start, time.perf_counter() - start)
+
+
+class AsyncPerception(LeafSystem):
+    """Captures each view's depth frames in the tick; fuses a scan and infers on a worker.
+
+    .. pydrake_system::
+
+        name: AsyncPerception
+        input_ports:
+        - depth_image_0
+        - X_WC_0
+        - camera_info_0
+        - ...
+        - depth_image_{N-1}
+        - X_WC_{N-1}
+        - camera_info_{N-1}
+        - command
+        output_ports:
+        - tsdf
+        - point_cloud
+        - grasps
+        - status
+
+    The inputs are ``TsdfFusion``'s (an ``ImageDepth32F`` in m, the optical frame's
+    ``RigidTransform`` X_WC read in the same tick, the ``CameraInfo``). ``command`` is
+    sampled every ``update_period`` and acts when its value changes: ``RESET`` (2) starts a
+    new scan (drops its frames), ``INTEGRATE`` (1) copies the current frame of every camera
+    with its pose, ``PROCESS`` (3) submits the scan's frames to the worker, ``IDLE`` (0)
+    does nothing. The tick does no more than that copy: the fusion, the surface and the
+    planner (``detect``) run on the worker thread.
+
+    A result enters the Context (abstract state) at a periodic update: with ``latency`` a
+    number, at the first one at least ``latency`` simulated seconds after the request,
+    waiting for the worker there if it is not done (the same inputs give the same round,
+    however fast the machine: simulation); with ``latency`` None, at the first one after the
+    worker is done (real time: hardware, where nothing may wait). The outputs come from that
+    state: ``tsdf`` (N³, VGN convention), ``point_cloud`` (surface xyz and normals, world
+    frame), ``grasps`` (a ``GraspDetections`` whose ``scan`` attribute is the number of the
+    scan it belongs to: 1 for the first RESET's, 0 before any result) and ``status`` =
+    [scan, frames captured, job pending (0/1), scan of the result]. A job's exception is
+    raised from the update that applies it (it stops the simulator; on hardware the drivers
+    then hold and their robot-side watchdogs stop the arm).
+
+    Args:
+        num_cameras: cameras captured at each INTEGRATE (≥ 1).
+        workspace: the TSDF's placement, size and resolution.
+        detect: TSDF → ``GraspDetections`` (e.g. ``GraspInference.detect``), run on the
+            worker.
+        backend, truncation_voxels, device, depth_range, pixel_offset: as ``TsdfFusion``.
+        latency: simulated seconds from request to result, or None (see above).
+        update_period: how often ``command`` is sampled and results are looked for (s).
+    """
+
+    def __init__(self, *, num_cameras: int, workspace: Workspace,
+                 detect: Callable[[np.ndarray], GraspDetections], backend: str = "open3d",
+                 truncation_voxels: float = 4.0, device=None, latency: float | None = 0.5,
+                 update_period: float = 0.05, depth_range: tuple[float, float] = (0.1, 10.0),
+                 pixel_offset: float = DRAKE_VTK_PIXEL_OFFSET):
+        super().__init__()
+        if num_cameras < 1:
+            raise ValueError(f"AsyncPerception needs at least one camera, got {num_cameras}")
+        if latency is not None and not latency > 0:
+            raise ValueError(f"latency must be positive or None, got {latency}")
+        self._n = num_cameras
+        self._workspace = workspace
+        self._latency = latency
+        self._depth_range = (float(depth_range[0]), float(depth_range[1]))
+        self._pixel_offset = float(pixel_offset)
+        self._job_args = dict(workspace=workspace, backend=backend,
+                              truncation_voxels=truncation_voxels, device=device, detect=detect)
+        self._worker = AsyncWorker("perception")
+        model_info = camera_info_from_intrinsics(CameraIntrinsics.d435())
+        self._depth, self._pose, self._info = [], [], []
+        for i in range(num_cameras):
+            self._depth.append(self.DeclareAbstractInputPort(
+                f"depth_image_{i}", AbstractValue.Make(ImageDepth32F())))
+            self._pose.append(self.DeclareAbstractInputPort(
+                f"X_WC_{i}", AbstractValue.Make(RigidTransform())))
+            self._info.append(self.DeclareAbstractInputPort(
+                f"camera_info_{i}", AbstractValue.Make(model_info)))
+        self._command = self.DeclareVectorInputPort("command", BasicVector(1))
+        self._state = self.DeclareAbstractState(AbstractValue.Make(PerceptionState()))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(update_period, 0.0, self._update)
+        n = workspace.resolution
+        deps = {self.abstract_state_ticket(self._state)}
+        self.DeclareAbstractOutputPort(
+            "tsdf", lambda: AbstractValue.Make(np.zeros((n, n, n), np.float32)),
+            self._calc_tsdf, prerequisites_of_calc=deps)
+        self.DeclareAbstractOutputPort(
+            "point_cloud",
+            lambda: AbstractValue.Make(PointCloud(0, Fields(BaseField.kXYZs | BaseField.kNormals))),
+            self._calc_cloud, prerequisites_of_calc=deps)
+        self.DeclareAbstractOutputPort(
+            "grasps", lambda: AbstractValue.Make(GraspDetections()), self._calc_grasps,
+            prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("status", 4, self._calc_status, prerequisites_of_calc=deps)
+
+    @property
+    def latency(self) -> float | None:
+        return self._latency
+
+    def state(self, context) -> PerceptionState:
+        """The ``PerceptionState`` held in ``context``."""
+        return context.get_abstract_state(self._state).get_value()
+
+    def close(self) -> None:
+        """Stops the worker thread (after its current job)."""
+        self._worker.close()
+
+    # ---- the update -----------------------------------------------------------------------
+
+    def _capture(self, context) -> tuple[Frame, ...]:
+        frames = []
+        for i in range(self._n):
+            image = self._depth[i].Eval(context)
+            K = intrinsics_from_camera_info(self._info[i].Eval(context), self._depth_range,
+                                            pixel_offset=self._pixel_offset)
+            frames.append(Frame(np.array(image.data, np.float32, copy=True), K,
+                                self._pose[i].Eval(context).GetAsMatrix4()))
+        return tuple(frames)
+
+    def _update(self, context, state) -> None:
+        s = self.state(context)
+        t = context.get_time()
+        changed = {}
+        cmd = int(round(float(self._command.Eval(context)[0]))) \
+            if self._command.HasValue(context) else IDLE
+        if cmd != s.last_command:
+            changed["last_command"] = cmd
+            if cmd == RESET:
+                changed.update(scan=s.scan + 1, frames=())
+            elif cmd == INTEGRATE:
+                changed["frames"] = s.frames + self._capture(context)
+            elif cmd == PROCESS:
+                if s.job:
+                    raise RuntimeError("AsyncPerception: PROCESS while a job is pending")
+                job = self._worker.submit(lambda f=s.frames: fuse_and_detect(f, **self._job_args))
+                changed.update(job=job, job_scan=s.scan, requested_at=t)
+            elif cmd != IDLE:
+                logger.warning("AsyncPerception: unknown command %d ignored", cmd)
+        job = changed.get("job", s.job)
+        if job:
+            requested = changed.get("requested_at", s.requested_at)
+            if self._latency is None:
+                ready = self._worker.done(job)
+            else:
+                ready = t >= requested + self._latency - 1e-9
+            if ready:
+                result = self._worker.result(job)  # waits if needed; re-raises its error
+                scan = changed.get("job_scan", s.job_scan)
+                detections = copy.copy(result.detections)
+                detections.scan = scan
+                result = dc.replace(result, detections=detections)
+                logger.info("perception: scan %d fused in %.0f ms, job %.0f ms, applied "
+                            "%.2f s after the request", scan, 1000 * result.fusion_time,
+                            1000 * result.job_time, t - requested)
+                changed.update(job=0, result=result, result_scan=scan)
+        if changed:
+            state.get_mutable_abstract_state(self._state).set_value(dc.replace(s, **changed))
+
+    # ---- outputs --------------------------------------------------------------------------
+
+    def _calc_tsdf(self, context, output) -> None:
+        r = self.state(context).result
+        n = self._workspace.resolution
+        output.set_value(r.tsdf if r is not None else np.zeros((n, n, n), np.float32))
+
+    def _calc_cloud(self, context, output) -> None:
+        r = self.state(context).result
+        pts = r.points if r is not None else np.zeros((0, 3))
+        pc = PointCloud(len(pts), Fields(BaseField.kXYZs | BaseField.kNormals))
+        if len(pts):
+            pc.mutable_xyzs()[:] = pts.T
+            pc.mutable_normals()[:] = r.normals.T
+        output.set_value(pc)
+
+    def _calc_grasps(self, context, output) -> None:
+        r = self.state(context).result
+        if r is None:
+            output.set_value(GraspDetections(scan=0))
+        else:
+            output.set_value(r.detections)
+
+    def _calc_status(self, context, output: BasicVector) -> None:
+        s = self.state(context)
+        output.SetFromVector([s.scan, len(s.frames), float(s.job != 0), s.result_scan])
