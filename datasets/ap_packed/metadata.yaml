@@ -3,8 +3,6 @@ format_version: 1
 workspace_size: 0.4
 resolution: 40
 tsdf_convention: unit
-scene_type: packed
-seed: 1
 csv_columns:
 - scene_id
 - qx
@@ -27,8 +25,10 @@ csv_columns:
 - n_pruned
 - n_trials
 - proposal
+scene_type: packed
+seed: 1
 created: '2026-12-16T15:12:13'
-updated: '2026-12-16T16:03:33'
+updated: '2026-12-16T18:14:55'
 versions:
   miscgrasp_drake: 0.1.0
   drake: 1.51.1
@@ -38,14 +38,14 @@ versions:
   trimesh: 5.2.5
   scipy: 1.17.1
 counts:
-  scenes: 133
-  grasps: 10435
-  positives: 2982
-  power: 6885
-  pruned: 4261
-  trials: 10688
-  negatives: 7453
-  pinch: 3550
+  scenes: 156
+  grasps: 12231
+  positives: 3450
+  power: 8160
+  pruned: 5149
+  trials: 12236
+  negatives: 8781
+  pinch: 4071
 config:
   scene_type: packed
   object_sets:

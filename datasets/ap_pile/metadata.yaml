@@ -3,8 +3,6 @@ format_version: 1
 workspace_size: 0.4
 resolution: 40
 tsdf_convention: unit
-scene_type: pile
-seed: 1
 csv_columns:
 - scene_id
 - qx
@@ -27,8 +25,10 @@ csv_columns:
 - n_pruned
 - n_trials
 - proposal
+scene_type: pile
+seed: 1
 created: '2026-12-16T15:12:13'
-updated: '2026-12-16T16:03:32'
+updated: '2026-12-16T18:14:55'
 versions:
   miscgrasp_drake: 0.1.0
   drake: 1.51.1
@@ -38,14 +38,14 @@ versions:
   trimesh: 5.2.5
   scipy: 1.17.1
 counts:
-  scenes: 135
-  grasps: 10235
-  positives: 3059
-  power: 7814
-  pruned: 3977
-  trials: 10267
-  negatives: 7176
-  pinch: 2421
+  scenes: 231
+  grasps: 17443
+  positives: 5107
+  power: 13307
+  pruned: 6893
+  trials: 17246
+  negatives: 12336
+  pinch: 4136
 config:
   scene_type: pile
   object_sets:

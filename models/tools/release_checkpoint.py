@@ -2,7 +2,8 @@
 the detection threshold calibrated on the run's own validation scenes.
 
     .venv/bin/python models/tools/release_checkpoint.py runs/release_miscgrasp_40 \
-        models/checkpoints/miscgrasp_40.safetensors [--no-calibration]
+        models/checkpoints/miscgrasp_40.safetensors [--no-calibration] \
+        [--unseen-by datasets/ap_pile,datasets/ap_packed,...]
 
 Float16 halves the file (the released files stay a few MB to ~15 MB); ``load_network`` casts
 back to float32. The script checks that the released file loads with ``load_network`` and
@@ -11,6 +12,12 @@ Calibration (``learning.calibration``): the run's validation split (its data, fr
 seed from the checkpoint's ``train_config``) is scored with the released weights and the
 threshold of best F0.5 is written into the header as ``detection_calibration``, which the
 benchmark, ``GraspInference`` and the scenario use unless told otherwise.
+
+A run fine-tuned from an earlier checkpoint (``--init-weights``) has validation scenes that
+the earlier weights trained on. ``--unseen-by`` names the compact datasets (``datasets/``)
+that the earlier weights were trained on: validation scenes listed there (same dataset name
+and scene id) are left out of the calibration, so the threshold is chosen on scenes no
+weights of the released file have seen.
 """
 
 from __future__ import annotations
@@ -32,19 +39,40 @@ from miscgrasp_drake.learning.checkpoint import (
 from miscgrasp_drake.learning.inference import predict_volumes
 
 
-def _calibration(path, train_config) -> dict:
+def _seen_scenes(compact_dirs: list[str]) -> set[tuple[str, str]]:
+    from miscgrasp_drake.datagen.compact import read_compact
+
+    seen = set()
+    for d in compact_dirs:
+        _, records, _ = read_compact(d)
+        seen |= {(Path(d).name, r["scene_id"]) for r in records}
+    return seen
+
+
+def _calibration(path, train_config, unseen_by: list[str]) -> dict:
     from miscgrasp_drake.learning.calibration import calibrate_threshold, validation_scores
     from miscgrasp_drake.learning.dataset import GraspDataset
 
     data = GraspDataset(train_config["data"], split="val",
                         val_fraction=train_config["val_fraction"], seed=train_config["seed"])
+    seen = _seen_scenes(unseen_by)
+    if seen:
+        before = len(data.scenes)
+        data.scenes = [s for s in data.scenes
+                       if (data.infos[s[0]].root.name, s[1]) not in seen]
+        print(f"calibration: {len(data.scenes)} of {before} validation scenes unseen by "
+              f"{', '.join(unseen_by)}")
+        if not data.scenes:
+            raise SystemExit("no validation scene is left to calibrate on")
     q, y = validation_scores(load_network(path), data)
     cal = calibrate_threshold(q, y)
     cal["validation_scenes"] = len(data)
+    if seen:
+        cal["unseen_by"] = [Path(d).name for d in unseen_by]
     return cal
 
 
-def main(src: str, dst: str, calibrate: bool = True) -> None:
+def main(src: str, dst: str, calibrate: bool = True, unseen_by: list[str] | None = None) -> None:
     config, train_config, step, tensors = read_checkpoint(src)
     half = {k: (v.half() if v.is_floating_point() else v).contiguous() for k, v in
             tensors.items()}
@@ -53,7 +81,7 @@ def main(src: str, dst: str, calibrate: bool = True) -> None:
     out = Path(dst)
     atomic_write(out, lambda p: save_file(half, str(p), metadata=meta))
     if calibrate:
-        cal = _calibration(out, train_config)
+        cal = _calibration(out, train_config, unseen_by or [])
         meta["detection_calibration"] = json.dumps(cal)
         atomic_write(out, lambda p: save_file(half, str(p), metadata=meta))
         print(f"{out}: detection threshold {cal['threshold']} ({cal['method']}: precision "
@@ -71,4 +99,7 @@ def main(src: str, dst: str, calibrate: bool = True) -> None:
 
 if __name__ == "__main__":
     torch.set_num_threads(1)
-    main(sys.argv[1], sys.argv[2], calibrate="--no-calibration" not in sys.argv[3:])
+    args = sys.argv[3:]
+    unseen = (args[args.index("--unseen-by") + 1].split(",")
+              if "--unseen-by" in args and args.index("--unseen-by") + 1 < len(args) else [])
+    main(sys.argv[1], sys.argv[2], calibrate="--no-calibration" not in args, unseen_by=unseen)
