@@ -128,9 +128,20 @@ grasping:
   # this loop's three-camera TSDF, seeds 0-7, it removed 8 vs 7 objects with MISCGrasp and
   # 6 vs 8 with VGN.
   geometric_grasp_check: false
-  max_consecutive_failures: 2
+  # The grasp protocol of data generation and the benchmark (grasp_protocol.GraspProtocol,
+  # VGN's values): the arm's executive runs the same pre-grasp, approach, close, lift and
+  # verdicts, and the same consecutive-failure stop rule.
+  protocol:
+    pregrasp_distance: 0.05
+    approach_duration: 0.3
+    close_duration: 0.5
+    lift_distance: 0.10
+    lift_duration: 0.4
+    hold_duration: 0.2
+    force_limit: 40.0
+    min_opening_fraction: 0.1
+    max_consecutive_failures: 2
   max_attempts: 12
-  force_limit: 40.0
   # Arm pose that keeps the robot out of the cameras' view while they scan.
   observe_joints: [3.14159265, -2.6, 2.6, -1.5707963, -1.5707963, 0.0]
   # Grasped objects are dropped here, outside the workspace (world frame, m).

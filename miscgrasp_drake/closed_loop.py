@@ -26,20 +26,21 @@ from miscgrasp_drake import station_ports as ports
 from miscgrasp_drake.atomic import atomic_write_text
 from miscgrasp_drake.errors import check_device
 from miscgrasp_drake.geometry import Workspace
+from miscgrasp_drake.grasp_protocol import StopReason
 from miscgrasp_drake.hardware.config import Ur5RtdeDriver
 from miscgrasp_drake.robot_plant import driver_instance_names, make_parser, make_robot_plant
 from miscgrasp_drake.scenario import Scenario, ScenarioError
 from miscgrasp_drake.sim.scene import SceneDescription
-from miscgrasp_drake.sim.world import add_scene_objects
+from miscgrasp_drake.sim.world import add_scene_objects, object_model_name
 from miscgrasp_drake.station import find_frame, make_station
 from miscgrasp_drake.systems.async_perception import AsyncPerception
 from miscgrasp_drake.systems.grasp_executive import (
     ExecutiveConfig,
     GraspExecutive,
     Mode,
-    StopReason,
 )
 from miscgrasp_drake.systems.grasp_inference import GraspInference
+from miscgrasp_drake.systems.sim_drivers import HeldObjectTruth
 from miscgrasp_drake.systems.tsdf_fusion import DRAKE_VTK_PIXEL_OFFSET, TsdfFusion
 from miscgrasp_drake.systems.ur5_motion import Ur5Kinematics
 from miscgrasp_drake.systems.wrist_scan import wrist_scan_joints
@@ -171,10 +172,7 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
                                      (ports.CAMERA_INFO, f"camera_info_{i}")):
             builder.Connect(station.GetOutputPort(ports.camera_port(pattern, cam)),
                             images.GetInputPort(fusion_port))
-    config = ExecutiveConfig(observe_joints=list(g.observe_joints),
-                             place_position=list(g.place_position), force_limit=g.force_limit,
-                             max_consecutive_failures=g.max_consecutive_failures,
-                             max_attempts=g.max_attempts, table_height=float(X_WT.translation()[2]))
+    config = ExecutiveConfig.from_grasping(g, table_height=float(X_WT.translation()[2]))
     arm_driver = scenario.model_drivers[driver_instance_names(scenario)[0]]
     if isinstance(arm_driver, Ur5RtdeDriver):
         # Plan no faster than the driver streams: its per-tick step cap would make the arm
@@ -188,8 +186,16 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
     executive = builder.AddNamedSystem("grasp_executive", GraspExecutive(
         kinematics, config, scan_joints=scan_joints,
         wait_for_perception=perception is not None))
-    for port in (ports.UR5_POSITION_MEASURED, ports.GRIPPER_POSITION_MEASURED):
+    for port in (ports.UR5_POSITION_MEASURED, ports.GRIPPER_POSITION_MEASURED,
+                 ports.GRIPPER_OBJECT_DETECTED):
         builder.Connect(station.GetOutputPort(port), executive.GetInputPort(port))
+    truth = _held_object_truth(station, scene)
+    if truth is not None:  # simulation: log what the pads really hold beside the sensing
+        truth = builder.AddNamedSystem("held_object_truth", truth)
+        builder.Connect(station.GetOutputPort(ports.QUERY_OBJECT),
+                        truth.GetInputPort("query_object"))
+        builder.Connect(truth.GetOutputPort("held_object"),
+                        executive.GetInputPort("ground_truth"))
     builder.Connect(grasps_out.GetOutputPort("grasps"), executive.GetInputPort("grasps"))
     builder.Connect(images.GetOutputPort("point_cloud"), executive.GetInputPort("point_cloud"))
     builder.Connect(executive.GetOutputPort("tsdf_command"), images.GetInputPort("command"))
@@ -207,6 +213,20 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
     diagram.set_name("declutter")
     return DeclutterHandles(diagram, station, fusion, inference, executive, X_WT, ws,
                             perception)
+
+
+def _held_object_truth(station, scene: SceneDescription) -> HeldObjectTruth | None:
+    """The ground-truth system of a simulated station holding ``scene``; None on hardware."""
+    if not station.HasSubsystemNamed("plant"):
+        return None
+    plant = station.GetSubsystemByName("plant")
+    names = {i: object_model_name(i) for i in scene.active_objects}
+    if not all(plant.HasModelInstanceNamed(n) for n in names.values()) or \
+            not plant.HasModelInstanceNamed("gripper"):
+        return None
+    bodies = {i: plant.GetBodyByName("body", plant.GetModelInstanceByName(n))
+              for i, n in names.items()}
+    return HeldObjectTruth(plant, plant.GetModelInstanceByName("gripper"), bodies)
 
 
 @dc.dataclass
@@ -360,11 +380,10 @@ def run_declutter_round(scenario: Scenario, scene: SceneDescription, assets, *,
         meshcat.PublishRecording()
     reason = state.policy.stop_reason
     if diverged is not None:
-        reason_name = "SIMULATION_DIVERGED"
+        reason = StopReason.SIMULATION_DIVERGED
     elif reason is StopReason.RUNNING:
-        reason_name = "TIME_LIMIT"
-    else:
-        reason_name = reason.name
+        reason = StopReason.TIME_LIMIT
+    reason_name = reason.name
     return RoundResult(attempts, len(scene.active_objects), removed, reason_name,
                        context.get_time(), wall, fallen=len(fallen_objects),
                        removed_objects=removed_objects, fallen_objects=fallen_objects)
@@ -380,6 +399,9 @@ def format_round(result: RoundResult, scene: SceneDescription | None = None) -> 
         p = ("[" + ", ".join(f"{v:.3f}" for v in a["position"]) + "]") if a["position"] else "-"
         what = [f"removed {n}" for n in a.get("removed", [])] + \
             [f"fell {n}" for n in a.get("fell", [])]
+        truth = a.get("truth_outcome")
+        if truth is not None and truth != a["outcome"]:  # the sensing got it wrong
+            what.append(f"ground truth {truth}")
         lines.append(f"{k:>2}  {a['time']:>6.1f}  {q:>7}  {p:<26} {a['outcome'] or '-':<11} "
                      + (", ".join(what) or "-"))
     attributed = sum(len(a.get("fell", [])) for a in result.attempts)

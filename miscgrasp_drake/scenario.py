@@ -29,6 +29,7 @@ from pydrake.systems.sensors import CameraConfig
 from pydrake.visualization import VisualizationConfig
 
 from miscgrasp_drake.errors import InputValueError, UserError, check_grid, check_range
+from miscgrasp_drake.grasp_protocol import GraspProtocol
 from miscgrasp_drake.hardware.config import RealSenseDriver, RobotiqModbusDriver, Ur5RtdeDriver
 
 
@@ -151,9 +152,12 @@ class GraspingConfig:
     # Turn each detected grasp about its approach to the nearest closing yaw that passes
     # those checks (learning.grasp_checks.refine_yaw): not part of VGN's detection.
     refine_yaw: bool = False
-    max_consecutive_failures: int = 2
+    # The grasp protocol (pre-grasp, approach, close, lift, verdicts, grip force, the
+    # consecutive-failure rule): the one data generation and the benchmark use
+    # (grasp_protocol.GraspProtocol; its defaults are VGN's values).
+    protocol: GraspProtocol = dc.field(default_factory=GraspProtocol)
+    # A round's safety cap on grasp attempts.
     max_attempts: int = 12
-    force_limit: float = 40.0
     observe_joints: list[float] = dc.field(
         default_factory=lambda: [3.14159265, -2.6, 2.6, -1.5707963, -1.5707963, 0.0])
     place_position: list[float] = dc.field(default_factory=lambda: [0.45, 0.42, 0.25])
@@ -267,7 +271,11 @@ def validate_scenario(scenario: "Scenario") -> None:
     if g.quality_threshold is not None:
         rng("grasping.quality_threshold", g.quality_threshold, lo=0, hi=1)
     rng("grasping.truncation_voxels", g.truncation_voxels, lo=0, lo_open=True)
-    rng("grasping.max_consecutive_failures", g.max_consecutive_failures, lo=1, integer=True)
+    try:
+        g.protocol.validate()
+    except ValueError as e:
+        field = str(e).split()[0]
+        raise InputValueError(f"grasping.{e}", field=f"grasping.{field}") from None
     rng("grasping.max_attempts", g.max_attempts, lo=1, integer=True)
     for name, values, n in (("grasping.observe_joints", g.observe_joints, 6),
                             ("grasping.place_position", g.place_position, 3)):
@@ -279,6 +287,9 @@ def validate_scenario(scenario: "Scenario") -> None:
         w = g.wrist_scan
         rng("grasping.wrist_scan.views", w.views, lo=1, integer=True)
         rng("grasping.wrist_scan.radius", w.radius, lo=0, lo_open=True)
+        rng("grasping.wrist_scan.polar_deg", w.polar_deg, lo=0, hi=80)
+    if g.asynchronous.latency is not None:
+        rng("grasping.asynchronous.latency", g.asynchronous.latency, lo=0, lo_open=True)
     lo, hi = 20.0, 235.0  # the 2F-85's range (N per pad)
     for key, driver in scenario.model_drivers.items():
         if isinstance(driver, SimGripperDriver):
@@ -288,10 +299,11 @@ def validate_scenario(scenario: "Scenario") -> None:
             rng(f"{p}.max_speed", driver.max_speed, lo=0, lo_open=True)
             rng(f"{p}.initial_opening", driver.initial_opening, lo=0, hi=0.085)
             lo, hi = driver.min_force, driver.max_force
-    if not (math.isfinite(g.force_limit) and lo <= g.force_limit <= hi):
-        raise InputValueError(f"grasping.force_limit must be within the gripper's {lo:g}–{hi:g} "
-                              f"N per pad, got {g.force_limit:g} (the driver would clamp it)",
-                              field="grasping.force_limit")
+    force = g.protocol.force_limit
+    if not (math.isfinite(force) and lo <= force <= hi):
+        raise InputValueError(f"grasping.protocol.force_limit must be within the gripper's "
+                              f"{lo:g}–{hi:g} N per pad, got {force:g} (the driver would clamp "
+                              f"it)", field="grasping.protocol.force_limit")
 
 
 def load_scenario(

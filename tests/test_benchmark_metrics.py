@@ -47,7 +47,7 @@ class ScriptedEnv:
         if self.script.pop(0) == "S":
             self.n -= 1
             return TrialResult(Outcome.SUCCESS, 0, 0.05), "obj"
-        return TrialResult(Outcome.NOTHING_GRASPED, None, 0.0), None
+        return TrialResult(Outcome.MISS, None, 0.0), None
 
 
 def _planner(grasps_per_call=None):
@@ -154,16 +154,16 @@ def test_round_seeds_depend_only_on_run_seed_and_index():
 
 def test_experiment_configs():
     e = paper_experiment("egad-single")
-    assert (e.rounds, e.max_consecutive_failures, e.scene_type) == (147, 1, "single")
+    assert (e.rounds, e.trial.max_consecutive_failures, e.scene_type) == (147, 1, "single")
     assert e.one_object_per_round and e.scale.mode == "fixed"
     for name in ("pile-pile", "packed-packed", "egad-adv-pile"):
         e = paper_experiment(name)
-        assert (e.rounds, e.object_count, e.max_consecutive_failures) == (100, 10, 2)
+        assert (e.rounds, e.object_count, e.trial.max_consecutive_failures) == (100, 10, 2)
     assert paper_experiment("egad-adv-pile").scale.mode == "paper"
     assert set(PAPER_EXPERIMENTS) == {"egad-single", "pile-pile", "packed-packed",
                                       "egad-adv-pile"}
     c = custom_experiment("single", "procedural")
-    assert c.max_consecutive_failures == 1 and c.object_count == 1
+    assert c.trial.max_consecutive_failures == 1 and c.object_count == 1
     with pytest.raises(KeyError):
         paper_experiment("nope")
 

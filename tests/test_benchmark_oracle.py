@@ -89,7 +89,7 @@ class LookaheadEnv:
         ok = self._outcome(g)
         self.lookaheads.append((self.key(g), ok))
         self.last_trial_positions = np.zeros((self.n, 3))
-        return TrialResult(Outcome.SUCCESS if ok else Outcome.SLIPPED, 0 if ok else None, 0.05)
+        return TrialResult(Outcome.SUCCESS if ok else Outcome.DROPPED, 0 if ok else None, 0.05)
 
     def execute(self, g):
         self.executed.append(self.key(g))
@@ -97,7 +97,7 @@ class LookaheadEnv:
         if ok:
             self.n -= 1
             return TrialResult(Outcome.SUCCESS, 0, 0.05), "box"
-        return TrialResult(Outcome.SLIPPED, 0, 0.05), "box"
+        return TrialResult(Outcome.DROPPED, 0, 0.05), "box"
 
 
 @pytest.mark.parametrize("rate, select, views", [

@@ -33,7 +33,7 @@ def test_giga_protocol_builds_its_rig_camera_noise_and_scaling():
     assert pile.object_count == packed.object_count == 5 and packed.rounds == 3
     assert (pile.scale.mode, packed.scale.mode) == ("vgn-pile", "vgn-packed")
     assert pile.objects == ("vgn-pile-test",) and packed.objects == ("vgn-packed-test",)
-    assert pile.max_consecutive_failures == 2 and pile.protocol == "giga"
+    assert pile.trial.max_consecutive_failures == 2 and pile.protocol == "giga"
     # GIGA's camera: 640 × 480, 540 px focal length (VGN's), one view.
     assert (pile.intrinsics.width, pile.intrinsics.height, pile.intrinsics.fx) == (640, 480, 540.0)
     assert pile.rig == GIGA_SIDE_VIEW

@@ -20,53 +20,13 @@ from miscgrasp_drake.objects.registry import load_object_set
 from miscgrasp_drake.planning import TopDownPlanner
 from miscgrasp_drake.scenario import ScenarioError, load_scenario
 from miscgrasp_drake.sim.scenes import SceneConfig, build_scene
-from miscgrasp_drake.systems.grasp_executive import (
-    AttemptOutcome,
-    DeclutterPolicy,
-    StopReason,
-)
 
 SCENARIO = DIAGRAMS_DIR / "sim_ur5_robotiq.yaml"
-S, M, D = AttemptOutcome.SUCCESS, AttemptOutcome.MISS, AttemptOutcome.DROPPED
 
 #: The benchmark's top-down heuristic as the diagram's plumbing check: one grasp, the palm
 #: 1 cm above the highest surface voxel whatever its normal, the fingertips clear of the table
 #: (the former ``learning.heuristics.top_down_planner``, grasp for grasp).
 TOP_DOWN = TopDownPlanner(depth=0.01, max_grasps=1, min_normal_z=-1.0, table_clearance=0.005)
-
-
-def test_policy_retries_after_a_failure_and_resets_the_streak():
-    p = DeclutterPolicy(max_consecutive_failures=2)
-    assert p.observe(workspace_clear=False, grasp_found=True)
-    p.record(M)
-    assert not p.done and p.consecutive_failures == 1
-    assert p.observe(workspace_clear=False, grasp_found=True)  # retried
-    p.record(S)
-    assert p.consecutive_failures == 0 and p.successes == 1
-    p.record(D)
-    assert not p.done
-
-
-def test_policy_stops_at_the_consecutive_failure_limit():
-    p = DeclutterPolicy(max_consecutive_failures=2)
-    for outcome in (S, M, D):
-        p.record(outcome)
-    assert p.done and p.stop_reason is StopReason.FAILURE_LIMIT
-    assert (p.attempts, p.successes, p.failures) == (3, 1, 2)
-    assert not p.observe(workspace_clear=False, grasp_found=True)
-    single = DeclutterPolicy(max_consecutive_failures=1)
-    single.record(M)
-    assert single.stop_reason is StopReason.FAILURE_LIMIT
-
-
-def test_policy_stops_when_clear_or_nothing_detected():
-    p = DeclutterPolicy()
-    p.record(S)
-    assert not p.observe(workspace_clear=True, grasp_found=True)
-    assert p.stop_reason is StopReason.WORKSPACE_CLEAR
-    q = DeclutterPolicy()
-    assert not q.observe(workspace_clear=False, grasp_found=False)
-    assert q.stop_reason is StopReason.NO_GRASP
 
 
 def test_missing_checkpoint_fails_at_build_time():

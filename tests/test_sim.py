@@ -58,7 +58,7 @@ def test_grasp_beside_object_grasps_nothing(cube_world):
     world, settled = cube_world
     world.set_object_poses(settled)
     result = execute_grasp(world, _cube_grasp(settled, dx=0.12))
-    assert result.outcome is Outcome.NOTHING_GRASPED, result
+    assert result.outcome is Outcome.MISS, result
 
 
 def test_successful_grasp_can_remove_the_object(cube_world):

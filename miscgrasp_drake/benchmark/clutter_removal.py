@@ -42,6 +42,7 @@ from miscgrasp_drake.atomic import atomic_write, atomic_write_text
 from miscgrasp_drake.benchmark.experiments import ExperimentConfig, resolve_object_set
 from miscgrasp_drake.errors import MissingDependencyError, UserError
 from miscgrasp_drake.geometry import Grasp, Workspace
+from miscgrasp_drake.grasp_protocol import RoundPolicy, StopReason
 from miscgrasp_drake.objects.registry import ObjectSet
 from miscgrasp_drake.planning import (
     Observation,
@@ -57,11 +58,13 @@ from miscgrasp_drake.sim.trial import TrialResult, execute_grasp
 logger = logging.getLogger(__name__)
 
 LOG_FORMAT = "miscgrasp-round/1"
+#: End reasons as the round logs store them: the protocol's ``StopReason`` values.
 END_CLEARED, END_NO_GRASP, END_FAILURES, END_MAX_ATTEMPTS = (
-    "cleared", "no_grasp", "max_failures", "max_attempts")
+    StopReason.WORKSPACE_CLEAR.value, StopReason.NO_GRASP.value,
+    StopReason.FAILURE_LIMIT.value, StopReason.ATTEMPT_LIMIT.value)
 #: Drake's contact diverged (non-finite poses) during a grasp or the settling after it: the
 #: round ends there, the unfinished attempt is not counted, earlier removals are.
-END_DIVERGED = "simulation_diverged"
+END_DIVERGED = StopReason.SIMULATION_DIVERGED.value
 
 
 def _diverged(e: RuntimeError) -> bool:
@@ -82,7 +85,7 @@ class AttemptLog:
     quaternion_xyzw: list[float]  # R_WG
     width: float
     quality: float
-    outcome: str  # sim.trial.Outcome value
+    outcome: str  # grasp_protocol.Outcome value
     success: bool
     object_index: int | None  # the object grasped (success) or held after closing
     object_name: str | None
@@ -158,7 +161,9 @@ class GraspEnv(Protocol):
 def clutter_loop(planner, env: GraspEnv, *, max_consecutive_failures: int,
                  max_attempts: int, planner_stats: list | None = None
                  ) -> tuple[list[AttemptLog], str]:
-    """Runs the protocol on ``env`` until it ends; returns (attempts, end reason).
+    """Runs the protocol on ``env`` until it ends; returns (attempts, end reason: a
+    ``StopReason`` value). The stop rule is the protocol's ``RoundPolicy``, as in the arm's
+    executive; ``max_consecutive_failures`` is ``GraspProtocol.max_consecutive_failures``.
 
     ``planner_stats``, when given, receives the planner's ``last_stats`` after each call.
     """
@@ -167,15 +172,11 @@ def clutter_loop(planner, env: GraspEnv, *, max_consecutive_failures: int,
     if bind is not None:
         bind(env)
     attempts: list[AttemptLog] = []
-    failures = 0
+    policy = RoundPolicy(max_consecutive_failures, max_attempts)
     while True:
         remaining = env.objects_remaining()
-        if remaining == 0:
-            return attempts, END_CLEARED
-        if failures >= max_consecutive_failures:
-            return attempts, END_FAILURES
-        if len(attempts) >= max_attempts:
-            return attempts, END_MAX_ATTEMPTS
+        if not policy.check(workspace_clear=remaining == 0):
+            return attempts, policy.stop_reason.value
         snapshot = env.snapshot()
         t0 = time.perf_counter()
         obs = env.observe(res, trunc)
@@ -185,8 +186,8 @@ def clutter_loop(planner, env: GraspEnv, *, max_consecutive_failures: int,
         stats = getattr(planner, "last_stats", None)
         if planner_stats is not None and stats is not None:
             planner_stats.append(dict(stats))
-        if not grasps:
-            return attempts, END_NO_GRASP
+        if not policy.check_grasps(bool(grasps)):
+            return attempts, policy.stop_reason.value
         # The planner ranks; take the maximum anyway (first among equals) to be safe.
         grasp = max(grasps, key=lambda g: g.quality)
         try:
@@ -204,7 +205,7 @@ def clutter_loop(planner, env: GraspEnv, *, max_consecutive_failures: int,
             object_index=result.object_index, object_name=name, n_candidates=len(grasps),
             planning_time=t2 - t1, integration_time=t1 - t0, objects_before=remaining,
             scene_before=snapshot, lookahead=grasp.extras.get("lookahead")))
-        failures = 0 if result.success else failures + 1
+        policy.record(result.outcome)
 
 
 class SimEnv:
@@ -364,7 +365,7 @@ def run_round(planner, scene_seed: int, experiment: ExperimentConfig, *, round_i
     object_count = env.objects_remaining()
     stats: list[dict] = []
     attempts, reason = clutter_loop(planner, env,
-                                    max_consecutive_failures=experiment.max_consecutive_failures,
+                                    max_consecutive_failures=experiment.trial.max_consecutive_failures,
                                     max_attempts=experiment.attempt_cap, planner_stats=stats)
     log = RoundLog(experiment.name, planner_name(planner), round_index, seed, object_count,
                    attempts, reason, json.loads(scene.to_json()), time.perf_counter() - t0,
@@ -430,6 +431,18 @@ def _differences(old: dict, new: dict, keys: list[str]) -> str:
     return ", ".join(diffs[:4]) + (", …" if len(diffs) > 4 else "")
 
 
+def _upgrade_experiment(old: dict, defaults: dict) -> dict:
+    """An experiment dict of an earlier run in today's shape: the failure limit moved into
+    the grasp protocol (``trial``), and protocol fields added since compare at their
+    defaults."""
+    old = dict(old)
+    trial = {**defaults["trial"], **old.get("trial", {})}
+    if "max_consecutive_failures" in old:
+        trial["max_consecutive_failures"] = old.pop("max_consecutive_failures")
+    old["trial"] = trial
+    return old
+
+
 def run_experiment(planner, experiment: ExperimentConfig, out_dir: str | Path, *,
                    seed: int = 0, rounds: int | None = None, workers: int = 1,
                    backend: str = "local", objects_root: str | Path | None = None,
@@ -451,8 +464,9 @@ def run_experiment(planner, experiment: ExperimentConfig, out_dir: str | Path, *
         old = json.loads(meta_file.read_text())
         # Fields added to ExperimentConfig since the run began compare at their defaults.
         defaults = json.loads(json.dumps(dc.asdict(ExperimentConfig("x", ("x",)))))
-        old["experiment"] = {**{k: v for k, v in defaults.items() if k != "name"},
-                             **old.get("experiment", {})}
+        old["experiment"] = _upgrade_experiment({**{k: v for k, v in defaults.items()
+                                                    if k != "name"},
+                                                 **old.get("experiment", {})}, defaults)
         keys = ["experiment", "seed", "planner"]
         if "planner_config" in old and "planner_config" in meta:
             keys.append("planner_config")

@@ -42,10 +42,10 @@ import logging
 import math
 from pathlib import Path
 
+from miscgrasp_drake.grasp_protocol import GraspProtocol
 from miscgrasp_drake.objects.registry import ObjectSet, load_object_set
 from miscgrasp_drake.perception.rigs import CameraIntrinsics, EvalRig
 from miscgrasp_drake.sim.scenes import ScaleConfig, SceneConfig
-from miscgrasp_drake.sim.trial import TrialConfig
 from miscgrasp_drake.sim.world import WorldConfig
 
 logger = logging.getLogger(__name__)
@@ -64,7 +64,8 @@ class ExperimentConfig:
         scene_type: ``single``, ``pile`` or ``packed``.
         object_count: objects dropped per scene (ignored for ``single``).
         scale: object scaling (``sim.scenes.ScaleConfig``).
-        max_consecutive_failures: a round ends after this many failed grasps in a row.
+        max_consecutive_failures: a round ends after this many failed grasps in a row (sets
+            ``trial.max_consecutive_failures``, the protocol's rule, which is read there).
         rounds: number of rounds (scenes).
         one_object_per_round: round ``i`` holds entry ``i mod len(set)`` instead of a random
             draw (EGAD-Single: every size variant exactly once).
@@ -74,7 +75,8 @@ class ExperimentConfig:
         intrinsics: the rig's depth camera.
         truncation_voxels: TSDF truncation; None takes the planner's (else 4 voxels).
         scene_retries: seeds tried (derived from the round seed) when a scene fails to build.
-        world, trial: physics and grasp-trial settings.
+        world: physics settings.
+        trial: the grasp protocol (``grasp_protocol.GraspProtocol``: trial and stop rule).
         depth_noise: ``perception.depth_noise.make_depth_noise`` name (None: noise-free).
         protocol: the evaluation protocol this config was built under (``PROTOCOLS``).
     """
@@ -84,7 +86,7 @@ class ExperimentConfig:
     scene_type: str = "pile"
     object_count: int = 10
     scale: ScaleConfig = dc.field(default_factory=ScaleConfig)
-    max_consecutive_failures: int = 2
+    max_consecutive_failures: dc.InitVar[int | None] = None
     rounds: int = 100
     one_object_per_round: bool = False
     max_attempts: int | None = None
@@ -94,19 +96,21 @@ class ExperimentConfig:
     truncation_voxels: float | None = None
     scene_retries: int = 5
     world: WorldConfig = dc.field(default_factory=WorldConfig)
-    trial: TrialConfig = dc.field(default_factory=TrialConfig)
+    trial: GraspProtocol = dc.field(default_factory=GraspProtocol)
     depth_noise: str | None = None
     protocol: str = "paper"
 
-    def __post_init__(self):
+    def __post_init__(self, max_consecutive_failures):
+        if max_consecutive_failures is not None:
+            if max_consecutive_failures < 1:
+                raise ValueError("max_consecutive_failures must be ≥ 1")
+            self.trial = dc.replace(self.trial, max_consecutive_failures=max_consecutive_failures)
         if self.depth_noise is not None:
             from miscgrasp_drake.perception.depth_noise import make_depth_noise
 
             make_depth_noise(self.depth_noise)  # raises on an unknown name
         if self.scene_type not in ("single", "pile", "packed"):
             raise ValueError(f"unknown scene type {self.scene_type!r} (single, pile, packed)")
-        if self.max_consecutive_failures < 1:
-            raise ValueError("max_consecutive_failures must be ≥ 1")
         if isinstance(self.objects, str):
             self.objects = (self.objects,)
         self.objects = tuple(str(o) for o in self.objects)

@@ -37,8 +37,8 @@ import time
 import numpy as np
 
 from miscgrasp_drake.geometry import Grasp, GripperSpec
+from miscgrasp_drake.grasp_protocol import Outcome
 from miscgrasp_drake.planning import Observation
-from miscgrasp_drake.sim.trial import Outcome
 
 logger = logging.getLogger(__name__)
 

@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from miscgrasp_drake.grasp_protocol import GraspProtocol
+
 _R_Z_PI = np.diag([-1.0, -1.0, 1.0])
 
 
@@ -80,14 +82,15 @@ class GripperSpec:
         finger_depth: length of the pads along the approach axis, palm plane to tip (m).
         finger_width: pad extent along the grasp x axis (m).
         finger_thickness: finger extent along the closing axis, behind the pad (m).
-        pregrasp_distance: the pre-grasp stands this far back along the approach (m).
+        pregrasp_distance: the pre-grasp stands this far back along the approach (m): the
+            grasp protocol's (``grasp_protocol.GraspProtocol``), which pruning checks.
     """
 
     max_opening: float = 0.085
     finger_depth: float = 0.04
     finger_width: float = 0.022
     finger_thickness: float = 0.008
-    pregrasp_distance: float = 0.05
+    pregrasp_distance: float = GraspProtocol.pregrasp_distance
 
     def keypoints_G(self, opening: float | None = None) -> np.ndarray:
         """The paper's five-keypoint gripper model in the grasp frame, shape (5, 3).

@@ -1,49 +1,21 @@
 """The free-floating grasp trial: VGN's simulated grasp execution, in Drake.
 
-pre-grasp (5 cm back along the approach; contact there → failure) → approach (abort on
-contact) → close → lift 10 cm along world z, or retreat along the approach when the approach
-is within 60° of straight down → success if an object is still between the pads and the
-opening is above 10 % of the maximum.
+Runs the grasp protocol (``grasp_protocol.GraspProtocol``: pre-grasp, approach with abort on
+contact, close, lift, hold, verdict) with a free-floating hand; it judges by the simulation's
+ground truth (which body touches both pads), as VGN does.
 """
 
 from __future__ import annotations
 
 import dataclasses as dc
-import enum
 
-import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 
 from miscgrasp_drake.geometry import Grasp
+from miscgrasp_drake.grasp_protocol import GraspProtocol, Outcome
 from miscgrasp_drake.sim.world import GraspWorld
 
-
-class Outcome(enum.Enum):
-    SUCCESS = "success"
-    COLLISION_PREGRASP = "collision_pregrasp"
-    COLLISION_APPROACH = "collision_approach"
-    NOTHING_GRASPED = "nothing_grasped"
-    SLIPPED = "slipped"
-
-    @property
-    def success(self) -> bool:
-        return self is Outcome.SUCCESS
-
-
-@dc.dataclass
-class TrialConfig:
-    """Timing and thresholds of one grasp trial (VGN's protocol values by default)."""
-
-    approach_duration: float = 0.3
-    close_duration: float = 0.5
-    lift_distance: float = 0.10
-    lift_duration: float = 0.4
-    hold_duration: float = 0.2
-    force_limit: float = 40.0
-    # Success needs an opening above this fraction of the maximum (fingers not fully shut).
-    min_opening_fraction: float = 0.1
-    # Approaches within this angle of straight down retreat along the approach axis.
-    vertical_cone: float = np.pi / 3
+__all__ = ["GraspProtocol", "Outcome", "TrialResult", "execute_grasp"]
 
 
 @dc.dataclass
@@ -71,7 +43,7 @@ def _move_linear(world: GraspWorld, X_from: RigidTransform, X_to: RigidTransform
     return True
 
 
-def execute_grasp(world: GraspWorld, grasp: Grasp, config: TrialConfig | None = None,
+def execute_grasp(world: GraspWorld, grasp: Grasp, config: GraspProtocol | None = None,
                   *, remove_grasped: bool = False) -> TrialResult:
     """Runs one grasp in ``world`` from its current state and reports the outcome.
 
@@ -79,46 +51,40 @@ def execute_grasp(world: GraspWorld, grasp: Grasp, config: TrialConfig | None = 
     scene back call ``world.set_object_poses(scene)``. With ``remove_grasped`` the held
     object is taken out of the scene after a success (clutter removal).
     """
-    c = config or TrialConfig()
-    spec = world.config.gripper_spec
+    c = config or GraspProtocol()
+    max_opening = world.config.gripper_spec.max_opening
     R = RotationMatrix(grasp.rotation)
     X_grasp = RigidTransform(R, grasp.position)
-    X_pre = RigidTransform(R, grasp.position - spec.pregrasp_distance * grasp.approach)
+    X_pre = RigidTransform(R, c.pregrasp_position(grasp.position, grasp.approach))
 
-    world.set_gripper(opening=spec.max_opening, force=c.force_limit, teleport=True)
+    world.set_gripper(opening=max_opening, force=c.force_limit, teleport=True)
     world.set_hand_pose(X_pre, teleport=True)
     if world.hand_in_contact():
         world.park_hand()
-        return TrialResult(Outcome.COLLISION_PREGRASP, None, spec.max_opening)
+        return TrialResult(Outcome.COLLISION_PREGRASP, None, max_opening)
     if not _move_linear(world, X_pre, X_grasp, c.approach_duration, abort_on_contact=True):
         world.park_hand()
-        return TrialResult(Outcome.COLLISION_APPROACH, None, spec.max_opening)
+        return TrialResult(Outcome.COLLISION_APPROACH, None, max_opening)
 
     world.set_gripper(opening=0.0, force=c.force_limit)
     world.advance(c.close_duration)
     opening = world.gripper_opening()
     held = world.objects_between_pads()
-    if opening <= c.min_opening_fraction * spec.max_opening or not held:
-        world.set_gripper(opening=spec.max_opening, teleport=True)
+    miss = c.judge_closed(opening, max_opening, bool(held))
+    if miss is not None:
+        world.set_gripper(opening=max_opening, teleport=True)
         world.park_hand()
-        return TrialResult(Outcome.NOTHING_GRASPED, None, opening)
+        return TrialResult(miss, None, opening)
     target = min(held)
 
-    angle = np.arccos(np.clip(np.dot(grasp.approach, [0.0, 0.0, -1.0]), -1.0, 1.0))
-    if angle > c.vertical_cone:  # side grasp: lift straight up
-        p_lift = grasp.position + [0.0, 0.0, c.lift_distance]
-    else:  # from above: retreat along the approach
-        p_lift = grasp.position - c.lift_distance * grasp.approach
+    p_lift = c.lift_position(grasp.position, grasp.approach)
     _move_linear(world, X_grasp, RigidTransform(R, p_lift), c.lift_duration,
                  abort_on_contact=False)
     world.advance(c.hold_duration)
-    opening_end = world.gripper_opening()
-    held_end = world.objects_between_pads()
-    success = target in held_end and opening_end > c.min_opening_fraction * spec.max_opening
-    if success and remove_grasped:
+    outcome = c.judge_lifted(world.gripper_opening(), max_opening,
+                             target in world.objects_between_pads())
+    if outcome.success and remove_grasped:
         world.remove_object(target)
-    world.set_gripper(opening=spec.max_opening, teleport=True)
+    world.set_gripper(opening=max_opening, teleport=True)
     world.park_hand()
-    if success:
-        return TrialResult(Outcome.SUCCESS, target, opening)
-    return TrialResult(Outcome.SLIPPED, target, opening)
+    return TrialResult(outcome, target, opening)

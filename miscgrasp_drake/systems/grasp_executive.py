@@ -1,10 +1,12 @@
 """``GraspExecutive``: the declutter state machine for the UR5 + Robotiq 2F-85.
 
 observe → fuse → infer → choose the best reachable grasp (IK; unreachable candidates are
-skipped for the next) → pre-grasp → straight-line approach → close → lift → place → release
-→ observe …, until the workspace is clear, no grasp is found, or the consecutive-failure
-limit is hit. The decisions live in ``DeclutterPolicy`` (pure, tested with injected
-outcomes); the system adds timing and motion.
+skipped for the next) → the grasp protocol (``grasp_protocol.GraspProtocol``: pre-grasp,
+straight-line approach, close, lift, hold, verdict; the same as data generation's and the
+benchmark's trial) → carry to the place position → release → observe …, until the
+protocol's stop rule (``grasp_protocol.RoundPolicy``) ends the round. The arm senses what a
+real 2F-85 reports (opening, object detection); a ``ground_truth`` input (simulation) adds
+what the pads really held to each attempt's log.
 """
 
 from __future__ import annotations
@@ -21,6 +23,8 @@ from pydrake.perception import PointCloud
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from miscgrasp_drake.geometry import Grasp
+from miscgrasp_drake.grasp_protocol import GraspProtocol, Outcome, RoundPolicy, StopReason
+from miscgrasp_drake.scenario import GraspingConfig
 from miscgrasp_drake.systems.tsdf_fusion import IDLE, INTEGRATE, PROCESS, RESET
 from miscgrasp_drake.systems.ur5_motion import Ur5Kinematics, joint_trajectory
 
@@ -43,91 +47,55 @@ class Mode(enum.IntEnum):
     PERCEIVE = 12  # waiting for the asynchronous fusion and inference of the scan
 
 
-class AttemptOutcome(enum.IntEnum):
-    NONE = 0
-    SUCCESS = 1
-    MISS = 2  # fingers closed fully: nothing between them
-    DROPPED = 3  # lost while lifting or carrying
-    UNREACHABLE = 4  # no detected grasp had an IK solution
-
-
-class StopReason(enum.IntEnum):
-    RUNNING = 0
-    WORKSPACE_CLEAR = 1
-    NO_GRASP = 2
-    FAILURE_LIMIT = 3
-    ATTEMPT_LIMIT = 4
-
-
-@dc.dataclass
-class DeclutterPolicy:
-    """Counters and the stop rule of a clutter-removal round (VGN's protocol)."""
-
-    max_consecutive_failures: int = 2
-    max_attempts: int = 20
-    attempts: int = 0
-    successes: int = 0
-    failures: int = 0
-    consecutive_failures: int = 0
-    last_outcome: AttemptOutcome = AttemptOutcome.NONE
-    stop_reason: StopReason = StopReason.RUNNING
-
-    def record(self, outcome: AttemptOutcome) -> None:
-        self.attempts += 1
-        self.last_outcome = outcome
-        if outcome is AttemptOutcome.SUCCESS:
-            self.successes += 1
-            self.consecutive_failures = 0
-        else:
-            self.failures += 1
-            self.consecutive_failures += 1
-        if self.consecutive_failures >= self.max_consecutive_failures:
-            self.stop_reason = StopReason.FAILURE_LIMIT
-        elif self.attempts >= self.max_attempts:
-            self.stop_reason = StopReason.ATTEMPT_LIMIT
-
-    def observe(self, *, workspace_clear: bool, grasp_found: bool) -> bool:
-        """After a scan: True to go on grasping, False to stop (reason recorded)."""
-        if self.stop_reason is not StopReason.RUNNING:
-            return False
-        if workspace_clear:
-            self.stop_reason = StopReason.WORKSPACE_CLEAR
-        elif not grasp_found:
-            self.stop_reason = StopReason.NO_GRASP
-        return self.stop_reason is StopReason.RUNNING
-
-    @property
-    def done(self) -> bool:
-        return self.stop_reason is not StopReason.RUNNING
+#: A round's defaults, once: the scenario's ``grasping`` section.
+_GRASPING = GraspingConfig()
 
 
 @dc.dataclass
 class ExecutiveConfig:
-    """Motion and timing of the executive (SI units)."""
+    """Motion and timing of the executive (SI units); the grasp itself is ``protocol``.
+
+    ``observe_joints``, ``place_position``, ``max_attempts`` and ``protocol`` are the
+    scenario's ``grasping`` values (``from_grasping``; their defaults are that section's).
+    """
 
     observe_joints: list[float] = dc.field(
-        default_factory=lambda: [np.pi / 2, -1.9, 1.9, -1.57, -1.57, 0.0])
-    place_position: list[float] = dc.field(default_factory=lambda: [0.45, 0.42, 0.25])
-    pregrasp_distance: float = 0.10
-    lift_height: float = 0.12
+        default_factory=lambda: list(_GRASPING.observe_joints))
+    place_position: list[float] = dc.field(
+        default_factory=lambda: list(_GRASPING.place_position))
+    protocol: GraspProtocol = dc.field(default_factory=lambda: dc.replace(_GRASPING.protocol))
     joint_speed: float = 1.2  # rad/s for joint-space moves
-    cartesian_speed: float = 0.10  # m/s for the straight-line approach and lift
-    close_time: float = 1.0
+    # Cap (m/s) on the straight-line moves: the protocol's approach and lift are slower.
+    cartesian_speed: float = 0.25
+    # The close lasts the protocol's close_duration and until the gripper reports that
+    # its fingers stopped (a slower gripper than the free hand's needs longer), at most this.
+    close_timeout: float = 1.5
     release_time: float = 0.6
     settle_time: float = 0.3
     fuse_time: float = 0.15  # each of reset and integrate (≥ 2 TsdfFusion update periods)
-    force_limit: float = 40.0
     max_opening: float = 0.085
-    miss_opening: float = 0.0085  # closed below 10 % of the maximum: nothing held
     clear_points: int = 20  # fewer TSDF surface points above the table: workspace clear
     clear_height: float = 0.007  # surface points this far above the table count as objects
     table_height: float = 0.0  # world z of the table top
-    max_consecutive_failures: int = 2
-    max_attempts: int = 20
+    # Skip grasps whose open fingertips would end below table_height + this (m). None (the
+    # default): try them, as the benchmark does. Measured with the VGN release, seeds 0-7:
+    # 0.0 turned table-jamming grasps into skips but also rejected a good tilted grasp
+    # (seed 1), no net gain.
+    table_clearance: float | None = None
+    finger_depth: float = 0.04  # palm plane to fingertips (geometry.GripperSpec)
+    max_attempts: int = _GRASPING.max_attempts
     max_candidates: int = 8  # detected grasps tried for reachability, best first
     # Candidates this close (m) to a grasp that already failed in this round are skipped:
     # a deterministic detector otherwise proposes the same failing grasp after every scan.
     failed_grasp_radius: float = 0.02
+
+    @classmethod
+    def from_grasping(cls, grasping: GraspingConfig, **changes) -> ExecutiveConfig:
+        """The executive of a scenario's ``grasping`` section (``changes``: other fields)."""
+        return cls(observe_joints=list(grasping.observe_joints),
+                   place_position=list(grasping.place_position),
+                   protocol=dc.replace(grasping.protocol), max_attempts=grasping.max_attempts,
+                   **changes)
 
 
 @dc.dataclass
@@ -138,7 +106,7 @@ class _State:
     q_hold: np.ndarray
     gripper: float
     tsdf_command: int
-    policy: DeclutterPolicy
+    policy: RoundPolicy
     grasp: Grasp | None = None
     q_grasp: np.ndarray | None = None
     attempts_log: list = dc.field(default_factory=list)
@@ -158,6 +126,8 @@ class GraspExecutive(LeafSystem):
         - gripper.position_measured
         - grasps
         - point_cloud
+        - gripper.object_detected
+        - ground_truth (optional)
         output_ports:
         - ur5.position
         - gripper.position
@@ -171,11 +141,22 @@ class GraspExecutive(LeafSystem):
     ``grasps`` is ``GraspInference``'s ``GraspDetections``; ``point_cloud`` the fused surface
     (``TsdfFusion``) used to tell a clear workspace. ``tsdf_command`` drives ``TsdfFusion``'s
     ``command`` port with its constants (``RESET``, then ``INTEGRATE``, then ``IDLE`` once per
-    scan). ``counters`` = [attempts, successes, failures, consecutive failures, stop reason].
+    scan). ``counters`` = [attempts, successes, failures, consecutive failures, stop reason
+    (its index in ``grasp_protocol.StopReason``)].
     The attempts log (``state(context).attempts_log``) holds one dict per attempt: ``time``
     (start), ``end_time``, ``quality``, ``position``, ``rotation`` (R_WG), ``width`` and
-    ``outcome`` (an ``AttemptOutcome`` name; None while running). All state is in the Context (abstract
-    state), so Monte Carlo runs and resets are sound.
+    ``outcome`` (a ``grasp_protocol.Outcome`` name; None while running), ``sensed`` (the
+    opening and object detection at each verdict) and, when ``ground_truth`` is connected,
+    ``truth`` (the scene object between the pads at each verdict, -1 for none) and
+    ``truth_outcome`` (the protocol's verdict on that ground truth). All state is in the
+    Context (abstract state), so Monte Carlo runs and resets are sound.
+
+    The verdicts (``config.protocol``): after closing, an object is held when the gripper
+    detects one and the opening is above the protocol's minimum (else MISS); after the
+    lift and hold, and again at the place position, it is held while the opening stays
+    above that minimum (a lost object lets the fingers shut; else DROPPED). ``ground_truth``
+    is [index of the scene object touching both pads, or -1]; the real robot leaves it
+    unconnected.
 
     A scan visits ``scan_joints`` in order (default: ``observe_joints`` alone, for fixed
     cameras): RESET at the first view, then at each view, once the arm has settled,
@@ -199,9 +180,10 @@ class GraspExecutive(LeafSystem):
         self.DeclareVectorInputPort("gripper.position_measured", 1)
         self.DeclareAbstractInputPort("grasps", AbstractValue.Make(object()))
         self.DeclareAbstractInputPort("point_cloud", AbstractValue.Make(PointCloud()))
+        self._detected = self.DeclareVectorInputPort("gripper.object_detected", 1)
+        self._truth = self.DeclareVectorInputPort("ground_truth", 1)
         initial = _State(Mode.OBSERVE, 0.0, None, q0, self._cfg.max_opening, IDLE,
-                         DeclutterPolicy(self._cfg.max_consecutive_failures,
-                                         self._cfg.max_attempts))
+                         RoundPolicy.for_protocol(self._cfg.protocol, self._cfg.max_attempts))
         self._state = self.DeclareAbstractState(AbstractValue.Make(initial))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
         # Outputs come from the state (and time), never directly from the inputs.
@@ -209,11 +191,12 @@ class GraspExecutive(LeafSystem):
         for name, size, calc in (
             ("ur5.position", 6, self._calc_arm),
             ("gripper.position", 1, self._calc_gripper),
-            ("gripper.force_limit", 1, lambda c, o: o.SetAtIndex(0, self._cfg.force_limit)),
+            ("gripper.force_limit", 1,
+             lambda c, o: o.SetAtIndex(0, self._cfg.protocol.force_limit)),
             ("tsdf_command", 1, self._calc_tsdf_command),
             ("mode", 1, lambda c, o: o.SetAtIndex(0, self._s(c).mode)),
             ("counters", 5, self._calc_counters),
-            ("last_outcome", 1, lambda c, o: o.SetAtIndex(0, self._s(c).policy.last_outcome)),
+            ("last_outcome", 1, self._calc_last_outcome),
             ("done", 1, lambda c, o: o.SetAtIndex(0, float(self._s(c).mode == Mode.DONE))),
         ):
             self.DeclareVectorOutputPort(name, size, calc, prerequisites_of_calc=deps)
@@ -235,31 +218,48 @@ class GraspExecutive(LeafSystem):
         dq = np.max(np.abs(np.asarray(q_to) - np.asarray(q_from)))
         return joint_trajectory([q_from, q_to], [max(1.0, dq / self._cfg.joint_speed)], t0)
 
-    def _line_move(self, X_from, X_to, q_from, t0):
+    def _line_move(self, X_from, X_to, q_from, t0, duration: float):
+        """A straight line in ``duration`` (s; longer if it would exceed cartesian_speed)."""
         path = self._kin.straight_line(X_from, X_to, q_from, step=0.01)
         if path is None:
             return None
         dist = np.linalg.norm(X_to.translation() - X_from.translation())
-        duration = max(0.5, dist / self._cfg.cartesian_speed)
+        duration = max(duration, dist / self._cfg.cartesian_speed, self._period)
         n = len(path) - 1
         return joint_trajectory(path, [duration / n] * n, t0)
+
+    def _gripper_stopped(self, context, opening: float) -> bool:
+        """The fingers stopped: on an object (the gripper's detection) or shut."""
+        detected = self.get_input_port(self._detected.get_index()).Eval(context)[0] > 0.5
+        return detected or opening <= self._cfg.protocol.min_opening(self._cfg.max_opening)
 
     def _finished(self, s: _State, t: float, extra: float = 0.0) -> bool:
         end = s.trajectory.end_time() if s.trajectory is not None else s.t_start
         return t >= end + extra
+
+    def _tips_above_table(self, g: Grasp) -> bool:
+        """Whether both fingertips stay above the table top: a grasp whose fingers would
+        end inside the table can only collide (the protocol's COLLISION_APPROACH)."""
+        if self._cfg.table_clearance is None:
+            return True
+        w, d = self._cfg.max_opening / 2, self._cfg.finger_depth
+        tips = np.asarray(g.rotation) @ np.array([[0.0, w, d], [0.0, -w, d]]).T
+        return bool(np.min(g.position[2] + tips[2]) >= self._cfg.table_height +
+                    self._cfg.table_clearance)
 
     def _plan_grasp(self, grasps, q_now, failed_positions=()):
         """The best detected grasp with an IK solution (either π-symmetric hand pose), away
         from grasps that already failed."""
         cfg = self._cfg
         fresh = [g for g in grasps if all(np.linalg.norm(g.position - p) > cfg.failed_grasp_radius
-                                          for p in failed_positions)]
+                                          for p in failed_positions)
+                 and self._tips_above_table(g)]
         for grasp in fresh[: cfg.max_candidates]:
             best = None
             for g in (grasp, grasp.flipped()):
                 X = RigidTransform(RotationMatrix(g.rotation), g.position)
-                X_pre = RigidTransform(X.rotation(), g.position - cfg.pregrasp_distance *
-                                       g.approach)
+                X_pre = RigidTransform(X.rotation(), cfg.protocol.pregrasp_position(
+                    g.position, g.approach))
                 q_pre = self._kin.solve(X_pre, q_now)
                 if q_pre is None:
                     continue
@@ -277,6 +277,7 @@ class GraspExecutive(LeafSystem):
         cfg = self._cfg
         q = np.asarray(self.get_input_port(0).Eval(context))
         opening = float(self.get_input_port(1).Eval(context)[0])
+        protocol = cfg.protocol
 
         def go(mode, trajectory=None, **changes):
             nonlocal s
@@ -310,9 +311,9 @@ class GraspExecutive(LeafSystem):
         elif s.mode == Mode.PREGRASP and self._finished(s, t, cfg.settle_time):
             X = RigidTransform(RotationMatrix(s.grasp.rotation), s.grasp.position)
             X_pre = self._kin.X_WG(q)
-            trajectory = self._line_move(X_pre, X, q, t)
+            trajectory = self._line_move(X_pre, X, q, t, protocol.approach_duration)
             if trajectory is None:
-                s = self._record(s, AttemptOutcome.UNREACHABLE, t, q)
+                s = self._record(s, Outcome.UNREACHABLE, t, q)
             else:
                 go(Mode.APPROACH, trajectory)
         elif s.mode == Mode.APPROACH and self._finished(s, t, cfg.settle_time):
@@ -322,29 +323,34 @@ class GraspExecutive(LeafSystem):
                              1000 * np.linalg.norm(p - s.grasp.position))
             go(Mode.CLOSE, None, q_hold=np.asarray(s.trajectory.value(
                 s.trajectory.end_time())).ravel(), gripper=0.0)
-        elif s.mode == Mode.CLOSE and t >= s.t_start + cfg.close_time:
-            if opening < cfg.miss_opening:
-                s = self._record(s, AttemptOutcome.MISS, t, q)
+        elif s.mode == Mode.CLOSE and t >= s.t_start + protocol.close_duration and (
+                self._gripper_stopped(context, opening) or t >= s.t_start + cfg.close_timeout):
+            detected = float(self.get_input_port(self._detected.get_index()).Eval(context)[0])
+            s = self._sense(context, s, "close", opening, detected)
+            verdict = protocol.judge_closed(opening, cfg.max_opening, detected > 0.5)
+            if verdict is not None:
+                s = self._record(s, verdict, t, q)
             else:
                 X_now = self._kin.X_WG(q)
-                X_up = RigidTransform(X_now.rotation(),
-                                      X_now.translation() + [0, 0, cfg.lift_height])
-                trajectory = self._line_move(X_now, X_up, q, t)
+                X_up = RigidTransform(X_now.rotation(), protocol.lift_position(
+                    X_now.translation(), s.grasp.approach))
+                trajectory = self._line_move(X_now, X_up, q, t, protocol.lift_duration)
                 if trajectory is None:  # cannot lift straight: lift in joint space
                     trajectory = self._joint_move(q, cfg.observe_joints, t)
                 go(Mode.LIFT, trajectory)
-        elif s.mode == Mode.LIFT and self._finished(s, t, cfg.settle_time):
-            if opening < cfg.miss_opening:
-                s = self._record(s, AttemptOutcome.DROPPED, t, q)
+        elif s.mode == Mode.LIFT and self._finished(s, t, protocol.hold_duration):
+            s = self._sense(context, s, "lift", opening)
+            verdict = protocol.judge_lifted(opening, cfg.max_opening, True)
+            if not verdict.success:
+                s = self._record(s, verdict, t, q)
             else:
                 q_place = self._kin.solve(
                     RigidTransform(RotationMatrix.MakeXRotation(np.pi), cfg.place_position), q)
                 target = q_place if q_place is not None else np.asarray(cfg.observe_joints)
                 go(Mode.PLACE, self._joint_move(q, target, t))
         elif s.mode == Mode.PLACE and self._finished(s, t, cfg.settle_time):
-            outcome = AttemptOutcome.SUCCESS if opening >= cfg.miss_opening else \
-                AttemptOutcome.DROPPED
-            s = self._record(s, outcome, t, q)
+            s = self._sense(context, s, "place", opening)
+            s = self._record(s, protocol.judge_lifted(opening, cfg.max_opening, True), t, q)
         elif s.mode == Mode.RELEASE and t >= s.t_start + cfg.release_time:
             go(Mode.OBSERVE, self._joint_move(q, self._views[0], t))
         if s.mode != Mode.DONE and s.policy.done and s.mode == Mode.OBSERVE:
@@ -366,7 +372,7 @@ class GraspExecutive(LeafSystem):
                               policy=policy)
         plan = self._plan_grasp(grasps, q, s.failed_positions)
         if plan is None:
-            return self._record(dc.replace(s, policy=policy), AttemptOutcome.UNREACHABLE, t, q)
+            return self._record(dc.replace(s, policy=policy), Outcome.UNREACHABLE, t, q)
         grasp, _X_pre, _X, q_pre = plan
         log = s.attempts_log + [{"time": t, "quality": grasp.quality,
                                  "position": grasp.position.tolist(),
@@ -377,19 +383,56 @@ class GraspExecutive(LeafSystem):
                           trajectory=self._joint_move(q, q_pre, t), attempts_log=log,
                           gripper=cfg.max_opening)
 
-    def _record(self, s: _State, outcome: AttemptOutcome, t: float, q: np.ndarray) -> _State:
+    def _sense(self, context, s: _State, phase: str, opening: float,
+               detected: float | None = None) -> _State:
+        """Logs what the gripper reports at a verdict, and the ground truth if connected."""
+        log = [dict(entry) for entry in s.attempts_log]
+        if not log:
+            return s
+        entry = log[-1]
+        entry["sensed"] = {**entry.get("sensed", {}), phase: {
+            "opening": opening, **({} if detected is None else {"detected": bool(detected)})}}
+        port = self.get_input_port(self._truth.get_index())
+        if port.HasValue(context):
+            held = int(round(float(port.Eval(context)[0])))
+            entry["truth"] = {**entry.get("truth", {}), phase: held}
+        return dc.replace(s, attempts_log=log)
+
+    def _truth_outcome(self, entry: dict) -> str | None:
+        """The protocol's verdict on the logged ground truth (None: no truth, or the arm
+        stopped before the truth could decide, e.g. a sensed MISS on a held object)."""
+        truth, sensed = entry.get("truth"), entry.get("sensed", {})
+        if truth is None or "close" not in truth:
+            return None
+        p, w = self._cfg.protocol, self._cfg.max_opening
+        held = truth["close"]
+        verdict = p.judge_closed(sensed["close"]["opening"], w, held >= 0)
+        if verdict is not None:
+            return verdict.name
+        for phase in ("lift", "place"):
+            if phase not in truth:
+                return None
+            verdict = p.judge_lifted(sensed[phase]["opening"], w, truth[phase] == held)
+            if not verdict.success:
+                return verdict.name
+        return verdict.name
+
+    def _record(self, s: _State, outcome: Outcome, t: float, q: np.ndarray) -> _State:
         policy = copy.copy(s.policy)
         policy.record(outcome)
         log = [dict(entry) for entry in s.attempts_log]
-        if outcome is AttemptOutcome.UNREACHABLE:
+        if outcome is Outcome.UNREACHABLE:
             log.append({"time": t, "quality": None, "position": None, "rotation": None,
                         "width": None, "outcome": outcome.name, "end_time": t})
         elif log:
             log[-1]["outcome"] = outcome.name
             log[-1]["end_time"] = t
+            truth = self._truth_outcome(log[-1])
+            if truth is not None:
+                log[-1]["truth_outcome"] = truth
         logger.info("executive: attempt %d → %s", policy.attempts, outcome.name)
         failed = list(s.failed_positions)
-        if outcome is not AttemptOutcome.SUCCESS and s.grasp is not None:
+        if not outcome.success and s.grasp is not None:
             failed.append(np.asarray(s.grasp.position).copy())
         return dc.replace(s, mode=Mode.RELEASE, t_start=t, trajectory=None, q_hold=q.copy(),
                           gripper=self._cfg.max_opening, policy=policy, attempts_log=log,
@@ -413,4 +456,9 @@ class GraspExecutive(LeafSystem):
     def _calc_counters(self, context, output: BasicVector):
         p = self._s(context).policy
         output.SetFromVector([p.attempts, p.successes, p.failures, p.consecutive_failures,
-                              int(p.stop_reason)])
+                              list(StopReason).index(p.stop_reason)])
+
+    def _calc_last_outcome(self, context, output: BasicVector):
+        """0 before the first attempt, else 1 + the index of the outcome in ``Outcome``."""
+        last = self._s(context).policy.last_outcome
+        output.SetAtIndex(0, 0 if last is None else 1 + list(Outcome).index(last))

@@ -1,10 +1,12 @@
 """Small systems behind the simulated station's ports: gripper controller, gravity
-compensation of the arm, and a fixed-offset pose (camera body → optical frame)."""
+compensation of the arm, a fixed-offset pose (camera body → optical frame) and the ground
+truth of a grasp (which object the pads hold)."""
 
 from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.geometry import QueryObject
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import BasicVector, LeafSystem
@@ -148,3 +150,47 @@ class FixedOffsetPose(LeafSystem):
 
     def _calc(self, context, output):
         output.set_value(self.get_input_port().Eval(context) @ self._X_BC)
+
+
+class HeldObjectTruth(LeafSystem):
+    """Simulation's ground truth of a grasp: which scene object touches both finger pads.
+
+    .. pydrake_system::
+
+        name: HeldObjectTruth
+        input_ports:
+        - query_object
+        output_ports:
+        - held_object
+
+    ``held_object`` is [the index of the scene object in contact with both pads, the
+    lowest if several; -1 for none] — what a real gripper cannot report; the closed loop
+    logs it beside the gripper's own sensing (``GraspExecutive``'s ``ground_truth``).
+
+    Args:
+        plant: the station's plant (finalized).
+        gripper: the gripper's model instance (bodies ``left_finger``, ``right_finger``).
+        objects: scene object index → its body.
+    """
+
+    def __init__(self, plant: MultibodyPlant, gripper, objects: dict):
+        super().__init__()
+        self._pads = [set(plant.GetCollisionGeometriesForBody(plant.GetBodyByName(n, gripper)))
+                      for n in ("left_finger", "right_finger")]
+        self._objects = {g: i for i, body in objects.items()
+                         for g in plant.GetCollisionGeometriesForBody(body)}
+        self._query = self.DeclareAbstractInputPort("query_object",
+                                                    AbstractValue.Make(QueryObject()))
+        self.DeclareVectorOutputPort("held_object", 1, self._calc)
+
+    def _calc(self, context, output: BasicVector):
+        query = self._query.Eval(context)
+        touching = [set(), set()]
+        for pair in query.ComputePointPairPenetration():
+            for mine, other in ((pair.id_A, pair.id_B), (pair.id_B, pair.id_A)):
+                if other in self._objects:
+                    for k, pad in enumerate(self._pads):
+                        if mine in pad:
+                            touching[k].add(self._objects[other])
+        both = touching[0] & touching[1]
+        output.SetAtIndex(0, float(min(both)) if both else -1.0)
