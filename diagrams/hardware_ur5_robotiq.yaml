@@ -45,6 +45,12 @@ model_drivers:
     frequency: 125.0
     max_joint_speed: 0.5
     watchdog_timeout: 0.05
+    # The TCP checked against the workspace box is the fingertip (grasp frame + finger
+    # depth: 0.10 + 0.04 m from the flange), and the box's floor is the table top (B = W,
+    # the table at z = 0): a grasp's fingertips may reach the table, never pass it.
+    tcp_offset: [0.0, 0.0, 0.14]
+    workspace_lower: [-0.85, -0.85, 0.0]
+    workspace_upper: [0.85, 0.85, 1.0]
   gripper: !RobotiqModbusDriver
     serial_port: /dev/ttyUSB0
     slave_id: 9

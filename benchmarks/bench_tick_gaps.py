@@ -1,0 +1,89 @@
+"""Largest gap between UR driver ticks during a closed-loop round paced at real time, against
+the 50 ms host watchdog (``Ur5RtdeDriver.watchdog_timeout``).
+
+    .venv/bin/python benchmarks/bench_tick_gaps.py [--views 6]
+
+The round is the hardware-in-the-loop dry run (``hardware/hil_dry_run.py``): the hardware
+scenario's whole diagram, the real drivers, the stand-in devices, the released VGN
+checkpoint, a 2-object pile, a wrist scan and one grasp attempt, ``target_realtime_rate`` 1.
+Once with perception synchronous (``TsdfFusion`` and ``GraspInference`` inside the events),
+once asynchronous (``AsyncPerception``, the hardware scenario's setting). The watchdog is
+set to 10 s here so that both rounds finish and every gap is measured; each gap is
+attributed to the executive's mode at the next 50 ms step.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from _results import write_table
+
+from miscgrasp_drake import DIAGRAMS_DIR
+from miscgrasp_drake.closed_loop import resolve_checkpoint
+from miscgrasp_drake.hardware.hil_dry_run import HilDryRun
+from miscgrasp_drake.learning.checkpoint import load_network
+from miscgrasp_drake.objects.registry import load_object_set
+from miscgrasp_drake.scenario import load_scenario
+from miscgrasp_drake.sim.scenes import SceneConfig, build_scene
+
+HARDWARE = DIAGRAMS_DIR / "hardware_ur5_robotiq.yaml"
+WATCHDOG = 0.05
+
+
+def measure(enabled: bool, views: int, net, scene, assets) -> dict:
+    text = (f"model_drivers: {{ur5: !Ur5RtdeDriver {{max_joint_speed: 1.2, "
+            f"watchdog_timeout: 10.0}}}}\ngrasping: {{max_attempts: 1, wrist_scan: "
+            f"{{views: {views}}}, asynchronous: {{enabled: {str(enabled).lower()}}}}}")
+    scenario = load_scenario(HARDWARE, scenario_text=text)
+    marks = []
+
+    def on_step(hil, t):
+        ctx = hil.handles.executive.GetMyContextFromRoot(hil.simulator.get_context())
+        marks.append((time.perf_counter(), hil.handles.executive.state(ctx).mode.name))
+
+    with HilDryRun(scenario, scene, assets, net=net) as hil:
+        r = hil.run(max_sim_time=60.0, on_step=on_step, step=0.05)
+        times = np.asarray(hil.control.servo_times)
+    gaps = np.diff(times)
+    mark_t = np.array([m[0] for m in marks])
+    worst = {}
+    for i in np.argsort(gaps)[::-1]:
+        if gaps[i] <= WATCHDOG:
+            break
+        mode = marks[min(np.searchsorted(mark_t, times[i + 1]), len(marks) - 1)][1]
+        worst[mode] = max(worst.get(mode, 0.0), gaps[i])
+    return dict(perception="asynchronous" if enabled else "synchronous",
+                ticks=len(times), sim_s=round(r.sim_time, 1), wall_s=round(r.wall_time, 1),
+                median_gap_ms=round(1000 * float(np.median(gaps)), 1),
+                p99_gap_ms=round(1000 * float(np.percentile(gaps, 99)), 1),
+                max_gap_ms=round(1000 * float(gaps.max()), 1),
+                gaps_over_50ms=int(np.sum(gaps > WATCHDOG)),
+                watchdog_50ms="would trip" if gaps.max() > WATCHDOG else "ok",
+                worst_by_mode=", ".join(f"{m} {1000 * g:.0f}" for m, g in
+                                        sorted(worst.items(), key=lambda x: -x[1])[:5]),
+                stop=r.stop_reason,
+                outcomes=" ".join(a["outcome"] or "-" for a in r.attempts))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--views", type=int, default=6)
+    args = ap.parse_args()
+    scenario = load_scenario(HARDWARE)
+    net = load_network(resolve_checkpoint(scenario.grasping.checkpoint), device="cpu")
+    scene, assets = build_scene(load_object_set("procedural"),
+                                SceneConfig(scene_type="pile", fixed_count=2), 0)
+    rows = [measure(enabled, args.views, net, scene, assets) for enabled in (False, True)]
+    write_table("tick_gaps", "UR driver tick gaps in a real-time closed-loop round (HIL dry "
+                "run) vs the 50 ms watchdog", rows, notes=(
+                    f"Hardware scenario, stand-in devices, VGN release, {args.views}-view "
+                    "wrist scan, one attempt, 125 Hz driver (8 ms nominal), paced at real "
+                    "time. worst_by_mode: the largest gap (ms) above 50 ms per executive mode. "
+                    "2-core machine shared with two data-generation processes. Reproduce: "
+                    ".venv/bin/python benchmarks/bench_tick_gaps.py"))
+
+
+if __name__ == "__main__":
+    main()
