@@ -14,15 +14,10 @@ from miscgrasp_drake.datagen import candidates as cand
 from miscgrasp_drake.datagen.config import DataGenConfig
 from miscgrasp_drake.datagen.pipeline import audit_pruning, generate_scene
 from miscgrasp_drake.datagen.runner import run
-from miscgrasp_drake.datagen.storage import (
-    ALL_COLUMNS,
-    ConfigMismatchError,
-    DatasetWriter,
-    load_scene,
-    open_dataset,
-    read_labels,
-)
+from miscgrasp_drake.datagen.storage import ConfigMismatchError, DatasetWriter, load_scene
+from miscgrasp_drake.dataset_format import ALL_COLUMNS, SCENE_ARRAYS, read_labels
 from miscgrasp_drake.geometry import GripperSpec
+from miscgrasp_drake.learning.dataset import GraspDataset
 
 
 def small_config(scene_type: str, **kw) -> DataGenConfig:
@@ -61,8 +56,14 @@ def test_dataset_has_three_scenes_both_labels_and_reads_back(dataset):
     assert arrays["X_TC"].shape[1:] == (4, 4) and len(arrays["depth_images"]) == 6
     assert arrays["occupancy"].any() and arrays["occupancy_points"].shape == (1000, 3)
     assert scene.scene_id == ids[0] and scene.active_objects
-    ds = open_dataset(out, split="all")  # the learning reader reads this layout as is
+    assert set(arrays) == set(SCENE_ARRAYS)  # the format names every array it writes
+    # The trainer's reader reads the generator's files through the same format module.
+    ds = GraspDataset([out], split="all")
     assert len(ds) == 3 and ds.tsdf(0).shape == (40, 40, 40)
+    assert (ds.workspace.size, ds.resolution) == (config.workspace_size, config.resolution)
+    assert [ds.scene_id(i) for i in range(3)] == ids
+    assert sum(len(ds.grasps(i).labels) for i in range(3)) == len(rows)
+    assert ds.occupancy(0)[0].shape == (1000, 3)
     assert not list(out.rglob(".*.tmp"))
 
 

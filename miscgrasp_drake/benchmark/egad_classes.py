@@ -84,23 +84,9 @@ class ObjectDifficulty:
         return 1.0 - self.success_rate
 
 
-def _grasp_rotations(normal: np.ndarray, yaws: np.ndarray) -> np.ndarray:
-    """R_WG for approach −normal at each yaw (VGN's construction of the base frame)."""
-    from scipy.spatial.transform import Rotation
-
-    z = -normal / np.linalg.norm(normal)
-    x = np.array([1.0, 0.0, 0.0])
-    if abs(np.dot(x, z)) > 0.99:
-        x = np.array([0.0, 1.0, 0.0])
-    y = np.cross(z, x)
-    y /= np.linalg.norm(y)
-    x = np.cross(y, z)
-    R = np.column_stack([x, y, z])
-    return np.array([R @ Rotation.from_euler("z", a).as_matrix() for a in yaws])
-
-
 def object_difficulty(entry, index: int, config: EgadClassConfig) -> ObjectDifficulty:
     """Grasp trials on one EGAD-Single object (``ObjectEntry``) alone on the table."""
+    from miscgrasp_drake.datagen.candidates import candidate_rotations
     from miscgrasp_drake.geometry import Grasp, GripperSpec, Workspace
     from miscgrasp_drake.geometry.keypoints import tsdf_collision_mask
     from miscgrasp_drake.objects.egad import shape_complexity
@@ -136,7 +122,7 @@ def object_difficulty(entry, index: int, config: EgadClassConfig) -> ObjectDiffi
         for p, n in zip(pts[pick], nrm[pick], strict=True):
             n = n / np.linalg.norm(n)
             pos = p + n * rng.uniform(0.0, spec.finger_depth)
-            Rs = _grasp_rotations(n, yaws)
+            Rs = candidate_rotations(n, yaws)  # datagen's surface frame, turned
             hit = tsdf_collision_mask(Rs, np.repeat(pos[None], len(Rs), 0), grid, ws, spec)
             for R, collides in zip(Rs, hit, strict=True):
                 candidates += 1

@@ -4,7 +4,7 @@ A generated dataset (``storage.DatasetWriter``) stores per scene a ``.npz`` with
 depth images and occupancy samples — about 0.2–0.5 MB a scene, too much for git at paper
 scale. What determines all of it is small: the objects (set, name, scale) with their settled
 poses, the camera rig (poses and intrinsics) and the data-generation config. The compact
-form keeps exactly that plus the labels:
+form keeps exactly that plus the labels (file names and versions: ``dataset_format``):
 
 * ``COMPACT_DIR/metadata.yaml`` — the source dataset's metadata (config, counts, format)
   with ``compact_format_version``;
@@ -25,26 +25,33 @@ check that label truth survives the generator's shortcuts.
 
 from __future__ import annotations
 
-import csv
 import gzip
-import io
 import json
 import logging
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-import yaml
 
+from miscgrasp_drake.atomic import atomic_write
 from miscgrasp_drake.datagen.config import DataGenConfig
-from miscgrasp_drake.datagen.storage import atomic_write, read_labels, rows_csv
+from miscgrasp_drake.dataset_format import (
+    COMPACT_FORMAT_VERSION,
+    COMPACT_GRASPS_FILE,
+    COMPACT_SCENES_FILE,
+    GRASPS_FILE,
+    METADATA_FILE,
+    SCENES_DIR,
+    parse_label_rows,
+    read_labels,
+    read_metadata,
+    rows_csv,
+    scene_path,
+    write_metadata,
+)
 from miscgrasp_drake.errors import UserError
 
 log = logging.getLogger(__name__)
-
-COMPACT_FORMAT_VERSION = 1
-SCENES_FILE = "scenes.jsonl.gz"
-GRASPS_FILE = "grasps.csv.gz"
 
 
 class CompactDatasetError(UserError, ValueError):
@@ -52,11 +59,11 @@ class CompactDatasetError(UserError, ValueError):
 
 
 def _scene_record(root: Path, scene_id: str) -> dict:
-    with np.load(root / "scenes" / f"{scene_id}.npz", allow_pickle=False) as z:
+    with np.load(scene_path(root, scene_id, ".npz"), allow_pickle=False) as z:
         X_TC = np.asarray(z["X_TC"], dtype=float)
         intrinsics = [float(v) for v in z["intrinsics"]]
-    stats = json.loads((root / "scenes" / f"{scene_id}.stats.json").read_text())
-    scene = json.loads((root / "scenes" / f"{scene_id}.json").read_text())
+    stats = json.loads(scene_path(root, scene_id, ".stats.json").read_text())
+    scene = json.loads(scene_path(root, scene_id, ".json").read_text())
     return {"scene_id": scene_id, "index": int(stats["index"]), "seed": int(stats["seed"]),
             "scene": scene, "X_TC": np.round(X_TC, 9).tolist(), "intrinsics": intrinsics,
             "stats": {k: v for k, v in stats.items() if k not in ("index", "seed")}}
@@ -70,10 +77,9 @@ def _write_gz(path: Path, text: str) -> None:
 def export_compact(root: str | Path, out: str | Path) -> dict:
     """Writes the compact form of the generated dataset ``root`` into ``out``; returns counts."""
     root, out = Path(root), Path(out)
-    meta_path = root / "metadata.yaml"
-    if not meta_path.is_file():
-        raise CompactDatasetError(f"{root}: no metadata.yaml (not a generated dataset)")
-    meta = yaml.safe_load(meta_path.read_text()) or {}
+    if not (root / METADATA_FILE).is_file():
+        raise CompactDatasetError(f"{root}: no {METADATA_FILE} (not a generated dataset)")
+    meta = read_metadata(root)
     rows = read_labels(root)
     ids = sorted({r["scene_id"] for r in rows})
     records = [_scene_record(root, sid) for sid in ids]
@@ -83,10 +89,10 @@ def export_compact(root: str | Path, out: str | Path) -> dict:
 def _write_compact(out: Path, meta: dict, records: list[dict], rows: list[dict]) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     records = sorted(records, key=lambda r: r["scene_id"])
-    _write_gz(out / SCENES_FILE, "".join(json.dumps(r, separators=(",", ":")) + "\n"
+    _write_gz(out / COMPACT_SCENES_FILE, "".join(json.dumps(r, separators=(",", ":")) + "\n"
                                          for r in records))
     rows = sorted(rows, key=lambda r: r["scene_id"])  # stable: keeps each scene's order
-    _write_gz(out / GRASPS_FILE, rows_csv(rows, header=True))
+    _write_gz(out / COMPACT_GRASPS_FILE, rows_csv(rows, header=True))
     counts = {"scenes": len(records), "grasps": len(rows),
               "positives": sum(int(r["label"]) for r in rows),
               "power": sum(r["grasp_type"] == "power" for r in rows),
@@ -95,22 +101,22 @@ def _write_compact(out: Path, meta: dict, records: list[dict], rows: list[dict])
     counts["negatives"] = counts["grasps"] - counts["positives"]
     counts["pinch"] = counts["grasps"] - counts["power"]
     meta = {**meta, "compact_format_version": COMPACT_FORMAT_VERSION, "counts": counts}
-    atomic_write(out / "metadata.yaml", lambda f: yaml.safe_dump(meta, f, sort_keys=False))
+    write_metadata(out, meta)
     return counts
 
 
 def read_compact(path: str | Path) -> tuple[dict, list[dict], list[dict]]:
     """(metadata, scene records, label rows as strings) of a compact dataset."""
     path = Path(path)
-    meta = yaml.safe_load((path / "metadata.yaml").read_text()) or {}
+    meta = read_metadata(path)
     version = meta.get("compact_format_version")
     if version != COMPACT_FORMAT_VERSION:
         raise CompactDatasetError(f"{path}: compact format version {version!r}, expected "
                                   f"{COMPACT_FORMAT_VERSION}")
     records = [json.loads(line) for line in
-               gzip.decompress((path / SCENES_FILE).read_bytes()).decode().splitlines() if line]
-    rows = list(csv.DictReader(io.StringIO(
-        gzip.decompress((path / GRASPS_FILE).read_bytes()).decode())))
+               gzip.decompress((path / COMPACT_SCENES_FILE).read_bytes()).decode().splitlines() if line]
+    rows = parse_label_rows(gzip.decompress((path / COMPACT_GRASPS_FILE).read_bytes()).decode(),
+                            path / COMPACT_GRASPS_FILE)
     return meta, records, rows
 
 
@@ -176,13 +182,13 @@ def rebuild(compact: str | Path, out: str | Path, *, objects_root: str | None = 
     meta, records, rows = read_compact(compact)
     config = DataGenConfig.from_dict(meta["config"])
     out = Path(out)
-    (out / "scenes").mkdir(parents=True, exist_ok=True)
+    (out / SCENES_DIR).mkdir(parents=True, exist_ok=True)
     K = _intrinsics(config.rig.intrinsics)
     ws = Workspace(size=config.workspace_size, resolution=config.resolution)
     rebuilt = existing = 0
     for rec in tqdm(records, desc=f"rebuild {Path(compact).name}", disable=not progress,
                     unit="scene"):
-        target = out / "scenes" / f"{rec['scene_id']}.npz"
+        target = scene_path(out, rec["scene_id"], ".npz")
         if target.is_file():
             existing += 1
             continue
@@ -201,10 +207,10 @@ def rebuild(compact: str | Path, out: str | Path, *, objects_root: str | None = 
                 scene, assets, config.occupancy_points, ws.size, occ_rng)
         atomic_write(target, lambda f, a=arrays: np.savez_compressed(f, **a), mode="wb")
         rebuilt += 1
-    atomic_write(out / "grasps.csv", lambda f: f.write(rows_csv(rows, header=True)))
+    atomic_write(out / GRASPS_FILE, lambda f: f.write(rows_csv(rows, header=True)))
     m = {k: v for k, v in meta.items() if k != "compact_format_version"}
     m["rebuilt_from"] = str(compact)
-    atomic_write(out / "metadata.yaml", lambda f: yaml.safe_dump(m, f, sort_keys=False))
+    write_metadata(out, m)
     return {"scenes": len(records), "rebuilt": rebuilt, "skipped_existing": existing}
 
 
@@ -219,14 +225,13 @@ def replay_labels(root: str | Path, rows: Sequence[dict], *,
     from miscgrasp_drake.sim.scene import SceneDescription
 
     root = Path(root)
-    meta = yaml.safe_load((root / "metadata.yaml").read_text()) or {}
-    config = DataGenConfig.from_dict(meta["config"])
+    config = DataGenConfig.from_dict(read_metadata(root)["config"])
     by_scene: dict[str, list[tuple[int, dict]]] = {}
     for k, r in enumerate(rows):
         by_scene.setdefault(r["scene_id"], []).append((k, r))
     out: dict[int, bool] = {}
     for sid, items in sorted(by_scene.items()):
-        scene = SceneDescription.load(root / "scenes" / f"{sid}.json")
+        scene = SceneDescription.load(scene_path(root, sid, ".json"))
         world, _ = _world_for(scene, config, objects_root, renderer=False)
         for k, r in items:
             R = Rotation.from_quat([float(r["qx"]), float(r["qy"]), float(r["qz"]),

@@ -27,18 +27,13 @@ from scipy.spatial.transform import Rotation
 from miscgrasp_drake.datagen import candidates as cand
 from miscgrasp_drake.datagen.config import DataGenConfig
 from miscgrasp_drake.datagen.occupancy import sample_occupancy
+from miscgrasp_drake.dataset_format import OUTCOME_CODES
 from miscgrasp_drake.geometry import Grasp, GripperSpec, Workspace
 from miscgrasp_drake.geometry.keypoints import tsdf_collision_mask
 from miscgrasp_drake.seeds import derive_seed as scene_seed  # the seed of scene i
 
 logger = logging.getLogger(__name__)
 
-#: Single-letter codes of the per-yaw outcomes in the ``outcomes`` CSV column.
-OUTCOME_CODES = {"pruned": "X", "success": "S", "collision_pregrasp": "P",
-                 "collision_approach": "A", "nothing_grasped": "N", "slipped": "L"}
-#: Extra CSV columns after VGN's ten, in order.
-EXTRA_COLUMNS = ("grasp_type", "opening", "extent", "depth", "yaw_index", "outcome",
-                 "outcomes", "pruned", "n_pruned", "n_trials", "proposal")
 
 
 @dc.dataclass
@@ -52,7 +47,7 @@ class SceneResult:
     reason: str = ""  # why the scene was skipped
     scene_json: str = ""
     arrays: dict = dc.field(default_factory=dict)  # the scene's .npz content
-    rows: list = dc.field(default_factory=list)  # label dicts, VGN columns then EXTRA_COLUMNS
+    rows: list = dc.field(default_factory=list)  # label dicts (dataset_format.ALL_COLUMNS)
     stats: dict = dc.field(default_factory=dict)
 
 

@@ -1,9 +1,11 @@
 """The dataset directory: atomic per-scene files, a merged ``grasps.csv``, resume, a reader.
 
-Layout (read by ``learning.dataset.GraspDataset``, the "project" layout)::
+The format (columns, file names, metadata keys, scene arrays) is
+:mod:`miscgrasp_drake.dataset_format`, which ``learning.dataset.GraspDataset`` reads too
+(the "project" layout). Layout::
 
-    DIR/metadata.yaml          config, seed, package versions, counts, workspace_size, resolution
-    DIR/grasps.csv             VGN columns, then pipeline.EXTRA_COLUMNS (merged, see below)
+    DIR/metadata.yaml          format keys, then config, seed, package versions, counts
+    DIR/grasps.csv             VGN columns, then the format's EXTRA_COLUMNS (merged, see below)
     DIR/skipped.csv            scenes skipped for misbehaving physics (index, scene_id, reason)
     DIR/scenes/<id>.npz        tsdf, X_TC, extrinsics (VGN n×7), intrinsics, K, depth_images,
                                occupancy_points, occupancy
@@ -22,41 +24,38 @@ from __future__ import annotations
 
 import csv
 import datetime
-import io
 import json
 import logging
 from pathlib import Path
 
 import numpy as np
-import yaml
 
-from miscgrasp_drake.atomic import atomic_write  # re-exported: datagen.compact imports it here
+from miscgrasp_drake.atomic import atomic_write
 from miscgrasp_drake.datagen.config import DataGenConfig
-from miscgrasp_drake.datagen.pipeline import EXTRA_COLUMNS, SceneResult
+from miscgrasp_drake.datagen.pipeline import SceneResult
+from miscgrasp_drake.dataset_format import (
+    ALL_COLUMNS,
+    CSV_COLUMNS,  # noqa: F401  (re-exported: older importers read it here)
+    FORMAT,  # noqa: F401
+    FORMAT_VERSION,  # noqa: F401
+    GRASPS_FILE,
+    METADATA_FILE,
+    SCENES_DIR,
+    format_metadata,
+    parse_label_rows,
+    read_labels,  # noqa: F401  (re-exported: tests, benchmarks and compact read it here)
+    read_metadata,
+    rows_csv,
+    scene_path,
+    write_metadata,
+)
 from miscgrasp_drake.errors import UserError
 
 logger = logging.getLogger(__name__)
 
-CSV_COLUMNS = ("scene_id", "qx", "qy", "qz", "qw", "x", "y", "z", "width", "label")
-ALL_COLUMNS = CSV_COLUMNS + EXTRA_COLUMNS
-FORMAT = "miscgrasp-datagen"
-FORMAT_VERSION = 1
-
 
 class ConfigMismatchError(UserError, RuntimeError):
     """The directory holds a dataset generated with another config."""
-
-
-def rows_csv(rows: list[dict], header: bool) -> str:
-    """Label rows as CSV text in ``ALL_COLUMNS`` order (floats to 6 significant digits)."""
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=ALL_COLUMNS, extrasaction="ignore", lineterminator="\n")
-    if header:
-        w.writeheader()
-    for r in rows:
-        w.writerow({k: (f"{v:.6g}" if isinstance(v, float | np.floating) else v)
-                    for k, v in r.items()})
-    return buf.getvalue()
 
 
 def package_versions() -> dict[str, str]:
@@ -81,18 +80,17 @@ class DatasetWriter:
     def __init__(self, root: str | Path, config: DataGenConfig):
         self.root = Path(root)
         self.config = config
-        for sub in ("scenes", "labels", "skipped"):
+        for sub in (SCENES_DIR, "labels", "skipped"):
             (self.root / sub).mkdir(parents=True, exist_ok=True)
         self._check_metadata()
-        for sub in ("scenes", "labels", "skipped", "."):  # temp files of a killed run
+        for sub in (SCENES_DIR, "labels", "skipped", "."):  # temp files of a killed run
             for tmp in (self.root / sub).glob(".*.tmp"):
                 tmp.unlink(missing_ok=True)
 
     # -- metadata --------------------------------------------------------------------------
     def _check_metadata(self) -> None:
-        path = self.root / "metadata.yaml"
-        if path.is_file():
-            meta = yaml.safe_load(path.read_text()) or {}
+        if (self.root / METADATA_FILE).is_file():
+            meta = read_metadata(self.root)
             old = DataGenConfig.from_dict(meta.get("config", {})).identity()
             new = self.config.identity()
             if old != new:
@@ -104,20 +102,17 @@ class DatasetWriter:
             self._created = meta.get("created")
         else:
             if any((self.root / "labels").iterdir()):
-                raise ConfigMismatchError(f"{self.root} has scenes but no metadata.yaml")
+                raise ConfigMismatchError(f"{self.root} has scenes but no {METADATA_FILE}")
             self._created = datetime.datetime.now().isoformat(timespec="seconds")
             self.write_metadata({})
 
     def write_metadata(self, counts: dict) -> None:
         c = self.config
-        meta = {"format": FORMAT, "format_version": FORMAT_VERSION,
-                "workspace_size": c.workspace_size, "resolution": c.resolution,
-                "tsdf_convention": "unit", "scene_type": c.scene_type, "seed": c.seed,
-                "csv_columns": list(ALL_COLUMNS), "created": self._created,
+        meta = {**format_metadata(c.workspace_size, c.resolution),
+                "scene_type": c.scene_type, "seed": c.seed, "created": self._created,
                 "updated": datetime.datetime.now().isoformat(timespec="seconds"),
                 "versions": package_versions(), "counts": counts, "config": c.to_dict()}
-        atomic_write(self.root / "metadata.yaml",
-                     lambda f: yaml.safe_dump(meta, f, sort_keys=False))
+        write_metadata(self.root, meta)
 
     # -- scenes ----------------------------------------------------------------------------
     def done(self) -> dict[int, bool]:
@@ -137,12 +132,12 @@ class DatasetWriter:
                     "reason": result.reason}
             atomic_write(self.root / "skipped" / f"{sid}.json", lambda f: json.dump(info, f))
             return
-        atomic_write(self.root / "scenes" / f"{sid}.npz",
+        atomic_write(scene_path(self.root, sid, ".npz"),
                      lambda f: np.savez_compressed(f, **result.arrays), mode="wb")
-        atomic_write(self.root / "scenes" / f"{sid}.json", lambda f: f.write(result.scene_json))
+        atomic_write(scene_path(self.root, sid, ".json"), lambda f: f.write(result.scene_json))
         stats = json.dumps({"index": result.index, "seed": result.seed, **result.stats})
         # Stats (trials, pruned counts) sit beside the scene; the marker is written last.
-        atomic_write(self.root / "scenes" / f"{sid}.stats.json", lambda f: f.write(stats))
+        atomic_write(scene_path(self.root, sid, ".stats.json"), lambda f: f.write(stats))
         atomic_write(self.root / "labels" / f"{sid}.csv",
                      lambda f: f.write(rows_csv(result.rows, header=True)))
 
@@ -154,7 +149,7 @@ class DatasetWriter:
                              "candidates": 0, "pruned": 0}
         for p in labels:
             text = p.read_text()
-            rows = list(csv.DictReader(io.StringIO(text)))
+            rows = parse_label_rows(text, p)
             if text.split("\n", 1)[0] == ",".join(ALL_COLUMNS):
                 parts.append(text.split("\n", 1)[1])
             else:  # written before a column was added: re-emit under today's header
@@ -163,7 +158,7 @@ class DatasetWriter:
             counts["grasps"] += len(rows)
             counts["positives"] += sum(r["label"] == "1" for r in rows)
             counts["power"] += sum(r["grasp_type"] == "power" for r in rows)
-            stats = self.root / "scenes" / f"{p.stem}.stats.json"
+            stats = scene_path(self.root, p.stem, ".stats.json")
             if stats.is_file():
                 s = json.loads(stats.read_text())
                 for k in ("trials", "candidates", "pruned"):
@@ -171,7 +166,7 @@ class DatasetWriter:
         counts["negatives"] = counts["grasps"] - counts["positives"]
         counts["pinch"] = counts["grasps"] - counts["power"]
         header = ",".join(ALL_COLUMNS) + "\n"
-        atomic_write(self.root / "grasps.csv", lambda f: f.write(header + "".join(parts)))
+        atomic_write(self.root / GRASPS_FILE, lambda f: f.write(header + "".join(parts)))
         skipped = [json.loads(p.read_text())
                    for p in sorted((self.root / "skipped").glob("*.json"))]
         counts["skipped"] = len(skipped)
@@ -191,32 +186,11 @@ def _index(scene_id: str) -> int:
     return int(scene_id.rsplit("_", 1)[1])
 
 
-# -- reading ---------------------------------------------------------------------------------
-def read_labels(root: str | Path) -> list[dict]:
-    """All rows of ``grasps.csv`` with every column (numbers as floats / ints)."""
-    ints = {"label", "yaw_index", "pruned", "n_pruned", "n_trials"}
-    out = []
-    with open(Path(root) / "grasps.csv", newline="") as f:
-        for r in csv.DictReader(f):
-            out.append({k: (v if v in ("", None) or k in (
-                "scene_id", "grasp_type", "outcome", "outcomes", "proposal")
-                else int(v) if k in ints else float(v)) for k, v in r.items()})
-    return out
-
-
+# -- reading (rows: dataset_format.read_labels, re-exported above) -------------------------
 def load_scene(root: str | Path, scene_id: str) -> tuple[dict, object]:
     """A scene's arrays (the .npz as a dict) and its ``SceneDescription``."""
     from miscgrasp_drake.sim.scene import SceneDescription
 
-    base = Path(root) / "scenes" / scene_id
-    with np.load(f"{base}.npz", allow_pickle=False) as z:
+    with np.load(scene_path(root, scene_id, ".npz"), allow_pickle=False) as z:
         arrays = {k: z[k] for k in z.files}
-    return arrays, SceneDescription.load(f"{base}.json")
-
-
-def open_dataset(roots, **kwargs):
-    """Training access: ``learning.dataset.GraspDataset`` reads this layout directly."""
-    from miscgrasp_drake.learning.dataset import GraspDataset
-
-    roots = [roots] if isinstance(roots, str | Path) else list(roots)
-    return GraspDataset(roots, **kwargs)
+    return arrays, SceneDescription.load(scene_path(root, scene_id, ".json"))

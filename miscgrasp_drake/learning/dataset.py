@@ -1,13 +1,13 @@
 """Reading grasp datasets and sampling training batches.
 
-Two on-disk layouts are read:
+The on-disk format is :mod:`miscgrasp_drake.dataset_format` (the one module the writers of
+``datagen`` and this reader share). Two layouts are read:
 
 * **project** (written by ``datagen``): ``DIR/metadata.yaml`` with ``workspace_size`` (m) and
-  ``resolution`` (or a ``workspace: {size, resolution}`` mapping; optional
-  ``tsdf_convention``), ``DIR/grasps.csv`` with columns ``scene_id,qx,qy,qz,qw,x,y,z,width,
-  label`` first (extra columns after them are ignored), and ``DIR/scenes/<scene_id>.npz``
-  holding ``tsdf`` (N³ float32, ``[i, j, k] = [x, y, z]``) and optionally
-  ``occupancy_points`` (P×3, m) with ``occupancy`` (P,) for GIGA.
+  ``resolution`` (optional ``tsdf_convention``), ``DIR/grasps.csv`` with VGN's columns
+  ``scene_id,qx,qy,qz,qw,x,y,z,width,label`` first (extra columns after them are ignored),
+  and ``DIR/scenes/<scene_id>.npz`` holding ``tsdf`` (N³ float32, ``[i, j, k] = [x, y, z]``)
+  and optionally ``occupancy_points`` (P×3, m) with ``occupancy`` (P,) for GIGA.
 * **vgn** (VGN's raw generator output): ``DIR/setup.json`` (``size``, ``intrinsic``), the same
   ``grasps.csv``, and ``scenes/<scene_id>.npz`` with ``depth_imgs`` (n×H×W, m) and
   ``extrinsics`` (n×7: quaternion xyzw then translation of the workspace→camera transform).
@@ -23,9 +23,7 @@ reproducible and resumable without saving sampler state.
 
 from __future__ import annotations
 
-import csv
 import hashlib
-import json
 import logging
 import math
 from collections import OrderedDict
@@ -35,24 +33,30 @@ from pathlib import Path
 
 import numpy as np
 import torch
-import yaml
 from scipy.spatial.transform import Rotation
 
-from miscgrasp_drake.errors import UserError
+from miscgrasp_drake.dataset_format import (
+    CSV_COLUMNS,  # noqa: F401  (re-exported, as are DatasetError and the readers)
+    GRASPS_FILE,
+    OCCUPANCY_KEY,
+    OCCUPANCY_POINTS_KEY,
+    TSDF_KEY,
+    VGN_DEPTH_KEY,
+    VGN_EXTRINSICS_KEY,
+    DatasetError,
+    DatasetInfo,  # noqa: F401
+    read_dataset_info,
+    read_grasps_csv,
+    scene_path,
+)
 from miscgrasp_drake.geometry.types import Workspace
 from miscgrasp_drake.learning.detection import tsdf_band_mask
 
 log = logging.getLogger(__name__)
 
-CSV_COLUMNS = ("scene_id", "qx", "qy", "qz", "qw", "x", "y", "z", "width", "label")
-
 #: ``fuse(depth_imgs (n, H, W) m, intrinsic (setup.json's mapping), X_TC (n, 4, 4), workspace)
 #: -> grid (N, N, N)``: fuses depth images into a TSDF grid in the workspace frame ``T``.
 FuseFn = Callable[[np.ndarray, dict, np.ndarray, Workspace], np.ndarray]
-
-
-class DatasetError(UserError, RuntimeError):
-    """A dataset directory that cannot be read."""
 
 
 class FusionRequiredError(DatasetError):
@@ -67,59 +71,6 @@ class SceneGrasps:
     rotations: np.ndarray  # (M, 4) xyzw
     widths: np.ndarray  # (M,) voxels
     labels: np.ndarray  # (M,) 0/1
-
-
-@dataclass(frozen=True)
-class DatasetInfo:
-    root: Path
-    layout: str  # "project" or "vgn"
-    workspace: Workspace
-    tsdf_convention: str
-    intrinsic: dict | None = None
-
-
-def read_grasps_csv(path: Path) -> dict[str, np.ndarray]:
-    """Grasp rows grouped by scene: ``{scene_id: (M, 9) [qx..qw, x, y, z, width, label]}``."""
-    rows: dict[str, list[list[float]]] = {}
-    with open(path, newline="") as f:
-        reader = csv.reader(f)
-        header = next(reader, None)
-        if header is None or tuple(h.strip() for h in header[: len(CSV_COLUMNS)]) != CSV_COLUMNS:
-            raise DatasetError(f"{path}: the first columns must be {','.join(CSV_COLUMNS)}, "
-                               f"got {header}")
-        for n, row in enumerate(reader, start=2):
-            try:
-                rows.setdefault(row[0], []).append([float(v) for v in row[1:10]])
-            except (ValueError, IndexError) as e:
-                raise DatasetError(f"{path}:{n}: malformed row {row!r}") from e
-    return {k: np.asarray(v, dtype=np.float64) for k, v in rows.items()}
-
-
-def read_dataset_info(root: Path, resolution: int | None = None) -> DatasetInfo:
-    """The layout and workspace of a dataset directory.
-
-    ``resolution`` is required for the VGN layout (its raw data has no grid) and, for the
-    project layout, must match ``metadata.yaml`` when given.
-    """
-    root = Path(root)
-    meta_path, setup_path = root / "metadata.yaml", root / "setup.json"
-    if meta_path.is_file():
-        meta = yaml.safe_load(meta_path.read_text()) or {}
-        ws = meta.get("workspace", {}) if isinstance(meta.get("workspace"), dict) else {}
-        size = meta.get("workspace_size", ws.get("size"))
-        res = meta.get("resolution", ws.get("resolution"))
-        if size is None or res is None:
-            raise DatasetError(f"{meta_path} needs workspace_size and resolution")
-        if resolution is not None and int(res) != int(resolution):
-            raise DatasetError(f"{root}: grid resolution {res} ≠ requested {resolution}")
-        return DatasetInfo(root, "project", Workspace(size=float(size), resolution=int(res)),
-                           str(meta.get("tsdf_convention", "unit")))
-    if setup_path.is_file():
-        setup = json.loads(setup_path.read_text())
-        res = 40 if resolution is None else int(resolution)  # VGN's grid
-        return DatasetInfo(root, "vgn", Workspace(size=float(setup["size"]), resolution=res),
-                           "unit", setup.get("intrinsic"))
-    raise DatasetError(f"{root}: neither metadata.yaml (project layout) nor setup.json (VGN)")
 
 
 def perception_fuse(backend: str = "torch", truncation_voxels: float = 4.0,
@@ -230,7 +181,7 @@ class GraspDataset:
 
         scenes: list[tuple[int, str, SceneGrasps]] = []
         for d, info in enumerate(self.infos):
-            for scene_id, rows in read_grasps_csv(info.root / "grasps.csv").items():
+            for scene_id, rows in read_grasps_csv(info.root / GRASPS_FILE).items():
                 scenes.append((d, scene_id, self._to_voxels(rows, info.workspace)))
         scenes.sort(key=lambda s: (s[0], s[1]))
         chosen = [] if split == "val" else range(len(scenes))
@@ -277,7 +228,7 @@ class GraspDataset:
 
     def _npz(self, index: int):
         d, scene_id, _ = self.scenes[index]
-        path = self.infos[d].root / "scenes" / f"{scene_id}.npz"
+        path = scene_path(self.infos[d].root, scene_id, ".npz")
         if not path.is_file():
             raise DatasetError(f"missing scene file {path}")
         return np.load(path, allow_pickle=False)
@@ -291,19 +242,19 @@ class GraspDataset:
             return self._cache[key]
         info = self.infos[d]
         with self._npz(index) as z:
-            if "tsdf" in z.files:
-                grid = np.asarray(z["tsdf"], dtype=np.float32)
-            elif "depth_imgs" in z.files:
+            if TSDF_KEY in z.files:
+                grid = np.asarray(z[TSDF_KEY], dtype=np.float32)
+            elif VGN_DEPTH_KEY in z.files:
                 if self.fuse is None:
                     raise FusionRequiredError(
                         f"{info.root}/scenes/{scene_id}.npz stores only depth images "
                         "(VGN raw layout): pass fuse=perception_fuse(...) or another FuseFn "
                         "to fuse them into a TSDF grid")
-                grid = np.asarray(self.fuse(z["depth_imgs"], info.intrinsic,
-                                            vgn_extrinsics_to_X_TC(z["extrinsics"]),
+                grid = np.asarray(self.fuse(z[VGN_DEPTH_KEY], info.intrinsic,
+                                            vgn_extrinsics_to_X_TC(z[VGN_EXTRINSICS_KEY]),
                                             info.workspace), dtype=np.float32)
             else:
-                raise DatasetError(f"{scene_id}.npz has neither tsdf nor depth_imgs")
+                raise DatasetError(f"{scene_id}.npz has neither {TSDF_KEY} nor {VGN_DEPTH_KEY}")
         n = info.workspace.resolution
         if grid.shape != (n, n, n):
             raise DatasetError(f"{scene_id}: tsdf shape {grid.shape} ≠ ({n}, {n}, {n})")
@@ -316,10 +267,10 @@ class GraspDataset:
         """Occupancy query points (P, 3) in voxel coordinates and labels, if stored."""
         d = self.scenes[index][0]
         with self._npz(index) as z:
-            if "occupancy_points" not in z.files:
+            if OCCUPANCY_POINTS_KEY not in z.files:
                 return None
-            pts = self.infos[d].workspace.world_to_voxel(z["occupancy_points"])
-            return pts.astype(np.float32), np.asarray(z["occupancy"], dtype=np.float32)
+            pts = self.infos[d].workspace.world_to_voxel(z[OCCUPANCY_POINTS_KEY])
+            return pts.astype(np.float32), np.asarray(z[OCCUPANCY_KEY], dtype=np.float32)
 
     def sample(self, index: int, rng: np.random.Generator, *, positives: int = 8,
                negatives: int = 16, augment: bool = True,

@@ -7,13 +7,22 @@ depends on the scene) with the box's width; negatives are random poses in free s
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import numpy as np
-import yaml
 from scipy.spatial.transform import Rotation
 
+from miscgrasp_drake.atomic import atomic_write
+from miscgrasp_drake.dataset_format import (
+    CSV_COLUMNS,
+    OCCUPANCY_KEY,
+    OCCUPANCY_POINTS_KEY,
+    TSDF_KEY,
+    format_metadata,
+    scene_path,
+    write_grasps_csv,
+    write_metadata,
+)
 from miscgrasp_drake.geometry.types import Workspace
 
 
@@ -31,9 +40,10 @@ def box_tsdf(ws: Workspace, lo: np.ndarray, hi: np.ndarray, truncation_voxels: f
 def write_box_dataset(root: str | Path, *, n_scenes: int = 2, resolution: int = 24,
                       size: float = 0.3, positives: int = 16, negatives: int = 48,
                       occupancy_points: int = 512, seed: int = 0) -> Path:
-    """Write ``n_scenes`` box scenes to ``root`` (metadata.yaml, grasps.csv, scenes/*.npz)."""
+    """Write ``n_scenes`` box scenes to ``root`` in the project layout of
+    :mod:`miscgrasp_drake.dataset_format` (metadata.yaml, grasps.csv with VGN's columns,
+    scenes/*.npz with ``tsdf`` and occupancy samples)."""
     root = Path(root)
-    (root / "scenes").mkdir(parents=True, exist_ok=True)
     ws = Workspace(size=size, resolution=resolution)
     rng = np.random.default_rng(seed)
     vs = ws.voxel_size
@@ -66,13 +76,11 @@ def write_box_dataset(root: str | Path, *, n_scenes: int = 2, resolution: int = 
             count += 1
         occ_p = rng.uniform(0, size, (occupancy_points, 3))
         occ = np.all((occ_p >= lo) & (occ_p <= hi), axis=1)
-        np.savez_compressed(root / "scenes" / f"{scene_id}.npz", tsdf=tsdf,
-                            occupancy_points=occ_p.astype(np.float32), occupancy=occ)
-    with open(root / "grasps.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["scene_id", "qx", "qy", "qz", "qw", "x", "y", "z", "width", "label"])
-        w.writerows(rows)
-    (root / "metadata.yaml").write_text(yaml.safe_dump(
-        {"workspace_size": size, "resolution": resolution, "tsdf_convention": "unit",
-         "generator": "miscgrasp_drake.learning.synthetic.write_box_dataset"}))
+        arrays = {TSDF_KEY: tsdf, OCCUPANCY_POINTS_KEY: occ_p.astype(np.float32),
+                  OCCUPANCY_KEY: occ}
+        atomic_write(scene_path(root, scene_id, ".npz"),
+                     lambda f, a=arrays: np.savez_compressed(f, **a), mode="wb")
+    write_grasps_csv(root, (dict(zip(CSV_COLUMNS, r, strict=True)) for r in rows), CSV_COLUMNS)
+    write_metadata(root, {**format_metadata(size, resolution, columns=CSV_COLUMNS),
+                          "generator": "miscgrasp_drake.learning.synthetic.write_box_dataset"})
     return root
