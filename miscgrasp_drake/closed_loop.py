@@ -276,7 +276,7 @@ class _RemovalTracker:
                  place_position):
         self._plant, self._context = plant, plant_context
         self._bodies = {i: plant.GetBodyByName("body", plant.GetModelInstanceByName(
-            f"object_{i:02d}")) for i in scene.active_objects}
+            object_model_name(i))) for i in scene.active_objects}
         self._names = {i: scene.objects[i].name for i in scene.active_objects}
         self._lo = np.asarray(workspace.origin)[:2]
         self._hi = self._lo + workspace.size

@@ -64,7 +64,8 @@ COMPACT_GRASPS_FILE = "grasps.csv.gz"
 CSV_COLUMNS = ("scene_id", "qx", "qy", "qz", "qw", "x", "y", "z", "width", "label")
 #: Single-letter codes of the per-yaw trial outcomes in the ``outcomes`` column.
 OUTCOME_CODES = {"pruned": "X", "success": "S", "collision_pregrasp": "P",
-                 "collision_approach": "A", "nothing_grasped": "N", "slipped": "L"}
+                 "collision_approach": "A", "nothing_grasped": "N", "slipped": "L",
+                 "unreachable": "U"}
 #: Data generation's columns after VGN's ten, in order.
 EXTRA_COLUMNS = ("grasp_type", "opening", "extent", "depth", "yaw_index", "outcome",
                  "outcomes", "pruned", "n_pruned", "n_trials", "proposal")

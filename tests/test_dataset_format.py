@@ -164,3 +164,10 @@ def test_vgn_files_and_shipped_compact_sets_still_read(vgn_sample_root):
         # Writing the rows back gives the shipped bytes (floats already at 6 digits).
         shipped = gzip.decompress((compact.parent / fmt.COMPACT_GRASPS_FILE).read_bytes())
         assert fmt.rows_csv(label_rows, header=True).encode() == shipped
+
+
+def test_every_grasp_outcome_has_a_dataset_code():
+    from miscgrasp_drake.grasp_protocol import Outcome
+
+    assert {o.value for o in Outcome} | {"pruned"} == set(fmt.OUTCOME_CODES)
+    assert len(set(fmt.OUTCOME_CODES.values())) == len(fmt.OUTCOME_CODES)
