@@ -183,6 +183,9 @@ class NetworkPlanner:
         refine_yaw: turn each detected grasp about its approach axis to the nearest closing
             yaw that neither closes on nothing nor collides (``grasp_checks.refine_yaw``);
             not in the paper.
+        yaw_select: with ``refine_yaw``, "nearest" (the first passing yaw from the
+            network's) or "narrowest" (the passing yaw across the object's narrowest
+            extent, ``grasp_checks.closing_extents``).
         threads: PyTorch threads for the network (``inference.INFERENCE_THREADS``: rounds
             do not depend on what the process set before; None: the process's setting).
         max_grasps: keep at most this many (after the geometric checks); None: all.
@@ -197,6 +200,7 @@ class NetworkPlanner:
     geometric_check: bool = False
     band_dilation: int | None = None
     refine_yaw: bool = False
+    yaw_select: str = "nearest"
     threads: int | None = 1
     max_grasps: int | None = None
     _net: object = dc.field(default=None, repr=False, compare=False)
@@ -277,7 +281,8 @@ class NetworkPlanner:
                                        max_width=self.max_width,
                                        band_dilation=self.band_dilation,
                                        geometric_check=self.geometric_check,
-                                       refine_yaw=self.refine_yaw, max_grasps=self.max_grasps)
+                                       refine_yaw=self.refine_yaw, yaw_select=self.yaw_select,
+                                       max_grasps=self.max_grasps)
         return grasps, q
 
 

@@ -121,3 +121,20 @@ def test_refine_yaw_turns_a_colliding_grasp_across_the_narrow_side(grid):
     short_axis = np.array([-np.sin(YAW), np.cos(YAW), 0.0])
     assert abs(out[1].rotation[:, 1] @ short_axis) > np.cos(np.pi / 8) - 1e-9
     assert not colliding_grasps(out, grid, WORKSPACE).any()
+
+
+def test_narrowest_yaw_closes_across_the_short_side(grid):
+    from miscgrasp_drake.learning.grasp_checks import closing_extents, refine_yaw
+
+    x, y = BOX.xyz[0], BOX.xyz[1]
+    across = top_down((x, y), TOP + 0.02)
+    oblique = top_down((x, y), TOP + 0.02, yaw=YAW + np.pi / 8)  # 6.5 cm across: passes
+    ext = closing_extents([across, oblique], grid, WORKSPACE)
+    assert 0.05 <= ext[0] <= 0.075 and ext[1] > ext[0]
+    nearest = refine_yaw([oblique], grid, WORKSPACE)
+    assert nearest[0].extras["yaw_turn"] == 0.0  # already passes: kept
+    narrow = refine_yaw([oblique], grid, WORKSPACE, select="narrowest")
+    short_axis = np.array([-np.sin(YAW), np.cos(YAW), 0.0])
+    assert abs(narrow[0].rotation[:, 1] @ short_axis) > np.cos(np.pi / 16)
+    with pytest.raises(ValueError, match="select"):
+        refine_yaw([oblique], grid, WORKSPACE, select="widest")

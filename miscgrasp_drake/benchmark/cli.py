@@ -57,7 +57,8 @@ def _planner(args):
         return network_planner(args.checkpoint, args.device, name=args.name,
                                truncation_voxels=args.truncation_voxels,
                                threshold=args.threshold, geometric_check=args.geometric_check,
-                               refine_yaw=args.refine_yaw,
+                               refine_yaw=args.refine_yaw or args.yaw_select != "nearest",
+                               yaw_select=args.yaw_select,
                                band_dilation=args.band_dilation)
     if args.planner == "top-down":
         return TopDownPlanner(resolution=args.resolution)
@@ -179,6 +180,10 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--refine-yaw", action="store_true", dest="refine_yaw",
                    help="turn each grasp about its approach to the nearest closing yaw that "
                         "passes those checks (not in the paper)")
+    p.add_argument("--yaw-select", choices=("nearest", "narrowest"), default="nearest",
+                   dest="yaw_select",
+                   help="with --refine-yaw: the passing yaw nearest the network's, or the one "
+                        "across the object's narrowest extent (narrowest implies --refine-yaw)")
     p.add_argument("--name", help="method label in outputs (default: network name)")
     p.add_argument("--device", default="cpu")
     p.add_argument("--rounds", type=int_at_least(1),

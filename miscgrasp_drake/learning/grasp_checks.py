@@ -163,12 +163,44 @@ def geometric_failure_mask(unit_grid: torch.Tensor, points: torch.Tensor, quats:
 REFINE_YAWS = tuple(np.pi / 8 * k for k in (0, 1, -1, 2, -2, 3, -3, 4))
 
 
+def closing_extents(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Workspace,
+                    gripper: GripperSpec | None = None) -> np.ndarray:
+    """(M,) extent (m) of the observed object along each grasp's closing axis between the
+    pads: the spread of the closing-volume lattice points that lie inside an object (0 when
+    none does). A parallel-jaw grasp across the object's narrow side holds; one along its
+    long side closes on an edge or not at all."""
+    if len(grasps) == 0:
+        return np.zeros(0)
+    gripper = gripper or GripperSpec()
+    grid = torch.from_numpy(np.asarray(unit_grid, dtype=np.float32))[None, None]
+    lattice = torch.from_numpy(closing_lattice(gripper, workspace.voxel_size)).float()
+    points = torch.from_numpy(workspace.world_to_voxel(
+        np.array([g.position for g in grasps]))).float()
+    R = torch.from_numpy(np.array([g.rotation for g in grasps])).float()
+    pts = points[:, None, :] + torch.einsum("mij,lj->mli", R, lattice)
+    n = grid.shape[-1]
+    g = (pts / (n - 1) * 2.0 - 1.0).flip(-1).reshape(1, 1, 1, -1, 3)
+    inside = F.grid_sample(inside_indicator(grid), g, mode="nearest", padding_mode="zeros",
+                           align_corners=True).reshape(len(grasps), -1) > 0
+    y = lattice[:, 1][None].expand_as(inside)
+    hi = torch.where(inside, y, torch.full_like(y, -np.inf)).amax(1)
+    lo = torch.where(inside, y, torch.full_like(y, np.inf)).amin(1)
+    extent = torch.where(inside.any(1), hi - lo, torch.zeros_like(hi))
+    return extent.numpy().astype(np.float64) * workspace.voxel_size
+
+
+#: How ``refine_yaw`` picks among the yaws that pass the checks.
+YAW_SELECTIONS = ("nearest", "narrowest")
+
+
 def refine_yaw(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Workspace,
-               gripper: GripperSpec | None = None, yaws: Sequence[float] = REFINE_YAWS
-               ) -> list[Grasp]:
-    """Each grasp turned about its own approach axis to the nearest yaw (of ``yaws``, in
-    that order) at which it neither closes on nothing nor collides; grasps with no such yaw
-    are dropped (order kept).
+               gripper: GripperSpec | None = None, yaws: Sequence[float] = REFINE_YAWS,
+               select: str = "nearest") -> list[Grasp]:
+    """Each grasp turned about its own approach axis to a yaw (of ``yaws``) at which it
+    neither closes on nothing nor collides; grasps with no such yaw are dropped (order
+    kept). ``select``: ``"nearest"`` takes the first passing yaw in ``yaws``' order (nearest
+    the network's own); ``"narrowest"`` the passing yaw that closes across the narrowest
+    extent of the object (``closing_extents``; ties to the nearest).
 
     The network keeps the position, the approach direction, the width and the quality; only
     the closing direction about the approach is chosen by the geometric checks that data
@@ -176,6 +208,8 @@ def refine_yaw(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Worksp
     constant (MODEL_CARD.md), and a constant closing direction collides or closes on air in
     most of the voxels it is asked about.
     """
+    if select not in YAW_SELECTIONS:
+        raise ValueError(f"select must be one of {YAW_SELECTIONS}, got {select!r}")
     if not grasps:
         return []
     yaws = list(yaws)
@@ -188,9 +222,13 @@ def refine_yaw(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Worksp
                                 dict(g.extras, yaw_turn=float(a))))
     bad = (empty_grasps(turned, unit_grid, workspace, gripper)
            | colliding_grasps(turned, unit_grid, workspace, gripper)).reshape(len(grasps), -1)
+    extent = (closing_extents(turned, unit_grid, workspace, gripper).reshape(len(grasps), -1)
+              if select == "narrowest" else None)
     out = []
     for i in range(len(grasps)):
         ok = np.flatnonzero(~bad[i])
         if len(ok):
-            out.append(turned[i * len(yaws) + int(ok[0])])
+            # argmin keeps the first (nearest) of equal extents
+            k = int(ok[np.argmin(extent[i, ok])]) if extent is not None else int(ok[0])
+            out.append(turned[i * len(yaws) + k])
     return out

@@ -90,6 +90,7 @@ def detect_gripper_grasps(quality: np.ndarray, rotation: np.ndarray, width: np.n
                           truncation_voxels: float, gripper: GripperSpec | None = None,
                           max_width: float | None = None, band_dilation: int | None = None,
                           geometric_check: bool = False, refine_yaw: bool = False,
+                          yaw_select: str = "nearest",
                           max_grasps: int | None = None) -> list[Grasp]:
     """VGN's detection on ``predict_volumes``' output, sized for the gripper.
 
@@ -99,7 +100,8 @@ def detect_gripper_grasps(quality: np.ndarray, rotation: np.ndarray, width: np.n
     ``geometric_check``, grasps that close on nothing or collide are dropped
     (``learning.grasp_checks``) before ``max_grasps`` is applied; with ``refine_yaw``, each
     grasp is instead turned about its approach axis to the nearest closing yaw that passes
-    those checks (``grasp_checks.refine_yaw``), and dropped if none does.
+    those checks (``grasp_checks.refine_yaw``; ``yaw_select`` "narrowest": the passing yaw
+    across the object's narrowest extent), and dropped if none does.
     """
     gripper = gripper or GripperSpec()
     if band_dilation is None:
@@ -114,7 +116,7 @@ def detect_gripper_grasps(quality: np.ndarray, rotation: np.ndarray, width: np.n
         from miscgrasp_drake.learning.grasp_checks import refine_yaw as _refine
 
         return _refine(grasps[:4 * max_grasps] if max_grasps else grasps, tsdf, workspace,
-                       gripper)[:max_grasps]
+                       gripper, select=yaw_select)[:max_grasps]
     if geometric_check:
         from miscgrasp_drake.learning.grasp_checks import drop_failing_grasps
 

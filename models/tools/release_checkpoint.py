@@ -3,7 +3,8 @@ the detection threshold calibrated on the run's own validation scenes.
 
     .venv/bin/python models/tools/release_checkpoint.py runs/release_miscgrasp_40 \
         models/checkpoints/miscgrasp_40.safetensors [--no-calibration] \
-        [--unseen-by datasets/ap_pile,datasets/ap_packed,...]
+        [--unseen-by datasets/ap_pile,datasets/ap_packed,...] \
+        [--calibrate-on data/heldout_pile,data/heldout_packed]
 
 Float16 halves the file (the released files stay a few MB to ~15 MB); ``load_network`` casts
 back to float32. The script checks that the released file loads with ``load_network`` and
@@ -17,7 +18,8 @@ A run fine-tuned from an earlier checkpoint (``--init-weights``) has validation 
 the earlier weights trained on. ``--unseen-by`` names the compact datasets (``datasets/``)
 that the earlier weights were trained on: validation scenes listed there (same dataset name
 and scene id) are left out of the calibration, so the threshold is chosen on scenes no
-weights of the released file have seen.
+weights of the released file have seen. ``--calibrate-on`` instead names held-out dataset
+directories (generated with another seed) whose every scene is used.
 """
 
 from __future__ import annotations
@@ -49,10 +51,18 @@ def _seen_scenes(compact_dirs: list[str]) -> set[tuple[str, str]]:
     return seen
 
 
-def _calibration(path, train_config, unseen_by: list[str]) -> dict:
+def _calibration(path, train_config, unseen_by: list[str],
+                 calibrate_on: list[str] | None = None) -> dict:
     from miscgrasp_drake.learning.calibration import calibrate_threshold, validation_scores
     from miscgrasp_drake.learning.dataset import GraspDataset
 
+    if calibrate_on:
+        data = GraspDataset(calibrate_on, split="all")
+        q, y = validation_scores(load_network(path), data)
+        cal = calibrate_threshold(q, y)
+        cal["validation_scenes"] = len(data)
+        cal["held_out_data"] = [Path(d).name for d in calibrate_on]
+        return cal
     data = GraspDataset(train_config["data"], split="val",
                         val_fraction=train_config["val_fraction"], seed=train_config["seed"])
     seen = _seen_scenes(unseen_by)
@@ -72,7 +82,8 @@ def _calibration(path, train_config, unseen_by: list[str]) -> dict:
     return cal
 
 
-def main(src: str, dst: str, calibrate: bool = True, unseen_by: list[str] | None = None) -> None:
+def main(src: str, dst: str, calibrate: bool = True, unseen_by: list[str] | None = None,
+         calibrate_on: list[str] | None = None) -> None:
     config, train_config, step, tensors = read_checkpoint(src)
     half = {k: (v.half() if v.is_floating_point() else v).contiguous() for k, v in
             tensors.items()}
@@ -81,7 +92,7 @@ def main(src: str, dst: str, calibrate: bool = True, unseen_by: list[str] | None
     out = Path(dst)
     atomic_write(out, lambda p: save_file(half, str(p), metadata=meta))
     if calibrate:
-        cal = _calibration(out, train_config, unseen_by or [])
+        cal = _calibration(out, train_config, unseen_by or [], calibrate_on)
         meta["detection_calibration"] = json.dumps(cal)
         atomic_write(out, lambda p: save_file(half, str(p), metadata=meta))
         print(f"{out}: detection threshold {cal['threshold']} ({cal['method']}: precision "
@@ -100,6 +111,10 @@ def main(src: str, dst: str, calibrate: bool = True, unseen_by: list[str] | None
 if __name__ == "__main__":
     torch.set_num_threads(1)
     args = sys.argv[3:]
-    unseen = (args[args.index("--unseen-by") + 1].split(",")
-              if "--unseen-by" in args and args.index("--unseen-by") + 1 < len(args) else [])
-    main(sys.argv[1], sys.argv[2], calibrate="--no-calibration" not in args, unseen_by=unseen)
+
+    def _dirs(flag: str) -> list[str]:
+        i = args.index(flag) + 1 if flag in args else len(args)
+        return args[i].split(",") if i < len(args) else []
+
+    main(sys.argv[1], sys.argv[2], calibrate="--no-calibration" not in args,
+         unseen_by=_dirs("--unseen-by"), calibrate_on=_dirs("--calibrate-on"))
