@@ -201,6 +201,7 @@ class NetworkPlanner:
     band_dilation: int | None = None
     refine_yaw: bool = False
     yaw_select: str = "nearest"
+    deepen: bool = False
     threads: int | None = 1
     max_grasps: int | None = None
     _net: object = dc.field(default=None, repr=False, compare=False)
@@ -282,6 +283,7 @@ class NetworkPlanner:
                                        band_dilation=self.band_dilation,
                                        geometric_check=self.geometric_check,
                                        refine_yaw=self.refine_yaw, yaw_select=self.yaw_select,
+                                       deepen=self.deepen,
                                        max_grasps=self.max_grasps)
         return grasps, q
 

@@ -138,3 +138,18 @@ def test_narrowest_yaw_closes_across_the_short_side(grid):
     assert abs(narrow[0].rotation[:, 1] @ short_axis) > np.cos(np.pi / 16)
     with pytest.raises(ValueError, match="select"):
         refine_yaw([oblique], grid, WORKSPACE, select="widest")
+
+
+def test_deepen_moves_a_fingertip_grasp_in_along_its_approach(grid):
+    from miscgrasp_drake.learning.grasp_checks import deepen
+
+    x, y = BOX.xyz[0], BOX.xyz[1]
+    fingertips = top_down((x, y), TOP + GripperSpec().finger_depth - 0.005)  # pads 5 mm in
+    air = top_down((x, y), TOP + 0.10)
+    out = deepen([fingertips, air], grid, WORKSPACE)
+    assert len(out) == 1 and out[0].extras["depth_shift"] > 0.0
+    # moved along the approach (down), still passing the checks
+    assert out[0].position[2] < fingertips.position[2]
+    assert np.allclose(out[0].position[:2], fingertips.position[:2])
+    assert not colliding_grasps(out, grid, WORKSPACE).any()
+    assert not empty_grasps(out, grid, WORKSPACE).any()

@@ -58,7 +58,7 @@ def _planner(args):
                                truncation_voxels=args.truncation_voxels,
                                threshold=args.threshold, geometric_check=args.geometric_check,
                                refine_yaw=args.refine_yaw or args.yaw_select != "nearest",
-                               yaw_select=args.yaw_select,
+                               yaw_select=args.yaw_select, deepen=args.deepen,
                                band_dilation=args.band_dilation)
     if args.planner == "top-down":
         return TopDownPlanner(resolution=args.resolution)
@@ -184,6 +184,9 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
                    dest="yaw_select",
                    help="with --refine-yaw: the passing yaw nearest the network's, or the one "
                         "across the object's narrowest extent (narrowest implies --refine-yaw)")
+    p.add_argument("--deepen", action="store_true",
+                   help="move each grasp up to 2 cm further along its approach while it passes "
+                        "the geometric checks (not in the paper)")
     p.add_argument("--name", help="method label in outputs (default: network name)")
     p.add_argument("--device", default="cpu")
     p.add_argument("--rounds", type=int_at_least(1),

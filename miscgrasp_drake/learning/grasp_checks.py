@@ -232,3 +232,32 @@ def refine_yaw(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Worksp
             k = int(ok[np.argmin(extent[i, ok])]) if extent is not None else int(ok[0])
             out.append(turned[i * len(yaws) + k])
     return out
+
+
+#: Shifts (m) along the approach tried by ``deepen``, deepest first.
+DEEPEN_SHIFTS = (0.02, 0.01, 0.0)
+
+
+def deepen(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Workspace,
+           gripper: GripperSpec | None = None, shifts: Sequence[float] = DEEPEN_SHIFTS
+           ) -> list[Grasp]:
+    """Each grasp moved along its approach by the first of ``shifts`` (deepest first) at
+    which it neither closes on nothing nor collides; grasps with none are dropped.
+
+    A smooth quality field peaks where only the fingertips reach the object (measured on
+    the third release's MISCGrasp: its top grasps sat 4 voxels from the object, at the edge
+    of the pads' reach); moving in until the palm would collide gives the pads more of it.
+    """
+    if not grasps:
+        return []
+    shifts = list(shifts)
+    moved = [Grasp(g.rotation, g.position + d * g.rotation[:, 2], g.width, g.quality,
+                   dict(g.extras, depth_shift=float(d))) for g in grasps for d in shifts]
+    bad = (empty_grasps(moved, unit_grid, workspace, gripper)
+           | colliding_grasps(moved, unit_grid, workspace, gripper)).reshape(len(grasps), -1)
+    out = []
+    for i in range(len(grasps)):
+        ok = np.flatnonzero(~bad[i])
+        if len(ok):
+            out.append(moved[i * len(shifts) + int(ok[0])])
+    return out

@@ -90,7 +90,7 @@ def detect_gripper_grasps(quality: np.ndarray, rotation: np.ndarray, width: np.n
                           truncation_voxels: float, gripper: GripperSpec | None = None,
                           max_width: float | None = None, band_dilation: int | None = None,
                           geometric_check: bool = False, refine_yaw: bool = False,
-                          yaw_select: str = "nearest",
+                          yaw_select: str = "nearest", deepen: bool = False,
                           max_grasps: int | None = None) -> list[Grasp]:
     """VGN's detection on ``predict_volumes``' output, sized for the gripper.
 
@@ -111,7 +111,13 @@ def detect_gripper_grasps(quality: np.ndarray, rotation: np.ndarray, width: np.n
                            tsdf=tsdf, threshold=threshold,
                            max_width=gripper.max_opening if max_width is None else max_width,
                            band_dilation=band_dilation,
-                           max_grasps=None if (geometric_check or refine_yaw) else max_grasps)
+                           max_grasps=None if (geometric_check or refine_yaw or deepen)
+                           else max_grasps)
+    if deepen:
+        from miscgrasp_drake.learning.grasp_checks import deepen as _deepen
+
+        grasps = _deepen(grasps[:4 * max_grasps] if max_grasps else grasps, tsdf, workspace,
+                         gripper)
     if refine_yaw:
         from miscgrasp_drake.learning.grasp_checks import refine_yaw as _refine
 
@@ -120,5 +126,5 @@ def detect_gripper_grasps(quality: np.ndarray, rotation: np.ndarray, width: np.n
     if geometric_check:
         from miscgrasp_drake.learning.grasp_checks import drop_failing_grasps
 
-        grasps = drop_failing_grasps(grasps, tsdf, workspace, gripper)[:max_grasps]
-    return grasps
+        grasps = drop_failing_grasps(grasps, tsdf, workspace, gripper)
+    return grasps[:max_grasps]
