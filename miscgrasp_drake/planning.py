@@ -186,6 +186,11 @@ class NetworkPlanner:
         yaw_select: with ``refine_yaw``, "nearest" (the first passing yaw from the
             network's) or "narrowest" (the passing yaw across the object's narrowest
             extent, ``grasp_checks.closing_extents``).
+        deepen: move each grasp up to 2 cm along its approach while it passes the checks
+            (``grasp_checks.deepen``); not in the paper.
+        table_clearance: drop grasps whose fingers would pass lower than this above the
+            observation's floor, the table top (m; ``grasp_checks.below_table``); None
+            keeps them, as the paper.
         threads: PyTorch threads for the network (``inference.INFERENCE_THREADS``: rounds
             do not depend on what the process set before; None: the process's setting).
         max_grasps: keep at most this many (after the geometric checks); None: all.
@@ -202,6 +207,7 @@ class NetworkPlanner:
     refine_yaw: bool = False
     yaw_select: str = "nearest"
     deepen: bool = False
+    table_clearance: float | None = None
     threads: int | None = 1
     max_grasps: int | None = None
     _net: object = dc.field(default=None, repr=False, compare=False)
@@ -284,6 +290,7 @@ class NetworkPlanner:
                                        geometric_check=self.geometric_check,
                                        refine_yaw=self.refine_yaw, yaw_select=self.yaw_select,
                                        deepen=self.deepen,
+                                       table_clearance=self.table_clearance,
                                        max_grasps=self.max_grasps)
         return grasps, q
 

@@ -153,3 +153,17 @@ def test_deepen_moves_a_fingertip_grasp_in_along_its_approach(grid):
     assert np.allclose(out[0].position[:2], fingertips.position[:2])
     assert not colliding_grasps(out, grid, WORKSPACE).any()
     assert not empty_grasps(out, grid, WORKSPACE).any()
+
+
+def test_fingers_below_the_table_are_found_with_the_fingers_open():
+    from miscgrasp_drake.learning.grasp_checks import below_table
+
+    d = GripperSpec().finger_depth
+    level = top_down((0.2, 0.2), d + 0.01)  # tips 1 cm above the table
+    low = top_down((0.2, 0.2), d + 0.002)
+    # a 30° turn about the grasp's x axis lowers one open finger by ~(opening/2)·sin 30°
+    tilt = Grasp(level.rotation @ Rotation.from_euler("x", np.pi / 6).as_matrix(),
+                 level.position, 0.085, 1.0)
+    m = below_table([level, low, tilt], 0.0, 0.005)
+    assert m.tolist() == [False, True, True]
+    assert not below_table([low], 0.0, 0.0).any()

@@ -59,6 +59,7 @@ def _planner(args):
                                threshold=args.threshold, geometric_check=args.geometric_check,
                                refine_yaw=args.refine_yaw or args.yaw_select != "nearest",
                                yaw_select=args.yaw_select, deepen=args.deepen,
+                               table_clearance=args.table_clearance,
                                band_dilation=args.band_dilation)
     if args.planner == "top-down":
         return TopDownPlanner(resolution=args.resolution)
@@ -184,6 +185,9 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
                    dest="yaw_select",
                    help="with --refine-yaw: the passing yaw nearest the network's, or the one "
                         "across the object's narrowest extent (narrowest implies --refine-yaw)")
+    p.add_argument("--table-clearance", type=float_between(0, 0.05), dest="table_clearance",
+                   help="drop grasps whose fingers would pass lower than this above the table "
+                        "top (m), e.g. 0.005 (default: keep them, as the paper)")
     p.add_argument("--deepen", action="store_true",
                    help="move each grasp up to 2 cm further along its approach while it passes "
                         "the geometric checks (not in the paper)")

@@ -34,7 +34,7 @@ import torch.nn.functional as F
 from scipy.spatial.transform import Rotation
 
 from miscgrasp_drake.geometry import Grasp, GripperSpec, Workspace
-from miscgrasp_drake.geometry.keypoints import tsdf_collision_mask
+from miscgrasp_drake.geometry.keypoints import grasp_check_points_W, tsdf_collision_mask
 
 logger = logging.getLogger(__name__)
 
@@ -261,3 +261,22 @@ def deepen(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Workspace,
         if len(ok):
             out.append(moved[i * len(shifts) + int(ok[0])])
     return out
+
+
+def below_table(grasps: Sequence[Grasp], table_z: float, clearance: float,
+                gripper: GripperSpec | None = None) -> np.ndarray:
+    """(M,) bool: which grasps put a finger check point (``geometry.keypoints``, fingers at
+    the full opening they approach with) lower than ``clearance`` above the table top
+    ``table_z``.
+
+    The TSDF holds no inside band for the table, so the collision check cannot see it.
+    Measured on the third release's VGN (Pile-Pile, 397 grasps): 78 put a fingertip below
+    the table, and 74 % of those ended in an approach collision (14 % success); 0–5 mm
+    above it 41 % collided, 5–10 mm 15 %.
+    """
+    if len(grasps) == 0:
+        return np.zeros(0, dtype=bool)
+    pts = grasp_check_points_W(np.array([g.rotation for g in grasps]),
+                               np.array([g.position for g in grasps]),
+                               gripper or GripperSpec(), check_pregrasp=False)
+    return pts[:, :, 2].min(axis=1) < table_z + clearance

@@ -91,6 +91,7 @@ def detect_gripper_grasps(quality: np.ndarray, rotation: np.ndarray, width: np.n
                           max_width: float | None = None, band_dilation: int | None = None,
                           geometric_check: bool = False, refine_yaw: bool = False,
                           yaw_select: str = "nearest", deepen: bool = False,
+                          table_clearance: float | None = None,
                           max_grasps: int | None = None) -> list[Grasp]:
     """VGN's detection on ``predict_volumes``' output, sized for the gripper.
 
@@ -101,7 +102,9 @@ def detect_gripper_grasps(quality: np.ndarray, rotation: np.ndarray, width: np.n
     (``learning.grasp_checks``) before ``max_grasps`` is applied; with ``refine_yaw``, each
     grasp is instead turned about its approach axis to the nearest closing yaw that passes
     those checks (``grasp_checks.refine_yaw``; ``yaw_select`` "narrowest": the passing yaw
-    across the object's narrowest extent), and dropped if none does.
+    across the object's narrowest extent), and dropped if none does. With
+    ``table_clearance`` (m), grasps whose fingers would pass lower than that above the
+    workspace's floor (the table top) are dropped first (``grasp_checks.below_table``).
     """
     gripper = gripper or GripperSpec()
     if band_dilation is None:
@@ -111,8 +114,13 @@ def detect_gripper_grasps(quality: np.ndarray, rotation: np.ndarray, width: np.n
                            tsdf=tsdf, threshold=threshold,
                            max_width=gripper.max_opening if max_width is None else max_width,
                            band_dilation=band_dilation,
-                           max_grasps=None if (geometric_check or refine_yaw or deepen)
-                           else max_grasps)
+                           max_grasps=None if (geometric_check or refine_yaw or deepen or
+                                               table_clearance is not None) else max_grasps)
+    if table_clearance is not None:  # the workspace's floor is the table top
+        from miscgrasp_drake.learning.grasp_checks import below_table
+
+        low = below_table(grasps, float(workspace.origin[2]), table_clearance, gripper)
+        grasps = [g for g, b in zip(grasps, low, strict=True) if not b]
     if deepen:
         from miscgrasp_drake.learning.grasp_checks import deepen as _deepen
 

@@ -22,8 +22,9 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.perception import PointCloud
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from miscgrasp_drake.geometry import Grasp
+from miscgrasp_drake.geometry import Grasp, GripperSpec
 from miscgrasp_drake.grasp_protocol import GraspProtocol, Outcome, RoundPolicy, StopReason
+from miscgrasp_drake.learning.grasp_checks import below_table
 from miscgrasp_drake.scenario import GraspingConfig
 from miscgrasp_drake.systems.tsdf_fusion import IDLE, INTEGRATE, PROCESS, RESET
 from miscgrasp_drake.systems.ur5_motion import Ur5Kinematics, joint_trajectory
@@ -242,10 +243,10 @@ class GraspExecutive(LeafSystem):
         end inside the table can only collide (the protocol's COLLISION_APPROACH)."""
         if self._cfg.table_clearance is None:
             return True
-        w, d = self._cfg.max_opening / 2, self._cfg.finger_depth
-        tips = np.asarray(g.rotation) @ np.array([[0.0, w, d], [0.0, -w, d]]).T
-        return bool(np.min(g.position[2] + tips[2]) >= self._cfg.table_height +
-                    self._cfg.table_clearance)
+        gripper = GripperSpec(max_opening=self._cfg.max_opening,
+                              finger_depth=self._cfg.finger_depth)
+        return not bool(below_table([g], self._cfg.table_height, self._cfg.table_clearance,
+                                    gripper)[0])
 
     def _plan_grasp(self, grasps, q_now, failed_positions=()):
         """The best detected grasp with an IK solution (either π-symmetric hand pose), away

@@ -1,4 +1,4 @@
-# Fine-tuning configuration of the fourth CPU release: train_cpu_40.yaml with a gentler
+# Fine-tuning configuration (fourth session): train_cpu_40.yaml with a gentler
 # one-cycle (peak 5e-4, 10 % warm-up), started from the third release's weights
 # (--init-weights) on the grown data set. The validation split is a per-scene hash draw, so
 # scenes added while a run trains never leak from validation into training.
@@ -23,10 +23,7 @@ checkpoint_every: 250
 keep_checkpoints: 2
 log_every: 25
 augment: true
-# No k·90° turns: the third release's MISCGrasp closed along world x in 97 % of its
-# benchmark grasps (rotation head at the constant-predictor loss, 0.12) and half of its
-# grasps slipped; without the turns the head learns the canonical frame directly.
-augment_rotation: false
+augment_rotation: true
 seed: 0
 device: cpu
 num_threads: 1
