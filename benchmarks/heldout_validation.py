@@ -53,9 +53,9 @@ def row(path: str, data: GraspDataset) -> dict:
     own, _ = checkpoint_threshold(net)
     cal = calibrate_threshold(q, y)
     m = validate(net, data, torch.device("cpu"), max_scenes=len(data))
-    out = {"checkpoint": path, "AP": round(average_precision(q, y), 3)}
-    for name, t in (("0.5", 0.5), (f"own {own}", own), (f"held-out F0.5 {cal['threshold']}",
-                                                         cal["threshold"])):
+    out = {"checkpoint": path, "AP": round(average_precision(q, y), 3),
+           "own threshold": own, "held-out F0.5 threshold": cal["threshold"]}
+    for name, t in (("0.5", 0.5), ("own", own), ("held-out F0.5", cal["threshold"])):
         p, r = precision_recall(q, y, t)
         out[f"P / R at {name}"] = f"{p:.3f} / {r:.3f}"
     out["rotation error (deg)"] = round(m["val_rotation_error_deg"], 1)
