@@ -28,7 +28,7 @@ csv_columns:
 scene_type: packed
 seed: 1
 created: '2026-12-16T15:12:13'
-updated: '2026-12-16T18:14:55'
+updated: '2026-12-16T20:30:03'
 versions:
   miscgrasp_drake: 0.1.0
   drake: 1.51.1
@@ -38,14 +38,14 @@ versions:
   trimesh: 5.2.5
   scipy: 1.17.1
 counts:
-  scenes: 156
-  grasps: 12231
-  positives: 3450
-  power: 8160
-  pruned: 5149
-  trials: 12236
-  negatives: 8781
-  pinch: 4071
+  scenes: 298
+  grasps: 23376
+  positives: 6902
+  power: 15763
+  pruned: 9586
+  trials: 23796
+  negatives: 16474
+  pinch: 7613
 config:
   scene_type: packed
   object_sets:

@@ -28,7 +28,7 @@ csv_columns:
 scene_type: pile
 seed: 1
 created: '2026-12-16T15:12:13'
-updated: '2026-12-16T18:14:55'
+updated: '2026-12-16T20:30:03'
 versions:
   miscgrasp_drake: 0.1.0
   drake: 1.51.1
@@ -38,14 +38,14 @@ versions:
   trimesh: 5.2.5
   scipy: 1.17.1
 counts:
-  scenes: 231
-  grasps: 17443
-  positives: 5107
-  power: 13307
-  pruned: 6893
-  trials: 17246
-  negatives: 12336
-  pinch: 4136
+  scenes: 484
+  grasps: 35762
+  positives: 10745
+  power: 26884
+  pruned: 13564
+  trials: 36577
+  negatives: 25017
+  pinch: 8878
 config:
   scene_type: pile
   object_sets:
