@@ -87,18 +87,28 @@ def empty_grasp_mask(unit_grid: torch.Tensor, points: torch.Tensor, quats: torch
 
     Returns (B, M) bool. Lattice points outside the grid read 0 (empty), like unobserved space.
     """
+    return ~lattice_inside(unit_grid, points, quat_xyzw_to_matrix(quats.float()),
+                           lattice).any(-1)
+
+
+def lattice_inside(unit_grid: torch.Tensor, points: torch.Tensor, R: torch.Tensor,
+                   lattice: torch.Tensor) -> torch.Tensor:
+    """(B, M, L) bool: which lattice points of each grasp lie in an inside voxel.
+
+    ``points`` (B, M, 3) in voxel coordinates, ``R`` (B, M, 3, 3) the grasps' rotations,
+    ``lattice`` (L, 3) in the grasp frame, voxel units. Points outside the grid read 0.
+    """
     B, _, n, _, _ = unit_grid.shape
-    inside = inside_indicator(unit_grid)
-    R = quat_xyzw_to_matrix(quats.float())  # (B, M, 3, 3)
-    pts = points.float()[:, :, None, :] + torch.einsum("bmij,lj->bmli", R,
+    pts = points.float()[:, :, None, :] + torch.einsum("bmij,lj->bmli", R.float(),
                                                         lattice.to(points.device).float())
     # Nearest voxel, not trilinear: a trilinear read is non-zero a voxel beyond the inside
     # band, which kept 3 of 27 measured air grasps (palm 4–6 cm above an object) as non-empty.
     # align_corners=True: normalised −1/+1 are the centres of voxels 0 and N−1.
     g = pts / (n - 1) * 2.0 - 1.0
     g = g.flip(-1).reshape(B, 1, 1, -1, 3)  # grid_sample wants (z, y, x) = (k, j, i) order
-    v = F.grid_sample(inside, g, mode="nearest", padding_mode="zeros", align_corners=True)
-    return v.reshape(B, points.shape[1], -1).amax(-1) <= 0.0
+    v = F.grid_sample(inside_indicator(unit_grid), g, mode="nearest", padding_mode="zeros",
+                      align_corners=True)
+    return v.reshape(B, points.shape[1], -1) > 0.0
 
 
 def empty_grasps(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Workspace,
@@ -132,11 +142,17 @@ def colliding_grasps(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: 
                                gripper)
 
 
+def failing_grasps(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Workspace,
+                   gripper: GripperSpec | None = None) -> np.ndarray:
+    """(M,) bool: empty or colliding (data generation's pre-pruning rule)."""
+    return (empty_grasps(grasps, unit_grid, workspace, gripper)
+            | colliding_grasps(grasps, unit_grid, workspace, gripper))
+
+
 def drop_failing_grasps(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Workspace,
                         gripper: GripperSpec | None = None) -> list[Grasp]:
     """``grasps`` without the empty and the colliding ones (order kept)."""
-    bad = (empty_grasps(grasps, unit_grid, workspace, gripper)
-           | colliding_grasps(grasps, unit_grid, workspace, gripper))
+    bad = failing_grasps(grasps, unit_grid, workspace, gripper)
     if bad.any():
         logger.debug("dropped %d of %d grasps that close on nothing or collide",
                      int(bad.sum()), len(grasps))
@@ -177,11 +193,7 @@ def closing_extents(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: W
     points = torch.from_numpy(workspace.world_to_voxel(
         np.array([g.position for g in grasps]))).float()
     R = torch.from_numpy(np.array([g.rotation for g in grasps])).float()
-    pts = points[:, None, :] + torch.einsum("mij,lj->mli", R, lattice)
-    n = grid.shape[-1]
-    g = (pts / (n - 1) * 2.0 - 1.0).flip(-1).reshape(1, 1, 1, -1, 3)
-    inside = F.grid_sample(inside_indicator(grid), g, mode="nearest", padding_mode="zeros",
-                           align_corners=True).reshape(len(grasps), -1) > 0
+    inside = lattice_inside(grid, points[None], R[None], lattice)[0]
     y = lattice[:, 1][None].expand_as(inside)
     hi = torch.where(inside, y, torch.full_like(y, -np.inf)).amax(1)
     lo = torch.where(inside, y, torch.full_like(y, np.inf)).amin(1)
@@ -220,8 +232,7 @@ def refine_yaw(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Worksp
             Rz = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
             turned.append(Grasp(g.rotation @ Rz, g.position, g.width, g.quality,
                                 dict(g.extras, yaw_turn=float(a))))
-    bad = (empty_grasps(turned, unit_grid, workspace, gripper)
-           | colliding_grasps(turned, unit_grid, workspace, gripper)).reshape(len(grasps), -1)
+    bad = failing_grasps(turned, unit_grid, workspace, gripper).reshape(len(grasps), -1)
     extent = (closing_extents(turned, unit_grid, workspace, gripper).reshape(len(grasps), -1)
               if select == "narrowest" else None)
     out = []
@@ -253,8 +264,7 @@ def deepen(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Workspace,
     shifts = list(shifts)
     moved = [Grasp(g.rotation, g.position + d * g.rotation[:, 2], g.width, g.quality,
                    dict(g.extras, depth_shift=float(d))) for g in grasps for d in shifts]
-    bad = (empty_grasps(moved, unit_grid, workspace, gripper)
-           | colliding_grasps(moved, unit_grid, workspace, gripper)).reshape(len(grasps), -1)
+    bad = failing_grasps(moved, unit_grid, workspace, gripper).reshape(len(grasps), -1)
     out = []
     for i in range(len(grasps)):
         ok = np.flatnonzero(~bad[i])

@@ -17,10 +17,8 @@ from collections.abc import Callable
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform
 from pydrake.perception import BaseField, Fields, PointCloud
 from pydrake.systems.framework import BasicVector, LeafSystem
-from pydrake.systems.sensors import ImageDepth32F
 
 from miscgrasp_drake.geometry import Workspace
 from miscgrasp_drake.perception.rigs import CameraIntrinsics
@@ -33,8 +31,10 @@ from miscgrasp_drake.systems.tsdf_fusion import (
     INTEGRATE,
     PROCESS,
     RESET,
-    camera_info_from_intrinsics,
+    declare_camera_inputs,
     intrinsics_from_camera_info,
+    read_command,
+    surface_point_cloud,
 )
 
 logger = logging.getLogger(__name__)
@@ -163,15 +163,7 @@ class AsyncPerception(LeafSystem):
         self._job_args = dict(workspace=workspace, backend=backend,
                               truncation_voxels=truncation_voxels, device=device, detect=detect)
         self._worker = AsyncWorker("perception")
-        model_info = camera_info_from_intrinsics(CameraIntrinsics.d435())
-        self._depth, self._pose, self._info = [], [], []
-        for i in range(num_cameras):
-            self._depth.append(self.DeclareAbstractInputPort(
-                f"depth_image_{i}", AbstractValue.Make(ImageDepth32F())))
-            self._pose.append(self.DeclareAbstractInputPort(
-                f"X_WC_{i}", AbstractValue.Make(RigidTransform())))
-            self._info.append(self.DeclareAbstractInputPort(
-                f"camera_info_{i}", AbstractValue.Make(model_info)))
+        self._depth, self._pose, self._info = declare_camera_inputs(self, num_cameras)
         self._command = self.DeclareVectorInputPort("command", BasicVector(1))
         self._state = self.DeclareAbstractState(AbstractValue.Make(PerceptionState()))
         self.DeclarePeriodicUnrestrictedUpdateEvent(update_period, 0.0, self._update)
@@ -217,8 +209,7 @@ class AsyncPerception(LeafSystem):
         s = self.state(context)
         t = context.get_time()
         changed = {}
-        cmd = int(round(float(self._command.Eval(context)[0]))) \
-            if self._command.HasValue(context) else IDLE
+        cmd = read_command(self._command, context)
         if cmd != s.last_command:
             changed["last_command"] = cmd
             if cmd == RESET:
@@ -261,12 +252,8 @@ class AsyncPerception(LeafSystem):
 
     def _calc_cloud(self, context, output) -> None:
         r = self.state(context).result
-        pts = r.points if r is not None else np.zeros((0, 3))
-        pc = PointCloud(len(pts), Fields(BaseField.kXYZs | BaseField.kNormals))
-        if len(pts):
-            pc.mutable_xyzs()[:] = pts.T
-            pc.mutable_normals()[:] = r.normals.T
-        output.set_value(pc)
+        output.set_value(surface_point_cloud(r.points, r.normals) if r is not None
+                         else surface_point_cloud(np.zeros((0, 3)), np.zeros((0, 3))))
 
     def _calc_grasps(self, context, output) -> None:
         r = self.state(context).result

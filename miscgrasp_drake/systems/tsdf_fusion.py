@@ -63,6 +63,36 @@ def intrinsics_from_camera_info(info: CameraInfo, depth_range: tuple[float, floa
                             depth_max=depth_range[1])
 
 
+def declare_camera_inputs(system: LeafSystem, num_cameras: int) -> tuple[list, list, list]:
+    """Declares ``depth_image_i``, ``X_WC_i`` and ``camera_info_i`` for i < ``num_cameras``
+    on ``system`` (the camera inputs of ``TsdfFusion`` and ``AsyncPerception``); returns the
+    three port lists."""
+    model_info = camera_info_from_intrinsics(CameraIntrinsics.d435())
+    depth, pose, info = [], [], []
+    for i in range(num_cameras):
+        depth.append(system.DeclareAbstractInputPort(
+            f"depth_image_{i}", AbstractValue.Make(ImageDepth32F())))
+        pose.append(system.DeclareAbstractInputPort(
+            f"X_WC_{i}", AbstractValue.Make(RigidTransform())))
+        info.append(system.DeclareAbstractInputPort(
+            f"camera_info_{i}", AbstractValue.Make(model_info)))
+    return depth, pose, info
+
+
+def read_command(port, context) -> int:
+    """The ``command`` input's value (``IDLE`` when unconnected)."""
+    return int(round(float(port.Eval(context)[0]))) if port.HasValue(context) else IDLE
+
+
+def surface_point_cloud(points: np.ndarray, normals: np.ndarray) -> PointCloud:
+    """A ``PointCloud`` with xyz and normals from (n, 3) arrays (world frame)."""
+    pc = PointCloud(len(points), Fields(BaseField.kXYZs | BaseField.kNormals))
+    if len(points):
+        pc.mutable_xyzs()[:] = np.asarray(points).T
+        pc.mutable_normals()[:] = np.asarray(normals).T
+    return pc
+
+
 class TsdfFusion(LeafSystem):
     """Fuses N depth cameras into a TSDF of the workspace when commanded.
 
@@ -139,15 +169,8 @@ class TsdfFusion(LeafSystem):
         self._fuser = make_tsdf_fuser(backend, workspace, truncation_voxels=truncation_voxels,
                                       device=device)
 
-        self._depth_ports, self._pose_ports, self._info_ports = [], [], []
-        model_info = camera_info_from_intrinsics(CameraIntrinsics.d435())
-        for i in range(num_cameras):
-            self._depth_ports.append(self.DeclareAbstractInputPort(
-                f"depth_image_{i}", AbstractValue.Make(ImageDepth32F())))
-            self._pose_ports.append(self.DeclareAbstractInputPort(
-                f"X_WC_{i}", AbstractValue.Make(RigidTransform())))
-            self._info_ports.append(self.DeclareAbstractInputPort(
-                f"camera_info_{i}", AbstractValue.Make(model_info)))
+        self._depth_ports, self._pose_ports, self._info_ports = declare_camera_inputs(
+            self, num_cameras)
         self._command_port = self.DeclareVectorInputPort("command", BasicVector(1))
 
         self._state_index = self.DeclareAbstractState(AbstractValue.Make(
@@ -219,9 +242,7 @@ class TsdfFusion(LeafSystem):
 
     def _on_period(self, context, state) -> None:
         s = self.fusion_state(context)
-        cmd = IDLE
-        if self._command_port.HasValue(context):
-            cmd = int(round(float(self._command_port.Eval(context)[0])))
+        cmd = read_command(self._command_port, context)
         if cmd == s.last_command:
             return
         if cmd == INTEGRATE:
@@ -238,12 +259,7 @@ class TsdfFusion(LeafSystem):
 
     def _calc_point_cloud(self, context, output) -> None:
         self._fuser.set_state(self.fusion_state(context).volume)
-        pts, nrm = self._fuser.point_cloud()
-        pc = PointCloud(len(pts), Fields(BaseField.kXYZs | BaseField.kNormals))
-        if len(pts):
-            pc.mutable_xyzs()[:] = pts.T
-            pc.mutable_normals()[:] = nrm.T
-        output.set_value(pc)
+        output.set_value(surface_point_cloud(*self._fuser.point_cloud()))
 
     @staticmethod
     def AddToBuilder(builder, sensors, *, workspace: Workspace, name: str = "tsdf_fusion",

@@ -24,8 +24,8 @@ directories (generated with another seed) whose every scene is used.
 
 from __future__ import annotations
 
+import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -109,12 +109,14 @@ def main(src: str, dst: str, calibrate: bool = True, unseen_by: list[str] | None
 
 
 if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("src", help="training run directory or checkpoint")
+    ap.add_argument("dst", help="released .safetensors file")
+    ap.add_argument("--no-calibration", action="store_true")
+    ap.add_argument("--unseen-by", default="", help="compact datasets, comma-separated")
+    ap.add_argument("--calibrate-on", default="", help="held-out datasets, comma-separated")
+    args = ap.parse_args()
     torch.set_num_threads(1)
-    args = sys.argv[3:]
-
-    def _dirs(flag: str) -> list[str]:
-        i = args.index(flag) + 1 if flag in args else len(args)
-        return args[i].split(",") if i < len(args) else []
-
-    main(sys.argv[1], sys.argv[2], calibrate="--no-calibration" not in args,
-         unseen_by=_dirs("--unseen-by"), calibrate_on=_dirs("--calibrate-on"))
+    main(args.src, args.dst, calibrate=not args.no_calibration,
+         unseen_by=[d for d in args.unseen_by.split(",") if d],
+         calibrate_on=[d for d in args.calibrate_on.split(",") if d])
