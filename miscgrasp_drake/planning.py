@@ -191,6 +191,9 @@ class NetworkPlanner:
         table_clearance: drop grasps whose fingers would pass lower than this above the
             observation's floor, the table top (m; ``grasp_checks.below_table``); None
             keeps them, as the paper.
+        body_check: the collision checks (and ``geometric_check``, which it implies) sweep
+            the gripper's whole collision volume from the pre-grasp to the grasp instead of
+            the paper's five keypoints at two poses (``grasp_checks.colliding_grasps``).
         threads: PyTorch threads for the network (``inference.INFERENCE_THREADS``: rounds
             do not depend on what the process set before; None: the process's setting).
         max_grasps: keep at most this many (after the geometric checks); None: all.
@@ -208,6 +211,7 @@ class NetworkPlanner:
     yaw_select: str = "nearest"
     deepen: bool = False
     table_clearance: float | None = None
+    body_check: bool = False
     threads: int | None = 1
     max_grasps: int | None = None
     _net: object = dc.field(default=None, repr=False, compare=False)
@@ -291,6 +295,7 @@ class NetworkPlanner:
                                        refine_yaw=self.refine_yaw, yaw_select=self.yaw_select,
                                        deepen=self.deepen,
                                        table_clearance=self.table_clearance,
+                                       body_check=self.body_check,
                                        max_grasps=self.max_grasps)
         return grasps, q
 

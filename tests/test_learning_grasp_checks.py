@@ -167,3 +167,14 @@ def test_fingers_below_the_table_are_found_with_the_fingers_open():
     m = below_table([level, low, tilt], 0.0, 0.005)
     assert m.tolist() == [False, True, True]
     assert not below_table([low], 0.0, 0.0).any()
+
+
+
+def test_body_check_keeps_clear_grasps_and_drops_colliding_ones(grid):
+    x, y = BOX.xyz[0], BOX.xyz[1]
+    good = [top_down((x, y), TOP + 0.02), top_down((x, y), TOP + 0.035)]
+    colliding = top_down((x, y), TOP + 0.02, yaw=YAW + np.pi / 2)
+    # Straddling the box's 6 cm side from above, the whole swept gripper stays clear.
+    kept = drop_failing_grasps([good[0], colliding, good[1]], grid, WORKSPACE, body=True)
+    assert kept == good
+    assert colliding_grasps([colliding], grid, WORKSPACE, body=True).all()

@@ -20,6 +20,7 @@ from miscgrasp_drake.geometry.keypoints import (
     grasp_check_points_W,
     gripper_points_G,
     interpolate_valid,
+    tsdf_body_collision_mask,
     tsdf_collision_mask,
 )
 from miscgrasp_drake.geometry.types import GripperSpec, Workspace
@@ -141,3 +142,57 @@ def test_agrees_with_exact_geometry_and_is_fast(box_grid):
     assert np.mean(~mask[clear]) > 0.98
     assert np.mean(mask[hit]) > 0.98
     assert m / dt > 20000, f"only {m / dt:.0f} checks/s"
+
+
+def test_body_points_fill_the_collision_geometry():
+    pts = GRIPPER.body_points_G(spacing=0.01)
+    hx, hy, _ = GRIPPER.housing_size
+    fingers = pts[:, 2] > 0
+    # Fingers: behind the pads' inner faces, no wider than a pad, palm plane to tip.
+    f = pts[fingers]
+    assert np.all(np.abs(f[:, 1]) >= GRIPPER.max_opening / 2 - 1e-12)
+    assert np.all(np.abs(f[:, 1]) <= GRIPPER.max_opening / 2 + GRIPPER.finger_thickness + 1e-12)
+    assert np.abs(f[:, 0]).max() == pytest.approx(GRIPPER.finger_width / 2)
+    assert f[:, 2].max() == pytest.approx(GRIPPER.finger_depth)
+    # Housing: its whole leading face (corners included) and the layers behind it.
+    h = pts[pts[:, 2] < 0]
+    assert np.abs(h[:, 0]).max() == pytest.approx(hx / 2)
+    assert np.abs(h[:, 1]).max() == pytest.approx(hy / 2)
+    for corner in ([hx / 2, hy / 2, 0.0], [-hx / 2, -hy / 2, 0.0]):
+        assert np.min(np.linalg.norm(pts - corner, axis=1)) < 1e-12
+    # No two neighbours further apart than the spacing along any axis.
+    for axis in range(3):
+        gaps = np.diff(np.unique(np.round(h[:, axis], 9)))
+        assert gaps.max() <= 0.01 + 1e-9
+
+
+def test_body_check_sees_the_housing_the_keypoints_miss(box_grid):
+    objects, grid, ws = box_grid
+    box = objects[0]
+    x_box = box.X_WO[:3, 0]
+    R_ok, p_ok = _top_down(box, 0.0, 0.01)
+    # Palm 1 cm below the box top, 1.8 cm beyond the box's end along its long axis: fingers
+    # and palm centre are in free space, the housing's edge (2.75 cm out) is in the box top.
+    R_edge, p_edge = _top_down(box, 0.0, -0.01)
+    p_edge = p_edge + (box.dims[0] / 2 + 0.018) * x_box
+    R = np.stack([R_ok, R_edge, R_ok])
+    p = np.stack([p_ok, p_edge, p_ok + [0.0, 0.0, 0.12]])
+    assert tsdf_collision_mask(R, p, grid, ws, GRIPPER).tolist() == [False, False, False]
+    assert tsdf_body_collision_mask(R, p, grid, ws, GRIPPER).tolist() == [False, True, False]
+    # The exact geometry agrees: the housing's body points reach into the box.
+    pts = GRIPPER.body_points_G() @ R_edge.T + p_edge
+    assert scene_sdf(objects, pts, table=False).min() < -0.005
+
+
+def test_body_check_sweeps_the_approach(box_grid):
+    objects, grid, ws = box_grid
+    box = objects[0]
+    X = box.X_WO
+    y_box = X[:3, 1]
+    # As test_pregrasp_is_checked, but 3 cm back: the grasp and the pre-grasp (5 cm) are
+    # free and only the way between them passes through the box.
+    R = np.column_stack([np.cross(X[:3, 2], y_box), X[:3, 2], y_box])
+    p = X[:3, 3] + (box.dims[1] / 2 + 0.01) * y_box + [0, 0, 0.01]
+    gripper = GripperSpec(pregrasp_distance=0.20)
+    assert not tsdf_collision_mask(R[None], p[None], grid, ws, gripper)[0]
+    assert tsdf_body_collision_mask(R[None], p[None], grid, ws, gripper)[0]

@@ -60,6 +60,7 @@ def _planner(args):
                                refine_yaw=args.refine_yaw or args.yaw_select != "nearest",
                                yaw_select=args.yaw_select, deepen=args.deepen,
                                table_clearance=args.table_clearance,
+                               body_check=args.body_check,
                                band_dilation=args.band_dilation)
     if args.planner == "top-down":
         return TopDownPlanner(resolution=args.resolution)
@@ -188,6 +189,10 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--table-clearance", type=float_between(0, 0.05), dest="table_clearance",
                    help="drop grasps whose fingers would pass lower than this above the table "
                         "top (m), e.g. 0.005 (default: keep them, as the paper)")
+    p.add_argument("--body-check", action="store_true", dest="body_check",
+                   help="collision checks sweep the gripper's whole body from the pre-grasp to "
+                        "the grasp, not five keypoints at two poses; implies --geometric-check "
+                        "(not in the paper)")
     p.add_argument("--deepen", action="store_true",
                    help="move each grasp up to 2 cm further along its approach while it passes "
                         "the geometric checks (not in the paper)")

@@ -59,9 +59,16 @@ def grasp_check_points_W(rotations: np.ndarray, positions: np.ndarray, gripper: 
     back = [0.0]
     if check_pregrasp:
         back += list(np.linspace(0.0, 1.0, sweep_samples + 2)[1:] * gripper.pregrasp_distance)
+    return swept_points_W(R, p, pts_G, np.array(back))
+
+
+def swept_points_W(R: np.ndarray, p: np.ndarray, pts_G: np.ndarray,
+                   back: np.ndarray) -> np.ndarray:
+    """Grasp-frame points ``pts_G`` (K, 3) of M grasps (R (M, 3, 3), p (M, 3)) at each pose
+    ``back`` (S,) metres behind the grasp along its approach: world points (M, S·K, 3)."""
     # Shifting back along the approach (z_G) is a z offset in the grasp frame.
-    offs = np.array(back)
-    pts = (pts_G[None, :, :] - offs[:, None, None] * np.array([0.0, 0.0, 1.0])).reshape(-1, 3)
+    pts = (pts_G[None, :, :] - np.asarray(back)[:, None, None]
+           * np.array([0.0, 0.0, 1.0])).reshape(-1, 3)
     return np.einsum("mij,kj->mki", R, pts) + p[:, None, :]
 
 
@@ -132,6 +139,34 @@ def tsdf_collision_mask(rotations: np.ndarray, positions: np.ndarray, grid: np.n
                                    finger_samples=finger_samples, check_pregrasp=check_pregrasp,
                                    sweep_samples=sweep_samples)
         v = interpolate_valid(grid, workspace, pts)
+        with np.errstate(invalid="ignore"):
+            out[s:s + chunk] = np.any(v < occupied_below, axis=1)
+    return out
+
+
+def tsdf_body_collision_mask(rotations: np.ndarray, positions: np.ndarray, grid: np.ndarray,
+                             workspace: Workspace, gripper: GripperSpec | None = None, *,
+                             opening: float | None = None, spacing: float | None = None,
+                             occupied_below: float = 0.5, chunk: int = 512) -> np.ndarray:
+    """Which of M grasps bring the gripper's body into occupied TSDF space on the approach.
+
+    The points of ``GripperSpec.body_points_G`` (fingers and the housing's leading face, at
+    most ``spacing`` apart, default one voxel) at every pose from the pre-grasp to the grasp,
+    ``spacing`` apart along the approach: the volume the gripper sweeps, where
+    ``tsdf_collision_mask`` reads five keypoints at two poses. Same grid convention and
+    occupancy rule (valid-corner interpolation below ``occupied_below``). (M,) bool.
+    """
+    gripper = GripperSpec() if gripper is None else gripper
+    spacing = workspace.voxel_size if spacing is None else float(spacing)
+    pts_G = gripper.body_points_G(opening, spacing=spacing)
+    n_back = max(1, int(np.ceil(gripper.pregrasp_distance / spacing)))
+    back = np.linspace(0.0, gripper.pregrasp_distance, n_back + 1)
+    R = np.asarray(rotations, dtype=float).reshape(-1, 3, 3)
+    p = np.asarray(positions, dtype=float).reshape(-1, 3)
+    out = np.zeros(len(R), dtype=bool)
+    for s in range(0, len(R), chunk):
+        v = interpolate_valid(grid, workspace, swept_points_W(R[s:s + chunk], p[s:s + chunk],
+                                                              pts_G, back))
         with np.errstate(invalid="ignore"):
             out[s:s + chunk] = np.any(v < occupied_below, axis=1)
     return out

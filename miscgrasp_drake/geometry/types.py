@@ -84,6 +84,8 @@ class GripperSpec:
         finger_thickness: finger extent along the closing axis, behind the pad (m).
         pregrasp_distance: the pre-grasp stands this far back along the approach (m): the
             grasp protocol's (``grasp_protocol.GraspProtocol``), which pruning checks.
+        housing_size: the housing's collision box (x, y, z) behind the palm plane (m): the
+            body the five keypoints reduce to one point (``body_points_G``).
     """
 
     max_opening: float = 0.085
@@ -91,6 +93,7 @@ class GripperSpec:
     finger_width: float = 0.022
     finger_thickness: float = 0.008
     pregrasp_distance: float = GraspProtocol.pregrasp_distance
+    housing_size: tuple[float, float, float] = (0.055, 0.1, 0.09)
 
     def keypoints_G(self, opening: float | None = None) -> np.ndarray:
         """The paper's five-keypoint gripper model in the grasp frame, shape (5, 3).
@@ -105,6 +108,34 @@ class GripperSpec:
         return np.array(
             [[0.0, 0.0, 0.0], [0.0, y, 0.0], [0.0, -y, 0.0], [0.0, y, d], [0.0, -y, d]]
         )
+
+    def body_points_G(self, opening: float | None = None, spacing: float = 0.01,
+                      housing_depth: float = 0.02) -> np.ndarray:
+        """Points (K, 3) filling the gripper's collision geometry in the grasp frame.
+
+        The two fingers (pad width × thickness × depth, behind the pads' inner faces at
+        ``opening``, default the full opening) and the first ``housing_depth`` of the
+        housing behind the palm plane, at most ``spacing`` apart: an object surface that
+        cuts the gripper's volume passes within ``spacing`` / 2 of a point. The five
+        keypoints see one point of the 55 × 100 mm housing face and the pads' centre lines
+        only; measured on the third release's VGN, 40 % of its Pile grasps collided on the
+        approach.
+        """
+        w = self.max_opening if opening is None else float(opening)
+
+        def axis(lo: float, hi: float) -> np.ndarray:
+            return np.linspace(lo, hi, max(2, int(np.ceil((hi - lo) / spacing)) + 1))
+
+        fx = axis(-self.finger_width / 2, self.finger_width / 2)
+        fy = axis(w / 2, w / 2 + self.finger_thickness)
+        fz = axis(0.0, self.finger_depth)
+        finger = np.stack(np.meshgrid(fx, fy, fz, indexing="ij"), -1).reshape(-1, 3)
+        hx, hy, _ = self.housing_size
+        housing = np.stack(np.meshgrid(axis(-hx / 2, hx / 2), axis(-hy / 2, hy / 2),
+                                       axis(-housing_depth, 0.0), indexing="ij"),
+                           -1).reshape(-1, 3)
+        other = finger * np.array([1.0, -1.0, 1.0])
+        return np.concatenate([housing, finger, other], axis=0)
 
 
 @dataclass

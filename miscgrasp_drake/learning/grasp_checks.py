@@ -34,7 +34,11 @@ import torch.nn.functional as F
 from scipy.spatial.transform import Rotation
 
 from miscgrasp_drake.geometry import Grasp, GripperSpec, Workspace
-from miscgrasp_drake.geometry.keypoints import grasp_check_points_W, tsdf_collision_mask
+from miscgrasp_drake.geometry.keypoints import (
+    grasp_check_points_W,
+    tsdf_body_collision_mask,
+    tsdf_collision_mask,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -133,26 +137,32 @@ def empty_grasps(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Work
 
 
 def colliding_grasps(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Workspace,
-                     gripper: GripperSpec | None = None) -> np.ndarray:
-    """(M,) bool: which grasps put a gripper check point inside an observed object."""
+                     gripper: GripperSpec | None = None, body: bool = False) -> np.ndarray:
+    """(M,) bool: which grasps put a gripper check point inside an observed object.
+
+    ``body``: the gripper's whole collision volume swept from the pre-grasp to the grasp
+    (``keypoints.tsdf_body_collision_mask``) instead of data generation's five keypoints at
+    two poses.
+    """
     if len(grasps) == 0:
         return np.zeros(0, dtype=bool)
-    return tsdf_collision_mask(np.array([g.rotation for g in grasps]),
-                               np.array([g.position for g in grasps]), unit_grid, workspace,
-                               gripper)
+    check = tsdf_body_collision_mask if body else tsdf_collision_mask
+    return check(np.array([g.rotation for g in grasps]), np.array([g.position for g in grasps]),
+                 unit_grid, workspace, gripper)
 
 
 def failing_grasps(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Workspace,
-                   gripper: GripperSpec | None = None) -> np.ndarray:
-    """(M,) bool: empty or colliding (data generation's pre-pruning rule)."""
+                   gripper: GripperSpec | None = None, body: bool = False) -> np.ndarray:
+    """(M,) bool: empty or colliding (data generation's pre-pruning rule; ``body``: the
+    swept whole-gripper collision check, ``colliding_grasps``)."""
     return (empty_grasps(grasps, unit_grid, workspace, gripper)
-            | colliding_grasps(grasps, unit_grid, workspace, gripper))
+            | colliding_grasps(grasps, unit_grid, workspace, gripper, body))
 
 
 def drop_failing_grasps(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Workspace,
-                        gripper: GripperSpec | None = None) -> list[Grasp]:
+                        gripper: GripperSpec | None = None, body: bool = False) -> list[Grasp]:
     """``grasps`` without the empty and the colliding ones (order kept)."""
-    bad = failing_grasps(grasps, unit_grid, workspace, gripper)
+    bad = failing_grasps(grasps, unit_grid, workspace, gripper, body)
     if bad.any():
         logger.debug("dropped %d of %d grasps that close on nothing or collide",
                      int(bad.sum()), len(grasps))
@@ -207,7 +217,7 @@ YAW_SELECTIONS = ("nearest", "narrowest")
 
 def refine_yaw(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Workspace,
                gripper: GripperSpec | None = None, yaws: Sequence[float] = REFINE_YAWS,
-               select: str = "nearest") -> list[Grasp]:
+               select: str = "nearest", body: bool = False) -> list[Grasp]:
     """Each grasp turned about its own approach axis to a yaw (of ``yaws``) at which it
     neither closes on nothing nor collides; grasps with no such yaw are dropped (order
     kept). ``select``: ``"nearest"`` takes the first passing yaw in ``yaws``' order (nearest
@@ -232,7 +242,7 @@ def refine_yaw(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Worksp
             Rz = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
             turned.append(Grasp(g.rotation @ Rz, g.position, g.width, g.quality,
                                 dict(g.extras, yaw_turn=float(a))))
-    bad = failing_grasps(turned, unit_grid, workspace, gripper).reshape(len(grasps), -1)
+    bad = failing_grasps(turned, unit_grid, workspace, gripper, body).reshape(len(grasps), -1)
     extent = (closing_extents(turned, unit_grid, workspace, gripper).reshape(len(grasps), -1)
               if select == "narrowest" else None)
     out = []
@@ -250,8 +260,8 @@ DEEPEN_SHIFTS = (0.02, 0.01, 0.0)
 
 
 def deepen(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Workspace,
-           gripper: GripperSpec | None = None, shifts: Sequence[float] = DEEPEN_SHIFTS
-           ) -> list[Grasp]:
+           gripper: GripperSpec | None = None, shifts: Sequence[float] = DEEPEN_SHIFTS,
+           body: bool = False) -> list[Grasp]:
     """Each grasp moved along its approach by the first of ``shifts`` (deepest first) at
     which it neither closes on nothing nor collides; grasps with none are dropped.
 
@@ -264,7 +274,7 @@ def deepen(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Workspace,
     shifts = list(shifts)
     moved = [Grasp(g.rotation, g.position + d * g.rotation[:, 2], g.width, g.quality,
                    dict(g.extras, depth_shift=float(d))) for g in grasps for d in shifts]
-    bad = failing_grasps(moved, unit_grid, workspace, gripper).reshape(len(grasps), -1)
+    bad = failing_grasps(moved, unit_grid, workspace, gripper, body).reshape(len(grasps), -1)
     out = []
     for i in range(len(grasps)):
         ok = np.flatnonzero(~bad[i])

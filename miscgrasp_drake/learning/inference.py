@@ -91,7 +91,7 @@ def detect_gripper_grasps(quality: np.ndarray, rotation: np.ndarray, width: np.n
                           max_width: float | None = None, band_dilation: int | None = None,
                           geometric_check: bool = False, refine_yaw: bool = False,
                           yaw_select: str = "nearest", deepen: bool = False,
-                          table_clearance: float | None = None,
+                          table_clearance: float | None = None, body_check: bool = False,
                           max_grasps: int | None = None) -> list[Grasp]:
     """VGN's detection on ``predict_volumes``' output, sized for the gripper.
 
@@ -105,6 +105,9 @@ def detect_gripper_grasps(quality: np.ndarray, rotation: np.ndarray, width: np.n
     across the object's narrowest extent), and dropped if none does. With
     ``table_clearance`` (m), grasps whose fingers would pass lower than that above the
     workspace's floor (the table top) are dropped first (``grasp_checks.below_table``).
+    ``body_check``: those collision checks sweep the gripper's whole collision volume from
+    the pre-grasp to the grasp (``grasp_checks.colliding_grasps``) and imply
+    ``geometric_check``.
     """
     gripper = gripper or GripperSpec()
     if band_dilation is None:
@@ -115,7 +118,8 @@ def detect_gripper_grasps(quality: np.ndarray, rotation: np.ndarray, width: np.n
                            max_width=gripper.max_opening if max_width is None else max_width,
                            band_dilation=band_dilation,
                            max_grasps=None if (geometric_check or refine_yaw or deepen or
-                                               table_clearance is not None) else max_grasps)
+                                               body_check or table_clearance is not None)
+                           else max_grasps)
     if table_clearance is not None:  # the workspace's floor is the table top
         from miscgrasp_drake.learning.grasp_checks import below_table
 
@@ -125,14 +129,14 @@ def detect_gripper_grasps(quality: np.ndarray, rotation: np.ndarray, width: np.n
         from miscgrasp_drake.learning.grasp_checks import deepen as _deepen
 
         grasps = _deepen(grasps[:4 * max_grasps] if max_grasps else grasps, tsdf, workspace,
-                         gripper)
+                         gripper, body=body_check)
     if refine_yaw:
         from miscgrasp_drake.learning.grasp_checks import refine_yaw as _refine
 
         return _refine(grasps[:4 * max_grasps] if max_grasps else grasps, tsdf, workspace,
-                       gripper, select=yaw_select)[:max_grasps]
-    if geometric_check:
+                       gripper, select=yaw_select, body=body_check)[:max_grasps]
+    if geometric_check or body_check:
         from miscgrasp_drake.learning.grasp_checks import drop_failing_grasps
 
-        grasps = drop_failing_grasps(grasps, tsdf, workspace, gripper)
+        grasps = drop_failing_grasps(grasps, tsdf, workspace, gripper, body=body_check)
     return grasps[:max_grasps]
