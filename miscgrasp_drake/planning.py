@@ -191,6 +191,8 @@ class NetworkPlanner:
         table_clearance: drop grasps whose fingers would pass lower than this above the
             observation's floor, the table top (m; ``grasp_checks.below_table``); None
             keeps them, as the paper.
+        table_lift: with ``table_clearance``, move such grasps back along their approach
+            until they clear it (at most 2 cm; ``grasp_checks.lift_above_table``) instead.
         body_check: the collision checks (and ``geometric_check``, which it implies) sweep
             the gripper's whole collision volume from the pre-grasp to the grasp instead of
             the paper's five keypoints at two poses (``grasp_checks.colliding_grasps``).
@@ -211,6 +213,7 @@ class NetworkPlanner:
     yaw_select: str = "nearest"
     deepen: bool = False
     table_clearance: float | None = None
+    table_lift: bool = False
     body_check: bool = False
     threads: int | None = 1
     max_grasps: int | None = None
@@ -295,6 +298,7 @@ class NetworkPlanner:
                                        refine_yaw=self.refine_yaw, yaw_select=self.yaw_select,
                                        deepen=self.deepen,
                                        table_clearance=self.table_clearance,
+                                       table_lift=self.table_lift,
                                        body_check=self.body_check,
                                        max_grasps=self.max_grasps)
         return grasps, q

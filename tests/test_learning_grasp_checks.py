@@ -169,6 +169,28 @@ def test_fingers_below_the_table_are_found_with_the_fingers_open():
     assert not below_table([low], 0.0, 0.0).any()
 
 
+def test_low_grasps_are_lifted_along_their_approach_until_they_clear_the_table():
+    from miscgrasp_drake.learning.grasp_checks import below_table, lift_above_table
+
+    d = GripperSpec().finger_depth
+    level = top_down((0.2, 0.2), d + 0.01)
+    low = top_down((0.2, 0.2), d - 0.004)  # tips 4 mm into the table
+    too_low = top_down((0.2, 0.2), d - 0.03)  # would need 3.5 cm
+    # Approaching 60° from vertical: the lift runs along the approach, 2× the height.
+    tilted = Grasp(low.rotation @ Rotation.from_euler("x", np.pi / 3).as_matrix(),
+                   low.position + [0.0, 0.0, 0.02], 0.085, 1.0)  # needs 1.85 cm
+    out = lift_above_table([level, low, too_low, tilted], 0.0, 0.005)
+    assert out[0] is level and len(out) == 3
+    np.testing.assert_allclose(out[1].position, low.position + [0.0, 0.0, 0.009], atol=1e-9)
+    assert out[1].extras["table_lift"] == pytest.approx(0.009)
+    np.testing.assert_allclose(out[1].rotation, low.rotation)
+    lift = out[2].position - tilted.position
+    np.testing.assert_allclose(lift / np.linalg.norm(lift), -tilted.rotation[:, 2], atol=1e-9)
+    assert not below_table(out, 0.0, 0.005 - 1e-9).any()
+    # Horizontal approaches cannot rise by backing off: dropped.
+    assert lift_above_table([side(0.0)], BOX.xyz[2] + 0.1, 0.0) == []
+
+
 
 def test_body_check_keeps_clear_grasps_and_drops_colliding_ones(grid):
     x, y = BOX.xyz[0], BOX.xyz[1]

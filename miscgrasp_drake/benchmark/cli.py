@@ -54,13 +54,15 @@ def _planner(args):
         return OraclePlanner(config, name=args.name or "oracle")
     if args.checkpoint:
         check_device("--device", args.device)
+        if args.table_lift and args.table_clearance is None:
+            raise UserError("--table-lift needs --table-clearance M (how far above the table)")
         return network_planner(args.checkpoint, args.device, name=args.name,
                                truncation_voxels=args.truncation_voxels,
                                threshold=args.threshold, geometric_check=args.geometric_check,
                                refine_yaw=args.refine_yaw or args.yaw_select != "nearest",
                                yaw_select=args.yaw_select, deepen=args.deepen,
                                table_clearance=args.table_clearance,
-                               body_check=args.body_check,
+                               table_lift=args.table_lift, body_check=args.body_check,
                                band_dilation=args.band_dilation)
     if args.planner == "top-down":
         return TopDownPlanner(resolution=args.resolution)
@@ -189,6 +191,9 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--table-clearance", type=float_between(0, 0.05), dest="table_clearance",
                    help="drop grasps whose fingers would pass lower than this above the table "
                         "top (m), e.g. 0.005 (default: keep them, as the paper)")
+    p.add_argument("--table-lift", action="store_true", dest="table_lift",
+                   help="with --table-clearance: move such grasps back along their approach "
+                        "until they clear it (at most 2 cm) instead of dropping them")
     p.add_argument("--body-check", action="store_true", dest="body_check",
                    help="collision checks sweep the gripper's whole body from the pre-grasp to "
                         "the grasp, not five keypoints at two poses; implies --geometric-check "

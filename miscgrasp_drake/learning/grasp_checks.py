@@ -300,3 +300,38 @@ def below_table(grasps: Sequence[Grasp], table_z: float, clearance: float,
                                np.array([g.position for g in grasps]),
                                gripper or GripperSpec(), check_pregrasp=False)
     return pts[:, :, 2].min(axis=1) < table_z + clearance
+
+
+def lift_above_table(grasps: Sequence[Grasp], table_z: float, clearance: float,
+                     gripper: GripperSpec | None = None, max_lift: float = 0.02,
+                     min_descent: float = 0.3) -> list[Grasp]:
+    """Each grasp moved back along its approach until its open fingers (``below_table``'s
+    points) pass at least ``clearance`` above the table top ``table_z``; grasps that would
+    need more than ``max_lift`` (m) of travel, or whose approach descends less than
+    ``min_descent`` (the approach's downward component) are dropped (order kept).
+
+    Measured on the third release's VGN (Pile-Pile, threshold 0.4): after non-maximum
+    suppression, the table check dropped 8 of 15 grasps on average and every grasp in
+    some states with six objects left; the network's position sits a few millimetres low
+    over flat objects. Lifting keeps the prediction and what the checks that follow
+    (closing on something, collisions) decide.
+    """
+    if len(grasps) == 0:
+        return []
+    gripper = gripper or GripperSpec()
+    pts = grasp_check_points_W(np.array([g.rotation for g in grasps]),
+                               np.array([g.position for g in grasps]), gripper,
+                               check_pregrasp=False)
+    deficit = table_z + clearance - pts[:, :, 2].min(axis=1)
+    out = []
+    for g, d in zip(grasps, deficit, strict=True):
+        if d <= 0.0:
+            out.append(g)
+            continue
+        descent = -float(g.rotation[2, 2])  # approach z_G pointing down: positive
+        if descent < min_descent or d / descent > max_lift:
+            continue
+        lift = d / descent
+        out.append(Grasp(g.rotation, g.position - lift * g.rotation[:, 2], g.width, g.quality,
+                         dict(g.extras, table_lift=float(lift))))
+    return out

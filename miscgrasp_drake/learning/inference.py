@@ -91,7 +91,8 @@ def detect_gripper_grasps(quality: np.ndarray, rotation: np.ndarray, width: np.n
                           max_width: float | None = None, band_dilation: int | None = None,
                           geometric_check: bool = False, refine_yaw: bool = False,
                           yaw_select: str = "nearest", deepen: bool = False,
-                          table_clearance: float | None = None, body_check: bool = False,
+                          table_clearance: float | None = None, table_lift: bool = False,
+                          body_check: bool = False,
                           max_grasps: int | None = None) -> list[Grasp]:
     """VGN's detection on ``predict_volumes``' output, sized for the gripper.
 
@@ -104,7 +105,10 @@ def detect_gripper_grasps(quality: np.ndarray, rotation: np.ndarray, width: np.n
     those checks (``grasp_checks.refine_yaw``; ``yaw_select`` "narrowest": the passing yaw
     across the object's narrowest extent), and dropped if none does. With
     ``table_clearance`` (m), grasps whose fingers would pass lower than that above the
-    workspace's floor (the table top) are dropped first (``grasp_checks.below_table``).
+    workspace's floor (the table top) are dropped (``grasp_checks.below_table``), before the
+    other checks and again after them (a turned yaw or a deepened grasp can lower a finger);
+    ``table_lift``: first moved back along their approach until they clear the table
+    (``grasp_checks.lift_above_table``, at most 2 cm) instead.
     ``body_check``: those collision checks sweep the gripper's whole collision volume from
     the pre-grasp to the grasp (``grasp_checks.colliding_grasps``) and imply
     ``geometric_check``.
@@ -120,11 +124,21 @@ def detect_gripper_grasps(quality: np.ndarray, rotation: np.ndarray, width: np.n
                            max_grasps=None if (geometric_check or refine_yaw or deepen or
                                                body_check or table_clearance is not None)
                            else max_grasps)
-    if table_clearance is not None:  # the workspace's floor is the table top
+    table_z = float(workspace.origin[2])  # the workspace's floor is the table top
+
+    def above_table(grasps: list[Grasp]) -> list[Grasp]:
+        if table_clearance is None:
+            return grasps
         from miscgrasp_drake.learning.grasp_checks import below_table
 
-        low = below_table(grasps, float(workspace.origin[2]), table_clearance, gripper)
-        grasps = [g for g, b in zip(grasps, low, strict=True) if not b]
+        low = below_table(grasps, table_z, table_clearance, gripper)
+        return [g for g, b in zip(grasps, low, strict=True) if not b]
+
+    if table_clearance is not None and table_lift:
+        from miscgrasp_drake.learning.grasp_checks import lift_above_table
+
+        grasps = lift_above_table(grasps, table_z, table_clearance, gripper)
+    grasps = above_table(grasps)
     if deepen:
         from miscgrasp_drake.learning.grasp_checks import deepen as _deepen
 
@@ -133,10 +147,11 @@ def detect_gripper_grasps(quality: np.ndarray, rotation: np.ndarray, width: np.n
     if refine_yaw:
         from miscgrasp_drake.learning.grasp_checks import refine_yaw as _refine
 
-        return _refine(grasps[:4 * max_grasps] if max_grasps else grasps, tsdf, workspace,
-                       gripper, select=yaw_select, body=body_check)[:max_grasps]
+        return above_table(_refine(grasps[:4 * max_grasps] if max_grasps else grasps, tsdf,
+                                   workspace, gripper, select=yaw_select,
+                                   body=body_check))[:max_grasps]
     if geometric_check or body_check:
         from miscgrasp_drake.learning.grasp_checks import drop_failing_grasps
 
         grasps = drop_failing_grasps(grasps, tsdf, workspace, gripper, body=body_check)
-    return grasps[:max_grasps]
+    return above_table(grasps)[:max_grasps]
