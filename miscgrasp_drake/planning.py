@@ -193,6 +193,8 @@ class NetworkPlanner:
             keeps them, as the paper.
         table_lift: with ``table_clearance``, move such grasps back along their approach
             until they clear it (at most 2 cm; ``grasp_checks.lift_above_table``) instead.
+        turns: test-time augmentation, 1 (off), 2 or 4: the quality averaged over the
+            grid turned by k·(360/turns)° about z (``inference.predict_volumes``).
         body_check: the collision checks (and ``geometric_check``, which it implies) sweep
             the gripper's whole collision volume from the pre-grasp to the grasp instead of
             the paper's five keypoints at two poses (``grasp_checks.colliding_grasps``).
@@ -215,6 +217,7 @@ class NetworkPlanner:
     table_clearance: float | None = None
     table_lift: bool = False
     body_check: bool = False
+    turns: int = 1
     threads: int | None = 1
     max_grasps: int | None = None
     _net: object = dc.field(default=None, repr=False, compare=False)
@@ -288,7 +291,8 @@ class NetworkPlanner:
             raise ValueError(f"{self.name} was trained on a {self.net_config.workspace_size} m "
                              f"workspace, the observation's is {obs.workspace.size} m")
         with torch_threads(self.threads):
-            q, rot, width = predict_volumes(self._network(), obs.tsdf, device=self.device)
+            q, rot, width = predict_volumes(self._network(), obs.tsdf, device=self.device,
+                                            turns=self.turns)
         grasps = detect_gripper_grasps(q, rot, width, obs.tsdf, obs.workspace,
                                        threshold=self.threshold,
                                        truncation_voxels=self.truncation_voxels,

@@ -162,3 +162,31 @@ def test_config_validation_and_round_trip():
     assert NetConfig.from_dict(cfg.to_dict()) == cfg
     with pytest.raises(ValueError):
         NetConfig.from_dict({**cfg.to_dict(), "bogus": 1})
+
+
+def test_test_time_turns_map_turned_scenes_to_turned_grasps():
+    """With all four turns the prediction is exactly equivariant, for any weights: a scene
+    turned by 90° gets the turned quality map and orientations turned by R_z(90°)."""
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+
+    from miscgrasp_drake.learning.inference import predict_volumes
+
+    torch.manual_seed(0)
+    net = build_network("vgn", resolution=16)
+    rng = np.random.default_rng(0)
+    grid = rng.uniform(0.0, 1.0, (16, 16, 16)).astype(np.float32)
+    q, r, w = predict_volumes(net, grid, turns=4)
+    q1, r1, w1 = predict_volumes(net, np.rot90(grid, 1, axes=(0, 1)).copy(), turns=4)
+    np.testing.assert_allclose(q1, np.rot90(q, 1), atol=1e-6)
+    # Width and orientation come from each voxel's best turn: equal up to near-ties.
+    assert np.mean(np.abs(w1 - np.rot90(w, 1)) > 1e-6) < 0.01
+    expected = (Rotation.from_euler("z", np.pi / 2)
+                * Rotation.from_quat(np.rot90(r, 1).reshape(-1, 4)))
+    angle = (Rotation.from_quat(r1.reshape(-1, 4)) * expected.inv()).magnitude()
+    assert np.mean(angle > 1e-3) < 0.01
+    # One turn is the network's own output.
+    q0, _, _ = predict_volumes(net, grid, turns=1)
+    assert not np.allclose(q0, q) and q0.shape == q.shape
+    with pytest.raises(ValueError, match="turns"):
+        predict_volumes(net, grid, turns=3)

@@ -63,6 +63,7 @@ def _planner(args):
                                yaw_select=args.yaw_select, deepen=args.deepen,
                                table_clearance=args.table_clearance,
                                table_lift=args.table_lift, body_check=args.body_check,
+                               turns=args.turns,
                                band_dilation=args.band_dilation)
     if args.planner == "top-down":
         return TopDownPlanner(resolution=args.resolution)
@@ -194,6 +195,9 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--table-lift", action="store_true", dest="table_lift",
                    help="with --table-clearance: move such grasps back along their approach "
                         "until they clear it (at most 2 cm) instead of dropping them")
+    p.add_argument("--turns", type=int, choices=(1, 2, 4), default=1,
+                   help="test-time augmentation: average the quality over the grid turned by "
+                        "k·360/TURNS degrees about z (default 1: off, as the paper)")
     p.add_argument("--body-check", action="store_true", dest="body_check",
                    help="collision checks sweep the gripper's whole body from the pre-grasp to "
                         "the grasp, not five keypoints at two poses; implies --geometric-check "

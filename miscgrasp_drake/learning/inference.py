@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 import torch
 
 from miscgrasp_drake.geometry import Grasp, GripperSpec, Workspace
@@ -49,7 +50,7 @@ def torch_threads(threads: int | None):
 
 def predict_volumes(net: GraspNetwork, tsdf_grid: np.ndarray | torch.Tensor, *,
                     input_convention: InputConvention | None = None,
-                    device: str | torch.device | None = None,
+                    device: str | torch.device | None = None, turns: int = 1,
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-voxel grasp quality, orientation and width for one TSDF grid.
 
@@ -58,6 +59,10 @@ def predict_volumes(net: GraspNetwork, tsdf_grid: np.ndarray | torch.Tensor, *,
         tsdf_grid: (N, N, N) grid, ``[i, j, k] = [x, y, z]`` of the workspace frame.
         input_convention: overrides ``net.config.input_convention``.
         device: where to run (default: the network's device).
+        turns: 1, 2 or 4: also run the grid turned by k·(360/turns)° about z (the training
+            augmentation's turns), turn the outputs back and average the quality; each
+            voxel's orientation and width come from the turn that scored it highest
+            (test-time augmentation; not in the paper; ``turns``× the network's time).
 
     Returns:
         ``quality`` (N, N, N) in [0, 1], ``rotation`` (N, N, N, 4) unit quaternions xyzw of
@@ -71,18 +76,34 @@ def predict_volumes(net: GraspNetwork, tsdf_grid: np.ndarray | torch.Tensor, *,
         raise ValueError(f"grid resolution {tuple(grid.shape[-3:])} ≠ network's {cfg.resolution}")
     if device is None:
         device = next(net.parameters()).device
+    if turns not in (1, 2, 4):
+        raise ValueError(f"turns must be 1, 2 or 4, got {turns}")
     x = to_network_input(grid.to(device), input_convention or cfg.input_convention)
     was_training = net.training
     net.eval()
+    qualities, rotations, widths = [], [], []
     try:
-        with torch.no_grad():
-            out = net(x)
+        for k in range(0, 4, 4 // turns):
+            with torch.no_grad():
+                out = net(torch.rot90(x, k, dims=(2, 3)))
+            # Back to the grid's frame: np.rot90 by −k moves voxel values, and R_z(−k·90°)
+            # turns the orientations (dataset.rotate_z90 turned them by +k in training).
+            qualities.append(np.rot90(torch.sigmoid(out["quality"][0, 0]).cpu().numpy(), -k))
+            widths.append(np.rot90((out["width"][0, 0] * cfg.voxel_size).cpu().numpy(), -k))
+            r = np.rot90(out["rotation"][0].permute(1, 2, 3, 0).cpu().numpy(), -k)
+            if k:
+                flat = Rotation.from_quat(r.reshape(-1, 4))
+                r = (Rotation.from_euler("z", -k * np.pi / 2) * flat).as_quat().reshape(r.shape)
+            rotations.append(r)
     finally:
         net.train(was_training)
-    quality = torch.sigmoid(out["quality"][0, 0]).cpu().numpy()
-    rotation = out["rotation"][0].permute(1, 2, 3, 0).cpu().numpy()
-    width = (out["width"][0, 0] * cfg.voxel_size).cpu().numpy()
-    return quality, rotation, width
+    if len(qualities) == 1:
+        return qualities[0], np.ascontiguousarray(rotations[0]), widths[0]
+    q = np.stack(qualities)
+    best = np.argmax(q, axis=0)[None]
+    rotation = np.take_along_axis(np.stack(rotations), best[..., None], axis=0)[0]
+    width = np.take_along_axis(np.stack(widths), best, axis=0)[0]
+    return q.mean(axis=0), np.ascontiguousarray(rotation), np.ascontiguousarray(width)
 
 
 def detect_gripper_grasps(quality: np.ndarray, rotation: np.ndarray, width: np.ndarray,
