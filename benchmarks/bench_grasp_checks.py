@@ -28,7 +28,7 @@ from tqdm import tqdm
 from miscgrasp_drake.benchmark.clutter_removal import SimEnv
 from miscgrasp_drake.benchmark.experiments import ExperimentConfig
 from miscgrasp_drake.benchmark.planners import NetworkPlanner
-from miscgrasp_drake.learning.detection import band_dilation_for
+from miscgrasp_drake.learning.detection import DetectionOptions, band_dilation_for
 from miscgrasp_drake.objects.registry import load_object_set
 from miscgrasp_drake.sim.scenes import SceneConfig, SceneError, build_scene
 from miscgrasp_drake.sim.trial import execute_grasp
@@ -48,10 +48,10 @@ def main() -> None:
     torch.set_num_threads(1)
     exp = ExperimentConfig(name="grasp-checks", objects=("procedural",), object_count=3)
     objects = load_object_set("procedural")
-    variants = {"VGN band": dict(band_dilation=band_dilation_for(40)),
-                "finger-depth band": {},
-                "finger-depth band + check": dict(geometric_check=True)}
-    planners = {(Path(c).stem, v): NetworkPlanner(c, threshold=args.threshold, **kw)
+    variants = {"VGN band": DetectionOptions(band_dilation=band_dilation_for(40)),
+                "finger-depth band": DetectionOptions(),
+                "finger-depth band + check": DetectionOptions(geometric_check=True)}
+    planners = {(Path(c).stem, v): NetworkPlanner(c, threshold=args.threshold, detection=kw)
                 for c in args.checkpoints for v, kw in variants.items()}
     tried = {k: [] for k in planners}  # per scene: list of outcome names of the top k
     skipped: list[int] = []

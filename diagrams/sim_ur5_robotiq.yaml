@@ -122,12 +122,15 @@ grasping:
   # null: the threshold calibrated on the checkpoint's validation scenes, stored in its
   # header (VGN 0.6, MISCGrasp 0.5; the paper's 0.9 is for networks trained at scale).
   quality_threshold: null
-  # Skip grasps that would close on no object voxel or put the gripper into one (not in
-  # VGN's detection). Off: with the six-view benchmark TSDF it raised top-1 success
-  # (MISCGrasp 0.16 -> 0.20, VGN 0.33 -> 0.39; benchmarks/results/grasp_checks.md), but in
-  # this loop's three-camera TSDF, seeds 0-7, it removed 8 vs 7 objects with MISCGrasp and
-  # 6 vs 8 with VGN.
-  geometric_grasp_check: false
+  # How the network's volumes become grasps (learning.detection.DetectionOptions; every
+  # field of it may be set here). geometric_check skips grasps that would close on no
+  # object voxel or put the gripper into one (not in VGN's detection). Off: with the
+  # six-view benchmark TSDF it raised top-1 success (MISCGrasp 0.16 -> 0.20, VGN 0.33 ->
+  # 0.39; benchmarks/results/grasp_checks.md), but in this loop's three-camera TSDF, seeds
+  # 0-7, it removed 8 vs 7 objects with MISCGrasp and 6 vs 8 with VGN.
+  detection:
+    geometric_check: false
+    max_grasps: 32
   # The grasp protocol of data generation and the benchmark (grasp_protocol.GraspProtocol,
   # VGN's values): the arm's executive runs the same pre-grasp, approach, close, lift and
   # verdicts, and the same consecutive-failure stop rule.

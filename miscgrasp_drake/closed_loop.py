@@ -148,8 +148,7 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
             scene, assets, X_WT), hardware_clients=hardware_clients))
     inference = GraspInference(
         net, workspace=ws, threshold=threshold, device=g.device, planner=planner,
-        geometric_check=g.geometric_grasp_check, truncation_voxels=g.truncation_voxels,
-        refine_yaw=g.refine_yaw)
+        detection=g.detection, truncation_voxels=g.truncation_voxels)
     inference.set_name("grasp_inference")
     perception = None
     if g.asynchronous.enabled:

@@ -24,6 +24,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from miscgrasp_drake.geometry import Grasp, GripperSpec, Workspace
+from miscgrasp_drake.learning.detection import DetectionOptions
 
 logger = logging.getLogger(__name__)
 
@@ -156,6 +157,16 @@ class TopDownPlanner:
         return grasps
 
 
+@dc.dataclass(frozen=True)
+class NetworkPlannerRecord:
+    """A ``NetworkPlanner``'s checkpoint, threshold, truncation and detection options."""
+
+    checkpoint: str | None
+    threshold: float
+    truncation_voxels: float
+    detection: DetectionOptions
+
+
 @dc.dataclass
 class NetworkPlanner:
     """A trained grasp network + VGN detection (threshold, NMS, ranking): the network path
@@ -170,56 +181,22 @@ class NetworkPlanner:
         device: torch device for inference.
         threshold: detection quality threshold; None: the checkpoint's calibrated one
             (``checkpoint.checkpoint_threshold``), else the paper's 0.9.
-        max_width: widest grasp kept (m); None is the gripper's maximum opening (0.085 m
-            for the 2F-85; the detector's own default, VGN's 70 mm, would mask the widest
-            grasps of a gripper that opens 85 mm).
         truncation_voxels: TSDF truncation for the observation (VGN 4, authors' code 8);
             None reads ``truncation_voxels`` from the checkpoint's training config, else 4.
         name: label in logs and tables (default: the checkpoint's network name).
-        geometric_check: drop grasps that close on no object voxel of the TSDF or put the
-            gripper into one (``learning.grasp_checks``); off by default, as in the paper.
-        band_dilation: voxels the valid band extends past the TSDF's outside band; None:
-            ``detection.gripper_band_dilation`` (up to one finger depth from the surface).
-        refine_yaw: turn each detected grasp about its approach axis to the nearest closing
-            yaw that neither closes on nothing nor collides (``grasp_checks.refine_yaw``);
-            not in the paper.
-        yaw_select: with ``refine_yaw``, "nearest" (the first passing yaw from the
-            network's) or "narrowest" (the passing yaw across the object's narrowest
-            extent, ``grasp_checks.closing_extents``).
-        deepen: move each grasp up to 2 cm along its approach while it passes the checks
-            (``grasp_checks.deepen``); not in the paper.
-        table_clearance: drop grasps whose fingers would pass lower than this above the
-            observation's floor, the table top (m; ``grasp_checks.below_table``); None
-            keeps them, as the paper.
-        table_lift: with ``table_clearance``, move such grasps back along their approach
-            until they clear it (at most 2 cm; ``grasp_checks.lift_above_table``) instead.
-        turns: test-time augmentation, 1 (off), 2 or 4: the quality averaged over the
-            grid turned by k·(360/turns)° about z (``inference.predict_volumes``).
-        body_check: the collision checks (and ``geometric_check``, which it implies) sweep
-            the gripper's whole collision volume from the pre-grasp to the grasp instead of
-            the paper's five keypoints at two poses (``grasp_checks.colliding_grasps``).
+        detection: how the volumes become grasps (``learning.detection.DetectionOptions``:
+            the paper's by default; ``DetectionOptions.checked()`` the project's checks).
         threads: PyTorch threads for the network (``inference.INFERENCE_THREADS``: rounds
             do not depend on what the process set before; None: the process's setting).
-        max_grasps: keep at most this many (after the geometric checks); None: all.
     """
 
     checkpoint: str | None
     device: str = "cpu"
     threshold: float | None = None
-    max_width: float | None = None
     truncation_voxels: float | None = None
     name: str | None = None
-    geometric_check: bool = False
-    band_dilation: int | None = None
-    refine_yaw: bool = False
-    yaw_select: str = "nearest"
-    deepen: bool = False
-    table_clearance: float | None = None
-    table_lift: bool = False
-    body_check: bool = False
-    turns: int = 1
+    detection: DetectionOptions = dc.field(default_factory=DetectionOptions)
     threads: int | None = 1
-    max_grasps: int | None = None
     _net: object = dc.field(default=None, repr=False, compare=False)
 
     @classmethod
@@ -261,6 +238,13 @@ class NetworkPlanner:
     def resolution(self) -> int:
         return int(self.net_config.resolution)
 
+    @property
+    def config(self) -> NetworkPlannerRecord:
+        """What decides this planner's grasps, for a benchmark run's ``run.json`` (a resumed
+        run with other options is refused)."""
+        return NetworkPlannerRecord(self.checkpoint, float(self.threshold),
+                                    float(self.truncation_voxels), self.detection)
+
     def __getstate__(self):
         state = dict(self.__dict__)
         if self.checkpoint is not None:
@@ -292,19 +276,11 @@ class NetworkPlanner:
                              f"workspace, the observation's is {obs.workspace.size} m")
         with torch_threads(self.threads):
             q, rot, width = predict_volumes(self._network(), obs.tsdf, device=self.device,
-                                            turns=self.turns)
+                                            turns=self.detection.turns)
         grasps = detect_gripper_grasps(q, rot, width, obs.tsdf, obs.workspace,
                                        threshold=self.threshold,
                                        truncation_voxels=self.truncation_voxels,
-                                       max_width=self.max_width,
-                                       band_dilation=self.band_dilation,
-                                       geometric_check=self.geometric_check,
-                                       refine_yaw=self.refine_yaw, yaw_select=self.yaw_select,
-                                       deepen=self.deepen,
-                                       table_clearance=self.table_clearance,
-                                       table_lift=self.table_lift,
-                                       body_check=self.body_check,
-                                       max_grasps=self.max_grasps)
+                                       options=self.detection)
         return grasps, q
 
 

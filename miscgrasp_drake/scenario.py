@@ -31,6 +31,7 @@ from pydrake.visualization import VisualizationConfig
 from miscgrasp_drake.errors import InputValueError, UserError, check_grid, check_range
 from miscgrasp_drake.grasp_protocol import GraspProtocol
 from miscgrasp_drake.hardware.config import RealSenseDriver, RobotiqModbusDriver, Ur5RtdeDriver
+from miscgrasp_drake.learning.detection import DetectionOptions
 
 
 class ScenarioError(UserError, ValueError):
@@ -146,12 +147,11 @@ class GraspingConfig:
     # Detection threshold; None: the checkpoint's calibrated one (learning.checkpoint
     # .checkpoint_threshold), else the paper's 0.9.
     quality_threshold: float | None = None
-    # Skip detected grasps whose fingers would close on no object voxel of the TSDF or whose
-    # gripper would enter one (learning/grasp_checks.py): not part of VGN's detection.
-    geometric_grasp_check: bool = False
-    # Turn each detected grasp about its approach to the nearest closing yaw that passes
-    # those checks (learning.grasp_checks.refine_yaw): not part of VGN's detection.
-    refine_yaw: bool = False
+    # How the network's volumes become grasps (learning.detection.DetectionOptions: the
+    # geometric checks, the yaw refinement, the table clearance, test-time turns; the
+    # defaults are the paper's detection).
+    detection: DetectionOptions = dc.field(default_factory=lambda: DetectionOptions(
+        max_grasps=32))
     # The grasp protocol (pre-grasp, approach, close, lift, verdicts, grip force, the
     # consecutive-failure rule): the one data generation and the benchmark use
     # (grasp_protocol.GraspProtocol; its defaults are VGN's values).
@@ -271,11 +271,12 @@ def validate_scenario(scenario: "Scenario") -> None:
     if g.quality_threshold is not None:
         rng("grasping.quality_threshold", g.quality_threshold, lo=0, hi=1)
     rng("grasping.truncation_voxels", g.truncation_voxels, lo=0, lo_open=True)
-    try:
-        g.protocol.validate()
-    except ValueError as e:
-        field = str(e).split()[0]
-        raise InputValueError(f"grasping.{e}", field=f"grasping.{field}") from None
+    for part in (g.protocol, g.detection):
+        try:
+            part.validate()
+        except ValueError as e:
+            field = str(e).split()[0]
+            raise InputValueError(f"grasping.{e}", field=f"grasping.{field}") from None
     rng("grasping.max_attempts", g.max_attempts, lo=1, integer=True)
     for name, values, n in (("grasping.observe_joints", g.observe_joints, 6),
                             ("grasping.place_position", g.place_position, 3)):

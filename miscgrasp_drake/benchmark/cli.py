@@ -54,20 +54,31 @@ def _planner(args):
         return OraclePlanner(config, name=args.name or "oracle")
     if args.checkpoint:
         check_device("--device", args.device)
-        if args.table_lift and args.table_clearance is None:
-            raise UserError("--table-lift needs --table-clearance M (how far above the table)")
         return network_planner(args.checkpoint, args.device, name=args.name,
                                truncation_voxels=args.truncation_voxels,
-                               threshold=args.threshold, geometric_check=args.geometric_check,
-                               refine_yaw=args.refine_yaw or args.yaw_select != "nearest",
-                               yaw_select=args.yaw_select, deepen=args.deepen,
-                               table_clearance=args.table_clearance,
-                               table_lift=args.table_lift, body_check=args.body_check,
-                               turns=args.turns,
-                               band_dilation=args.band_dilation)
+                               threshold=args.threshold, detection=detection_options(args))
     if args.planner == "top-down":
         return TopDownPlanner(resolution=args.resolution)
     raise UserError("give --checkpoint PATH or --planner top-down|oracle")
+
+
+def detection_options(args):
+    """``DetectionOptions`` of the ``--detection`` preset with the flags switched on."""
+    from miscgrasp_drake.learning.detection import DetectionOptions
+
+    base = DetectionOptions.checked() if args.detection == "checked" else DetectionOptions()
+    changes = {name: True for name in ("geometric_check", "refine_yaw", "deepen", "table_lift",
+                                       "body_check") if getattr(args, name)}
+    if args.yaw_select != "nearest":
+        changes.update(refine_yaw=True, yaw_select=args.yaw_select)
+    for name in ("table_clearance", "turns", "band_dilation"):
+        if getattr(args, name) is not None:
+            changes[name] = getattr(args, name)
+    try:
+        return base.replace(**changes)
+    except ValueError as e:
+        raise UserError(f"--{str(e).split()[0].removeprefix('detection.').replace('_', '-')}: "
+                        f"{e}") from None
 
 
 def _experiment(args):
@@ -180,6 +191,11 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--band-dilation", type=int_at_least(0), dest="band_dilation",
                    help="valid-band dilation in voxels (default: up to one finger depth from "
                         "the surface; VGN's rule at 40³ is 2)")
+    p.add_argument("--detection", choices=("paper", "checked"), default="paper",
+                   help="detection preset: the paper's VGN detection, or the project's checks "
+                        "(--refine-yaw --body-check --table-clearance 0.005 --table-lift "
+                        "--turns 4; learning.detection.DetectionOptions.checked); the flags "
+                        "below add to it")
     p.add_argument("--geometric-check", action="store_true", dest="geometric_check",
                    help="drop grasps that close on nothing or collide (not in the paper)")
     p.add_argument("--refine-yaw", action="store_true", dest="refine_yaw",
@@ -195,7 +211,7 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--table-lift", action="store_true", dest="table_lift",
                    help="with --table-clearance: move such grasps back along their approach "
                         "until they clear it (at most 2 cm) instead of dropping them")
-    p.add_argument("--turns", type=int, choices=(1, 2, 4), default=1,
+    p.add_argument("--turns", type=int, choices=(1, 2, 4), default=None,
                    help="test-time augmentation: average the quality over the grid turned by "
                         "k·360/TURNS degrees about z (default 1: off, as the paper)")
     p.add_argument("--body-check", action="store_true", dest="body_check",

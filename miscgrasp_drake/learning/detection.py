@@ -25,10 +25,12 @@ index by the voxel size without the half-voxel offset, although its Open3D grid 
 centres at ``index + 0.5``; we follow the grid.)
 """
 
-from __future__ import annotations
-
+# No ``from __future__ import annotations`` here: ``DetectionOptions`` is read by
+# ``yaml_load_typed`` (the scenario's ``grasping.detection``), which needs real field types.
+import dataclasses
 import logging
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage
@@ -43,6 +45,92 @@ MIN_WIDTH = 1.33 * 0.3 / 40
 MAX_WIDTH = 9.33 * 0.3 / 40
 
 Volumes = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+#: How ``grasp_checks.refine_yaw`` picks among the closing yaws that pass the checks.
+YAW_SELECTIONS = ("nearest", "narrowest")
+
+
+@dataclass
+class DetectionOptions:
+    """How a network's volumes become grasps: VGN's detection and every option beside it.
+
+    One definition for the benchmark (``NetworkPlanner``), the diagram (``GraspInference``,
+    the scenario's ``grasping.detection``) and the command line. The defaults are the
+    paper's detection sized for the 2F-85; :meth:`checked` is the project's measured
+    best combination (not in the paper).
+
+    Args:
+        max_width: widest grasp kept (m); None: the gripper's opening (VGN's 70 mm would mask
+            the 2F-85's widest grasps).
+        band_dilation: voxels the valid band extends past the TSDF's outside band; None: up
+            to one finger depth from the surface (``detection.gripper_band_dilation``).
+        geometric_check: drop grasps that close on nothing or collide
+            (``learning.grasp_checks``), before ``max_grasps``.
+        refine_yaw: turn each grasp about its approach to the nearest closing yaw that passes
+            those checks, drop it if none does (``grasp_checks.refine_yaw``).
+        yaw_select: with ``refine_yaw``, ``"nearest"`` (first passing yaw from the
+            network's) or ``"narrowest"`` (across the object's narrowest extent).
+        deepen: move each grasp up to 2 cm along its approach while it passes the checks
+            (``grasp_checks.deepen``).
+        table_clearance: drop grasps whose open fingers pass lower than this (m) above the
+            workspace's floor, the table top (``grasp_checks.below_table``), before the other
+            checks and again after them (a turned yaw or a deepened grasp can lower a
+            finger). None keeps them, as the paper.
+        table_lift: with ``table_clearance``, first move such grasps back along their
+            approach until they clear it, at most 2 cm (``grasp_checks.lift_above_table``).
+        body_check: the collision checks sweep the gripper's whole collision volume from the
+            pre-grasp to the grasp instead of five keypoints at two poses
+            (``grasp_checks.colliding_grasps``); implies ``geometric_check``.
+        turns: 1 (off), 2 or 4: the quality averaged over the grid turned by
+            k·(360/turns)° about z (``inference.predict_volumes``).
+        max_grasps: keep at most this many (after the checks); None: all.
+    """
+
+    max_width: float | None = None
+    band_dilation: int | None = None
+    geometric_check: bool = False
+    refine_yaw: bool = False
+    yaw_select: str = "nearest"
+    deepen: bool = False
+    table_clearance: float | None = None
+    table_lift: bool = False
+    body_check: bool = False
+    turns: int = 1
+    max_grasps: int | None = None
+
+    def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the first bad option (YAML loading sets fields after
+        construction, so consumers call this again)."""
+        if self.yaw_select not in YAW_SELECTIONS:
+            raise ValueError(f"detection.yaw_select must be one of {YAW_SELECTIONS}, got "
+                             f"{self.yaw_select!r}")
+        if self.turns not in (1, 2, 4):
+            raise ValueError(f"detection.turns must be 1, 2 or 4, got {self.turns}")
+        if self.table_clearance is not None and self.table_clearance < 0:
+            raise ValueError(f"detection.table_clearance must be ≥ 0, got "
+                             f"{self.table_clearance}")
+        if self.table_lift and self.table_clearance is None:
+            raise ValueError("detection.table_lift needs a table_clearance")
+        if self.max_grasps is not None and self.max_grasps < 1:
+            raise ValueError(f"detection.max_grasps must be ≥ 1 or None, got {self.max_grasps}")
+
+    @classmethod
+    def checked(cls, **overrides) -> "DetectionOptions":
+        """The project's detection (not in the paper): refined yaw, the whole-gripper swept
+        collision check, grasps lifted clear of the table by 5 mm, four test-time turns."""
+        return dataclasses.replace(cls(refine_yaw=True, body_check=True, table_clearance=0.005,
+                                       table_lift=True, turns=4), **overrides)
+
+    def replace(self, **changes) -> "DetectionOptions":
+        return dataclasses.replace(self, **changes)
+
+    @property
+    def any_check(self) -> bool:
+        return (self.geometric_check or self.refine_yaw or self.deepen or self.body_check
+                or self.table_clearance is not None)
 
 
 def nms_size_for(resolution: int) -> int:

@@ -39,6 +39,7 @@ from miscgrasp_drake.geometry.keypoints import (
     tsdf_body_collision_mask,
     tsdf_collision_mask,
 )
+from miscgrasp_drake.learning.detection import YAW_SELECTIONS
 
 logger = logging.getLogger(__name__)
 
@@ -211,8 +212,6 @@ def closing_extents(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: W
     return extent.numpy().astype(np.float64) * workspace.voxel_size
 
 
-#: How ``refine_yaw`` picks among the yaws that pass the checks.
-YAW_SELECTIONS = ("nearest", "narrowest")
 
 
 def refine_yaw(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Workspace,

@@ -10,13 +10,17 @@ from __future__ import annotations
 import contextlib
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 import torch
+from scipy.spatial.transform import Rotation
 
 from miscgrasp_drake.geometry import Grasp, GripperSpec, Workspace
 from miscgrasp_drake.learning.base import GraspNetwork
 from miscgrasp_drake.learning.config import InputConvention, to_network_input
-from miscgrasp_drake.learning.detection import detect_grasps, gripper_band_dilation
+from miscgrasp_drake.learning.detection import (
+    DetectionOptions,
+    detect_grasps,
+    gripper_band_dilation,
+)
 
 #: Intra-op threads the network runs with for detection (the process's setting is restored
 #: afterwards). PyTorch's CPU convolutions split their sums by thread count, so the same TSDF
@@ -109,70 +113,44 @@ def predict_volumes(net: GraspNetwork, tsdf_grid: np.ndarray | torch.Tensor, *,
 def detect_gripper_grasps(quality: np.ndarray, rotation: np.ndarray, width: np.ndarray,
                           tsdf: np.ndarray, workspace: Workspace, *, threshold: float,
                           truncation_voxels: float, gripper: GripperSpec | None = None,
-                          max_width: float | None = None, band_dilation: int | None = None,
-                          geometric_check: bool = False, refine_yaw: bool = False,
-                          yaw_select: str = "nearest", deepen: bool = False,
-                          table_clearance: float | None = None, table_lift: bool = False,
-                          body_check: bool = False,
-                          max_grasps: int | None = None) -> list[Grasp]:
-    """VGN's detection on ``predict_volumes``' output, sized for the gripper.
+                          options: DetectionOptions | None = None) -> list[Grasp]:
+    """VGN's detection on ``predict_volumes``' output, sized for the gripper, with the
+    checks of ``options`` (``DetectionOptions``; default: none of them)."""
+    from miscgrasp_drake.learning import grasp_checks
 
-    Widths up to ``max_width`` (default the gripper's opening: VGN's 70 mm would mask the
-    2F-85's widest grasps); the valid band up to one finger depth from the surface unless
-    ``band_dilation`` is given (``detection.gripper_band_dilation``); with
-    ``geometric_check``, grasps that close on nothing or collide are dropped
-    (``learning.grasp_checks``) before ``max_grasps`` is applied; with ``refine_yaw``, each
-    grasp is instead turned about its approach axis to the nearest closing yaw that passes
-    those checks (``grasp_checks.refine_yaw``; ``yaw_select`` "narrowest": the passing yaw
-    across the object's narrowest extent), and dropped if none does. With
-    ``table_clearance`` (m), grasps whose fingers would pass lower than that above the
-    workspace's floor (the table top) are dropped (``grasp_checks.below_table``), before the
-    other checks and again after them (a turned yaw or a deepened grasp can lower a finger);
-    ``table_lift``: first moved back along their approach until they clear the table
-    (``grasp_checks.lift_above_table``, at most 2 cm) instead.
-    ``body_check``: those collision checks sweep the gripper's whole collision volume from
-    the pre-grasp to the grasp (``grasp_checks.colliding_grasps``) and imply
-    ``geometric_check``.
-    """
+    o = options or DetectionOptions()
+    o.validate()
     gripper = gripper or GripperSpec()
+    band_dilation = o.band_dilation
     if band_dilation is None:
         band_dilation = gripper_band_dilation(workspace.voxel_size, truncation_voxels,
                                               gripper.finger_depth)
     grasps = detect_grasps(quality, np.moveaxis(rotation, -1, 0), width, workspace=workspace,
                            tsdf=tsdf, threshold=threshold,
-                           max_width=gripper.max_opening if max_width is None else max_width,
+                           max_width=gripper.max_opening if o.max_width is None else o.max_width,
                            band_dilation=band_dilation,
-                           max_grasps=None if (geometric_check or refine_yaw or deepen or
-                                               body_check or table_clearance is not None)
-                           else max_grasps)
+                           max_grasps=None if o.any_check else o.max_grasps)
     table_z = float(workspace.origin[2])  # the workspace's floor is the table top
 
     def above_table(grasps: list[Grasp]) -> list[Grasp]:
-        if table_clearance is None:
+        if o.table_clearance is None:
             return grasps
-        from miscgrasp_drake.learning.grasp_checks import below_table
-
-        low = below_table(grasps, table_z, table_clearance, gripper)
+        low = grasp_checks.below_table(grasps, table_z, o.table_clearance, gripper)
         return [g for g, b in zip(grasps, low, strict=True) if not b]
 
-    if table_clearance is not None and table_lift:
-        from miscgrasp_drake.learning.grasp_checks import lift_above_table
+    # The yaw and depth searches are the expensive checks: they see at most 4× what is kept.
+    def head(grasps: list[Grasp]) -> list[Grasp]:
+        return grasps[:4 * o.max_grasps] if o.max_grasps else grasps
 
-        grasps = lift_above_table(grasps, table_z, table_clearance, gripper)
+    if o.table_lift:
+        grasps = grasp_checks.lift_above_table(grasps, table_z, o.table_clearance, gripper)
     grasps = above_table(grasps)
-    if deepen:
-        from miscgrasp_drake.learning.grasp_checks import deepen as _deepen
-
-        grasps = _deepen(grasps[:4 * max_grasps] if max_grasps else grasps, tsdf, workspace,
-                         gripper, body=body_check)
-    if refine_yaw:
-        from miscgrasp_drake.learning.grasp_checks import refine_yaw as _refine
-
-        return above_table(_refine(grasps[:4 * max_grasps] if max_grasps else grasps, tsdf,
-                                   workspace, gripper, select=yaw_select,
-                                   body=body_check))[:max_grasps]
-    if geometric_check or body_check:
-        from miscgrasp_drake.learning.grasp_checks import drop_failing_grasps
-
-        grasps = drop_failing_grasps(grasps, tsdf, workspace, gripper, body=body_check)
-    return above_table(grasps)[:max_grasps]
+    if o.deepen:
+        grasps = grasp_checks.deepen(head(grasps), tsdf, workspace, gripper, body=o.body_check)
+    if o.refine_yaw:
+        grasps = grasp_checks.refine_yaw(head(grasps), tsdf, workspace, gripper,
+                                         select=o.yaw_select, body=o.body_check)
+    elif o.geometric_check or o.body_check:
+        grasps = grasp_checks.drop_failing_grasps(grasps, tsdf, workspace, gripper,
+                                                  body=o.body_check)
+    return above_table(grasps)[:o.max_grasps]

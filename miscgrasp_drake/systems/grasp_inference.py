@@ -11,6 +11,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from miscgrasp_drake.geometry import Workspace
+from miscgrasp_drake.learning.detection import DetectionOptions
 from miscgrasp_drake.learning.inference import INFERENCE_THREADS
 from miscgrasp_drake.planning import NetworkPlanner, observation_from_tsdf
 
@@ -59,35 +60,27 @@ class GraspInference(LeafSystem):
         workspace: the TSDF's placement in the world (origin = lower corner).
         threshold: detection threshold on quality (VGN: 0.9).
         device: torch device for the network.
-        max_grasps: keep at most this many.
-        geometric_check: drop grasps that close on no object voxel of the TSDF or put the
-            gripper into one (``learning.grasp_checks``; not part of VGN's detection).
+        detection: how the volumes become grasps (``learning.detection.DetectionOptions``);
+            None: the paper's detection, at most 32 grasps.
         truncation_voxels: the TSDF's truncation, for the valid band's extent.
-        band_dilation: voxels the valid band extends past the outside band; None:
-            ``detection.gripper_band_dilation`` (up to one finger depth from the surface).
         threads: PyTorch intra-op threads for the network (``INFERENCE_THREADS``; None: the
             process's current setting, whatever earlier code left it at).
-        refine_yaw: turn each grasp about its approach to the nearest closing yaw that
-            passes the geometric checks (``grasp_checks.refine_yaw``; not in VGN's detection).
         planner: a ``planning.Planner`` (observation → ranked grasps) used instead of the
             network: baselines (``planning.TopDownPlanner``), tests. A planner with a
             ``detect(obs) -> (grasps, quality)`` method also fills ``quality``.
     """
 
     def __init__(self, net, *, workspace: Workspace, threshold: float = 0.9,
-                 device: str = "cpu", max_grasps: int | None = 32, planner=None,
-                 geometric_check: bool = False, truncation_voxels: float = 4.0,
-                 band_dilation: int | None = None, threads: int | None = INFERENCE_THREADS,
-                 refine_yaw: bool = False):
+                 device: str = "cpu", planner=None, detection: DetectionOptions | None = None,
+                 truncation_voxels: float = 4.0, threads: int | None = INFERENCE_THREADS):
         super().__init__()
         if planner is None:
             if net.config.resolution != workspace.resolution:
                 raise ValueError(f"network resolution {net.config.resolution} ≠ TSDF "
                                  f"resolution {workspace.resolution}")
             planner = NetworkPlanner.from_network(
-                net, threshold=threshold, device=device, max_grasps=max_grasps,
-                geometric_check=geometric_check, truncation_voxels=truncation_voxels,
-                band_dilation=band_dilation, threads=threads, refine_yaw=refine_yaw)
+                net, threshold=threshold, device=device, truncation_voxels=truncation_voxels,
+                detection=detection or DetectionOptions(max_grasps=32), threads=threads)
         self._planner = planner
         self._workspace = workspace
         n = workspace.resolution
