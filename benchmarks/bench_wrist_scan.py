@@ -16,21 +16,14 @@ from __future__ import annotations
 import argparse
 import time
 
+from _closed_loop import round_rows
 from _results import write_table
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
-from miscgrasp_drake import DIAGRAMS_DIR
-from miscgrasp_drake.closed_loop import (
-    build_declutter_diagram,
-    resolve_checkpoint,
-    run_declutter_round,
-)
-from miscgrasp_drake.learning.checkpoint import load_network
+from miscgrasp_drake.closed_loop import build_declutter_diagram
 from miscgrasp_drake.objects.registry import load_object_set
-from miscgrasp_drake.scenario import load_scenario
 from miscgrasp_drake.sim.scenes import SceneConfig, build_scene
 
-SCENARIO = DIAGRAMS_DIR / "sim_ur5_robotiq.yaml"
 MODES = {"fixed cameras (3)": "", "wrist scan (6 views)": "grasping: {wrist_scan: {}}"}
 
 
@@ -55,36 +48,16 @@ def main() -> None:
     ap.add_argument("--objects", type=int, default=3)
     args = ap.parse_args()
     objects = load_object_set("procedural")
-    rows = []
-    for mode, text in MODES.items():
-        scenario = load_scenario(SCENARIO, scenario_text=text)
-        net = load_network(resolve_checkpoint(scenario.grasping.checkpoint), device="cpu")
-        totals = dict(objects=0, removed=0, successes=0, attempts=0, sim=0.0, wall=0.0)
-        for seed in range(args.seeds):
-            scene, assets = build_scene(objects, SceneConfig(scene_type="pile",
-                                                             fixed_count=args.objects), seed)
-            r = run_declutter_round(scenario, scene, assets, net=net, max_sim_time=120.0)
-            print(mode, seed, r.removed, [a["outcome"] for a in r.attempts], r.stop_reason,
-                  flush=True)
-            rows.append(dict(mode=mode, seed=seed, objects=r.objects, removed=r.removed,
-                             fallen=r.fallen, successes=r.successes, attempts=len(r.attempts),
-                             outcomes=" ".join(a["outcome"] or "-" for a in r.attempts),
-                             stop=r.stop_reason, sim_s=round(r.sim_time, 1),
-                             wall_s=round(r.wall_time, 1)))
-            for k, v in (("objects", r.objects), ("removed", r.removed),
-                         ("successes", r.successes), ("attempts", len(r.attempts)),
-                         ("sim", r.sim_time), ("wall", r.wall_time)):
-                totals[k] += v
+
+    def decision_time(scenario, net) -> str:
         scene, assets = build_scene(objects, SceneConfig(scene_type="pile",
                                                          fixed_count=args.objects), 0)
         t_sim, t_wall = first_decision(scenario, scene, assets, net)
-        rows.append(dict(mode=mode, seed="all", objects=totals["objects"],
-                         removed=totals["removed"], fallen="", successes=totals["successes"],
-                         attempts=totals["attempts"],
-                         outcomes=f"SR {100 * totals['successes'] / max(1, totals['attempts']):.0f} %, "
-                                  f"DR {100 * totals['removed'] / max(1, totals['objects']):.0f} %; "
-                                  f"first decision at {t_sim:.2f} s sim, {t_wall:.1f} s wall",
-                         stop="", sim_s=round(totals["sim"], 1), wall_s=round(totals["wall"], 1)))
+        return f"first decision at {t_sim:.2f} s sim, {t_wall:.1f} s wall"
+
+    rows = []
+    for mode, text in MODES.items():
+        rows += round_rows(mode, text, range(args.seeds), args.objects, decision_time)
     write_table("wrist_scan", "Wrist-camera scan vs fixed cameras (closed loop, VGN release)",
                 rows, notes=(
                     f"{args.seeds} seeds × {args.objects}-object procedural piles, the released "

@@ -252,3 +252,27 @@ def read_grasps_csv(path: str | Path) -> dict[str, np.ndarray]:
             except ValueError:
                 raise DatasetError(f"{path}:{n}: malformed row {row!r}") from None
     return {k: np.asarray(v, dtype=np.float64) for k, v in rows.items()}
+
+
+# -- views ------------------------------------------------------------------------------------
+def write_head_view(src: str | Path, dst: str | Path, scenes: int) -> int:
+    """``dst``: the first ``scenes`` scenes (by id) of the dataset ``src``, for learning
+    curves on nested subsets. ``metadata.yaml`` is copied, ``grasps.csv`` holds those scenes'
+    rows, and ``scenes/`` links to ``src``'s files (a view: nothing is copied, so ``src``
+    must stay). Returns the number of scenes in the view."""
+    src, dst = Path(src), Path(dst)
+    if scenes < 1:
+        raise DatasetError(f"a view needs at least one scene, got {scenes}")
+    meta = read_metadata(src)
+    rows = parse_label_rows((src / GRASPS_FILE).read_text(), src / GRASPS_FILE)
+    keep = set(sorted({r["scene_id"] for r in rows})[:scenes])
+    (dst / SCENES_DIR).mkdir(parents=True, exist_ok=True)
+    write_metadata(dst, meta)
+    columns = meta.get("csv_columns") or ALL_COLUMNS
+    write_grasps_csv(dst, [r for r in rows if r["scene_id"] in keep], columns=columns)
+    for scene_id in sorted(keep):
+        for suffix in (".npz", ".json", ".stats.json"):
+            target, link = scene_path(src, scene_id, suffix), scene_path(dst, scene_id, suffix)
+            if target.exists() and not link.exists():
+                link.symlink_to(target.resolve())
+    return len(keep)

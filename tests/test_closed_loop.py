@@ -28,6 +28,10 @@ SCENARIO = DIAGRAMS_DIR / "sim_ur5_robotiq.yaml"
 #: (the former ``learning.heuristics.top_down_planner``, grasp for grasp).
 TOP_DOWN = TopDownPlanner(depth=0.01, max_grasps=1, min_normal_z=-1.0, table_clearance=0.005)
 
+#: The plumbing checks fuse the three fixed cameras (the shipped scenario scans with the wrist
+#: camera, which takes longer and is tested in test_wrist_scan.py).
+FIXED_CAMERAS = "grasping: {wrist_scan: null}"
+
 
 def test_missing_checkpoint_fails_at_build_time():
     s = load_scenario(SCENARIO, scenario_text="grasping: {checkpoint: /no/such/model.safetensors}")
@@ -40,7 +44,8 @@ def test_missing_checkpoint_fails_at_build_time():
 
 
 def test_unknown_fusion_camera_is_named():
-    s = load_scenario(SCENARIO, scenario_text="grasping: {cameras: [scene_camera, ceiling]}")
+    s = load_scenario(SCENARIO, scenario_text="grasping: {wrist_scan: null, "
+                                              "cameras: [scene_camera, ceiling]}")
     scene, assets = build_scene(load_object_set("procedural"),
                                 SceneConfig(scene_type="single"), seed=0)
     with pytest.raises(ScenarioError, match="ceiling"):
@@ -49,7 +54,7 @@ def test_unknown_fusion_camera_is_named():
 
 def test_closed_loop_removes_objects_with_a_top_down_planner():
     """The whole UR5 diagram (fusion → planner → executive → station) clears objects."""
-    scenario = load_scenario(SCENARIO)
+    scenario = load_scenario(SCENARIO, scenario_text=FIXED_CAMERAS)
     scene, assets = build_scene(load_object_set("procedural"),
                                 SceneConfig(scene_type="pile", fixed_count=3), seed=0)
     result = run_declutter_round(scenario, scene, assets, planner=TOP_DOWN,
@@ -128,7 +133,7 @@ def test_a_diverging_simulation_ends_the_round_with_a_named_reason(monkeypatch):
     """NaN poses from contact (seen once in eight VGN rounds) end the round, not the run."""
     from pydrake.systems.analysis import Simulator
 
-    scenario = load_scenario(SCENARIO)
+    scenario = load_scenario(SCENARIO, scenario_text=FIXED_CAMERAS)
     scene, assets = build_scene(load_object_set("procedural"),
                                 SceneConfig(scene_type="pile", fixed_count=3), seed=0)
     advance = Simulator.AdvanceTo
@@ -148,11 +153,12 @@ def test_a_diverging_simulation_ends_the_round_with_a_named_reason(monkeypatch):
 
 
 #: Seeds of the released checkpoint's closed-loop check, and how many of those rounds must
-#: remove an object by a grasp. A bar that any working checkpoint clears by a margin (a good
-#: one removes objects in nearly every round; the CPU release of December 2026 did in 3 of
-#: these 6), not a tuned figure of one checkpoint: a different release must not flip it.
+#: remove an object by a grasp. A bar that a working checkpoint and detection clear by a
+#: margin (the shipped scenario, wrist scan and checked detection with the December 2026 VGN
+#: release, did in 6 of these 6 and 8 of 8 seeds 0-7; the same checkpoint with the paper's
+#: detection and the fixed cameras in 3 of 6), not a tuned figure of one checkpoint.
 RELEASE_SEEDS = range(6)
-RELEASE_MIN_ROUNDS = 2
+RELEASE_MIN_ROUNDS = 4
 
 
 def test_released_checkpoint_removes_objects_in_the_closed_loop():

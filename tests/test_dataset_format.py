@@ -83,6 +83,20 @@ def test_datagen_writer_output_is_read_by_the_trainer_through_one_format(written
     assert rows[1]["label"] == 1 and rows[1]["outcomes"] == "SX" and rows[1]["opening"] == 0.04
 
 
+def test_a_head_view_trains_on_the_first_scenes_without_copying_them(written, tmp_path):
+    root, scenes = written
+    view = tmp_path / "head"
+    assert fmt.write_head_view(root, view, 1) == 1
+    ds = GraspDataset([view], split="all")
+    assert [ds.scene_id(i) for i in range(len(ds))] == [scenes[0].scene_id]
+    assert np.array_equal(ds.tsdf(0), scenes[0].arrays["tsdf"])
+    assert fmt.scene_path(view, scenes[0].scene_id).is_symlink()
+    assert [r["scene_id"] for r in fmt.read_labels(view)] == [scenes[0].scene_id] * 5
+    assert fmt.write_head_view(root, tmp_path / "all", 10) == 2  # no more than there are
+    with pytest.raises(fmt.DatasetError, match="at least one"):
+        fmt.write_head_view(root, tmp_path / "none", 0)
+
+
 def test_one_definition_of_the_format_is_what_the_old_modules_export():
     for name in ("CSV_COLUMNS", "ALL_COLUMNS", "FORMAT", "FORMAT_VERSION", "read_labels",
                  "rows_csv"):

@@ -3,6 +3,7 @@
     miscgrasp dataset export data/ap_pile datasets/ap_pile      # scenes + labels, ~5 KB/scene
     miscgrasp dataset rebuild datasets/ap_pile data/ap_pile_rebuilt   # volumes for training
     miscgrasp dataset merge datasets/ap_pile shard_a shard_b    # shards of one config
+    miscgrasp dataset head data/ap_pile data/ap_pile_150 --scenes 150   # a nested subset
 """
 
 from __future__ import annotations
@@ -38,8 +39,16 @@ def _merge(args) -> int:
     return 0
 
 
+def _head(args) -> int:
+    from miscgrasp_drake.dataset_format import write_head_view
+
+    n = write_head_view(args.dataset, args.out, args.scenes)
+    print(f"wrote {args.out}: the first {n} scenes of {args.dataset} (linked, not copied)")
+    return 0
+
+
 def register_cli(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    p = subparsers.add_parser("dataset", help="compact datasets: export, rebuild, merge",
+    p = subparsers.add_parser("dataset", help="compact datasets: export, rebuild, merge; views: head",
                               description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="dataset_command", required=True)
@@ -57,4 +66,9 @@ def register_cli(subparsers: argparse._SubParsersAction) -> argparse.ArgumentPar
     m.add_argument("out")
     m.add_argument("shards", nargs="+")
     m.set_defaults(func=_merge)
+    h = sub.add_parser("head", help="a view of a generated dataset's first N scenes")
+    h.add_argument("dataset")
+    h.add_argument("out")
+    h.add_argument("--scenes", type=int, required=True)
+    h.set_defaults(func=_head)
     return p

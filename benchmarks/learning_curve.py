@@ -1,0 +1,112 @@
+"""What more data and more steps buy: held-out AP and Pile-Pile success of networks trained
+on nested subsets of the shipped data for two step budgets.
+
+    .venv/bin/python benchmarks/learning_curve.py --heldout data/heldout_pile,data/heldout_packed \
+        --rounds 30 runs/lc/vgn_100_750 runs/lc/vgn_300_750 ... runs/lc/vgn_all_3000
+
+Each run directory's name is ``<network>_<scenes>_<steps>`` (``models/tools/learning_curve.sh``
+trains them: the first 50 / 150 scenes of each of ``ap_pile`` and ``ap_packed``, or all of
+them, with ``train_cpu_40.yaml``, one thread). Per run: the average precision of the quality
+ranking on held-out scenes of another generator seed (threshold-free; ``heldout_validation``)
+and the Pile-Pile success and declutter rates of the clutter-removal benchmark (seed 1, the
+checked detection at threshold 0.4: ``DetectionOptions.checked()``), with 95 % bootstrap
+intervals. Benchmark rounds are kept under ``--bench-out`` and resume. Writes
+``benchmarks/results/learning_curve.{md,csv,png}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _results import RESULTS, write_table  # noqa: E402
+from heldout_validation import average_precision  # noqa: E402
+
+from miscgrasp_drake.benchmark.clutter_removal import run_experiment  # noqa: E402
+from miscgrasp_drake.benchmark.experiments import protocol_experiment  # noqa: E402
+from miscgrasp_drake.benchmark.metrics import summarize  # noqa: E402
+from miscgrasp_drake.learning.calibration import validation_scores  # noqa: E402
+from miscgrasp_drake.learning.checkpoint import load_network  # noqa: E402
+from miscgrasp_drake.learning.dataset import GraspDataset  # noqa: E402
+from miscgrasp_drake.learning.detection import DetectionOptions  # noqa: E402
+from miscgrasp_drake.planning import NetworkPlanner  # noqa: E402
+
+
+def parse_run(path: Path) -> tuple[str, str, int]:
+    """(network, scenes label, steps) from ``<network>_<scenes>_<steps>``."""
+    net, scenes, steps = path.name.rsplit("_", 2)
+    return net, scenes, int(steps)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("runs", nargs="+", type=Path, help="run directories <net>_<scenes>_<steps>")
+    ap.add_argument("--heldout", required=True, help="held-out dataset dirs, comma-separated")
+    ap.add_argument("--rounds", type=int, default=30)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--threshold", type=float, default=0.4)
+    ap.add_argument("--bench-out", type=Path, default=Path("out/learning_curve"))
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    heldout = GraspDataset(args.heldout.split(","), split="all")
+    experiment = protocol_experiment("pile-pile")
+    rows = []
+    for run in args.runs:
+        net_name, scenes, steps = parse_run(run)
+        net = load_network(run).eval()
+        q, y = validation_scores(net, heldout)
+        ap_ = average_precision(np.asarray(q, float), np.asarray(y, bool))
+        planner = NetworkPlanner.from_network(net, threshold=args.threshold,
+                                              truncation_voxels=4.0,
+                                              detection=DetectionOptions.checked())
+        planner.name = run.name
+        logs = run_experiment(planner, experiment, args.bench_out / run.name, seed=args.seed,
+                              rounds=args.rounds, progress=False)
+        s = summarize(logs)
+        rows.append({"network": net_name, "scenes": scenes, "steps": steps,
+                     "held-out AP": round(ap_, 3), "Pile-Pile SR": s.sr_interval.format(),
+                     "Pile-Pile DR": s.dr_interval.format(), "rounds": len(logs),
+                     "sr": s.sr})
+        print(rows[-1], flush=True)
+    table = [{k: v for k, v in r.items() if k != "sr"} for r in rows]
+    write_table("learning_curve", "Learning curve at CPU scale (40³)", table, notes=(
+        f"Held-out AP on {len(heldout)} scenes of another generator seed ({args.heldout}); "
+        f"Pile-Pile: seed {args.seed}, {args.rounds} rounds, checked detection at threshold "
+        f"{args.threshold}, 95 % bootstrap over rounds. Reproduce: "
+        "benchmarks/learning_curve.py --heldout " + args.heldout + " " +
+        " ".join(str(r) for r in args.runs)))
+    plot(rows, RESULTS / "learning_curve.png")
+    return 0
+
+
+def plot(rows: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    keys = sorted({(r["network"], r["steps"]) for r in rows})
+    for net, steps in keys:
+        sel = [r for r in rows if (r["network"], r["steps"]) == (net, steps)]
+        labels = [r["scenes"] for r in sel]
+        axes[0].plot(labels, [r["held-out AP"] for r in sel], "o-", label=f"{net}, {steps} steps")
+        sr = [r["sr"] for r in sel]
+        axes[1].plot(labels, sr, "o-", label=f"{net}, {steps} steps")
+    axes[0].set(xlabel="training scenes", ylabel="held-out AP", title="quality ranking")
+    axes[1].set(xlabel="training scenes", ylabel="Pile-Pile SR (%)", title="clutter removal")
+    for a in axes:
+        a.grid(alpha=0.3)
+        a.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
