@@ -121,15 +121,22 @@ grasping:
   truncation_voxels: 4
   # null: the threshold calibrated on the checkpoint's validation scenes, stored in its
   # header (VGN 0.6, MISCGrasp 0.5; the paper's 0.9 is for networks trained at scale).
-  quality_threshold: null
+  # 0.4 with the checked detection below: the checks drop what a lower threshold lets in.
+  quality_threshold: 0.4
   # How the network's volumes become grasps (learning.detection.DetectionOptions; every
-  # field of it may be set here). geometric_check skips grasps that would close on no
-  # object voxel or put the gripper into one (not in VGN's detection). Off: with the
-  # six-view benchmark TSDF it raised top-1 success (MISCGrasp 0.16 -> 0.20, VGN 0.33 ->
-  # 0.39; benchmarks/results/grasp_checks.md), but in this loop's three-camera TSDF, seeds
-  # 0-7, it removed 8 vs 7 objects with MISCGrasp and 6 vs 8 with VGN.
+  # field may be set here; all off is the paper's VGN detection). This is the project's
+  # checked detection (DetectionOptions.checked(), not in the paper): the closing yaw turned
+  # to the nearest that passes the TSDF checks, the whole gripper swept from the pre-grasp
+  # against the TSDF, grasps lifted clear of the table by 5 mm, the quality averaged over
+  # four turns of the grid. With the wrist scan below it removed objects in 8 of 8 rounds
+  # (seeds 0-7, 13 of 20 objects) where the paper's detection with the fixed cameras did in
+  # 4 (benchmarks/results/closed_loop.md).
   detection:
-    geometric_check: false
+    refine_yaw: true
+    body_check: true
+    table_clearance: 0.005
+    table_lift: true
+    turns: 4
     max_grasps: 32
   # The grasp protocol of data generation and the benchmark (grasp_protocol.GraspProtocol,
   # VGN's values): the arm's executive runs the same pre-grasp, approach, close, lift and
@@ -149,13 +156,13 @@ grasping:
   observe_joints: [3.14159265, -2.6, 2.6, -1.5707963, -1.5707963, 0.0]
   # Grasped objects are dropped here, outside the workspace (world frame, m).
   place_position: [0.45, 0.42, 0.25]
-  # The real cell's observation: null fuses the fixed cameras above; a mapping scans with
-  # the wrist camera alone (K views on a circle around the workspace, each fused at the
-  # pose measured at that frame; systems/wrist_scan.py), e.g.
-  #   miscgrasp demo --scenario-text "grasping: {wrist_scan: {}}"
-  # with the defaults: camera wrist_camera, views 6, radius 0.45 m, polar_deg 25,
-  # target_height 0 (the table centre). Unreachable views fail when the diagram is built.
-  wrist_scan: null
+  # The real cell's observation: a mapping scans with the wrist camera alone (K views on a
+  # circle around the workspace, each fused at the pose measured at that frame;
+  # systems/wrist_scan.py), here with the defaults: camera wrist_camera, views 6, radius
+  # 0.45 m, polar_deg 25, target_height 0 (the table centre); unreachable views fail when
+  # the diagram is built. null fuses the fixed `cameras` above instead:
+  #   miscgrasp demo --scenario-text "grasping: {wrist_scan: null}"
+  wrist_scan: {}
   # Fusion and inference on a worker thread (systems/async_perception.py), their result
   # applied `latency` simulated seconds after the request (the same round for the same
   # seed); null latency applies it when ready (real time, as on hardware).
