@@ -88,15 +88,19 @@ def test_accepts_grasp_around_box_and_rejects_finger_inside(box_grid):
     assert scene_sdf(objects, pts).min() > 0.01
 
 
-def test_pregrasp_is_checked(box_grid):
-    objects, grid, ws = box_grid
-    box = objects[0]
+def _away_from_box(box):
+    """Palm 1 cm outside the box's +y face, approaching away from the box (fingers in free
+    space): backing off along the approach goes into the box."""
     X = box.X_WO
     y_box = X[:3, 1]
-    # Palm 1 cm outside the +y face, approaching away from the box (fingers in free space):
-    # the grasp pose is free but the pre-grasp, 5 cm back, is inside the box.
     R = np.column_stack([np.cross(X[:3, 2], y_box), X[:3, 2], y_box])
-    p = X[:3, 3] + (box.dims[1] / 2 + 0.01) * y_box + [0, 0, 0.01]
+    return R, X[:3, 3] + (box.dims[1] / 2 + 0.01) * y_box + [0, 0, 0.01]
+
+
+def test_pregrasp_is_checked(box_grid):
+    objects, grid, ws = box_grid
+    # The grasp pose is free but the pre-grasp, 5 cm back, is inside the box.
+    R, p = _away_from_box(objects[0])
     assert np.linalg.det(R) == pytest.approx(1.0)
     assert not tsdf_collision_mask(R[None], p[None], grid, ws, check_pregrasp=False)[0]
     assert tsdf_collision_mask(R[None], p[None], grid, ws, check_pregrasp=True)[0]
@@ -186,13 +190,9 @@ def test_body_check_sees_the_housing_the_keypoints_miss(box_grid):
 
 def test_body_check_sweeps_the_approach(box_grid):
     objects, grid, ws = box_grid
-    box = objects[0]
-    X = box.X_WO
-    y_box = X[:3, 1]
-    # As test_pregrasp_is_checked, but 3 cm back: the grasp and the pre-grasp (5 cm) are
-    # free and only the way between them passes through the box.
-    R = np.column_stack([np.cross(X[:3, 2], y_box), X[:3, 2], y_box])
-    p = X[:3, 3] + (box.dims[1] / 2 + 0.01) * y_box + [0, 0, 0.01]
+    # With a 20 cm pre-grasp distance the pre-grasp lies beyond the box's far face: the grasp
+    # and the pre-grasp are free, only the way between them passes through the box.
+    R, p = _away_from_box(objects[0])
     gripper = GripperSpec(pregrasp_distance=0.20)
     assert not tsdf_collision_mask(R[None], p[None], grid, ws, gripper)[0]
     assert tsdf_body_collision_mask(R[None], p[None], grid, ws, gripper)[0]
