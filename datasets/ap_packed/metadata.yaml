@@ -28,7 +28,7 @@ csv_columns:
 scene_type: packed
 seed: 1
 created: '2026-12-16T15:12:13'
-updated: '2026-12-16T20:30:03'
+updated: '2026-12-16T21:16:08'
 versions:
   miscgrasp_drake: 0.1.0
   drake: 1.51.1
@@ -38,14 +38,14 @@ versions:
   trimesh: 5.2.5
   scipy: 1.17.1
 counts:
-  scenes: 298
-  grasps: 23376
-  positives: 6902
-  power: 15763
-  pruned: 9586
-  trials: 23796
-  negatives: 16474
-  pinch: 7613
+  scenes: 353
+  grasps: 27636
+  positives: 8130
+  power: 18451
+  pruned: 11269
+  trials: 28218
+  negatives: 19506
+  pinch: 9185
 config:
   scene_type: packed
   object_sets:
@@ -98,5 +98,5 @@ config:
   ray_address: null
   objects_root: null
   merge_every_s: 30.0
-  progress: false
+  progress: true
 compact_format_version: 1
