@@ -2,6 +2,8 @@
 grasps a clutter-removal run executed, per planner, side by side.
 
     .venv/bin/python benchmarks/diagnose_grasps.py out/benchmark pile-pile packed-packed
+    .venv/bin/python benchmarks/diagnose_grasps.py --name grasp_diagnosis_seed1 --seed 1 \
+        out/benchmark_s1 pile-pile packed-packed
 
 Reads ``<runs>/<experiment>/<planner>/grasps.csv`` (written by ``miscgrasp evaluate``) and
 writes ``benchmarks/results/grasp_diagnosis.md``. The closing-direction concentration is the
@@ -13,6 +15,7 @@ learned closes along one direction whatever the object (third release's MISCGras
 
 from __future__ import annotations
 
+import argparse
 import csv
 import sys
 from collections import Counter
@@ -48,10 +51,13 @@ def diagnose(grasps_csv: Path) -> dict:
 
 
 def main(argv: list[str]) -> int:
-    if len(argv) < 2:
-        print(__doc__.strip().splitlines()[2].strip())
-        return 2
-    runs, experiments = Path(argv[0]), argv[1:]
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("runs", type=Path)
+    ap.add_argument("experiments", nargs="+")
+    ap.add_argument("--name", default="grasp_diagnosis", help="results file name")
+    ap.add_argument("--seed", type=int, default=0, help="the runs' seed (for the notes)")
+    args = ap.parse_args(argv)
+    runs, experiments = args.runs, args.experiments
     table = []
     for exp in experiments:
         for planner_dir in sorted((runs / exp).glob("*/grasps.csv")):
@@ -61,9 +67,9 @@ def main(argv: list[str]) -> int:
     if not table:
         print(f"no grasps.csv under {runs}/{{{','.join(experiments)}}}/*/")
         return 1
-    write_table("grasp_diagnosis", "Executed grasps: outcomes, approach tilt, closing spread",
+    write_table(args.name, "Executed grasps: outcomes, approach tilt, closing spread",
                 table, notes=(
-                    "Rounds as run (seed 0; each planner's own rounds, see the benchmark "
+                    f"Rounds as run (seed {args.seed}, {runs}; each planner's own rounds, see the benchmark "
                     "tables for SR/DR with intervals). Closing concentration: 1 = every "
                     "grasp closes along one world axis, 0.5 = spread evenly in the "
                     "horizontal plane (benchmarks/diagnose_grasps.py)."))
