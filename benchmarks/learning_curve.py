@@ -75,6 +75,8 @@ def main() -> int:
         print(rows[-1], flush=True)
     table = [{k: v for k, v in r.items() if k != "sr"} for r in rows]
     write_table("learning_curve", "Learning curve at CPU scale (40³)", table, notes=(
+        "scenes: the first N/2 scenes of each of ap_pile and ap_packed ('all': every scene "
+        "they held when the run trained; 837 here); steps of 4 scenes × all their labels. "
         f"Held-out AP on {len(heldout)} scenes of another generator seed ({args.heldout}); "
         f"Pile-Pile: seed {args.seed}, {args.rounds} rounds, checked detection at threshold "
         f"{args.threshold}, 95 % bootstrap over rounds. Reproduce: "
