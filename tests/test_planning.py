@@ -56,3 +56,30 @@ def test_benchmark_planners_re_exports_the_planning_module():
     for name in ("Observation", "TopDownPlanner", "NetworkPlanner", "FunctionPlanner",
                  "network_planner", "planner_name"):
         assert getattr(planners, name) is getattr(planning, name)
+
+
+def test_a_benchmark_run_records_its_detection_and_refuses_another_on_resume(tmp_path):
+    import json
+
+    import pytest
+
+    from miscgrasp_drake.benchmark.clutter_removal import RunMismatchError, run_experiment
+    from miscgrasp_drake.benchmark.experiments import ExperimentConfig
+    from miscgrasp_drake.learning.detection import DetectionOptions
+    from miscgrasp_drake.learning.networks import build_network
+    from miscgrasp_drake.planning import NetworkPlanner
+
+    net = build_network("vgn", resolution=16)
+    paper = NetworkPlanner.from_network(net, threshold=0.5)
+    checked = NetworkPlanner.from_network(net, threshold=0.5,
+                                          detection=DetectionOptions.checked())
+    assert checked.config.detection.turns == 4 and paper.config.detection.turns == 1
+    exp = ExperimentConfig(name="pile", objects=("procedural",), object_count=3, rounds=0)
+    run_experiment(paper, exp, tmp_path, progress=False)  # no rounds: only run.json
+
+    meta = json.loads((tmp_path / "run.json").read_text())
+    assert meta["planner_config"]["detection"]["body_check"] is False
+    assert meta["planner_config"]["threshold"] == 0.5
+    run_experiment(paper, exp, tmp_path, progress=False)  # the same planner resumes
+    with pytest.raises(RunMismatchError, match="detection"):
+        run_experiment(checked, exp, tmp_path, progress=False)
