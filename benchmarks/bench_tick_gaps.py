@@ -81,7 +81,7 @@ def main() -> None:
                     f"Hardware scenario, stand-in devices, VGN release, {args.views}-view "
                     "wrist scan, one attempt, 125 Hz driver (8 ms nominal), paced at real "
                     "time. worst_by_mode: the largest gap (ms) above 50 ms per executive mode. "
-                    "2-core machine shared with two data-generation processes. Reproduce: "
+                    "The gaps grow with the machine's other load (2 cores): async max 138.5 ms beside two data-generation processes, 67.7 ms beside one benchmark process. Reproduce: "
                     ".venv/bin/python benchmarks/bench_tick_gaps.py"))
 
 
