@@ -44,4 +44,5 @@ for exp in $EXPERIMENTS; do
   done
 done
 "$PY" -m miscgrasp_drake.cli benchmark-tables --runs "$RUNS" --out "$OUT" \
+  --classes benchmarks/results/egad_classes.csv \
   --pairs "miscgrasp+refine:vgn+refine,vgn+refine:top-down,miscgrasp+refine:top-down,vgn+refine:vgn,vgn+checked:top-down,vgn+checked:vgn,vgn:top-down,miscgrasp+checked:top-down,miscgrasp+checked:miscgrasp,miscgrasp+checked:vgn+checked"
