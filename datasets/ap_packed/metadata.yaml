@@ -28,7 +28,7 @@ csv_columns:
 scene_type: packed
 seed: 1
 created: '2026-12-16T15:12:13'
-updated: '2026-12-16T21:16:08'
+updated: '2026-12-16T23:36:19'
 versions:
   miscgrasp_drake: 0.1.0
   drake: 1.51.1
@@ -38,14 +38,14 @@ versions:
   trimesh: 5.2.5
   scipy: 1.17.1
 counts:
-  scenes: 353
-  grasps: 27636
-  positives: 8130
-  power: 18451
-  pruned: 11269
-  trials: 28218
-  negatives: 19506
-  pinch: 9185
+  scenes: 538
+  grasps: 42068
+  positives: 12523
+  power: 28649
+  pruned: 17148
+  trials: 43200
+  negatives: 29545
+  pinch: 13419
 config:
   scene_type: packed
   object_sets:
@@ -98,5 +98,5 @@ config:
   ray_address: null
   objects_root: null
   merge_every_s: 30.0
-  progress: true
+  progress: false
 compact_format_version: 1

@@ -28,7 +28,7 @@ csv_columns:
 scene_type: pile
 seed: 1
 created: '2026-12-16T15:12:13'
-updated: '2026-12-16T20:30:03'
+updated: '2026-12-16T23:36:19'
 versions:
   miscgrasp_drake: 0.1.0
   drake: 1.51.1
@@ -38,14 +38,14 @@ versions:
   trimesh: 5.2.5
   scipy: 1.17.1
 counts:
-  scenes: 484
-  grasps: 35762
-  positives: 10745
-  power: 26884
-  pruned: 13564
-  trials: 36577
-  negatives: 25017
-  pinch: 8878
+  scenes: 699
+  grasps: 51409
+  positives: 15332
+  power: 38883
+  pruned: 19631
+  trials: 52595
+  negatives: 36077
+  pinch: 12526
 config:
   scene_type: pile
   object_sets:
