@@ -71,6 +71,11 @@ class Workspace:
         return np.all((p >= margin) & (p <= self.size - margin), axis=-1)
 
 
+def spaced(lo: float, hi: float, spacing: float) -> np.ndarray:
+    """Points from ``lo`` to ``hi``, both included, at most ``spacing`` apart (≥ 2)."""
+    return np.linspace(lo, hi, max(2, int(np.ceil((hi - lo) / spacing)) + 1))
+
+
 @dataclass(frozen=True)
 class GripperSpec:
     """Dimensions of a parallel-jaw gripper, enough for sampling, pruning and detection.
@@ -124,7 +129,7 @@ class GripperSpec:
         w = self.max_opening if opening is None else float(opening)
 
         def axis(lo: float, hi: float) -> np.ndarray:
-            return np.linspace(lo, hi, max(2, int(np.ceil((hi - lo) / spacing)) + 1))
+            return spaced(lo, hi, spacing)
 
         fx = axis(-self.finger_width / 2, self.finger_width / 2)
         fy = axis(w / 2, w / 2 + self.finger_thickness)

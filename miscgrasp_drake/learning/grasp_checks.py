@@ -39,6 +39,7 @@ from miscgrasp_drake.geometry.keypoints import (
     tsdf_body_collision_mask,
     tsdf_collision_mask,
 )
+from miscgrasp_drake.geometry.types import spaced
 from miscgrasp_drake.learning.detection import YAW_SELECTIONS
 
 logger = logging.getLogger(__name__)
@@ -58,7 +59,7 @@ def closing_lattice(gripper: GripperSpec, voxel_size: float,
     depth = gripper.finger_depth / voxel_size
 
     def axis(lo: float, hi: float) -> np.ndarray:
-        return np.linspace(lo, hi, max(2, int(np.ceil((hi - lo) / spacing_voxels)) + 1))
+        return spaced(lo, hi, spacing_voxels)
 
     xs, ys, zs = axis(-half[0], half[0]), axis(-half[1], half[1]), axis(0.0, depth)
     return np.stack(np.meshgrid(xs, ys, zs, indexing="ij"), -1).reshape(-1, 3)
@@ -212,8 +213,6 @@ def closing_extents(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: W
     return extent.numpy().astype(np.float64) * workspace.voxel_size
 
 
-
-
 def refine_yaw(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Workspace,
                gripper: GripperSpec | None = None, yaws: Sequence[float] = REFINE_YAWS,
                select: str = "nearest", body: bool = False) -> list[Grasp]:
@@ -295,10 +294,15 @@ def below_table(grasps: Sequence[Grasp], table_z: float, clearance: float,
     """
     if len(grasps) == 0:
         return np.zeros(0, dtype=bool)
+    return _lowest_finger_z(grasps, gripper or GripperSpec()) < table_z + clearance
+
+
+def _lowest_finger_z(grasps: Sequence[Grasp], gripper: GripperSpec) -> np.ndarray:
+    """(M,) height of each grasp's lowest finger check point, fingers open, at the grasp."""
     pts = grasp_check_points_W(np.array([g.rotation for g in grasps]),
-                               np.array([g.position for g in grasps]),
-                               gripper or GripperSpec(), check_pregrasp=False)
-    return pts[:, :, 2].min(axis=1) < table_z + clearance
+                               np.array([g.position for g in grasps]), gripper,
+                               check_pregrasp=False)
+    return pts[:, :, 2].min(axis=1)
 
 
 def lift_above_table(grasps: Sequence[Grasp], table_z: float, clearance: float,
@@ -317,11 +321,7 @@ def lift_above_table(grasps: Sequence[Grasp], table_z: float, clearance: float,
     """
     if len(grasps) == 0:
         return []
-    gripper = gripper or GripperSpec()
-    pts = grasp_check_points_W(np.array([g.rotation for g in grasps]),
-                               np.array([g.position for g in grasps]), gripper,
-                               check_pregrasp=False)
-    deficit = table_z + clearance - pts[:, :, 2].min(axis=1)
+    deficit = table_z + clearance - _lowest_finger_z(grasps, gripper or GripperSpec())
     out = []
     for g, d in zip(grasps, deficit, strict=True):
         if d <= 0.0:
