@@ -8,7 +8,7 @@ from miscgrasp_drake.closed_loop import resolve_checkpoint, run_declutter_round
 from miscgrasp_drake.learning.checkpoint import load_network
 from miscgrasp_drake.objects.registry import load_object_set
 from miscgrasp_drake.scenario import load_scenario
-from miscgrasp_drake.sim.scenes import SceneConfig, build_scene
+from miscgrasp_drake.sim.scene_builders import SceneConfig, build_scene
 
 SCENARIO = DIAGRAMS_DIR / "sim_ur5_robotiq.yaml"
 

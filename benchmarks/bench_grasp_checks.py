@@ -25,12 +25,12 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from miscgrasp_drake.benchmark.clutter_removal import SimEnv
-from miscgrasp_drake.benchmark.experiments import ExperimentConfig
-from miscgrasp_drake.benchmark.planners import NetworkPlanner
+from miscgrasp_drake.evaluation.clutter_removal import SimEnv
+from miscgrasp_drake.evaluation.experiments import ExperimentConfig
+from miscgrasp_drake.evaluation.planners import NetworkPlanner
 from miscgrasp_drake.learning.detection import DetectionOptions, band_dilation_for
 from miscgrasp_drake.objects.registry import load_object_set
-from miscgrasp_drake.sim.scenes import SceneConfig, SceneError, build_scene
+from miscgrasp_drake.sim.scene_builders import SceneConfig, SceneError, build_scene
 from miscgrasp_drake.sim.trial import execute_grasp
 from miscgrasp_drake.sim.world import GraspWorld
 

@@ -17,7 +17,7 @@ from _results import write_table
 from miscgrasp_drake.geometry import Grasp
 from miscgrasp_drake.objects.registry import load_object_set
 from miscgrasp_drake.sim.scene import SceneDescription, SceneObject
-from miscgrasp_drake.sim.scenes import SceneConfig, build_scene
+from miscgrasp_drake.sim.scene_builders import SceneConfig, build_scene
 from miscgrasp_drake.sim.trial import execute_grasp
 from miscgrasp_drake.sim.world import GraspWorld, WorldConfig
 

@@ -26,7 +26,7 @@ from miscgrasp_drake.hardware.hil_dry_run import HilDryRun
 from miscgrasp_drake.learning.checkpoint import load_network
 from miscgrasp_drake.objects.registry import load_object_set
 from miscgrasp_drake.scenario import load_scenario
-from miscgrasp_drake.sim.scenes import SceneConfig, build_scene
+from miscgrasp_drake.sim.scene_builders import SceneConfig, build_scene
 
 HARDWARE = DIAGRAMS_DIR / "hardware_ur5_robotiq.yaml"
 WATCHDOG = 0.05

@@ -22,7 +22,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from miscgrasp_drake.closed_loop import build_declutter_diagram
 from miscgrasp_drake.objects.registry import load_object_set
-from miscgrasp_drake.sim.scenes import SceneConfig, build_scene
+from miscgrasp_drake.sim.scene_builders import SceneConfig, build_scene
 
 MODES = {"fixed cameras (3)": "", "wrist scan (6 views)": "grasping: {wrist_scan: {}}"}
 

@@ -4,19 +4,22 @@ on nested subsets of the shipped data for two step budgets.
     .venv/bin/python benchmarks/learning_curve.py --heldout data/heldout_pile,data/heldout_packed \
         --rounds 30 runs/lc/vgn_100_750 runs/lc/vgn_300_750 ... runs/lc/vgn_all_3000
 
-Each run directory's name is ``<network>_<scenes>_<steps>`` (``models/tools/learning_curve.sh``
+Each run directory's name is ``<network>_<scenes>_<steps>[_s<seed>]`` (``models/tools/learning_curve.sh``
 trains them: the first 50 / 150 scenes of each of ``ap_pile`` and ``ap_packed``, or all of
 them, with ``train_cpu_40.yaml``, one thread). Per run: the average precision of the quality
 ranking on held-out scenes of another generator seed (threshold-free; ``heldout_validation``)
 and the Pile-Pile success and declutter rates of the clutter-removal benchmark (seed 1, the
 checked detection at threshold 0.4: ``DetectionOptions.checked()``), with 95 % bootstrap
-intervals. Benchmark rounds are kept under ``--bench-out`` and resume. Writes
-``benchmarks/results/learning_curve.{md,csv,png}``.
+intervals, and the first-grasp success (top-1: the fraction of rounds whose first grasp held).
+Benchmark rounds are kept under ``--bench-out`` and resume. Rows of the existing table whose
+(network, scenes, steps, seed) this call does not score are kept, so runs scored on another
+machine stay in it. Writes ``benchmarks/results/learning_curve.{md,csv,png}``.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import sys
 from pathlib import Path
 
@@ -27,20 +30,55 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _results import RESULTS, write_table  # noqa: E402
 from heldout_validation import average_precision  # noqa: E402
 
-from miscgrasp_drake.benchmark.clutter_removal import run_experiment  # noqa: E402
-from miscgrasp_drake.benchmark.experiments import protocol_experiment  # noqa: E402
-from miscgrasp_drake.benchmark.metrics import summarize  # noqa: E402
+from miscgrasp_drake.evaluation.clutter_removal import run_experiment  # noqa: E402
+from miscgrasp_drake.evaluation.experiments import protocol_experiment  # noqa: E402
+from miscgrasp_drake.evaluation.metrics import summarize  # noqa: E402
 from miscgrasp_drake.learning.calibration import validation_scores  # noqa: E402
 from miscgrasp_drake.learning.checkpoint import load_network  # noqa: E402
 from miscgrasp_drake.learning.dataset import GraspDataset  # noqa: E402
 from miscgrasp_drake.learning.detection import DetectionOptions  # noqa: E402
 from miscgrasp_drake.planning import NetworkPlanner  # noqa: E402
 
+COLUMNS = ("network", "scenes", "train scenes", "steps", "seed", "held-out AP", "Pile-Pile SR",
+           "Pile-Pile DR", "first-grasp SR", "rounds")
 
-def parse_run(path: Path) -> tuple[str, str, int]:
-    """(network, scenes label, steps) from ``<network>_<scenes>_<steps>``."""
-    net, scenes, steps = path.name.rsplit("_", 2)
-    return net, scenes, int(steps)
+
+def parse_run(path: Path) -> tuple[str, str, int, int]:
+    """(network, scenes label, steps, seed) from ``<network>_<scenes>_<steps>[_s<seed>]``."""
+    name, seed = path.name, 0
+    head, _, tail = name.rpartition("_")
+    if tail.startswith("s") and tail[1:].isdigit():
+        name, seed = head, int(tail[1:])
+    net, scenes, steps = name.rsplit("_", 2)
+    return net, scenes, int(steps), seed
+
+
+def train_scenes(run: Path) -> int | str:
+    """The training split's size recorded in the run's ``config.yaml`` ('' for older runs)."""
+    import yaml
+
+    path = run / "config.yaml"
+    meta = yaml.safe_load(path.read_text()) if path.exists() else {}
+    return meta.get("train_scenes", "")
+
+
+def existing_rows() -> list[dict]:
+    """The current table's rows, in this version's columns (older tables lack some)."""
+    path = RESULTS / "learning_curve.csv"
+    if not path.exists():
+        return []
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    for r in rows:
+        r.setdefault("seed", "0")
+        for c in COLUMNS:
+            r.setdefault(c, "")
+        r["sr"] = float(r["Pile-Pile SR"].split()[0])
+    return rows
+
+
+def _key(r: dict) -> tuple:
+    return r["network"], str(r["scenes"]), int(r["steps"]), int(r["seed"] or 0)
 
 
 def main() -> int:
@@ -57,7 +95,7 @@ def main() -> int:
     experiment = protocol_experiment("pile-pile")
     rows = []
     for run in args.runs:
-        net_name, scenes, steps = parse_run(run)
+        net_name, scenes, steps, seed = parse_run(run)
         net = load_network(run).eval()
         q, y = validation_scores(net, heldout)
         ap_ = average_precision(np.asarray(q, float), np.asarray(y, bool))
@@ -68,20 +106,28 @@ def main() -> int:
         logs = run_experiment(planner, experiment, args.bench_out / run.name, seed=args.seed,
                               rounds=args.rounds, progress=False)
         s = summarize(logs)
-        rows.append({"network": net_name, "scenes": scenes, "steps": steps,
-                     "held-out AP": round(ap_, 3), "Pile-Pile SR": s.sr_interval.format(),
-                     "Pile-Pile DR": s.dr_interval.format(), "rounds": len(logs),
+        rows.append({"network": net_name, "scenes": scenes, "train scenes": train_scenes(run),
+                     "steps": steps, "seed": seed, "held-out AP": round(ap_, 3),
+                     "Pile-Pile SR": s.sr_interval.format(),
+                     "Pile-Pile DR": s.dr_interval.format(),
+                     "first-grasp SR": round(s.first_grasp_sr, 1), "rounds": len(logs),
                      "sr": s.sr})
         print(rows[-1], flush=True)
-    table = [{k: v for k, v in r.items() if k != "sr"} for r in rows]
+    scored = {_key(r) for r in rows}
+    rows = [r for r in existing_rows() if _key(r) not in scored] + rows
+    rows.sort(key=lambda r: (r["network"], int(r["steps"]), int(r["seed"] or 0),
+                             r["scenes"] == "all", str(r["scenes"]).zfill(6)))
+    table = [{c: r[c] for c in COLUMNS} for r in rows]
     write_table("learning_curve", "Learning curve at CPU scale (40³)", table, notes=(
         "scenes: the first N/2 scenes of each of ap_pile and ap_packed ('all': every scene "
-        "they held when the run trained; 837 here); steps of 4 scenes × all their labels. "
+        "they held when the run trained); train scenes: the run's training split (95 %, "
+        "blank for runs older than the column); steps of 4 scenes × all their labels; "
+        "seed: the training seed. first-grasp SR: rounds whose first grasp held (top-1). "
         f"Held-out AP on {len(heldout)} scenes of another generator seed ({args.heldout}); "
         f"Pile-Pile: seed {args.seed}, {args.rounds} rounds, checked detection at threshold "
         f"{args.threshold}, 95 % bootstrap over rounds. Reproduce: "
         "benchmarks/learning_curve.py --heldout " + args.heldout + " " +
-        " ".join(str(r) for r in args.runs)))
+        " ".join(str(r) for r in args.runs) + " (rows of earlier calls are kept)"))
     plot(rows, RESULTS / "learning_curve.png")
     return 0
 
@@ -93,11 +139,13 @@ def plot(rows: list[dict], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    keys = sorted({(r["network"], r["steps"]) for r in rows})
+    rows = [r for r in rows if int(r["seed"] or 0) == 0]  # one line per network and budget
+    keys = sorted({(r["network"], int(r["steps"])) for r in rows})
     for net, steps in keys:
-        sel = [r for r in rows if (r["network"], r["steps"]) == (net, steps)]
+        sel = [r for r in rows if (r["network"], int(r["steps"])) == (net, steps)]
         labels = [r["scenes"] for r in sel]
-        axes[0].plot(labels, [r["held-out AP"] for r in sel], "o-", label=f"{net}, {steps} steps")
+        axes[0].plot(labels, [float(r["held-out AP"]) for r in sel], "o-",
+                     label=f"{net}, {steps} steps")
         sr = [r["sr"] for r in sel]
         axes[1].plot(labels, sr, "o-", label=f"{net}, {steps} steps")
     axes[0].set(xlabel="training scenes", ylabel="held-out AP", title="quality ranking")

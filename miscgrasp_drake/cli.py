@@ -28,7 +28,7 @@ _SUBCOMMAND_MODULES = (
     "miscgrasp_drake.learning.cli",
     "miscgrasp_drake.datagen.cli",
     "miscgrasp_drake.datagen.dataset_cli",
-    "miscgrasp_drake.benchmark.cli",
+    "miscgrasp_drake.evaluation.cli",
     "miscgrasp_drake.hardware.cli",
 )
 

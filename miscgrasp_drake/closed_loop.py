@@ -95,7 +95,7 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
 
     Args:
         scene, assets: the objects on the table (workspace frame), e.g. from
-            ``sim.scenes.build_scene``.
+            ``sim.scene_builders.build_scene``.
         net: a grasp network to use instead of loading ``scenario.grasping.checkpoint``.
         planner: a ``planning.Planner`` (observation → ranked world-frame grasps, e.g.
             ``planning.TopDownPlanner``) used instead of a network.
@@ -423,7 +423,7 @@ def run_demo(scenario: Scenario, out_dir: Path, *, seed: int = 0, objects: int =
     chosen grasp (coloured by its outcome), and the same table beside it.
     """
     from miscgrasp_drake.objects.registry import load_object_set
-    from miscgrasp_drake.sim.scenes import SceneConfig, build_scene
+    from miscgrasp_drake.sim.scene_builders import SceneConfig, build_scene
     from miscgrasp_drake.viz.meshcat_systems import (
         frame_workspace,
         make_meshcat,

@@ -1,7 +1,7 @@
 """The grasp protocol: how one grasp is executed and judged, and when a round stops.
 
 One definition for data generation (``sim.trial.execute_grasp``, the free hand), the
-clutter-removal benchmark (``benchmark.clutter_removal.clutter_loop``) and the arm's executive
+clutter-removal benchmark (``evaluation.clutter_removal.clutter_loop``) and the arm's executive
 (``systems.grasp_executive.GraspExecutive``), so a label means what a benchmark success and a
 closed-loop success mean (VGN's ``ClutterRemovalSim.execute_grasp``)::
 

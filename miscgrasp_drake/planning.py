@@ -3,7 +3,7 @@
 A planner is any callable ``planner(obs: Observation) -> list[Grasp]``: ranked grasps, best
 first, world frame (the design of VGN's ``run(grasp_plan_fn)``). ``systems.GraspInference``
 builds the observation from its TSDF input (:func:`observation_from_tsdf`), the benchmark
-from its fused views (``benchmark.clutter_removal``). Two optional attributes tell the
+from its fused views (``evaluation.clutter_removal``). Two optional attributes tell the
 benchmark how to build the observation: ``resolution`` (TSDF voxels per side, default 40)
 and ``truncation_voxels`` (default 4). For parallel rounds the planner must be picklable: the
 network planner loads its checkpoint lazily in each worker.

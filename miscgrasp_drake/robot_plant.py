@@ -1,8 +1,10 @@
-"""A robot-only MultibodyPlant (arm, gripper, fixed scenery) built from a scenario.
+"""A robot-only MultibodyPlant (arm, gripper, fixed scenery) built from a scenario, and the
+facts of the robot's models that the sim layer, the stations and hardware share: the parser,
+the gripper's joints, grasp frame and coupler, and the depth cameras' convention.
 
-Used wherever the robot must be reasoned about without the objects: gravity compensation
-of the simulated arm, inverse kinematics of the grasp executive, and the hardware station's
-body poses (there is no simulated world on hardware).
+The plant is used wherever the robot must be reasoned about without the objects: gravity
+compensation of the simulated arm, inverse kinematics of the grasp executive, and the
+hardware station's body poses (there is no simulated world on hardware).
 """
 
 from __future__ import annotations
@@ -16,8 +18,10 @@ from pydrake.multibody.parsing import (
 )
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import ModelInstanceIndex
+from pydrake.systems.sensors import CameraInfo
 
 from miscgrasp_drake import MODELS_DIR
+from miscgrasp_drake.perception.rigs import CameraIntrinsics
 from miscgrasp_drake.scenario import (
     RobotiqModbusDriver,
     Scenario,
@@ -111,3 +115,31 @@ def make_robot_plant(
     plant.Finalize()
     return plant, plant.GetModelInstanceByName(arm_name), plant.GetModelInstanceByName(gripper_name)
 
+
+#: Drake 1.51's RenderEngineVtk renders pixel (u, v) along the ray through (u + ½, v + ½)
+#: measured against ``CameraInfo``'s principal point, half a pixel off the OpenCV convention
+#: (pixel centres at integers) that ``CameraInfo`` documents and ``CameraIntrinsics`` uses
+#: (drake PR #10190). Measured: with this offset, unprojected rendered depth lies on the
+#: true surface to 1e-7 m; without it, 1–3 mm off at 0.8 m.
+DRAKE_VTK_PIXEL_OFFSET = 0.5
+
+
+def camera_info_from_intrinsics(K: CameraIntrinsics, *,
+                                pixel_offset: float = DRAKE_VTK_PIXEL_OFFSET) -> CameraInfo:
+    """A Drake ``CameraInfo`` whose VTK renderings match the OpenCV-convention ``K``."""
+    return CameraInfo(K.width, K.height, K.fx, K.fy, K.cx + pixel_offset, K.cy + pixel_offset)
+
+
+def intrinsics_from_camera_info(info: CameraInfo, depth_range: tuple[float, float] = (0.1, 10.0),
+                                *, pixel_offset: float = DRAKE_VTK_PIXEL_OFFSET
+                                ) -> CameraIntrinsics:
+    """OpenCV-convention ``CameraIntrinsics`` from a Drake ``CameraInfo`` and a depth range (m).
+
+    ``pixel_offset`` is subtracted from the principal point: the default undoes the VTK
+    renderer's half pixel (see ``DRAKE_VTK_PIXEL_OFFSET``); use 0.0 for a ``CameraInfo`` that
+    already holds OpenCV intrinsics of a real camera.
+    """
+    return CameraIntrinsics(width=info.width(), height=info.height(), fx=info.focal_x(),
+                            fy=info.focal_y(), cx=info.center_x() - pixel_offset,
+                            cy=info.center_y() - pixel_offset, depth_min=depth_range[0],
+                            depth_max=depth_range[1])

@@ -1,7 +1,7 @@
 """Seed derivation: the one definition of "the seed of item ``index`` of a run".
 
 Data generation (the seed of scene ``i``: ``datagen.pipeline.scene_seed``) and the benchmark
-(the scene seed of round ``i``: ``benchmark.clutter_removal.round_seed``) both use
+(the scene seed of round ``i``: ``evaluation.clutter_removal.round_seed``) both use
 :func:`derive_seed`, so a dataset's scenes and a benchmark's rounds depend only on (run seed,
 index), never on workers, order or planner. The derived values are part of the data formats
 (datasets and benchmark logs are reproduced byte for byte from them): never change them

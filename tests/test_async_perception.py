@@ -135,3 +135,49 @@ def test_worker_keeps_a_bounded_number_of_results():
     with pytest.raises(KeyError, match="no job"):
         worker.done(jobs[0])
     worker.close()
+
+
+def _fix_without_info(dut, context, depth, X):
+    image = ImageDepth32F(depth.shape[1], depth.shape[0])
+    image.mutable_data[:, :, 0] = depth
+    dut.GetInputPort("depth_image_0").FixValue(context, AbstractValue.Make(image))
+    dut.GetInputPort("X_WC_0").FixValue(context, AbstractValue.Make(RigidTransform(X)))
+
+
+def test_an_unconnected_camera_info_falls_back_to_the_constructor_intrinsics(views):
+    depths, poses, info = views
+    dut = AsyncPerception(num_cameras=1, workspace=WORKSPACE, detect=SlowDetect(0.0),
+                          backend="torch", device="cpu", latency=0.1, camera_infos=[info])
+    sim = Simulator(dut)
+    ctx = sim.get_mutable_context()
+    command = dut.GetInputPort("command")
+    t = 0.0
+    for view, value in [(None, RESET), (0, INTEGRATE), (None, PROCESS)]:
+        if view is not None:
+            _fix_without_info(dut, ctx, depths[view], poses[view])
+        command.FixValue(ctx, [value])
+        t += 0.05
+        sim.AdvanceTo(t)
+    sim.AdvanceTo(t + 0.2)
+    assert dut.GetOutputPort("grasps").Eval(ctx).scan == 1
+    ref = fuse_views(depths[:1], INTRINSICS, poses[:1], backend="torch", workspace=WORKSPACE)
+    np.testing.assert_allclose(dut.GetOutputPort("tsdf").Eval(ctx), ref.grid(), atol=1e-6)
+    dut.close()
+
+
+def test_no_camera_info_at_all_is_named(views):
+    depths, poses, _ = views
+    dut = AsyncPerception(num_cameras=1, workspace=WORKSPACE, detect=SlowDetect(0.0),
+                          backend="torch", device="cpu", latency=0.1)
+    sim = Simulator(dut)
+    ctx = sim.get_mutable_context()
+    _fix_without_info(dut, ctx, depths[0], poses[0])
+    dut.GetInputPort("command").FixValue(ctx, [RESET])
+    sim.AdvanceTo(0.05)
+    dut.GetInputPort("command").FixValue(ctx, [INTEGRATE])
+    with pytest.raises(RuntimeError, match="camera_info_0 is not connected"):
+        sim.AdvanceTo(0.1)
+    dut.close()
+    with pytest.raises(ValueError, match="camera_infos has 2 entries"):
+        AsyncPerception(num_cameras=1, workspace=WORKSPACE, detect=SlowDetect(0.0),
+                        camera_infos=[views[2], views[2]])

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from miscgrasp_drake.benchmark.clutter_removal import AttemptLog, RoundLog
-from miscgrasp_drake.benchmark.metrics import (
+from miscgrasp_drake.evaluation.clutter_removal import AttemptLog, RoundLog
+from miscgrasp_drake.evaluation.metrics import (
     BOOTSTRAP_SAMPLES,
     across_seeds,
     bootstrap_interval,
@@ -108,7 +108,7 @@ def test_summary_intervals_and_paired_rounds_from_logs():
 def _save_run(root, experiment, method, logs):
     import json
 
-    from miscgrasp_drake.benchmark.clutter_removal import round_path
+    from miscgrasp_drake.evaluation.clutter_removal import round_path
 
     d = root / experiment / method
     d.mkdir(parents=True)
@@ -118,7 +118,7 @@ def _save_run(root, experiment, method, logs):
 
 
 def test_tables_print_intervals_pairs_seeds_oracle_and_anchors(tmp_path):
-    from miscgrasp_drake.benchmark.tables import write_tables
+    from miscgrasp_drake.evaluation.tables import write_tables
 
     runs = tmp_path / "runs"
     a = [_round(0, "SF", 5), _round(1, "SSS", 5)]

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from miscgrasp_drake.benchmark.clutter_removal import (
+from miscgrasp_drake.evaluation.clutter_removal import (
     END_CLEARED,
     END_FAILURES,
     END_MAX_ATTEMPTS,
@@ -13,14 +13,14 @@ from miscgrasp_drake.benchmark.clutter_removal import (
     clutter_loop,
     round_seed,
 )
-from miscgrasp_drake.benchmark.egad_classes import CLASS_SIZES, assign_classes
-from miscgrasp_drake.benchmark.experiments import (
+from miscgrasp_drake.evaluation.egad_classes import CLASS_SIZES, assign_classes
+from miscgrasp_drake.evaluation.experiments import (
     PAPER_EXPERIMENTS,
     custom_experiment,
     paper_experiment,
 )
-from miscgrasp_drake.benchmark.metrics import egad_single_metrics, summarize
-from miscgrasp_drake.benchmark.planners import FunctionPlanner, Observation
+from miscgrasp_drake.evaluation.metrics import egad_single_metrics, summarize
+from miscgrasp_drake.evaluation.planners import FunctionPlanner, Observation
 from miscgrasp_drake.geometry import Grasp, Workspace
 from miscgrasp_drake.sim.trial import Outcome, TrialResult
 
@@ -169,7 +169,7 @@ def test_experiment_configs():
 
 
 def test_a_diverging_simulation_ends_the_round_by_name_and_keeps_earlier_attempts():
-    from miscgrasp_drake.benchmark.clutter_removal import END_DIVERGED
+    from miscgrasp_drake.evaluation.clutter_removal import END_DIVERGED
 
     class DivergingEnv(ScriptedEnv):
         def execute(self, grasp):

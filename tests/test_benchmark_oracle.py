@@ -6,11 +6,11 @@ import hashlib
 import numpy as np
 import pytest
 
-from miscgrasp_drake.benchmark.clutter_removal import END_NO_GRASP, clutter_loop, run_round
-from miscgrasp_drake.benchmark.experiments import custom_experiment
-from miscgrasp_drake.benchmark.oracle import OracleConfig, OraclePlanner, sample_candidates
-from miscgrasp_drake.benchmark.planners import Observation
 from miscgrasp_drake.datagen.config import DataGenConfig
+from miscgrasp_drake.evaluation.clutter_removal import END_NO_GRASP, clutter_loop, run_round
+from miscgrasp_drake.evaluation.experiments import custom_experiment
+from miscgrasp_drake.evaluation.oracle import OracleConfig, OraclePlanner, sample_candidates
+from miscgrasp_drake.evaluation.planners import Observation
 from miscgrasp_drake.geometry import GripperSpec, Workspace
 from miscgrasp_drake.sim.trial import Outcome, TrialResult
 

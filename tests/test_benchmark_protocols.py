@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from miscgrasp_drake.benchmark.clutter_removal import SimEnv, build_round_scene
-from miscgrasp_drake.benchmark.experiments import (
+from miscgrasp_drake.evaluation.clutter_removal import SimEnv, build_round_scene
+from miscgrasp_drake.evaluation.experiments import (
     GIGA_SIDE_VIEW,
     PROTOCOLS,
     ExperimentConfig,

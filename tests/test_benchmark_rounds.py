@@ -5,19 +5,19 @@ import json
 import numpy as np
 import pytest
 
-from miscgrasp_drake.benchmark.clutter_removal import (
+from miscgrasp_drake.evaluation.clutter_removal import (
     load_rounds,
     round_path,
     round_seed,
     run_experiment,
     run_round,
 )
-from miscgrasp_drake.benchmark.experiments import (
+from miscgrasp_drake.evaluation.experiments import (
     custom_experiment,
     paper_experiment,
     resolve_object_set,
 )
-from miscgrasp_drake.benchmark.planners import FunctionPlanner, TopDownPlanner, network_planner
+from miscgrasp_drake.evaluation.planners import FunctionPlanner, TopDownPlanner, network_planner
 
 # Small, fast settings: few objects, short settling, at most two grasps per round.
 FAST = dict(rounds=2, max_attempts=2, settle_time=0.3)
@@ -90,7 +90,7 @@ def test_egad_adv_pile_smoke(objects_root, tmp_path):
 
 
 def test_untrained_network_planner_round_and_tables(objects_root, tmp_path):
-    from miscgrasp_drake.benchmark.tables import write_tables
+    from miscgrasp_drake.evaluation.tables import write_tables
     from miscgrasp_drake.learning.checkpoint import save_checkpoint
     from miscgrasp_drake.learning.networks import build_network
 

@@ -19,7 +19,7 @@ from miscgrasp_drake.geometry import Workspace
 from miscgrasp_drake.objects.registry import load_object_set
 from miscgrasp_drake.planning import TopDownPlanner
 from miscgrasp_drake.scenario import ScenarioError, load_scenario
-from miscgrasp_drake.sim.scenes import SceneConfig, build_scene
+from miscgrasp_drake.sim.scene_builders import SceneConfig, build_scene
 
 SCENARIO = DIAGRAMS_DIR / "sim_ur5_robotiq.yaml"
 

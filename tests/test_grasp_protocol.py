@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from miscgrasp_drake import DIAGRAMS_DIR
-from miscgrasp_drake.benchmark import clutter_removal
-from miscgrasp_drake.benchmark.experiments import ExperimentConfig, paper_experiment
+from miscgrasp_drake.evaluation import clutter_removal
+from miscgrasp_drake.evaluation.experiments import ExperimentConfig, paper_experiment
 from miscgrasp_drake.geometry import GripperSpec
 from miscgrasp_drake.grasp_protocol import GraspProtocol, Outcome, RoundPolicy, StopReason
 from miscgrasp_drake.scenario import GraspingConfig, ScenarioError, load_scenario

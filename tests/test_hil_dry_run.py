@@ -11,7 +11,7 @@ from miscgrasp_drake import DIAGRAMS_DIR
 from miscgrasp_drake.hardware.hil_dry_run import CAMERA_LOST, GRIPPER_FAULT, HilDryRun
 from miscgrasp_drake.objects.registry import load_object_set
 from miscgrasp_drake.scenario import load_scenario
-from miscgrasp_drake.sim.scenes import SceneConfig, build_scene
+from miscgrasp_drake.sim.scene_builders import SceneConfig, build_scene
 from miscgrasp_drake.systems.grasp_executive import Mode
 
 HARDWARE = DIAGRAMS_DIR / "hardware_ur5_robotiq.yaml"

@@ -51,7 +51,7 @@ def test_top_down_grasps_the_top_of_the_ball_and_keeps_the_fingertips_off_the_ta
 
 def test_benchmark_planners_re_exports_the_planning_module():
     from miscgrasp_drake import planning
-    from miscgrasp_drake.benchmark import planners
+    from miscgrasp_drake.evaluation import planners
 
     for name in ("Observation", "TopDownPlanner", "NetworkPlanner", "FunctionPlanner",
                  "network_planner", "planner_name"):
@@ -63,8 +63,8 @@ def test_a_benchmark_run_records_its_detection_and_refuses_another_on_resume(tmp
 
     import pytest
 
-    from miscgrasp_drake.benchmark.clutter_removal import RunMismatchError, run_experiment
-    from miscgrasp_drake.benchmark.experiments import ExperimentConfig
+    from miscgrasp_drake.evaluation.clutter_removal import RunMismatchError, run_experiment
+    from miscgrasp_drake.evaluation.experiments import ExperimentConfig
     from miscgrasp_drake.learning.detection import DetectionOptions
     from miscgrasp_drake.learning.networks import build_network
     from miscgrasp_drake.planning import NetworkPlanner

@@ -6,7 +6,7 @@ import pytest
 from miscgrasp_drake.geometry import Grasp
 from miscgrasp_drake.objects.registry import load_object_set
 from miscgrasp_drake.sim.scene import SceneDescription, SceneObject
-from miscgrasp_drake.sim.scenes import SceneConfig, build_scene
+from miscgrasp_drake.sim.scene_builders import SceneConfig, build_scene
 from miscgrasp_drake.sim.trial import Outcome, execute_grasp
 from miscgrasp_drake.sim.world import GraspWorld
 

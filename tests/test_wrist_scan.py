@@ -12,7 +12,7 @@ from miscgrasp_drake.closed_loop import run_declutter_round, workspace_in_world
 from miscgrasp_drake.objects.registry import load_object_set
 from miscgrasp_drake.robot_plant import make_robot_plant
 from miscgrasp_drake.scenario import ScenarioError, WristScanConfig, load_scenario
-from miscgrasp_drake.sim.scenes import SceneConfig, build_scene
+from miscgrasp_drake.sim.scene_builders import SceneConfig, build_scene
 from miscgrasp_drake.systems.ur5_motion import Ur5Kinematics
 from miscgrasp_drake.systems.wrist_scan import (
     plan_scan_joints,

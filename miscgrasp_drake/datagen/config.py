@@ -24,7 +24,7 @@ from miscgrasp_drake.errors import (
     check_types,
 )
 
-#: ``sim.scenes.ScaleConfig.mode`` values (not imported: that module pulls in Drake).
+#: ``sim.scene_builders.ScaleConfig.mode`` values (not imported: that module pulls in Drake).
 SCALE_MODES = ("paper", "vgn-pile", "vgn-packed", "fixed")
 #: Fields that say how a run executes, not what it generates: they may differ on resume.
 EXECUTION_FIELDS = ("num_scenes", "workers", "ray_address", "objects_root", "merge_every_s",
@@ -57,7 +57,7 @@ class DataGenConfig:
     # -- scenes ------------------------------------------------------------------------
     scene_type: str = "pile"  # "pile", "packed" or "single"
     object_sets: tuple[str, ...] = ("procedural",)  # each scene draws from one set, uniformly
-    scale_mode: str = "paper"  # sim.scenes.ScaleConfig.mode
+    scale_mode: str = "paper"  # sim.scene_builders.ScaleConfig.mode
     poisson_mean: float = 4.0
     min_objects: int = 2  # the authors' clip of Poisson(4)+1
     max_objects: int = 12

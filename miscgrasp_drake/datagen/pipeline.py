@@ -71,8 +71,8 @@ def _intrinsics(name: str):
 
 
 def scene_config(config: DataGenConfig):
-    """The ``sim.scenes.SceneConfig`` of a data-generation config."""
-    from miscgrasp_drake.sim.scenes import ScaleConfig, SceneConfig
+    """The ``sim.scene_builders.SceneConfig`` of a data-generation config."""
+    from miscgrasp_drake.sim.scene_builders import ScaleConfig, SceneConfig
     from miscgrasp_drake.sim.world import WorldConfig
 
     return SceneConfig(scene_type=config.scene_type, poisson_mean=config.poisson_mean,
@@ -117,7 +117,7 @@ def prepare_scene(config: DataGenConfig, index: int) -> PreparedScene:
     """Everything up to the trials. Raises ``SceneError`` / ``RuntimeError`` on bad physics."""
     from miscgrasp_drake.perception.rigs import RandomRig
     from miscgrasp_drake.perception.tsdf import make_tsdf_fuser
-    from miscgrasp_drake.sim.scenes import build_scene
+    from miscgrasp_drake.sim.scene_builders import build_scene
     from miscgrasp_drake.sim.world import GraspWorld
 
     seed = scene_seed(config.seed, index)
@@ -261,7 +261,7 @@ def label_antipodal(prep: PreparedScene, j: int, spec: GripperSpec,
 
 def generate_scene(config: DataGenConfig, index: int) -> SceneResult:
     """Generates scene ``index``; physics failures give a skipped (``ok=False``) result."""
-    from miscgrasp_drake.sim.scenes import SceneError
+    from miscgrasp_drake.sim.scene_builders import SceneError
 
     t0, c0 = time.perf_counter(), time.process_time()
     sid, seed = scene_id(config, index), scene_seed(config.seed, index)

@@ -72,16 +72,25 @@ class RenderedWristCamera:
     A frame is rendered once the measured pose (arm joints, gripper opening) has come to
     rest at a pose not rendered yet (the same at two calls in a row); while it moves, the
     last frame is returned (a stand-in's shortcut: rendering every moving frame costs more
-    wall time than the dry run's real-time pace allows; the scan fuses only settled frames). ``lose_stream()`` makes every
-    later call time out, like an unplugged USB cable.
+    wall time than the dry run's real-time pace allows; the scan fuses only settled frames).
+    ``lose_stream()`` makes every later call time out, like an unplugged USB cable.
+
+    The render runs in the diagram's thread and holds the GIL (a thread cannot hide it), so
+    it is the stand-in's cost in the UR driver's tick gaps, which a real D435 (frames grabbed
+    on its own thread) does not have. By default only depth is rendered (the closed loop fuses
+    depth alone) and the colour image is a constant mid-grey: measured here, a 640 × 480 depth
+    render takes 15–35 ms and the colour render 75–110 ms on top.
 
     Args:
         scenario: the hardware scenario.
-        scene, assets: the objects (workspace frame), e.g. from ``sim.scenes.build_scene``.
+        scene, assets: the objects (workspace frame), e.g. from
+            ``sim.scene_builders.build_scene``.
         measured: () → (arm joints (6), gripper opening (m)), read from the stand-ins.
+        render_color: render the colour image too (for a person looking at it).
     """
 
-    def __init__(self, scenario, scene, assets, measured, *, fx: float = 386.0):
+    def __init__(self, scenario, scene, assets, measured, *, fx: float = 386.0,
+                 render_color: bool = False):
         from miscgrasp_drake.closed_loop import workspace_in_world
         from miscgrasp_drake.scenario import SimGripperDriver, SimUr5Driver
         from miscgrasp_drake.sim.world import add_scene_objects
@@ -115,6 +124,8 @@ class RenderedWristCamera:
         self._depth = self._station.GetOutputPort(f"{camera}.depth_image")
         self._rgb = self._station.GetOutputPort(f"{camera}.rgb_image")
         self._measured = measured
+        self._render_color = render_color
+        self._grey = np.full((h, w, 3), 128, np.uint8)
         self._key = self._seen = None
         self._frame: RgbdFrame | None = None
         self._lost = False
@@ -134,7 +145,8 @@ class RenderedWristCamera:
             for joint in self._fingers:
                 joint.set_translation(self._plant_context, float(opening) / 2)
             depth = np.array(self._depth.Eval(self._context).data[:, :, 0], np.float32)
-            rgb = np.array(self._rgb.Eval(self._context).data[:, :, :3], np.uint8)
+            rgb = (np.array(self._rgb.Eval(self._context).data[:, :, :3], np.uint8)
+                   if self._render_color else self._grey)
             depth = np.where(np.isfinite(depth) & (depth < 10.0), depth, 0.0)
             self._frame = RgbdFrame(color=rgb, depth=np.round(depth / 0.001).astype(np.uint16),
                                     depth_scale=0.001, timestamp=time.monotonic())
@@ -195,10 +207,11 @@ class HilDryRun:
         net, planner: as ``closed_loop.build_declutter_diagram``.
         object_opening: where the emulated jaws meet an object (m); None: nothing to grip.
         q0: the stand-in robot's joints at the start.
+        render_color: the stand-in camera renders colour too (``RenderedWristCamera``).
     """
 
     def __init__(self, scenario, scene, assets, *, net=None, planner=None,
-                 object_opening: float | None = 0.04, q0=None):
+                 object_opening: float | None = 0.04, q0=None, render_color: bool = False):
         from miscgrasp_drake.closed_loop import build_declutter_diagram
 
         self.scenario = copy.deepcopy(scenario)
@@ -225,7 +238,7 @@ class HilDryRun:
         ur.control = self.control
         self.camera = RenderedWristCamera(
             self.scenario, scene, assets,
-            lambda: (self._ur_receive.q, self.emulator.opening))
+            lambda: (self._ur_receive.q, self.emulator.opening), render_color=render_color)
         try:
             self.handles = build_declutter_diagram(
                 self.scenario, scene, assets, net=net, planner=planner, hardware_clients={

@@ -488,8 +488,10 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
         log.info("resumed %s from step %d", run_dir, start_step)
     if is_main:
         run_dir.mkdir(parents=True, exist_ok=True)
+        # The split's sizes: a run names its data by folder, and folders grow.
         cfg_text = yaml.safe_dump({"train_config": cfg.to_dict(), "net_config": config.to_dict(),
-                                   "steps": steps}, sort_keys=False)
+                                   "steps": steps, "train_scenes": len(train_data),
+                                   "val_scenes": len(val_data)}, sort_keys=False)
         atomic_write(run_dir / "config.yaml", lambda p: p.write_text(cfg_text))
         # Rows logged after the checkpoint we resumed from are re-run: drop them.
         log_path = run_dir / "log.csv"

@@ -35,18 +35,22 @@ from pydrake.systems.framework import DiagramBuilder
 
 from miscgrasp_drake import MODELS_DIR
 from miscgrasp_drake.geometry import GripperSpec
-from miscgrasp_drake.robot_plant import GRIPPER_JOINTS, add_gripper_coupler, make_parser
+from miscgrasp_drake.robot_plant import (
+    GRASP_FRAME,
+    GRIPPER_JOINTS,
+    add_gripper_coupler,
+    camera_info_from_intrinsics,
+    make_parser,
+)
 from miscgrasp_drake.scenario import SimGripperDriver
+from miscgrasp_drake.sim.gripper_control import SimGripperController
 from miscgrasp_drake.sim.scene import SceneDescription
-from miscgrasp_drake.systems.sim_drivers import SimGripperController
 
 logger = logging.getLogger(__name__)
 
 HAND_SDF = MODELS_DIR / "robotiq_2f85" / "robotiq_2f85.sdf"
 #: Where a hand waits while the scene is rendered or settles (T frame, m).
 HAND_PARKED = np.array([0.2, 0.2, 3.0])
-#: Grasp frame G in the hand's base frame B (the palm plane is 0.10 m from the coupling).
-X_BG = RigidTransform([0.0, 0.0, 0.10])
 
 _TABLE_SDF = """<?xml version="1.0"?>
 <sdf version="1.9">
@@ -89,8 +93,9 @@ class WorldConfig:
     gripper_spec: GripperSpec = dc.field(default_factory=GripperSpec)
 
 
-def hand_joint_positions(X_TG: RigidTransform) -> np.ndarray:
-    """The six hand-mount joint values that put the grasp frame at ``X_TG``."""
+def hand_joint_positions(X_TG: RigidTransform, X_BG: RigidTransform) -> np.ndarray:
+    """The six hand-mount joint values that put the grasp frame at ``X_TG``, for the grasp
+    frame G at ``X_BG`` in the hand's base frame B (``GraspWorld.X_BG``)."""
     X_TB = X_TG @ X_BG.inverse()
     rpy = RollPitchYaw(X_TB.rotation()).vector()
     # Joint order x, y, z, yaw (about z), pitch (about y), roll (about x).
@@ -135,6 +140,9 @@ class GraspWorld:
             self.object_bodies.append(body)
         self._add_hand(plant, parser)
         plant.Finalize()
+        #: Grasp frame G in the hand's base frame B, as the gripper model declares it
+        #: (``grasp_frame``: the palm plane, 0.10 m from the coupling).
+        self.X_BG = plant.GetFrameByName(GRASP_FRAME, self.gripper).GetFixedPoseInBodyFrame()
         controller = builder.AddNamedSystem(
             "gripper.controller", SimGripperController(c.gripper, time_step=c.time_step))
         builder.Connect(plant.get_state_output_port(self.gripper),
@@ -270,7 +278,7 @@ class GraspWorld:
     # -- hand -----------------------------------------------------------------------------
     def set_hand_pose(self, X_TG: RigidTransform, *, teleport: bool = True) -> None:
         """Commands the hand's grasp frame to ``X_TG``; ``teleport`` also moves it there."""
-        q = hand_joint_positions(X_TG)
+        q = hand_joint_positions(X_TG, self.X_BG)
         if teleport:
             self.plant.SetPositions(self.plant_context, self.mount, q)
             self.plant.SetVelocities(self.plant_context, self.mount, np.zeros(6))
@@ -282,7 +290,7 @@ class GraspWorld:
 
     def hand_pose(self) -> RigidTransform:
         base = self.plant.GetFrameByName("base", self.gripper)
-        return base.CalcPoseInWorld(self.plant_context) @ X_BG
+        return base.CalcPoseInWorld(self.plant_context) @ self.X_BG
 
     def set_gripper(self, *, opening: float | None = None, force: float | None = None,
                     teleport: bool = False) -> None:
@@ -330,8 +338,6 @@ class GraspWorld:
     # -- rendering ------------------------------------------------------------------------
     def render_depth(self, X_TC: np.ndarray, intrinsics) -> np.ndarray:
         """A depth image (m, float32, inf where nothing) from a camera at ``X_TC`` (4×4)."""
-        from miscgrasp_drake.systems.tsdf_fusion import camera_info_from_intrinsics
-
         # OpenCV-convention intrinsics → the CameraInfo whose VTK render matches them.
         info = camera_info_from_intrinsics(intrinsics)
         camera = DepthRenderCamera(

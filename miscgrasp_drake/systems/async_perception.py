@@ -19,6 +19,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.perception import BaseField, Fields, PointCloud
 from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.sensors import CameraInfo
 
 from miscgrasp_drake.geometry import Workspace
 from miscgrasp_drake.perception.rigs import CameraIntrinsics
@@ -32,8 +33,8 @@ from miscgrasp_drake.systems.tsdf_fusion import (
     PROCESS,
     RESET,
     declare_camera_inputs,
-    intrinsics_from_camera_info,
     read_command,
+    read_intrinsics,
     surface_point_cloud,
 )
 
@@ -140,7 +141,8 @@ class AsyncPerception(LeafSystem):
         workspace: the TSDF's placement, size and resolution.
         detect: TSDF → ``GraspDetections`` (e.g. ``GraspInference.detect``), run on the
             worker.
-        backend, truncation_voxels, device, depth_range, pixel_offset: as ``TsdfFusion``.
+        backend, truncation_voxels, device, depth_range, pixel_offset, camera_infos: as
+            ``TsdfFusion`` (``camera_infos``: intrinsics for unconnected ``camera_info_i``).
         latency: simulated seconds from request to result, or None (see above).
         update_period: how often ``command`` is sampled and results are looked for (s).
     """
@@ -149,10 +151,15 @@ class AsyncPerception(LeafSystem):
                  detect: Callable[[np.ndarray], GraspDetections], backend: str = "open3d",
                  truncation_voxels: float = 4.0, device=None, latency: float | None = 0.5,
                  update_period: float = 0.05, depth_range: tuple[float, float] = (0.1, 10.0),
-                 pixel_offset: float = DRAKE_VTK_PIXEL_OFFSET):
+                 pixel_offset: float = DRAKE_VTK_PIXEL_OFFSET,
+                 camera_infos: list[CameraInfo] | None = None):
         super().__init__()
         if num_cameras < 1:
             raise ValueError(f"AsyncPerception needs at least one camera, got {num_cameras}")
+        if camera_infos is not None and len(camera_infos) != num_cameras:
+            raise ValueError(f"camera_infos has {len(camera_infos)} entries for "
+                             f"{num_cameras} cameras")
+        self._camera_infos = list(camera_infos) if camera_infos is not None else None
         if latency is not None and not latency > 0:
             raise ValueError(f"latency must be positive or None, got {latency}")
         self._n = num_cameras
@@ -199,8 +206,9 @@ class AsyncPerception(LeafSystem):
         frames = []
         for i in range(self._n):
             image = self._depth[i].Eval(context)
-            K = intrinsics_from_camera_info(self._info[i].Eval(context), self._depth_range,
-                                            pixel_offset=self._pixel_offset)
+            K = read_intrinsics("AsyncPerception", self._info[i], context,
+                                self._camera_infos[i] if self._camera_infos else None, i,
+                                self._depth_range, self._pixel_offset)
             frames.append(Frame(np.array(image.data, np.float32, copy=True), K,
                                 self._pose[i].Eval(context).GetAsMatrix4()))
         return tuple(frames)

@@ -15,6 +15,11 @@ from pydrake.systems.sensors import CameraInfo, ImageDepth32F
 from miscgrasp_drake.geometry.types import Workspace
 from miscgrasp_drake.perception.rigs import CameraIntrinsics
 from miscgrasp_drake.perception.tsdf import TsdfState, make_tsdf_fuser, vgn_grid
+from miscgrasp_drake.robot_plant import (  # the camera convention, re-exported here
+    DRAKE_VTK_PIXEL_OFFSET,
+    camera_info_from_intrinsics,
+    intrinsics_from_camera_info,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -34,35 +39,6 @@ class FusionState:
     last_command: int = IDLE
 
 
-#: Drake 1.51's RenderEngineVtk renders pixel (u, v) along the ray through (u + ½, v + ½)
-#: measured against ``CameraInfo``'s principal point, half a pixel off the OpenCV convention
-#: (pixel centres at integers) that ``CameraInfo`` documents and ``CameraIntrinsics`` uses
-#: (drake PR #10190). Measured: with this offset, unprojected rendered depth lies on the
-#: true surface to 1e-7 m; without it, 1–3 mm off at 0.8 m.
-DRAKE_VTK_PIXEL_OFFSET = 0.5
-
-
-def camera_info_from_intrinsics(K: CameraIntrinsics, *,
-                                pixel_offset: float = DRAKE_VTK_PIXEL_OFFSET) -> CameraInfo:
-    """A Drake ``CameraInfo`` whose VTK renderings match the OpenCV-convention ``K``."""
-    return CameraInfo(K.width, K.height, K.fx, K.fy, K.cx + pixel_offset, K.cy + pixel_offset)
-
-
-def intrinsics_from_camera_info(info: CameraInfo, depth_range: tuple[float, float] = (0.1, 10.0),
-                                *, pixel_offset: float = DRAKE_VTK_PIXEL_OFFSET
-                                ) -> CameraIntrinsics:
-    """OpenCV-convention ``CameraIntrinsics`` from a Drake ``CameraInfo`` and a depth range (m).
-
-    ``pixel_offset`` is subtracted from the principal point: the default undoes the VTK
-    renderer's half pixel (see ``DRAKE_VTK_PIXEL_OFFSET``); use 0.0 for a ``CameraInfo`` that
-    already holds OpenCV intrinsics of a real camera.
-    """
-    return CameraIntrinsics(width=info.width(), height=info.height(), fx=info.focal_x(),
-                            fy=info.focal_y(), cx=info.center_x() - pixel_offset,
-                            cy=info.center_y() - pixel_offset, depth_min=depth_range[0],
-                            depth_max=depth_range[1])
-
-
 def declare_camera_inputs(system: LeafSystem, num_cameras: int) -> tuple[list, list, list]:
     """Declares ``depth_image_i``, ``X_WC_i`` and ``camera_info_i`` for i < ``num_cameras``
     on ``system`` (the camera inputs of ``TsdfFusion`` and ``AsyncPerception``); returns the
@@ -77,6 +53,20 @@ def declare_camera_inputs(system: LeafSystem, num_cameras: int) -> tuple[list, l
         info.append(system.DeclareAbstractInputPort(
             f"camera_info_{i}", AbstractValue.Make(model_info)))
     return depth, pose, info
+
+
+def read_intrinsics(system_name: str, port, context, fallback: CameraInfo | None, i: int,
+                    depth_range: tuple[float, float], pixel_offset: float) -> CameraIntrinsics:
+    """Camera ``i``'s intrinsics: its ``camera_info_i`` input, else ``fallback`` (the
+    constructor's ``camera_infos[i]``); a clear error when neither is there."""
+    if port.HasValue(context):
+        info = port.Eval(context)
+    elif fallback is not None:
+        info = fallback
+    else:
+        raise RuntimeError(f"{system_name}: camera_info_{i} is not connected and no "
+                           f"camera_infos were given")
+    return intrinsics_from_camera_info(info, depth_range, pixel_offset=pixel_offset)
 
 
 def read_command(port, context) -> int:
@@ -216,16 +206,9 @@ class TsdfFusion(LeafSystem):
     # ---- internals -------------------------------------------------------------------------
 
     def _intrinsics(self, context, i: int) -> CameraIntrinsics:
-        port = self._info_ports[i]
-        if port.HasValue(context):
-            info = port.Eval(context)
-        elif self._camera_infos is not None:
-            info = self._camera_infos[i]
-        else:
-            raise RuntimeError(f"TsdfFusion: camera_info_{i} is not connected and no "
-                               f"camera_infos were given")
-        return intrinsics_from_camera_info(info, self._depth_range,
-                                           pixel_offset=self._pixel_offset)
+        return read_intrinsics("TsdfFusion", self._info_ports[i], context,
+                               self._camera_infos[i] if self._camera_infos else None, i,
+                               self._depth_range, self._pixel_offset)
 
     def _integrated(self, context, s: FusionState) -> FusionState:
         self._fuser.set_state(s.volume)

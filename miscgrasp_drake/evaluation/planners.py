@@ -1,6 +1,6 @@
 """The benchmark's planners: re-exported from :mod:`miscgrasp_drake.planning`, where the one
 planner contract (``Observation`` → ranked grasps) and the planners live for the diagram and
-the benchmark alike. Kept so that ``benchmark.planners`` imports keep working."""
+the benchmark alike. Kept so that ``evaluation.planners`` imports keep working."""
 
 from miscgrasp_drake.planning import (
     DEFAULT_RESOLUTION,

@@ -11,7 +11,7 @@ Determinism: a round's scene seed depends only on the run seed and the round ind
 Depth noise (``ExperimentConfig.depth_noise``, off in the paper's protocol) is drawn from the
 scene seed and the observation's index in the round.
 
-Look-ahead planners (the oracle, ``benchmark.oracle``): a planner with a ``bind_env(env)``
+Look-ahead planners (the oracle, ``evaluation.oracle``): a planner with a ``bind_env(env)``
 method is handed the round's environment before the first observation; ``SimEnv.lookahead``
 runs the benchmark's own grasp trial from the current state and restores that state after
 it. A grasp whose ``extras["lookahead"]`` is set has its look-ahead outcome logged with the
@@ -39,8 +39,8 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from miscgrasp_drake.atomic import atomic_write, atomic_write_text
-from miscgrasp_drake.benchmark.experiments import ExperimentConfig, resolve_object_set
 from miscgrasp_drake.errors import MissingDependencyError, UserError
+from miscgrasp_drake.evaluation.experiments import ExperimentConfig, resolve_object_set
 from miscgrasp_drake.geometry import Grasp, Workspace
 from miscgrasp_drake.grasp_protocol import RoundPolicy, StopReason
 from miscgrasp_drake.objects.registry import ObjectSet
@@ -52,7 +52,7 @@ from miscgrasp_drake.planning import (
 )
 from miscgrasp_drake.seeds import derive_seed
 from miscgrasp_drake.sim.scene import SceneDescription
-from miscgrasp_drake.sim.scenes import SceneError, build_scene
+from miscgrasp_drake.sim.scene_builders import SceneError, build_scene
 from miscgrasp_drake.sim.trial import TrialResult, execute_grasp
 
 logger = logging.getLogger(__name__)

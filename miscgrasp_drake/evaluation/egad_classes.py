@@ -93,7 +93,7 @@ def object_difficulty(entry, index: int, config: EgadClassConfig) -> ObjectDiffi
     from miscgrasp_drake.objects.registry import ObjectSet
     from miscgrasp_drake.perception.rigs import CameraIntrinsics, EvalRig
     from miscgrasp_drake.perception.tsdf import make_tsdf_fuser
-    from miscgrasp_drake.sim.scenes import ScaleConfig, SceneConfig, build_scene
+    from miscgrasp_drake.sim.scene_builders import ScaleConfig, SceneConfig, build_scene
     from miscgrasp_drake.sim.trial import execute_grasp
     from miscgrasp_drake.sim.world import GraspWorld
 
@@ -283,7 +283,7 @@ def write_class_table(rows: list[dict], out_dir: str | Path, config: EgadClassCo
         "# EGAD-Single classes (MISCGrasp authors' recipe)", "",
         f"{len(rows)} objects; difficulty from {config.points_per_object} surface points × "
         f"{config.yaws} yaws per object ({config.yaws // 2} distinct yaws simulated, "
-        f"see `benchmark/egad_classes.py`), sampling TSDF {config.resolution}³ over 0.4 m, "
+        f"see `evaluation/egad_classes.py`), sampling TSDF {config.resolution}³ over 0.4 m, "
         f"seed {config.seed}; the per-object jobs took {(object_seconds or wall_time) / 60:.1f} "
         f"min in all ({config.workers} worker(s); wall time including the one-off CoACD "
         f"import of each mesh, on a busy shared machine). Score = 0.3·z(complexity) + 0.7·z(difficulty); easy / medium / hard = "

@@ -45,7 +45,7 @@ from pathlib import Path
 from miscgrasp_drake.grasp_protocol import GraspProtocol
 from miscgrasp_drake.objects.registry import ObjectSet, load_object_set
 from miscgrasp_drake.perception.rigs import CameraIntrinsics, EvalRig
-from miscgrasp_drake.sim.scenes import ScaleConfig, SceneConfig
+from miscgrasp_drake.sim.scene_builders import ScaleConfig, SceneConfig
 from miscgrasp_drake.sim.world import WorldConfig
 
 logger = logging.getLogger(__name__)
@@ -63,7 +63,7 @@ class ExperimentConfig:
         objects: registry set names or folder paths; several are merged (``egad+adv``).
         scene_type: ``single``, ``pile`` or ``packed``.
         object_count: objects dropped per scene (ignored for ``single``).
-        scale: object scaling (``sim.scenes.ScaleConfig``).
+        scale: object scaling (``sim.scene_builders.ScaleConfig``).
         max_consecutive_failures: a round ends after this many failed grasps in a row (sets
             ``trial.max_consecutive_failures``, the protocol's rule, which is read there).
         rounds: number of rounds (scenes).
@@ -163,7 +163,7 @@ class Protocol:
         rig: the evaluation camera rig.
         intrinsics: its depth camera.
         depth_noise: noise model name, None for noise-free depth.
-        scale: object scaling per scene type (``sim.scenes.ScaleConfig.mode``); types not
+        scale: object scaling per scene type (``sim.scene_builders.ScaleConfig.mode``); types not
             named keep the experiment's.
         experiments: the paper experiments this protocol defines.
         suffix: appended to experiment names ("" for the paper's).

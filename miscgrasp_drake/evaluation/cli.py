@@ -13,7 +13,7 @@ Runs go to ``OUT/<experiment>/<name>/`` and resume when that folder holds comple
 Protocols: ``paper`` (10 objects, six noise-free views; the default) and ``giga`` (5 objects,
 GIGA's single side view with its dex depth noise; Pile-Pile and Packed-Packed only, run
 folders ``pile-pile-giga`` / ``packed-packed-giga``). ``--planner oracle`` is the physics
-look-ahead ceiling (``benchmark.oracle``).
+look-ahead ceiling (``evaluation.oracle``).
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ def _planner(args):
     if args.checkpoint and args.planner:
         raise UserError("give --checkpoint PATH or --planner, not both")
     if args.planner == "oracle":
-        from miscgrasp_drake.benchmark.oracle import OracleConfig, OraclePlanner
+        from miscgrasp_drake.evaluation.oracle import OracleConfig, OraclePlanner
 
         if args.oracle_trials < 1:
             raise UserError(f"--oracle-trials must be ≥ 1, got {args.oracle_trials}")
@@ -82,7 +82,7 @@ def detection_options(args):
 
 
 def _experiment(args):
-    from miscgrasp_drake.benchmark.experiments import (
+    from miscgrasp_drake.evaluation.experiments import (
         PROTOCOLS,
         custom_experiment,
         protocol_experiment,
@@ -109,8 +109,8 @@ def _experiment(args):
 
 
 def _evaluate(args) -> int:
-    from miscgrasp_drake.benchmark.clutter_removal import run_experiment
-    from miscgrasp_drake.benchmark.metrics import summarize
+    from miscgrasp_drake.evaluation.clutter_removal import run_experiment
+    from miscgrasp_drake.evaluation.metrics import summarize
     from miscgrasp_drake.planning import planner_name
 
     planner, exp = _planner(args), _experiment(args)
@@ -128,7 +128,7 @@ def _evaluate(args) -> int:
 
 
 def _egad_classes(args) -> int:
-    from miscgrasp_drake.benchmark.egad_classes import EgadClassConfig, run_egad_classes
+    from miscgrasp_drake.evaluation.egad_classes import EgadClassConfig, run_egad_classes
 
     config = EgadClassConfig(points_per_object=args.points, resolution=args.resolution,
                              seed=args.seed, workers=args.workers)
@@ -139,7 +139,7 @@ def _egad_classes(args) -> int:
 
 
 def _tables(args) -> int:
-    from miscgrasp_drake.benchmark.tables import write_tables
+    from miscgrasp_drake.evaluation.tables import write_tables
 
     check_input_dir("--runs", args.runs)
     if not any(Path(args.runs).glob("*/*/run.json")):

@@ -31,8 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-from miscgrasp_drake.benchmark.clutter_removal import load_rounds
-from miscgrasp_drake.benchmark.metrics import (
+from miscgrasp_drake.evaluation.clutter_removal import load_rounds
+from miscgrasp_drake.evaluation.metrics import (
     BOOTSTRAP_METHOD,
     EGAD_CLASSES,
     NAN_INTERVAL,
@@ -299,7 +299,7 @@ def _md_table(header: list[str], body: list[list[str]]) -> list[str]:
 
 
 NOTES = ("SR = successful / attempted grasps, DR = removed / all objects, both pooled over the "
-         "rounds (VGN's convention, `benchmark/metrics.py`). In brackets: "
+         "rounds (VGN's convention, `evaluation/metrics.py`). In brackets: "
          f"{BOOTSTRAP_METHOD}, of the pooled rate; `n` is the number of rounds (× training "
          "seeds, where a row has several: then the number is the mean over seeds and the "
          "interval Student's t across them). Anchor rows: other simulators (PyBullet, Franka "
@@ -335,7 +335,7 @@ def _multi_markdown(title: str, rows, experiments, pairs, oracle, protocol_note:
                   "The oracle samples data generation's candidates (VGN points × 6 yaws and "
                   "antipodal proposals, keypoint pre-pruned) from the current state, tries at "
                   "most K of them with the benchmark's own grasp trial in a saved copy of the "
-                  "world's state, and executes the first that succeeded (`benchmark/oracle.py`)."
+                  "world's state, and executes the first that succeeded (`evaluation/oracle.py`)."
                   " A round it ends with *no candidate succeeded* is a scene this gripper, "
                   "contact model and scaling do not let anyone clear (within K trials); "
                   "*look-ahead = execution* is the share of executed grasps that succeeded "
@@ -402,7 +402,7 @@ def write_tables(run_root: str | Path, out_dir: str | Path = DEFAULT_OUT, *,
             _write_csv(out / f"{stem}_oracle.csv", ors)
             written.append(out / f"{stem}_oracle.csv")
     if "egad-single" in runs:
-        from miscgrasp_drake.benchmark.egad_classes import load_class_table
+        from miscgrasp_drake.evaluation.egad_classes import load_class_table
 
         classes_csv = Path(classes_csv) if classes_csv else out / "egad_classes.csv"
         if not classes_csv.is_file():

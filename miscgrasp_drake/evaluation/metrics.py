@@ -33,7 +33,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from miscgrasp_drake.benchmark.clutter_removal import RoundLog
+from miscgrasp_drake.evaluation.clutter_removal import RoundLog
 
 EGAD_CLASSES = ("easy", "medium", "hard")
 #: Fixed seed and size of every bootstrap in the tables (reproducible intervals).
