@@ -1,7 +1,9 @@
-"""``make_station(scenario)``: the simulated UR5 + Robotiq 2F-85 station as a Drake Diagram.
+"""``make_station(scenario)``: the UR5 + Robotiq 2F-85 station of a scenario as a Drake Diagram.
 
-The diagram exports the ports listed in ``miscgrasp_drake.station_ports`` (the hardware
-station exports the same names)::
+This module builds the simulated station; a scenario whose drivers are hardware tags gets
+the hardware station instead (``hardware/station_hw.make_hardware_station_from_scenario``),
+so the swap is configuration alone. Both export the ports listed in
+``miscgrasp_drake.station_ports``::
 
     ur5.position ──────────►┌─────────────────────────┐──► ur5.position_measured
     gripper.position ──────►│  station (sim drivers,  │──► ur5.velocity_estimated
@@ -35,6 +37,7 @@ from pydrake.systems.sensors import CameraConfig, RgbdSensor
 from pydrake.visualization import ApplyVisualizationConfig
 
 from miscgrasp_drake import station_ports as ports
+from miscgrasp_drake.hardware.config import HARDWARE_DRIVERS
 from miscgrasp_drake.robot_plant import (
     GRIPPER_JOINTS,
     add_gripper_coupler,
@@ -44,13 +47,10 @@ from miscgrasp_drake.robot_plant import (
     make_robot_plant,
 )
 from miscgrasp_drake.scenario import (
-    RealSenseDriver,
-    RobotiqModbusDriver,
     Scenario,
     ScenarioError,
     SimGripperDriver,
     SimUr5Driver,
-    Ur5RtdeDriver,
 )
 from miscgrasp_drake.systems.sim_drivers import (
     FixedOffsetPose,
@@ -229,6 +229,8 @@ def make_station(
 
     scenario = copy.deepcopy(scenario)
     if any(isinstance(d, HARDWARE_DRIVERS) for d in scenario.model_drivers.values()):
+        from miscgrasp_drake.hardware.station_hw import make_hardware_station_from_scenario
+
         return make_hardware_station_from_scenario(scenario, meshcat, clients=hardware_clients)
     if scenario.plant_config.time_step <= 0:
         raise ScenarioError("plant_config.time_step must be > 0 (the station is a discrete plant)")
@@ -284,45 +286,3 @@ def make_station(
 
 def get_plant(station: Diagram) -> MultibodyPlant:
     return station.GetSubsystemByName("plant")
-
-
-HARDWARE_DRIVERS = (Ur5RtdeDriver, RobotiqModbusDriver, RealSenseDriver)
-
-
-def make_hardware_station_from_scenario(scenario: Scenario, meshcat: Meshcat | None = None, *,
-                                        clients: dict | None = None) -> Diagram:
-    """The hardware station of a scenario: the drivers' ports plus robot-model ports.
-
-    Exports exactly the simulated station's port names and types (tests compare them).
-    """
-    from miscgrasp_drake.hardware.model_ports import add_robot_model_ports
-    from miscgrasp_drake.hardware.station_hw import make_hardware_station
-
-    arm_name, gripper_name = driver_instance_names(scenario)
-    if scenario.cameras:
-        raise ScenarioError("hardware scenarios declare cameras as !RealSenseDriver entries of "
-                            f"model_drivers, not under cameras: ({sorted(scenario.cameras)})")
-    sim_drivers = [k for k, v in scenario.model_drivers.items()
-                   if not isinstance(v, HARDWARE_DRIVERS)]
-    if sim_drivers:
-        raise ScenarioError(f"model_drivers: mix of simulated and hardware drivers: {sim_drivers}")
-    builder = DiagramBuilder()
-    drivers = builder.AddNamedSystem(
-        "drivers", make_hardware_station(scenario.model_drivers, clients=clients))
-    for i in range(drivers.num_input_ports()):
-        builder.ExportInput(drivers.get_input_port(i), drivers.get_input_port(i).get_name())
-    for i in range(drivers.num_output_ports()):
-        builder.ExportOutput(drivers.get_output_port(i), drivers.get_output_port(i).get_name())
-    scene_graph, body_poses = add_robot_model_ports(
-        builder, scenario, arm_name, gripper_name,
-        drivers.GetOutputPort(f"{arm_name}.position_measured"),
-        drivers.GetOutputPort(f"{gripper_name}.position_measured"))
-    builder.ExportOutput(body_poses.get_output_port(), ports.BODY_POSES)
-    builder.ExportOutput(scene_graph.get_query_output_port(), ports.QUERY_OBJECT)
-    if meshcat is not None:
-        from pydrake.geometry import MeshcatVisualizer
-
-        MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
-    diagram = builder.Build()
-    diagram.set_name("station")
-    return diagram

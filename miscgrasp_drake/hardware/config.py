@@ -174,3 +174,7 @@ class RealSenseDriver:
     @property
     def is_world_mounted(self) -> bool:
         return self.parent_frame == "world"
+
+
+#: The driver tags of real devices: a scenario naming any of them builds the hardware station.
+HARDWARE_DRIVERS = (Ur5RtdeDriver, RobotiqModbusDriver, RealSenseDriver)

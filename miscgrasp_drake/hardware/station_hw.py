@@ -1,6 +1,8 @@
 """The hardware station: the real drivers behind the same exported ports as the simulated one.
 
-::
+``make_hardware_station_from_scenario`` (what ``station.make_station`` calls for a scenario
+with hardware driver tags) adds the robot-model ports (``body_poses``, ``query_object``) to
+the drivers' diagram, which ``make_hardware_station`` builds::
 
     diagram = make_hardware_station(scenario.model_drivers)   # connects to the hardware
     diagram.GetSubsystemByName("ur5.driver").enable()         # nothing moves before this
@@ -15,19 +17,29 @@ from __future__ import annotations
 import re
 import time
 from collections.abc import Callable, Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, LeafSystem, PortDataType
 from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I, ImageRgba8U
 
-from miscgrasp_drake.hardware.config import RealSenseDriver, RobotiqModbusDriver, Ur5RtdeDriver
+from miscgrasp_drake.hardware.config import (
+    HARDWARE_DRIVERS,
+    RealSenseDriver,
+    RobotiqModbusDriver,
+    Ur5RtdeDriver,
+)
 from miscgrasp_drake.hardware.realsense_driver import RealSenseCamera, connect_realsense
 from miscgrasp_drake.hardware.robotiq_modbus import RobotiqDriver, RobotiqModbusClient
 from miscgrasp_drake.hardware.ur5_kinematics import ur5_forward_kinematics
 from miscgrasp_drake.hardware.ur_rtde_driver import Ur5RtdeDriverSystem, connect_ur_rtde
-from miscgrasp_drake.station_ports import INPUT, OUTPUT, port_kind
+from miscgrasp_drake.station_ports import BODY_POSES, INPUT, OUTPUT, QUERY_OBJECT, port_kind
+
+if TYPE_CHECKING:
+    from pydrake.geometry import Meshcat
+
+    from miscgrasp_drake.scenario import Scenario
 
 FLANGE_FRAME = "tool0"
 
@@ -184,3 +196,43 @@ def list_ports(system) -> dict[str, tuple[str, int | str]]:
                 shape = _type_name(port.Allocate().get_value())
             ports[port.get_name()] = (port_kind(direction, shape), shape)
     return ports
+
+
+def make_hardware_station_from_scenario(scenario: Scenario, meshcat: Meshcat | None = None, *,
+                                        clients: dict | None = None) -> Diagram:
+    """The hardware station of a scenario: the drivers' ports plus robot-model ports.
+
+    Exports exactly the simulated station's port names and types (tests compare them).
+    """
+    from miscgrasp_drake.hardware.model_ports import add_robot_model_ports
+    from miscgrasp_drake.robot_plant import driver_instance_names
+    from miscgrasp_drake.scenario import ScenarioError
+
+    arm_name, gripper_name = driver_instance_names(scenario)
+    if scenario.cameras:
+        raise ScenarioError("hardware scenarios declare cameras as !RealSenseDriver entries of "
+                            f"model_drivers, not under cameras: ({sorted(scenario.cameras)})")
+    sim_drivers = [k for k, v in scenario.model_drivers.items()
+                   if not isinstance(v, HARDWARE_DRIVERS)]
+    if sim_drivers:
+        raise ScenarioError(f"model_drivers: mix of simulated and hardware drivers: {sim_drivers}")
+    builder = DiagramBuilder()
+    drivers = builder.AddNamedSystem(
+        "drivers", make_hardware_station(scenario.model_drivers, clients=clients))
+    for i in range(drivers.num_input_ports()):
+        builder.ExportInput(drivers.get_input_port(i), drivers.get_input_port(i).get_name())
+    for i in range(drivers.num_output_ports()):
+        builder.ExportOutput(drivers.get_output_port(i), drivers.get_output_port(i).get_name())
+    scene_graph, body_poses = add_robot_model_ports(
+        builder, scenario, arm_name, gripper_name,
+        drivers.GetOutputPort(f"{arm_name}.position_measured"),
+        drivers.GetOutputPort(f"{gripper_name}.position_measured"))
+    builder.ExportOutput(body_poses.get_output_port(), BODY_POSES)
+    builder.ExportOutput(scene_graph.get_query_output_port(), QUERY_OBJECT)
+    if meshcat is not None:
+        from pydrake.geometry import MeshcatVisualizer
+
+        MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat)
+    diagram = builder.Build()
+    diagram.set_name("station")
+    return diagram
