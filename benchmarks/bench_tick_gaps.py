@@ -7,7 +7,8 @@ The round is the hardware-in-the-loop dry run (``hardware/hil_dry_run.py``): the
 scenario's whole diagram, the real drivers, the stand-in devices, the released VGN
 checkpoint, a 2-object pile, a wrist scan and one grasp attempt, ``target_realtime_rate`` 1.
 Once with perception synchronous (``TsdfFusion`` and ``GraspInference`` inside the events),
-once asynchronous (``AsyncPerception``, the hardware scenario's setting). The watchdog is
+then asynchronous (``AsyncPerception``) on a worker thread and in a worker process (the
+hardware scenario's setting). The watchdog is
 set to 10 s here so that both rounds finish and every gap is measured; each gap is
 attributed to the executive's mode at the next 50 ms step.
 """
@@ -15,6 +16,7 @@ attributed to the executive's mode at the next 50 ms step.
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
@@ -32,10 +34,13 @@ HARDWARE = DIAGRAMS_DIR / "hardware_ur5_robotiq.yaml"
 WATCHDOG = 0.05
 
 
-def measure(enabled: bool, views: int, net, scene, assets) -> dict:
+def measure(worker: str | None, views: int, net, scene, assets) -> dict:
+    """One round; ``worker`` None: synchronous perception, else the async worker's kind."""
+    enabled = worker is not None
     text = (f"model_drivers: {{ur5: !Ur5RtdeDriver {{max_joint_speed: 1.2, "
             f"watchdog_timeout: 10.0}}}}\ngrasping: {{max_attempts: 1, wrist_scan: "
-            f"{{views: {views}}}, asynchronous: {{enabled: {str(enabled).lower()}}}}}")
+            f"{{views: {views}}}, asynchronous: {{enabled: {str(enabled).lower()}, "
+            f"latency: null, worker: {worker or 'thread'}}}}}")
     scenario = load_scenario(HARDWARE, scenario_text=text)
     marks = []
 
@@ -46,7 +51,12 @@ def measure(enabled: bool, views: int, net, scene, assets) -> dict:
     with HilDryRun(scenario, scene, assets, net=net) as hil:
         r = hil.run(max_sim_time=60.0, on_step=on_step, step=0.05)
         times = np.asarray(hil.control.servo_times)
+        renders = list(hil.camera.render_intervals)
     gaps = np.diff(times)
+    # Gaps during which the stand-in camera rendered (a real D435 does not render).
+    rendering = np.array([any(a < times[i + 1] and b > times[i] for a, b in renders)
+                          for i in range(len(gaps))], bool)
+    other = gaps[~rendering]
     mark_t = np.array([m[0] for m in marks])
     worst = {}
     for i in np.argsort(gaps)[::-1]:
@@ -54,11 +64,12 @@ def measure(enabled: bool, views: int, net, scene, assets) -> dict:
             break
         mode = marks[min(np.searchsorted(mark_t, times[i + 1]), len(marks) - 1)][1]
         worst[mode] = max(worst.get(mode, 0.0), gaps[i])
-    return dict(perception="asynchronous" if enabled else "synchronous",
+    return dict(perception=f"asynchronous ({worker})" if enabled else "synchronous",
                 ticks=len(times), sim_s=round(r.sim_time, 1), wall_s=round(r.wall_time, 1),
                 median_gap_ms=round(1000 * float(np.median(gaps)), 1),
                 p99_gap_ms=round(1000 * float(np.percentile(gaps, 99)), 1),
                 max_gap_ms=round(1000 * float(gaps.max()), 1),
+                max_gap_without_renders_ms=round(1000 * float(other.max()), 1),
                 gaps_over_50ms=int(np.sum(gaps > WATCHDOG)),
                 watchdog_50ms="would trip" if gaps.max() > WATCHDOG else "ok",
                 worst_by_mode=", ".join(f"{m} {1000 * g:.0f}" for m, g in
@@ -75,14 +86,21 @@ def main() -> None:
     net = load_network(resolve_checkpoint(scenario.grasping.checkpoint), device="cpu")
     scene, assets = build_scene(load_object_set("procedural"),
                                 SceneConfig(scene_type="pile", fixed_count=2), 0)
-    rows = [measure(enabled, args.views, net, scene, assets) for enabled in (False, True)]
+    load = os.getloadavg()[0]
+    rows = [measure(worker, args.views, net, scene, assets)
+            for worker in (None, "thread", "process")]
     write_table("tick_gaps", "UR driver tick gaps in a real-time closed-loop round (HIL dry "
                 "run) vs the 50 ms watchdog", rows, notes=(
                     f"Hardware scenario, stand-in devices, VGN release, {args.views}-view "
                     "wrist scan, one attempt, 125 Hz driver (8 ms nominal), paced at real "
-                    "time. worst_by_mode: the largest gap (ms) above 50 ms per executive mode. "
-                    "The gaps grow with the machine's other load (2 cores): async max 138.5 ms beside two data-generation processes, 67.7 ms beside one benchmark process. Reproduce: "
-                    ".venv/bin/python benchmarks/bench_tick_gaps.py"))
+                    "time. worst_by_mode: the largest gap (ms) above 50 ms per executive mode; "
+                    "max_gap_without_renders_ms: the largest gap during which the stand-in "
+                    "camera did not render. "
+                    f"The gaps grow with the machine's other load: load average "
+                    f"{load:.1f} on {os.cpu_count()} cores when this ran. The stand-in camera "
+                    "renders depth in the diagram's thread (15-35 ms a settled view; a real "
+                    "D435 grabs frames on its own thread); the colour image is not rendered. "
+                    "Reproduce: .venv/bin/python benchmarks/bench_tick_gaps.py"))
 
 
 if __name__ == "__main__":

@@ -85,10 +85,13 @@ grasping:
     radius: 0.45
     polar_deg: 25.0
   # Required on hardware: nothing slow may run inside the drivers' tick (UR watchdog 50 ms).
-  # latency null: results enter the diagram as soon as the worker has them.
+  # latency null: results enter the diagram as soon as the worker has them; worker process:
+  # fusion and inference in a child process (a thread would hold the interpreter lock for
+  # 100-300 ms at a time, benchmarks/results/tick_gaps.md).
   asynchronous:
     enabled: true
     latency: null
+    worker: process
   tsdf_backend: open3d
   truncation_voxels: 4
   quality_threshold: null

@@ -154,9 +154,10 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
     if g.asynchronous.enabled:
         fusion = None
         perception = builder.AddNamedSystem("perception", AsyncPerception(
-            num_cameras=len(cameras), workspace=ws, detect=inference.detect,
+            num_cameras=len(cameras), workspace=ws, detect=inference.detector,
             backend=g.tsdf_backend, truncation_voxels=g.truncation_voxels,
-            latency=g.asynchronous.latency, pixel_offset=pixel_offset))
+            latency=g.asynchronous.latency, pixel_offset=pixel_offset,
+            worker=g.asynchronous.worker))
         images, grasps_out = perception, perception
     else:
         fusion = builder.AddNamedSystem("tsdf_fusion", TsdfFusion(

@@ -130,6 +130,10 @@ class AsyncPerceptionConfig:
     # diagram waits for the worker if it is not done): the same round for the same seed.
     # null: as soon as the worker is done (real time, on hardware).
     latency: float | None = 0.5
+    # "thread" or "process": where the worker runs. A thread shares the interpreter lock,
+    # which Open3D's fusion and the network hold for 100-300 ms at a time (the drivers'
+    # ticks wait); a child process does not. Hardware: process.
+    worker: str = "thread"
 
 
 @dc.dataclass
@@ -289,6 +293,9 @@ def validate_scenario(scenario: "Scenario") -> None:
         rng("grasping.wrist_scan.views", w.views, lo=1, integer=True)
         rng("grasping.wrist_scan.radius", w.radius, lo=0, lo_open=True)
         rng("grasping.wrist_scan.polar_deg", w.polar_deg, lo=0, hi=80)
+    if g.asynchronous.worker not in ("thread", "process"):
+        raise InputValueError(f"grasping.asynchronous.worker must be 'thread' or 'process', "
+                              f"not {g.asynchronous.worker!r}")
     if g.asynchronous.latency is not None:
         rng("grasping.asynchronous.latency", g.asynchronous.latency, lo=0, lo_open=True)
     lo, hi = 20.0, 235.0  # the 2F-85's range (N per pad)

@@ -181,3 +181,37 @@ def test_no_camera_info_at_all_is_named(views):
     with pytest.raises(ValueError, match="camera_infos has 2 entries"):
         AsyncPerception(num_cameras=1, workspace=WORKSPACE, detect=SlowDetect(0.0),
                         camera_infos=[views[2], views[2]])
+
+
+def test_a_worker_process_gives_the_thread_s_result_and_leaves_the_tick_free(views):
+    """The hardware setting (``worker: process``): the same TSDF and grasps as the thread
+    worker, computed in a child process (so the fusion cannot hold this interpreter's lock)."""
+    import os
+
+    from miscgrasp_drake.planning import TopDownPlanner
+    from miscgrasp_drake.systems.grasp_inference import Detector
+
+    depths, poses, info = views
+    results = {}
+    for worker in ("thread", "process"):
+        detect = Detector(TopDownPlanner(), WORKSPACE)
+        dut = AsyncPerception(num_cameras=1, workspace=WORKSPACE, detect=detect,
+                              backend="open3d", latency=30.0, worker=worker)
+        assert dut.worker == worker
+        sim = Simulator(dut)
+        ctx = sim.get_mutable_context()
+        t = _scan(dut, sim, depths, poses, info)
+        sim.AdvanceTo(t + 30.0)  # the update at the latency waits for the child if needed
+        grasps = dut.GetOutputPort("grasps").Eval(ctx)
+        assert grasps.scan == 1
+        results[worker] = (dut.GetOutputPort("tsdf").Eval(ctx).copy(),
+                           [g.position for g in grasps.grasps])
+        if worker == "process":
+            pid = dut._worker.submit(os.getpid)
+            assert dut._worker.result(pid, timeout=30) != os.getpid()
+        dut.close()
+    np.testing.assert_array_equal(results["thread"][0], results["process"][0])
+    assert len(results["thread"][1]) == len(results["process"][1]) > 0
+    np.testing.assert_allclose(results["thread"][1], results["process"][1])
+    with pytest.raises(ValueError, match="worker must be"):
+        AsyncPerception(num_cameras=1, workspace=WORKSPACE, detect=detect, worker="fork")

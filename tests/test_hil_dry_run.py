@@ -17,8 +17,8 @@ from miscgrasp_drake.systems.grasp_executive import Mode
 HARDWARE = DIAGRAMS_DIR / "hardware_ur5_robotiq.yaml"
 #: A short round: three views, one attempt, the arm at 1.2 rad/s. The host watchdog is the
 #: driver's real code at 1 s instead of the cell's 50 ms: this test machine shares its two
-#: cores with other jobs, and the executive's IK and the stand-in renderer still run in the
-#: tick (benchmarks/results/tick_gaps.md measures the gaps against 50 ms).
+#: cores with other jobs, and the stand-in renderer runs in the tick
+#: (benchmarks/results/tick_gaps.md measures the gaps against 50 ms).
 SHORT = """
 model_drivers: {ur5: !Ur5RtdeDriver {max_joint_speed: 1.2, watchdog_timeout: 1.0}}
 grasping: {max_attempts: 1, wrist_scan: {views: 3}}

@@ -130,6 +130,9 @@ class RenderedWristCamera:
         self._frame: RgbdFrame | None = None
         self._lost = False
         self.renders = 0
+        #: (start, end) wall times (``time.perf_counter``) of every render: the stand-in's
+        #: own cost in the drivers' tick gaps, which a real camera does not have.
+        self.render_intervals: list[tuple[float, float]] = []
 
     def lose_stream(self) -> None:
         self._lost = True
@@ -141,6 +144,7 @@ class RenderedWristCamera:
         key = (tuple(np.round(q, 5)), round(float(opening), 4))
         moving, self._seen = key != self._seen, key
         if key != self._key and (self._frame is None or not moving):
+            start = time.perf_counter()
             self._plant.SetPositions(self._plant_context, self._arm, np.asarray(q, float))
             for joint in self._fingers:
                 joint.set_translation(self._plant_context, float(opening) / 2)
@@ -152,6 +156,7 @@ class RenderedWristCamera:
                                     depth_scale=0.001, timestamp=time.monotonic())
             self._key = key
             self.renders += 1
+            self.render_intervals.append((start, time.perf_counter()))
         return self._frame
 
 

@@ -1,4 +1,4 @@
-"""``AsyncPerception``: capture depth frames in the tick, fuse and infer on a worker thread.
+"""``AsyncPerception``: capture depth frames in the tick, fuse and infer on a worker (thread or process).
 
 The synchronous pair ``TsdfFusion`` → ``GraspInference`` integrates and runs the network
 inside the diagram's events: 0.2–0.6 s on a CPU, during which no driver ticks (the UR
@@ -78,6 +78,25 @@ class PerceptionState:
     last_command: int = IDLE
 
 
+#: The detector of this process when it is an ``AsyncPerception`` worker process.
+_CHILD_DETECT: list = []
+
+
+def _child_setup(detect) -> None:
+    """Runs once in a worker process: keeps the (unpickled) detector for every job, and
+    lowers the process's priority, so that on a busy machine the scheduler serves the
+    drivers' loop first (a scan's result may come later; the tick must not)."""
+    import os
+
+    _CHILD_DETECT[:] = [detect]
+    if hasattr(os, "nice"):
+        os.nice(10)
+
+
+def _child_job(frames, job_args: dict) -> PerceptionResult:
+    return fuse_and_detect(frames, detect=_CHILD_DETECT[0], **job_args)
+
+
 def fuse_and_detect(frames, *, workspace: Workspace, backend: str, truncation_voxels: float,
                     device, detect: Callable[[np.ndarray], GraspDetections]
                     ) -> PerceptionResult:
@@ -122,7 +141,7 @@ class AsyncPerception(LeafSystem):
     new scan (drops its frames), ``INTEGRATE`` (1) copies the current frame of every camera
     with its pose, ``PROCESS`` (3) submits the scan's frames to the worker, ``IDLE`` (0)
     does nothing. The tick does no more than that copy: the fusion, the surface and the
-    planner (``detect``) run on the worker thread.
+    planner (``detect``) run on the worker (``worker``: a thread, or a child process).
 
     A result enters the Context (abstract state) at a periodic update: with ``latency`` a
     number, at the first one at least ``latency`` simulated seconds after the request,
@@ -145,6 +164,10 @@ class AsyncPerception(LeafSystem):
             ``TsdfFusion`` (``camera_infos``: intrinsics for unconnected ``camera_info_i``).
         latency: simulated seconds from request to result, or None (see above).
         update_period: how often ``command`` is sampled and results are looked for (s).
+        worker: ``"thread"`` or ``"process"``. A thread shares the interpreter lock, which
+            Open3D's fusion and the network hold for 100–300 ms at a time, so the drivers'
+            ticks wait for it; a child process (``spawn``; ``detect`` must be picklable, e.g.
+            ``GraspInference.detector``) does not. The child starts at the first scan.
     """
 
     def __init__(self, *, num_cameras: int, workspace: Workspace,
@@ -152,7 +175,7 @@ class AsyncPerception(LeafSystem):
                  truncation_voxels: float = 4.0, device=None, latency: float | None = 0.5,
                  update_period: float = 0.05, depth_range: tuple[float, float] = (0.1, 10.0),
                  pixel_offset: float = DRAKE_VTK_PIXEL_OFFSET,
-                 camera_infos: list[CameraInfo] | None = None):
+                 camera_infos: list[CameraInfo] | None = None, worker: str = "thread"):
         super().__init__()
         if num_cameras < 1:
             raise ValueError(f"AsyncPerception needs at least one camera, got {num_cameras}")
@@ -167,9 +190,14 @@ class AsyncPerception(LeafSystem):
         self._latency = latency
         self._depth_range = (float(depth_range[0]), float(depth_range[1]))
         self._pixel_offset = float(pixel_offset)
+        if worker not in ("thread", "process"):
+            raise ValueError(f"worker must be 'thread' or 'process', got {worker!r}")
         self._job_args = dict(workspace=workspace, backend=backend,
-                              truncation_voxels=truncation_voxels, device=device, detect=detect)
-        self._worker = AsyncWorker("perception")
+                              truncation_voxels=truncation_voxels, device=device)
+        self._detect = detect
+        self._worker = (AsyncWorker("perception", process=True, setup=_child_setup,
+                                    setup_args=(detect,))
+                        if worker == "process" else AsyncWorker("perception"))
         self._depth, self._pose, self._info = declare_camera_inputs(self, num_cameras)
         self._command = self.DeclareVectorInputPort("command", BasicVector(1))
         self._state = self.DeclareAbstractState(AbstractValue.Make(PerceptionState()))
@@ -192,12 +220,17 @@ class AsyncPerception(LeafSystem):
     def latency(self) -> float | None:
         return self._latency
 
+    @property
+    def worker(self) -> str:
+        """``"thread"`` or ``"process"``."""
+        return "process" if self._worker.process else "thread"
+
     def state(self, context) -> PerceptionState:
         """The ``PerceptionState`` held in ``context``."""
         return context.get_abstract_state(self._state).get_value()
 
     def close(self) -> None:
-        """Stops the worker thread (after its current job)."""
+        """Stops the worker thread or process (after its current job)."""
         self._worker.close()
 
     # ---- the update -----------------------------------------------------------------------
@@ -222,12 +255,13 @@ class AsyncPerception(LeafSystem):
             changed["last_command"] = cmd
             if cmd == RESET:
                 changed.update(scan=s.scan + 1, frames=())
+                self._worker.warm_up()  # a child process is ready by the scan's end
             elif cmd == INTEGRATE:
                 changed["frames"] = s.frames + self._capture(context)
             elif cmd == PROCESS:
                 if s.job:
                     raise RuntimeError("AsyncPerception: PROCESS while a job is pending")
-                job = self._worker.submit(lambda f=s.frames: fuse_and_detect(f, **self._job_args))
+                job = self._submit(s.frames)
                 changed.update(job=job, job_scan=s.scan, requested_at=t)
             elif cmd != IDLE:
                 logger.warning("AsyncPerception: unknown command %d ignored", cmd)
@@ -250,6 +284,12 @@ class AsyncPerception(LeafSystem):
                 changed.update(job=0, result=result, result_scan=scan)
         if changed:
             state.get_mutable_abstract_state(self._state).set_value(dc.replace(s, **changed))
+
+    def _submit(self, frames) -> int:
+        if self._worker.process:
+            return self._worker.submit(_child_job, frames, self._job_args)
+        return self._worker.submit(
+            lambda: fuse_and_detect(frames, detect=self._detect, **self._job_args))
 
     # ---- outputs --------------------------------------------------------------------------
 

@@ -1,37 +1,52 @@
 """A background worker for slow, pure computations whose results a Drake system applies as
 state (``systems/async_perception.py``): the drivers' tick never waits for them.
 
-Jobs run one at a time, in submission order, on one daemon thread. A job is a pure function
-of its arguments, so the system that submits it can keep only the job's id in its Context
-and still be deterministic: *when* a result enters the diagram is the system's decision
-(a fixed simulated latency in simulation, "as soon as done" on hardware), never the thread's.
+Jobs run one at a time, in submission order, on one daemon thread or in one child process.
+A job is a pure function of its arguments, so the system that submits it can keep only the
+job's id in its Context and still be deterministic: *when* a result enters the diagram is
+the system's decision (a fixed simulated latency in simulation, "as soon as done" on
+hardware), never the worker's.
+
+Thread or process: a thread shares the interpreter lock with the diagram, and Open3D's
+TSDF integration and PyTorch's inference hold it for 100–300 ms at a time (measured here:
+a thread that wakes every 2 ms waited up to 122 ms while Open3D fused six views, 289 ms
+with the torch backend), so the drivers' tick waits too. A child process (``spawn``) has its
+own interpreter: the tick never waits for it. Its job function and arguments must be
+picklable; ``setup(*setup_args)`` runs once in the child first (e.g. to unpickle a network
+once, not with every job).
 """
 
 from __future__ import annotations
 
 import itertools
 import logging
+import multiprocessing
 import threading
 from collections import OrderedDict
 from collections.abc import Callable
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
 
 logger = logging.getLogger(__name__)
 
 
 class AsyncWorker:
-    """One worker thread; results fetched by job id.
+    """One worker thread (or child process); results fetched by job id.
 
     Args:
         name: the thread's name (shown by debuggers and ``threading.enumerate``).
         keep: finished results kept for fetching (the oldest are dropped first); a result
             can be fetched more than once (cloned Contexts holding the same job id).
+        process: run the jobs in one child process instead of a thread.
+        setup, setup_args: with ``process``, called once in the child before its first job.
     """
 
-    def __init__(self, name: str = "async-worker", *, keep: int = 8):
-        self._pool: ThreadPoolExecutor | None = None
+    def __init__(self, name: str = "async-worker", *, keep: int = 8, process: bool = False,
+                 setup: Callable | None = None, setup_args: tuple = ()):
+        self._pool: Executor | None = None
         self._name = name
         self._keep = keep
+        self._process = process
+        self._setup = (setup, tuple(setup_args))
         self._futures: OrderedDict[int, Future] = OrderedDict()
         self._ids = itertools.count(1)
         self._lock = threading.Lock()
@@ -39,13 +54,36 @@ class AsyncWorker:
     def submit(self, fn: Callable, *args) -> int:
         """Queues ``fn(*args)``; returns its job id (a positive int)."""
         with self._lock:
-            if self._pool is None:  # started lazily: building a diagram starts no thread
-                self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix=self._name)
+            if self._pool is None:  # started lazily: building a diagram starts no worker
+                self._pool = self._start()
             job = next(self._ids)
             self._futures[job] = self._pool.submit(fn, *args)
             while len(self._futures) > self._keep:
                 self._futures.popitem(last=False)
             return job
+
+    @property
+    def process(self) -> bool:
+        """Whether the jobs run in a child process."""
+        return self._process
+
+    def _start(self) -> Executor:
+        if not self._process:
+            return ThreadPoolExecutor(max_workers=1, thread_name_prefix=self._name)
+        setup, args = self._setup
+        # spawn, not fork: the parent runs threads (drivers' pollers, Meshcat) that a fork
+        # would copy mid-state.
+        return ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=setup, initargs=args)
+
+    def warm_up(self) -> None:
+        """Starts the worker now (a child process takes seconds to import its libraries):
+        call it where waiting is harmless, e.g. at the start of a scan."""
+        with self._lock:
+            if self._pool is None:
+                self._pool = self._start()
+                if self._process:
+                    self._pool.submit(int)  # makes the pool spawn its child now
 
     def _future(self, job: int) -> Future:
         with self._lock:

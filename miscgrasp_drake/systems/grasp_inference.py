@@ -32,6 +32,33 @@ class GraspDetections:
         return self.grasps[0] if self.grasps else None
 
 
+class Detector:
+    """TSDF → ``GraspDetections`` with a planner: the pure computation of ``GraspInference``.
+
+    Picklable when its planner is (``NetworkPlanner``, ``TopDownPlanner``), so an
+    ``AsyncPerception`` worker process can run it.
+    """
+
+    def __init__(self, planner, workspace: Workspace):
+        self.planner = planner
+        self.workspace = workspace
+
+    def __call__(self, tsdf: np.ndarray) -> GraspDetections:
+        start = time.perf_counter()
+        tsdf = np.asarray(tsdf, np.float32)
+        if not np.any(tsdf > 0):
+            return GraspDetections([], np.zeros_like(tsdf), 0.0)
+        obs = observation_from_tsdf(tsdf, self.workspace)
+        if hasattr(self.planner, "detect"):
+            grasps, quality = self.planner.detect(obs)
+        else:
+            grasps, quality = list(self.planner(obs)), None
+        elapsed = time.perf_counter() - start
+        logger.info("inference: %d grasps in %.0f ms (best q=%.3f)", len(grasps), 1000 * elapsed,
+                    grasps[0].quality if grasps else float("nan"))
+        return GraspDetections(grasps, quality, elapsed)
+
+
 class GraspInference(LeafSystem):
     """Runs a planner on the TSDF's observation: by default a grasp network with VGN's
     detection (``planning.NetworkPlanner``, the benchmark's network path).
@@ -81,8 +108,7 @@ class GraspInference(LeafSystem):
             planner = NetworkPlanner.from_network(
                 net, threshold=threshold, device=device, truncation_voxels=truncation_voxels,
                 detection=detection or DetectionOptions(max_grasps=32), threads=threads)
-        self._planner = planner
-        self._workspace = workspace
+        self._detector = Detector(planner, workspace)
         n = workspace.resolution
         self.DeclareAbstractInputPort("tsdf", AbstractValue.Make(np.zeros((n, n, n), np.float32)))
         self.DeclareAbstractOutputPort("grasps", lambda: AbstractValue.Make(GraspDetections()),
@@ -91,21 +117,14 @@ class GraspInference(LeafSystem):
             "quality", lambda: AbstractValue.Make(np.zeros((n, n, n), np.float32)),
             self._calc_quality)
 
+    @property
+    def detector(self) -> Detector:
+        """The computation behind the ``grasps`` port, as a picklable callable."""
+        return self._detector
+
     def detect(self, tsdf: np.ndarray) -> GraspDetections:
         """The pure computation behind the ``grasps`` port."""
-        start = time.perf_counter()
-        tsdf = np.asarray(tsdf, np.float32)
-        if not np.any(tsdf > 0):
-            return GraspDetections([], np.zeros_like(tsdf), 0.0)
-        obs = observation_from_tsdf(tsdf, self._workspace)
-        if hasattr(self._planner, "detect"):
-            grasps, quality = self._planner.detect(obs)
-        else:
-            grasps, quality = list(self._planner(obs)), None
-        elapsed = time.perf_counter() - start
-        logger.info("inference: %d grasps in %.0f ms (best q=%.3f)", len(grasps), 1000 * elapsed,
-                    grasps[0].quality if grasps else float("nan"))
-        return GraspDetections(grasps, quality, elapsed)
+        return self._detector(tsdf)
 
     def _calc_grasps(self, context, output):
         output.set_value(self.detect(self.get_input_port().Eval(context)))

@@ -9,8 +9,10 @@ from __future__ import annotations
 import logging
 
 import numpy as np
+from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.solvers import Solve
 from pydrake.trajectories import PiecewisePolynomial
 
@@ -65,6 +67,11 @@ class Ur5Kinematics:
         """Arm joint positions that put G at ``X_WG``, closest to ``q_seed``; None if none found.
 
         Tries the seed first, then ``extra_seeds`` perturbed seeds (deterministic with ``rng``).
+        From each seed a damped Newton iteration runs first (well under a millisecond when
+        the seed is near, as on a straight line or a move from the scan pose); only if it
+        does not converge within the joint limits does the nonlinear program (Drake's
+        ``InverseKinematics``, ~2–7 ms a solve here) run from the same seed. The executive
+        plans inside the UR driver's tick, so this is its budget (``bench_tick_gaps.py``).
         """
         rng = rng if rng is not None else np.random.default_rng(0)
         q_seed = np.asarray(q_seed, float)
@@ -73,9 +80,36 @@ class Ur5Kinematics:
             for _ in range(extra_seeds)
         ]
         for seed in seeds:
-            q = self._solve_once(X_WG, seed, q_seed, position_tolerance, angle_tolerance)
+            q = self._solve_newton(X_WG, seed, position_tolerance, angle_tolerance)
+            if q is None:
+                q = self._solve_once(X_WG, seed, q_seed, position_tolerance, angle_tolerance)
             if q is not None:
                 return q
+        return None
+
+    def _solve_newton(self, X_WG, seed, pos_tol, ang_tol, *, iterations: int = 40,
+                      damping: float = 1e-3, max_step: float = 0.5):
+        """Damped least squares on the grasp frame's spatial error from ``seed``; the
+        result must lie within the joint limits (the elbow-up family) or it is None."""
+        q = np.asarray(seed, float).copy()
+        world = self.plant.world_frame()
+        arm = self._arm_slice()
+        p_goal, R_goal = X_WG.translation(), X_WG.rotation()
+        for _ in range(iterations):
+            self.plant.SetPositions(self._context, self.arm, q)
+            X = self.frame_G.CalcPoseInWorld(self._context)
+            dp = p_goal - X.translation()
+            aa = AngleAxis((R_goal @ X.rotation().inverse()).matrix())
+            if np.max(np.abs(dp)) < 0.5 * pos_tol and aa.angle() < 0.5 * ang_tol:
+                inside = np.all(q >= self.lower) and np.all(q <= self.upper)
+                return q if inside else None
+            error = np.concatenate([aa.angle() * aa.axis(), dp])  # [ω; v], as J's rows
+            J = self.plant.CalcJacobianSpatialVelocity(
+                self._context, JacobianWrtVariable.kQDot, self.frame_G, np.zeros(3), world,
+                world)[:, arm]
+            dq = J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(6), error)
+            scale = np.max(np.abs(dq)) / max_step
+            q = q + (dq / scale if scale > 1 else dq)
         return None
 
     def _solve_once(self, X_WG, seed, q_nominal, pos_tol, ang_tol):
