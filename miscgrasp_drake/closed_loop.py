@@ -268,8 +268,11 @@ class _RemovalTracker:
 
     Polled between simulator steps. An object first seen outside the workspace's footprint
     belongs to the attempt in progress (or the last one); once that attempt's outcome is
-    known, a SUCCESS takes the one of them nearest the place position (the carried object),
-    and every other one fell.
+    known, a SUCCESS takes the object the simulation's ground truth saw between the pads at
+    the place verdict (``truth["place"]``, ``HeldObjectTruth``), else the one of them nearest
+    the place position (the carried object), and every other one fell. The ground truth
+    matters for an object whose origin rests just outside the footprint while part of it lies
+    inside (a ring at the edge): seen "outside" before any attempt, yet grasped later.
     """
 
     def __init__(self, plant, plant_context, scene: SceneDescription, workspace: Workspace,
@@ -301,6 +304,11 @@ class _RemovalTracker:
                 continue
             self._resolved.add(k)
             if a["outcome"] == "SUCCESS":
+                held = a.get("truth", {}).get("place", -1)
+                if held in self._bodies and held not in self.removed:
+                    self.removed[held] = k
+                    self.left[held] = k  # carried out by this attempt, whenever first seen out
+                    continue
                 gone = [i for i, j in self.left.items() if j == k and i not in self.removed]
                 if gone:
                     carried = min(gone, key=lambda i: np.linalg.norm(self._xy(i) - self._place))
