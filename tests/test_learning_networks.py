@@ -190,3 +190,22 @@ def test_test_time_turns_map_turned_scenes_to_turned_grasps():
     assert not np.allclose(q0, q) and q0.shape == q.shape
     with pytest.raises(ValueError, match="turns"):
         predict_volumes(net, grid, turns=3)
+
+
+def test_heads_report_how_many_hidden_units_a_query_activates():
+    """The dead-head detector training logs (``quality_head_active``): a quality head whose
+    ReLU layer died predicts one constant everywhere."""
+    from miscgrasp_drake.learning.base import GraspHeads
+
+    torch.manual_seed(0)
+    heads = GraspHeads(8, 16)
+    x = torch.randn(1, 8, 6, 6, 6)
+    points = torch.tensor([[[1.0, 2.0, 3.0], [4.0, 4.0, 1.0], [2.0, 2.0, 2.0]]])
+    heads.at_voxels(x, points)
+    assert 0.2 < float(heads.active_fraction["quality"]) < 0.8
+    with torch.no_grad():
+        heads.quality[0].bias.fill_(-100.0)  # every hidden unit below zero: dead
+    out = heads.at_voxels(x, points)
+    assert float(heads.active_fraction["quality"]) == 0.0
+    q = out["quality"].squeeze()
+    assert torch.allclose(q, q[0].expand_as(q))  # a constant, whatever the input

@@ -164,6 +164,7 @@ class GraspHeads(nn.Module):
         self.quality = head(1)
         self.rotation = head(4)
         self.width = head(1)
+        self.active_fraction: dict[str, torch.Tensor] = {}
 
     def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
         return {
@@ -179,5 +180,8 @@ class GraspHeads(nn.Module):
         for name in ("quality", "rotation", "width"):
             conv, act, last = getattr(self, name)
             h = act(conv3d_at_voxels(x, conv, points))
+            # The share of hidden units a query activates: a head whose ReLU layer died
+            # (≈ 0) predicts a constant and never recovers (training logs it).
+            self.active_fraction[name] = (h > 0).float().mean().detach()
             out[name] = h @ last.weight.reshape(last.out_channels, -1).T + last.bias
         return out

@@ -53,10 +53,13 @@ from miscgrasp_drake.learning.networks import build_network, net_config
 
 log = logging.getLogger(__name__)
 
+#: Below this share of active hidden units the quality head is taken for dead.
+DEAD_HEAD_FRACTION = 0.01
+
 LOG_COLUMNS = [
     "step", "lr", "loss", "loss_grasp", "loss_quality", "loss_rotation", "loss_width",
     "loss_occupancy", "loss_contrast", "contrast_spread", "loss_geometric",
-    "geometric_fraction", "val_loss",
+    "geometric_fraction", "quality_head_active", "val_loss",
     "val_accuracy", "val_precision",
     "val_recall", "val_rotation_error_deg", "val_width_error_vox", "val_width_error_mm",
     "elapsed_s",
@@ -241,6 +244,9 @@ class TrainModule(nn.Module):
             pred = {**pred, "quality": pred["quality"][:, :m],
                     "rotation": pred["rotation"][:, :m], "width": pred["width"][:, :m]}
         losses = grasp_losses(pred, batch, self.loss_weights)
+        active = getattr(getattr(self.net, "heads", None), "active_fraction", {})
+        if "quality" in active:
+            losses["quality_head_active"] = active["quality"]
         z_pos = None
         total = losses["loss_grasp"]
         if band_points is not None:
@@ -515,6 +521,7 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
 
     t0 = time.time()
     acc: dict[str, list[float]] = {}
+    warned_dead = False
     metrics: dict[str, float] = {}
     last: dict[str, float] = {}
     ckpt_path: Path | None = latest["weights"] if latest else None
@@ -565,6 +572,13 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
                 row = {k: f"{np.mean(v):.6g}" for k, v in acc.items()}
                 _append_log(run_dir / "log.csv", {**row, "step": step, "lr": f"{lr:.6g}",
                                                   "elapsed_s": f"{time.time() - t0:.1f}"})
+                active = float(row.get("quality_head_active", "nan"))
+                if active < DEAD_HEAD_FRACTION and step >= 100 and not warned_dead:
+                    warned_dead = True
+                    log.warning("step %d: the quality head's hidden layer is nearly dead "
+                                "(%.4f of its units active on labelled voxels): the quality "
+                                "output is a constant and will not recover; lower lr_max",
+                                step, active)
                 acc = {}
             if step % cfg.val_every == 0 or step == steps:
                 if is_main and len(val_data):
