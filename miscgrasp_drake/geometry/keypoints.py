@@ -131,14 +131,24 @@ def tsdf_collision_mask(rotations: np.ndarray, positions: np.ndarray, grid: np.n
         (M,) bool, True where the candidate collides (prune it).
     """
     gripper = GripperSpec() if gripper is None else gripper
+
+    def points(R, p):
+        return grasp_check_points_W(R, p, gripper, opening=opening,
+                                    finger_samples=finger_samples,
+                                    check_pregrasp=check_pregrasp, sweep_samples=sweep_samples)
+
+    return _any_occupied(rotations, positions, points, grid, workspace, occupied_below, chunk)
+
+
+def _any_occupied(rotations, positions, points_W, grid: np.ndarray, workspace: Workspace,
+                  occupied_below: float, chunk: int) -> np.ndarray:
+    """(M,) bool: any of ``points_W(R, p)`` (per grasp, world frame) in occupied TSDF space,
+    evaluated ``chunk`` grasps at a time (bounds memory)."""
     R = np.asarray(rotations, dtype=float).reshape(-1, 3, 3)
     p = np.asarray(positions, dtype=float).reshape(-1, 3)
     out = np.zeros(len(R), dtype=bool)
     for s in range(0, len(R), chunk):
-        pts = grasp_check_points_W(R[s:s + chunk], p[s:s + chunk], gripper, opening=opening,
-                                   finger_samples=finger_samples, check_pregrasp=check_pregrasp,
-                                   sweep_samples=sweep_samples)
-        v = interpolate_valid(grid, workspace, pts)
+        v = interpolate_valid(grid, workspace, points_W(R[s:s + chunk], p[s:s + chunk]))
         with np.errstate(invalid="ignore"):
             out[s:s + chunk] = np.any(v < occupied_below, axis=1)
     return out
@@ -161,12 +171,5 @@ def tsdf_body_collision_mask(rotations: np.ndarray, positions: np.ndarray, grid:
     pts_G = gripper.body_points_G(opening, spacing=spacing)
     n_back = max(1, int(np.ceil(gripper.pregrasp_distance / spacing)))
     back = np.linspace(0.0, gripper.pregrasp_distance, n_back + 1)
-    R = np.asarray(rotations, dtype=float).reshape(-1, 3, 3)
-    p = np.asarray(positions, dtype=float).reshape(-1, 3)
-    out = np.zeros(len(R), dtype=bool)
-    for s in range(0, len(R), chunk):
-        v = interpolate_valid(grid, workspace, swept_points_W(R[s:s + chunk], p[s:s + chunk],
-                                                              pts_G, back))
-        with np.errstate(invalid="ignore"):
-            out[s:s + chunk] = np.any(v < occupied_below, axis=1)
-    return out
+    return _any_occupied(rotations, positions, lambda R, p: swept_points_W(R, p, pts_G, back),
+                         grid, workspace, occupied_below, chunk)
