@@ -40,7 +40,8 @@ def test_a_scan_and_a_grasp_on_the_hardware_diagram(scene):
     scenario = load_scenario(HARDWARE, scenario_text=SHORT)
     with HilDryRun(scenario, *scene, planner=TOP_DOWN) as hil:
         assert hil.handles.perception is not None  # the hardware scenario is asynchronous
-        result = hil.run(max_sim_time=30.0)
+        # Real time: the perception process's start (imports) and a scan fit well within it.
+        result = hil.run(max_sim_time=60.0)
         renders = hil.camera.renders
     assert result.stop_reason == "ATTEMPT_LIMIT", result
     assert result.fault == "" and result.driver_faults == {"arm": "", "gripper": ""}

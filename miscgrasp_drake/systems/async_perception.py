@@ -83,14 +83,12 @@ _CHILD_DETECT: list = []
 
 
 def _child_setup(detect) -> None:
-    """Runs once in a worker process: keeps the (unpickled) detector for every job, and
-    lowers the process's priority, so that on a busy machine the scheduler serves the
-    drivers' loop first (a scan's result may come later; the tick must not)."""
-    import os
+    """Runs once in a worker process: keeps the (unpickled) detector for every job.
 
+    Its priority is left alone: a niced child starved on a saturated machine (no scan result
+    within 30 s of real time beside four busy processes on two cores), and the executive
+    waits for it. Give the drivers' process its own cores instead."""
     _CHILD_DETECT[:] = [detect]
-    if hasattr(os, "nice"):
-        os.nice(10)
 
 
 def _child_job(frames, job_args: dict) -> PerceptionResult:
