@@ -45,7 +45,7 @@ COLUMNS = ("network", "scenes", "train scenes", "steps", "seed", "held-out AP", 
 
 def parse_run(path: Path) -> tuple[str, str, int, int]:
     """(network, scenes label, steps, seed) from ``<network>_<scenes>_<steps>[_s<seed>]``."""
-    name, seed = path.name, 0
+    name, seed = path.name.removesuffix(".safetensors"), 0
     head, _, tail = name.rpartition("_")
     if tail.startswith("s") and tail[1:].isdigit():
         name, seed = head, int(tail[1:])

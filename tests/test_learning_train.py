@@ -162,6 +162,10 @@ def test_bad_checkpoints_are_refused(misc_run, tmp_path, capsys):
     torch.save({"format": FORMAT, "net_config": cfg.to_dict(),
                 "state_dict": result.net.state_dict()}, plain)
     assert load_network(plain).config == cfg
+    # A safetensors checkpoint under another name (a link, a copy) is read as one.
+    renamed = tmp_path / "release_copy"
+    renamed.write_bytes(src.read_bytes())
+    assert load_network(renamed).config == cfg
 
 
 def _resume_config(data, out):

@@ -109,11 +109,22 @@ def _resolve(path: str | Path) -> Path:
     return path
 
 
+def _looks_like_safetensors(path: Path) -> bool:
+    """A safetensors file whatever its name: an 8-byte header length, then a JSON object
+    (a link or a copy named without the suffix must not fall through to ``torch.load``)."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(9)
+    except OSError:
+        return False
+    return len(head) == 9 and head[8:9] == b"{" and 0 < int.from_bytes(head[:8], "little") < 1 << 30
+
+
 def read_checkpoint(path: str | Path) -> tuple[NetConfig, dict[str, Any], int,
                                                dict[str, torch.Tensor]]:
     """``(net_config, train_config, step, state_dict)`` of a checkpoint file or run dir."""
     path = _resolve(path)
-    if path.suffix == ".safetensors":
+    if path.suffix == ".safetensors" or _looks_like_safetensors(path):
         try:
             with safe_open(str(path), framework="pt", device="cpu") as f:
                 meta = f.metadata() or {}
