@@ -127,7 +127,8 @@ def main() -> int:
         f"Pile-Pile: seed {args.seed}, {args.rounds} rounds, checked detection at threshold "
         f"{args.threshold}, 95 % bootstrap over rounds. Reproduce: "
         "benchmarks/learning_curve.py --heldout " + args.heldout + " " +
-        " ".join(str(r) for r in args.runs) + " (rows of earlier calls are kept)"))
+        " ".join(str(r) for r in args.runs) + " (rows of earlier calls are kept, with the "
+        "held-out AP of the held-out files they were scored on)"))
     plot(rows, RESULTS / "learning_curve.png")
     return 0
 
