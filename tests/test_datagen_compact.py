@@ -98,3 +98,24 @@ def test_compact_rebuild_reproduces_the_volumes_and_merge_keeps_ids_once(small, 
         "".join(json.dumps(r) + "\n" for r in records).encode()))
     with pytest.raises(CompactDatasetError, match="different scenes"):
         merge([tmp_path / "c", bad], tmp_path / "m2")
+
+
+def test_generating_more_into_a_rebuilt_dataset_resumes_after_its_scenes(small, tmp_path):
+    """The README's workflow: rebuild the volumes from the compact form, then grow the set
+    with the same command. The rebuilt scenes must be kept, not generated again from 0 and
+    dropped by the merge (they have labels but no completion markers)."""
+    import dataclasses
+
+    config, out = small
+    export_compact(out, tmp_path / "c")
+    full = tmp_path / "full"
+    rebuild(tmp_path / "c", full, progress=False)
+    before = read_labels(full)
+    mtime = (full / "scenes" / "pile_000000.npz").stat().st_mtime_ns
+    run(dataclasses.replace(config, num_scenes=3), full)
+    after = read_labels(full)
+    ids = sorted({r["scene_id"] for r in after})
+    assert ids == ["pile_000000", "pile_000001", "pile_000002"]
+    kept = [r for r in after if r["scene_id"] != "pile_000002"]
+    assert len(kept) == len(before)  # every rebuilt label survived the merge
+    assert (full / "scenes" / "pile_000000.npz").stat().st_mtime_ns == mtime  # not redone

@@ -86,6 +86,43 @@ class DatasetWriter:
         for sub in (SCENES_DIR, "labels", "skipped", "."):  # temp files of a killed run
             for tmp in (self.root / sub).glob(".*.tmp"):
                 tmp.unlink(missing_ok=True)
+        self._adopt_merged_scenes()
+
+    def _adopt_merged_scenes(self) -> None:
+        """Gives every scene of ``grasps.csv`` that has its volume but no completion marker a
+        marker (its label rows): a folder rebuilt from the compact form (``miscgrasp dataset
+        rebuild``) holds merged labels only, and without markers a resumed run would start at
+        scene 0 again and its merge would drop every rebuilt label."""
+        path = self.root / GRASPS_FILE
+        if not path.is_file():
+            return
+        have = {p.stem for p in (self.root / "labels").glob("*.csv")}
+        with open(path, newline="") as f:
+            reader = csv.reader(f)
+            header = next(reader, None)
+            if not header or "scene_id" not in header:
+                return
+            col = header.index("scene_id")
+            groups: dict[str, list[list[str]]] = {}
+            for row in reader:
+                if row and row[col] not in have:
+                    groups.setdefault(row[col], []).append(row)
+        adopted = 0
+        for sid, rows in groups.items():
+            if not scene_path(self.root, sid, ".npz").is_file():
+                continue  # labels without a volume: not a finished scene of this folder
+
+            def write(f, rows=rows):
+                w = csv.writer(f, lineterminator="\n")
+                w.writerow(header)
+                w.writerows(rows)
+
+            atomic_write(self.root / "labels" / f"{sid}.csv", write)
+            adopted += 1
+        if adopted:
+            logger.info("%s: %d scenes of %s had no completion marker (a rebuilt dataset): "
+                        "adopted, a resumed run continues after them", self.root, adopted,
+                        GRASPS_FILE)
 
     # -- metadata --------------------------------------------------------------------------
     def _check_metadata(self) -> None:
