@@ -19,7 +19,9 @@ machine stay in it. Writes ``benchmarks/results/learning_curve.{md,csv,png}``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
+import fcntl
 import sys
 from pathlib import Path
 
@@ -92,6 +94,7 @@ def main() -> int:
     args = ap.parse_args()
     torch.set_num_threads(1)
     heldout = GraspDataset(args.heldout.split(","), split="all")
+    args.heldout_scenes = len(heldout)
     experiment = protocol_experiment("pile-pile")
     rows = []
     for run in args.runs:
@@ -113,6 +116,26 @@ def main() -> int:
                      "first-grasp SR": round(s.first_grasp_sr, 1), "rounds": len(logs),
                      "sr": s.sr})
         print(rows[-1], flush=True)
+    # Two scorings of different runs may finish together: the read-merge-write holds a lock
+    # so that neither drops the other's rows.
+    with _results_lock():
+        _merge_and_write(rows, args)
+    return 0
+
+
+@contextlib.contextmanager
+def _results_lock():
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    with open(RESULTS / ".learning_curve.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
+def _merge_and_write(rows: list[dict], args) -> None:
+    heldout_scenes = args.heldout_scenes
     scored = {_key(r) for r in rows}
     rows = [r for r in existing_rows() if _key(r) not in scored] + rows
     rows.sort(key=lambda r: (r["network"], int(r["steps"]), int(r["seed"] or 0),
@@ -123,14 +146,13 @@ def main() -> int:
         "they held when the run trained); train scenes: the run's training split (95 %, "
         "blank for runs older than the column); steps of 4 scenes × all their labels; "
         "seed: the training seed. first-grasp SR: rounds whose first grasp held (top-1). "
-        f"Held-out AP on {len(heldout)} scenes of another generator seed ({args.heldout}); "
+        f"Held-out AP on {heldout_scenes} scenes of another generator seed ({args.heldout}); "
         f"Pile-Pile: seed {args.seed}, {args.rounds} rounds, checked detection at threshold "
         f"{args.threshold}, 95 % bootstrap over rounds. Reproduce: "
         "benchmarks/learning_curve.py --heldout " + args.heldout + " " +
         " ".join(str(r) for r in args.runs) + " (rows of earlier calls are kept, with the "
         "held-out AP of the held-out files they were scored on)"))
     plot(rows, RESULTS / "learning_curve.png")
-    return 0
 
 
 def plot(rows: list[dict], path: Path) -> None:
