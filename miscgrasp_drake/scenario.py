@@ -32,6 +32,7 @@ from miscgrasp_drake.errors import InputValueError, UserError, check_grid, check
 from miscgrasp_drake.grasp_protocol import GraspProtocol
 from miscgrasp_drake.hardware.config import RealSenseDriver, RobotiqModbusDriver, Ur5RtdeDriver
 from miscgrasp_drake.learning.detection import DetectionOptions
+from miscgrasp_drake.realtime import check_priority
 
 
 class ScenarioError(UserError, ValueError):
@@ -298,6 +299,10 @@ def validate_scenario(scenario: "Scenario") -> None:
                               f"not {g.asynchronous.worker!r}")
     if g.asynchronous.latency is not None:
         rng("grasping.asynchronous.latency", g.asynchronous.latency, lo=0, lo_open=True)
+    for key, driver in scenario.model_drivers.items():
+        if isinstance(driver, Ur5RtdeDriver):
+            # At load, not at connect: a bad value must not wait for the cell to be reached.
+            check_priority(f"model_drivers.{key}.realtime_priority", driver.realtime_priority)
     lo, hi = 20.0, 235.0  # the 2F-85's range (N per pad)
     for key, driver in scenario.model_drivers.items():
         if isinstance(driver, SimGripperDriver):

@@ -87,6 +87,13 @@ class Ur5RtdeDriver:
     command_hold_timeout: float = 0.0
     # Robot-side watchdog (ur_rtde setWatchdog): the program stops if kicks arrive slower.
     rtde_watchdog_min_frequency: float = 10.0
+    # Real-time priority of the thread that runs the diagram (the drivers' ticks), as
+    # ur_rtde's rt_priority: 0 leaves the scheduling alone; 1-99 asks for SCHED_FIFO at that
+    # priority while the loop runs (miscgrasp_drake.realtime). On a loaded host a normal
+    # thread can wait 100+ ms for a core, past watchdog_timeout. Threads and processes it
+    # starts (the perception worker) run SCHED_OTHER. Needs CAP_SYS_NICE or an rtprio limit;
+    # refused, it warns once and runs at normal scheduling.
+    realtime_priority: int = 0
     # Pose of the controller base frame B in the world (for wrist-camera poses).
     X_WB: PoseConfig = field(default_factory=PoseConfig)
     # On a fault: latch, servoStop, then raise from the Drake event (stops the simulator).
@@ -121,6 +128,10 @@ class Ur5RtdeDriver:
             raise ValueError("workspace_lower/upper must be 3 values each with lower < upper")
         if not self.watchdog_timeout > 0:
             raise ValueError("watchdog_timeout must be positive")
+        if isinstance(self.realtime_priority, bool) or not isinstance(
+                self.realtime_priority, int) or not 0 <= self.realtime_priority <= 99:
+            raise ValueError(f"realtime_priority must be an integer in [0, 99] (0: normal "
+                             f"scheduling), got {self.realtime_priority!r}")
 
 
 @dataclass

@@ -87,7 +87,9 @@ def _child_setup(detect) -> None:
 
     Its priority is left alone: a niced child starved on a saturated machine (no scan result
     within 30 s of real time beside four busy processes on two cores), and the executive
-    waits for it. Give the drivers' process its own cores instead."""
+    waits for it. Give the drivers' process its own cores instead. Nor does it inherit the
+    diagram thread's real-time priority (``Ur5RtdeDriver.realtime_priority``): the worker
+    starts at SCHED_OTHER (``AsyncWorker``)."""
     _CHILD_DETECT[:] = [detect]
 
 
@@ -166,6 +168,10 @@ class AsyncPerception(LeafSystem):
             Open3D's fusion and the network hold for 100–300 ms at a time, so the drivers'
             ticks wait for it; a child process (``spawn``; ``detect`` must be picklable, e.g.
             ``GraspInference.detector``) does not. The child starts at the first scan.
+            Either runs at SCHED_OTHER when the diagram's thread runs SCHED_FIFO
+            (``Ur5RtdeDriver.realtime_priority``). A thread still holds the interpreter
+            lock against that loop: only the process worker met the 50 ms watchdog at
+            SCHED_FIFO on a loaded host (``benchmarks/results/tick_gaps.md``).
     """
 
     def __init__(self, *, num_cameras: int, workspace: Workspace,

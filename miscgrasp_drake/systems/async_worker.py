@@ -14,6 +14,11 @@ with the torch backend), so the drivers' tick waits too. A child process (``spaw
 own interpreter: the tick never waits for it. Its job function and arguments must be
 picklable; ``setup(*setup_args)`` runs once in the child first (e.g. to unpickle a network
 once, not with every job).
+
+Scheduling: a worker's jobs run at the normal policy (SCHED_OTHER) even when the diagram's
+thread runs at real-time priority (``miscgrasp_drake.realtime``): the worker thread and the
+child drop it before anything else (``drop_realtime_priority``), so a long job can neither
+starve the OS nor, in a thread, outrank the drivers' ticks it runs beside.
 """
 
 from __future__ import annotations
@@ -26,7 +31,17 @@ from collections import OrderedDict
 from collections.abc import Callable
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, ThreadPoolExecutor
 
+from miscgrasp_drake.realtime import drop_realtime_priority
+
 logger = logging.getLogger(__name__)
+
+
+def _process_initializer(setup: Callable | None, args: tuple) -> None:
+    # The child of a real-time parent: SCHED_RESET_ON_FORK already gave it SCHED_OTHER;
+    # this also covers a parent that set its policy without that flag.
+    drop_realtime_priority()
+    if setup is not None:
+        setup(*args)
 
 
 class AsyncWorker:
@@ -69,12 +84,12 @@ class AsyncWorker:
 
     def _start(self) -> Executor:
         if not self._process:
-            return ThreadPoolExecutor(max_workers=1, thread_name_prefix=self._name)
-        setup, args = self._setup
+            return ThreadPoolExecutor(max_workers=1, thread_name_prefix=self._name,
+                                      initializer=drop_realtime_priority)
         # spawn, not fork: the parent runs threads (drivers' pollers, Meshcat) that a fork
         # would copy mid-state.
         return ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=setup, initargs=args)
+                                   initializer=_process_initializer, initargs=self._setup)
 
     def warm_up(self) -> None:
         """Starts the worker now (a child process takes seconds to import its libraries):
