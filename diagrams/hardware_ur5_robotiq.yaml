@@ -45,6 +45,11 @@ model_drivers:
     frequency: 125.0
     max_joint_speed: 0.5
     watchdog_timeout: 0.05
+    # SCHED_FIFO for the thread that runs the diagram (80: ur_rtde's real-time example gives
+    # the application 80, its own receive/control threads 90/85): on a loaded host a normal thread waits 100+ ms for a core, past the watchdog
+    # (benchmarks/results/tick_gaps.md). Needs CAP_SYS_NICE or an rtprio limit (else one
+    # warning, normal scheduling); the perception worker stays at SCHED_OTHER.
+    realtime_priority: 80
     # The TCP checked against the workspace box is the fingertip (grasp frame + finger
     # depth: 0.10 + 0.04 m from the flange), and the box's floor is the table top (B = W,
     # the table at z = 0): a grasp's fingertips may reach the table, never pass it.

@@ -19,7 +19,9 @@ devices are stand-ins:
   joints, so the images move with the arm.
 
 The run is paced at real time (``target_realtime_rate`` 1): the watchdogs measure wall
-time. A device fault ends the round with a named reason after the arm is stopped
+time. With the arm's ``realtime_priority`` (1–99) the loop's thread runs SCHED_FIFO while the
+round runs, as on the cell (``miscgrasp_drake.realtime``; the perception worker and the
+stand-ins' threads stay at SCHED_OTHER). A device fault ends the round with a named reason after the arm is stopped
 (``servoStop``): ``ARM_FAULT``, ``GRIPPER_FAULT``, ``CAMERA_LOST``.
 """
 
@@ -42,6 +44,7 @@ from miscgrasp_drake.hardware.realsense_driver import Intrinsics, RealSenseTimeo
 from miscgrasp_drake.hardware.robotiq_emulator import RobotiqEmulator
 from miscgrasp_drake.hardware.robotiq_modbus import RobotiqError, RobotiqModbusClient
 from miscgrasp_drake.hardware.ur_rtde_driver import UrRtdeFaultError
+from miscgrasp_drake.realtime import policy_name, realtime_scheduling
 
 logger = logging.getLogger(__name__)
 
@@ -197,6 +200,7 @@ class HilResult:
     gripper_commands: list  # distinct rPR values the emulator was commanded, in order
     servo_stops: int
     scans: int
+    scheduling: str = ""  # the loop thread's policy while it ran, e.g. "SCHED_FIFO 80"
 
     @property
     def max_tick_gap(self) -> float:
@@ -270,19 +274,49 @@ class HilDryRun:
     def run(self, *, max_sim_time: float = 60.0, on_step=None, step: float = 0.1) -> HilResult:
         """Enables the drivers (the gripper activates) and runs the round until the executive
         stops, a device fault, or ``max_sim_time``; the arm is stopped at the end either way.
+        The arm driver's ``realtime_priority`` (1–99) runs the loop at SCHED_FIFO meanwhile
+        (refused by the OS: one warning, normal scheduling; ``HilResult.scheduling`` says).
 
         Args:
             on_step: called as ``on_step(self, t)`` between steps (tests inject faults).
         """
-        from miscgrasp_drake.systems.grasp_executive import Mode, StopReason
+        from miscgrasp_drake.systems.grasp_executive import StopReason
 
         executive = self.handles.executive
         context = self.simulator.get_mutable_context()
         exec_context = executive.GetMyContextFromRoot(context)
         self.gripper_driver.enable()  # activates: the jaws sweep
         self.arm_driver.enable()  # re-seeds the command from getActualQ
-        reason, fault = None, ""
+        arm = self._names[0]
+        # The loop's thread only, and only while the round runs (restored after it): the
+        # threads and the child started from it run SCHED_OTHER (miscgrasp_drake.realtime).
+        priority = self.scenario.model_drivers[arm].realtime_priority
         start = time.perf_counter()
+        with realtime_scheduling(priority, option=f"model_drivers.{arm}.realtime_priority"):
+            scheduling = policy_name()
+            reason, fault = self._advance(max_sim_time, on_step, step)
+        wall = time.perf_counter() - start
+        if reason is not None:
+            logger.error("dry run: %s (%s); arm stopped", reason, fault)
+        state = executive.state(exec_context)
+        if reason is None:
+            policy = state.policy.stop_reason
+            reason = "TIME_LIMIT" if policy is StopReason.RUNNING else policy.name
+        times = np.asarray(self.control.servo_times)
+        return HilResult(
+            attempts=[dict(a) for a in state.attempts_log], stop_reason=reason, fault=fault,
+            sim_time=context.get_time(), wall_time=wall, tick_gaps=np.diff(times),
+            driver_faults={"arm": self.arm_driver.fault, "gripper": self.gripper_driver.fault},
+            modbus_requests=self.emulator.requests, gripper_commands=list(self._commands),
+            servo_stops=self.control.servo_stops, scans=state.scans, scheduling=scheduling)
+
+    def _advance(self, max_sim_time: float, on_step, step: float) -> tuple[str | None, str]:
+        """The simulator loop of ``run``: (device fault reason or None, its message)."""
+        from miscgrasp_drake.systems.grasp_executive import Mode
+
+        executive = self.handles.executive
+        exec_context = executive.GetMyContextFromRoot(self.simulator.get_context())
+        reason, fault = None, ""
         try:
             self.simulator.Initialize()
             t = 0.0
@@ -301,20 +335,7 @@ class HilDryRun:
             reason, fault = CAMERA_LOST, str(e)
         finally:
             self._stop_arm()
-        wall = time.perf_counter() - start
-        if reason is not None:
-            logger.error("dry run: %s (%s); arm stopped", reason, fault)
-        state = executive.state(exec_context)
-        if reason is None:
-            policy = state.policy.stop_reason
-            reason = "TIME_LIMIT" if policy is StopReason.RUNNING else policy.name
-        times = np.asarray(self.control.servo_times)
-        return HilResult(
-            attempts=[dict(a) for a in state.attempts_log], stop_reason=reason, fault=fault,
-            sim_time=context.get_time(), wall_time=wall, tick_gaps=np.diff(times),
-            driver_faults={"arm": self.arm_driver.fault, "gripper": self.gripper_driver.fault},
-            modbus_requests=self.emulator.requests, gripper_commands=list(self._commands),
-            servo_stops=self.control.servo_stops, scans=state.scans)
+        return reason, fault
 
     def close(self) -> None:
         """Stops the arm, the gripper's poller, the perception worker and the emulator."""

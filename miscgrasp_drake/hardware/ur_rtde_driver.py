@@ -102,6 +102,11 @@ class Ur5RtdeDriverSystem(GatedDriver, LeafSystem):
     ``getActualQ``. The enable/fault state lives on this object, not in the Context, because
     it mirrors the one physical robot.
 
+    The ticks run in whatever thread advances the simulator; ``config.realtime_priority`` is
+    the SCHED_FIFO priority the loop should give that thread (the dry run applies it, with
+    ``miscgrasp_drake.realtime.realtime_scheduling``): on a loaded host a thread at normal
+    scheduling waited up to 111 ms for a core, past the 50 ms host watchdog.
+
     Args:
         config: driver settings (validated here).
         clients: the control/receive pair, e.g. from ``connect_ur_rtde``.
