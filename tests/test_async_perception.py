@@ -215,3 +215,26 @@ def test_a_worker_process_gives_the_thread_s_result_and_leaves_the_tick_free(vie
     np.testing.assert_allclose(results["thread"][1], results["process"][1])
     with pytest.raises(ValueError, match="worker must be"):
         AsyncPerception(num_cameras=1, workspace=WORKSPACE, detect=detect, worker="fork")
+
+
+def test_the_state_s_clones_share_its_read_only_frames_and_result(views):
+    """Drake clones every abstract state before each unrestricted update (125 Hz on the
+    cell): the scan's frames must not be deep-copied each time, nor changed through a port."""
+    import copy
+
+    depths, poses, info = views
+    dut = AsyncPerception(num_cameras=1, workspace=WORKSPACE, detect=SlowDetect(0.0),
+                          backend="torch", device="cpu", latency=0.2)
+    sim = Simulator(dut)
+    ctx = sim.get_mutable_context()
+    t = _scan(dut, sim, depths, poses, info)
+    sim.AdvanceTo(t + 0.3)
+    s = dut.state(ctx)
+    assert s.result is not None and len(s.frames) == 3
+    clone = ctx.Clone()
+    assert dut.state(clone) is s and copy.deepcopy(s) is s
+    assert not s.frames[0].depth.flags.writeable and not s.frames[0].X_WC.flags.writeable
+    tsdf = dut.GetOutputPort("tsdf").Eval(ctx)
+    with pytest.raises(ValueError, match="read-only"):
+        tsdf[0, 0, 0] = 1.0
+    dut.close()

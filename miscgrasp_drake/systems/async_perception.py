@@ -77,6 +77,20 @@ class PerceptionState:
     result_scan: int = 0  # the scan ``result`` belongs to
     last_command: int = IDLE
 
+    def __deepcopy__(self, memo) -> PerceptionState:
+        # Drake clones every abstract state of the diagram (``copy.deepcopy`` for a Python
+        # value) before each unrestricted update, 125 times a second: a scan's six depth
+        # frames and its result are ~8 MB, 1.2 ms a clone in the drivers' thread (measured
+        # here). The state is immutable (frozen, updated with ``dc.replace``, its arrays
+        # read-only), so a clone may share it.
+        return self
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    """``array`` made read-only (the state shares it between clones; see PerceptionState)."""
+    array.flags.writeable = False
+    return array
+
 
 #: The detector of this process when it is an ``AsyncPerception`` worker process.
 _CHILD_DETECT: list = []
@@ -153,7 +167,9 @@ class AsyncPerception(LeafSystem):
     scan it belongs to: 1 for the first RESET's, 0 before any result) and ``status`` =
     [scan, frames captured, job pending (0/1), scan of the result]. A job's exception is
     raised from the update that applies it (it stops the simulator; on hardware the drivers
-    then hold and their robot-side watchdogs stop the arm).
+    then hold and their robot-side watchdogs stop the arm). The state is immutable and its
+    arrays (frames, ``tsdf``, surface) are read-only: Drake's clones of it share them instead
+    of copying ~8 MB each tick; copy an output before changing it.
 
     Args:
         num_cameras: cameras captured at each INTEGRATE (≥ 1).
@@ -246,8 +262,8 @@ class AsyncPerception(LeafSystem):
             K = read_intrinsics("AsyncPerception", self._info[i], context,
                                 self._camera_infos[i] if self._camera_infos else None, i,
                                 self._depth_range, self._pixel_offset)
-            frames.append(Frame(np.array(image.data, np.float32, copy=True), K,
-                                self._pose[i].Eval(context).GetAsMatrix4()))
+            frames.append(Frame(_read_only(np.array(image.data, np.float32, copy=True)), K,
+                                _read_only(self._pose[i].Eval(context).GetAsMatrix4())))
         return tuple(frames)
 
     def _update(self, context, state) -> None:
@@ -281,7 +297,10 @@ class AsyncPerception(LeafSystem):
                 scan = changed.get("job_scan", s.job_scan)
                 detections = copy.copy(result.detections)
                 detections.scan = scan
-                result = dc.replace(result, detections=detections)
+                result = dc.replace(result, detections=detections,
+                                    tsdf=_read_only(result.tsdf),
+                                    points=_read_only(result.points),
+                                    normals=_read_only(result.normals))
                 logger.info("perception: scan %d fused in %.0f ms, job %.0f ms, applied "
                             "%.2f s after the request", scan, 1000 * result.fusion_time,
                             1000 * result.job_time, t - requested)
