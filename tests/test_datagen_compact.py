@@ -119,3 +119,11 @@ def test_generating_more_into_a_rebuilt_dataset_resumes_after_its_scenes(small, 
     kept = [r for r in after if r["scene_id"] != "pile_000002"]
     assert len(kept) == len(before)  # every rebuilt label survived the merge
     assert (full / "scenes" / "pile_000000.npz").stat().st_mtime_ns == mtime  # not redone
+    # The grown folder exports again: the rebuilt scenes' records as they were, plus the new.
+    grown = export_compact(full, tmp_path / "c2")
+    _, records, _ = read_compact(tmp_path / "c")
+    _, records2, rows2 = read_compact(tmp_path / "c2")
+    assert grown["scenes"] == 3 and records2[:2] == records and len(rows2) == len(after)
+    # A second rebuild into the grown folder keeps the labels of the scene it does not know.
+    rebuild(tmp_path / "c", full, progress=False)
+    assert len(read_labels(full)) == len(after)

@@ -38,14 +38,14 @@ versions:
   trimesh: 5.2.5
   scipy: 1.17.1
 counts:
-  scenes: 699
-  grasps: 51409
-  positives: 15332
-  power: 38883
-  pruned: 19631
-  trials: 52595
-  negatives: 36077
-  pinch: 12526
+  scenes: 702
+  grasps: 51649
+  positives: 15431
+  power: 39070
+  pruned: 19704
+  trials: 52900
+  negatives: 36218
+  pinch: 12579
 config:
   scene_type: pile
   object_sets:
@@ -99,4 +99,5 @@ config:
   objects_root: null
   merge_every_s: 30.0
   progress: false
+rebuilt_from: datasets/ap_pile
 compact_format_version: 1

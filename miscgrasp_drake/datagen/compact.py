@@ -69,6 +69,19 @@ def _scene_record(root: Path, scene_id: str) -> dict:
             "stats": {k: v for k, v in stats.items() if k not in ("index", "seed")}}
 
 
+def _write_description(out: Path, rec: dict) -> None:
+    """The scene's description and stats files, as the generator writes them (so that a
+    rebuilt folder exports again: grow it, then ``export_compact``), where missing."""
+    sid = rec["scene_id"]
+    files = {".json": lambda: json.dumps(rec["scene"]),
+             ".stats.json": lambda: json.dumps({"index": rec["index"], "seed": rec["seed"],
+                                                 **rec["stats"]})}
+    for suffix, text in files.items():
+        path = scene_path(out, sid, suffix)
+        if not path.is_file():
+            atomic_write(path, lambda f, t=text(): f.write(t))
+
+
 def _write_gz(path: Path, text: str) -> None:
     # mtime=0: the same content gives the same bytes (clean git diffs, reproducible files).
     atomic_write(path, lambda f: f.write(gzip.compress(text.encode(), 9, mtime=0)), mode="wb")
@@ -188,6 +201,7 @@ def rebuild(compact: str | Path, out: str | Path, *, objects_root: str | None = 
     rebuilt = existing = 0
     for rec in tqdm(records, desc=f"rebuild {Path(compact).name}", disable=not progress,
                     unit="scene"):
+        _write_description(out, rec)
         target = scene_path(out, rec["scene_id"], ".npz")
         if target.is_file():
             existing += 1
@@ -207,7 +221,12 @@ def rebuild(compact: str | Path, out: str | Path, *, objects_root: str | None = 
                 scene, assets, config.occupancy_points, ws.size, occ_rng)
         atomic_write(target, lambda f, a=arrays: np.savez_compressed(f, **a), mode="wb")
         rebuilt += 1
-    atomic_write(out / GRASPS_FILE, lambda f: f.write(rows_csv(rows, header=True)))
+    # A folder grown by generation after an earlier rebuild holds labels of scenes the
+    # compact set lacks: they stay (rewriting grasps.csv from the compact rows alone lost them).
+    ids = {r["scene_id"] for r in records}
+    grown = [r for r in read_labels(out) if r["scene_id"] not in ids] \
+        if (out / GRASPS_FILE).is_file() else []
+    atomic_write(out / GRASPS_FILE, lambda f: f.write(rows_csv(rows + grown, header=True)))
     m = {k: v for k, v in meta.items() if k != "compact_format_version"}
     m["rebuilt_from"] = str(compact)
     write_metadata(out, m)
