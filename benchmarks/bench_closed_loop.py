@@ -13,6 +13,7 @@ checked one) set explicitly; results in ``benchmarks/results/closed_loop.md``.
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from _closed_loop import round_rows
 from _results import write_table
@@ -36,20 +37,31 @@ def main() -> None:
     ap.add_argument("--objects", type=int, default=3)
     ap.add_argument("--modes", default=",".join(str(i) for i in range(len(MODES))),
                     help="indices of the variants to run (comma-separated)")
+    ap.add_argument("--checkpoint", default=None,
+                    help="another checkpoint than the scenario's (e.g. package://miscgrasp_models/"
+                         "checkpoints/miscgrasp_skip_40.safetensors); its table is "
+                         "closed_loop_<file stem>")
     args = ap.parse_args()
     chosen = [list(MODES)[int(i)] for i in args.modes.split(",")]
     rows = []
     for mode in chosen:
-        rows += round_rows(mode, MODES[mode], range(args.seeds), args.objects)
-    write_table("closed_loop", "Closed loop (UR5 + 2F-85 diagram): paper vs checked detection",
+        text = MODES[mode]
+        if args.checkpoint:
+            text = text.replace("grasping: {", f"grasping: {{checkpoint: '{args.checkpoint}', ", 1)
+        rows += round_rows(mode, text, range(args.seeds), args.objects)
+    stem = Path(args.checkpoint).stem if args.checkpoint else None
+    write_table(f"closed_loop_{stem}" if stem else "closed_loop",
+                "Closed loop (UR5 + 2F-85 diagram): paper vs checked detection",
                 rows, notes=(
-                    f"{args.seeds} seeds × {args.objects}-object procedural piles, the released "
-                    "VGN checkpoint, synchronous perception; the demo scenario with the "
+                    f"{args.seeds} seeds × {args.objects}-object procedural piles, "
+                    f"{'the checkpoint ' + args.checkpoint if stem else 'the released VGN checkpoint'}"
+                    ", synchronous perception; the demo scenario with the "
                     "observation and detection of the mode's name (paper: VGN's detection at "
                     "the checkpoint's calibrated threshold; checked: learning.detection"
                     ".DetectionOptions.checked() at quality threshold 0.4). SR = successes / attempts, DR = "
                     "objects removed by successful grasps / objects. Reproduce: "
-                    ".venv/bin/python benchmarks/bench_closed_loop.py"))
+                    ".venv/bin/python benchmarks/bench_closed_loop.py"
+                    + (f" --checkpoint {args.checkpoint} --modes {args.modes}" if stem else "")))
 
 
 if __name__ == "__main__":

@@ -5,6 +5,7 @@
 #   models/tools/make_release.sh data     # pile and packed scenes (antipodal proposals), one process each
 #   models/tools/make_release.sh train    # MISCGrasp and VGN side by side, 1 thread each: same data, same wall time
 #   models/tools/make_release.sh release  # float16 safetensors + calibrated threshold into models/checkpoints/
+#   models/tools/make_release.sh skip     # miscgrasp_skip_40 (eighth session): 500 + 3,000 steps at 4e-4, ~75 min a core
 #
 # Environment: SCENES (scene indices per type, 2500), MISC_STEPS / VGN_STEPS (steps that fit
 # the same wall time), DATA (data), RUNS (runs), MISCGRASP_OBJECTS_ROOT (../shared/objects:
@@ -52,7 +53,26 @@ case "${1:-}" in
       "$PY" models/tools/release_checkpoint.py "$RUNS/release_${m}_40" \
         "models/checkpoints/${m}_40.safetensors"
     done ;;
+  skip)
+    # The eighth session's miscgrasp_skip_40: the paper's skip-connection fusion, no contrast,
+    # the paper's 4e-4 peak (models/tools/train_paper_lr_40.yaml). As it was run: the step-500
+    # checkpoint of a 750-step schedule (the rest of that run is not used), then a fresh
+    # 3,000-step one-cycle schedule from those weights; threshold calibrated on held-out
+    # scenes of another generator seed (data/heldout_*, datasets/README.md).
+    mkdir -p "$RUNS"
+    skip() {  # $1 = run name, $2 = steps, $3... extra flags
+      n=$1; s=$2; shift 2
+      OMP_NUM_THREADS=1 "$PY" -m miscgrasp_drake.cli train --model miscgrasp-skip \
+        --data "$DATA/ap_pile,$DATA/ap_packed" --out "$RUNS/$n" \
+        --config models/tools/train_paper_lr_40.yaml --steps "$s" --num-threads 1 \
+        --no-progress "$@" >> "$RUNS/$n.log" 2>&1
+    }
+    skip release_skip_a 750
+    skip release_skip_b 3000 --init-weights "$RUNS/release_skip_a/checkpoints/step_00000500.safetensors"
+    "$PY" models/tools/release_checkpoint.py "$RUNS/release_skip_b" \
+      models/checkpoints/miscgrasp_skip_40.safetensors \
+      --calibrate-on "$DATA/heldout_pile,$DATA/heldout_packed" ;;
   *)
-    sed -n '2,12p' "$0"
+    sed -n '2,13p' "$0"
     exit 2 ;;
 esac
