@@ -19,9 +19,7 @@ machine stay in it. Writes ``benchmarks/results/learning_curve.{md,csv,png}``.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import csv
-import fcntl
 import sys
 from pathlib import Path
 
@@ -32,6 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _results import RESULTS, write_table  # noqa: E402
 from heldout_validation import average_precision  # noqa: E402
 
+from miscgrasp_drake.errors import RunLock  # noqa: E402
 from miscgrasp_drake.evaluation.clutter_removal import run_experiment  # noqa: E402
 from miscgrasp_drake.evaluation.experiments import protocol_experiment  # noqa: E402
 from miscgrasp_drake.evaluation.metrics import summarize  # noqa: E402
@@ -94,7 +93,6 @@ def main() -> int:
     args = ap.parse_args()
     torch.set_num_threads(1)
     heldout = GraspDataset(args.heldout.split(","), split="all")
-    args.heldout_scenes = len(heldout)
     experiment = protocol_experiment("pile-pile")
     rows = []
     for run in args.runs:
@@ -118,24 +116,12 @@ def main() -> int:
         print(rows[-1], flush=True)
     # Two scorings of different runs may finish together: the read-merge-write holds a lock
     # so that neither drops the other's rows.
-    with _results_lock():
-        _merge_and_write(rows, args)
+    with RunLock(RESULTS, wait=True):
+        _merge_and_write(rows, args, heldout_scenes=len(heldout))
     return 0
 
 
-@contextlib.contextmanager
-def _results_lock():
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    with open(RESULTS / ".learning_curve.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(lock, fcntl.LOCK_UN)
-
-
-def _merge_and_write(rows: list[dict], args) -> None:
-    heldout_scenes = args.heldout_scenes
+def _merge_and_write(rows: list[dict], args, *, heldout_scenes: int) -> None:
     scored = {_key(r) for r in rows}
     rows = [r for r in existing_rows() if _key(r) not in scored] + rows
     rows.sort(key=lambda r: (r["network"], int(r["steps"]), int(r["seed"] or 0),

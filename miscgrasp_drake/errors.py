@@ -310,11 +310,15 @@ class RunLock:
     ``flock`` locks belong to the open file: the kernel drops them when the process ends,
     however it ends (``kill -9`` included), so a killed run never leaves a stale lock.
 
+    ``wait=True`` waits for the holder instead (a short read-merge-write of a shared file,
+    e.g. ``benchmarks/learning_curve.py``'s table).
+
     Raises:
-        UserError: another live process holds the folder (its pid is named).
+        UserError: another live process holds the folder (its pid is named); not with
+            ``wait``.
     """
 
-    def __init__(self, folder: str | Path, what: str = "--out"):
+    def __init__(self, folder: str | Path, what: str = "--out", *, wait: bool = False):
         import fcntl
 
         self.folder = Path(folder)
@@ -322,7 +326,7 @@ class RunLock:
         path = self.folder / ".lock"
         self._fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
         try:
-            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(self._fd, fcntl.LOCK_EX if wait else fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             holder = os.read(self._fd, 64).decode(errors="replace").strip() or "?"
             os.close(self._fd)

@@ -72,14 +72,11 @@ def _scene_record(root: Path, scene_id: str) -> dict:
 def _write_description(out: Path, rec: dict) -> None:
     """The scene's description and stats files, as the generator writes them (so that a
     rebuilt folder exports again: grow it, then ``export_compact``), where missing."""
-    sid = rec["scene_id"]
-    files = {".json": lambda: json.dumps(rec["scene"]),
-             ".stats.json": lambda: json.dumps({"index": rec["index"], "seed": rec["seed"],
-                                                 **rec["stats"]})}
-    for suffix, text in files.items():
-        path = scene_path(out, sid, suffix)
+    stats = {"index": rec["index"], "seed": rec["seed"], **rec["stats"]}
+    for suffix, value in ((".json", rec["scene"]), (".stats.json", stats)):
+        path = scene_path(out, rec["scene_id"], suffix)
         if not path.is_file():
-            atomic_write(path, lambda f, t=text(): f.write(t))
+            atomic_write(path, lambda f, v=value: f.write(json.dumps(v)))
 
 
 def _write_gz(path: Path, text: str) -> None:

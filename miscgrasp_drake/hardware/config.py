@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw
 
+from miscgrasp_drake.realtime import check_priority
+
 #: servoJ argument ranges enforced by ur_rtde (HARDWARE_FACTS §1): out of range raises.
 SERVOJ_LOOKAHEAD_RANGE = (0.03, 0.2)
 SERVOJ_GAIN_RANGE = (100.0, 2000.0)
@@ -128,10 +130,7 @@ class Ur5RtdeDriver:
             raise ValueError("workspace_lower/upper must be 3 values each with lower < upper")
         if not self.watchdog_timeout > 0:
             raise ValueError("watchdog_timeout must be positive")
-        if isinstance(self.realtime_priority, bool) or not isinstance(
-                self.realtime_priority, int) or not 0 <= self.realtime_priority <= 99:
-            raise ValueError(f"realtime_priority must be an integer in [0, 99] (0: normal "
-                             f"scheduling), got {self.realtime_priority!r}")
+        check_priority("realtime_priority", self.realtime_priority)
 
 
 @dataclass
