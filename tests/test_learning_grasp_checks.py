@@ -200,3 +200,32 @@ def test_body_check_keeps_clear_grasps_and_drops_colliding_ones(grid):
     kept = drop_failing_grasps([good[0], colliding, good[1]], grid, WORKSPACE, body=True)
     assert kept == good
     assert colliding_grasps([colliding], grid, WORKSPACE, body=True).all()
+
+
+@pytest.mark.parametrize("keep", [1, 3])
+def test_checking_best_first_in_chunks_keeps_what_checking_all_keeps(grid, keep):
+    # Random qualities over the box scene, top-down orientations of random yaw: most
+    # candidates fail a check, so the survivors lie deep in the ranked list.
+    from miscgrasp_drake.learning.detection import DetectionOptions
+    from miscgrasp_drake.learning.inference import detect_gripper_grasps
+
+    rng = np.random.default_rng(0)
+    n = grid.shape[0]
+    quality = rng.uniform(0.0, 1.0, (n, n, n))
+    yaw = rng.uniform(0.0, np.pi, n ** 3)
+    quats = (Rotation.from_euler("z", yaw[:, None]) * Rotation.from_euler("x", np.pi)).as_quat()
+    rotation = quats.reshape(n, n, n, 4)
+    width = np.full((n, n, n), 0.08)
+    options = DetectionOptions.checked(turns=1)
+    args = (quality, rotation, width, grid, WORKSPACE)
+    every = detect_gripper_grasps(*args, threshold=0.05, truncation_voxels=4, options=options)
+    first = detect_gripper_grasps(*args, threshold=0.05, truncation_voxels=4,
+                                  options=options.replace(max_grasps=keep))
+    candidates = detect_gripper_grasps(*args, threshold=0.05, truncation_voxels=4)
+    # Few pass, from many candidates: the first chunk alone would not hold them.
+    assert len(candidates) > 10 * len(every) and len(every) >= keep
+    assert len(first) == keep
+    for a, b in zip(first, every[:keep], strict=True):
+        np.testing.assert_array_equal(a.position, b.position)
+        np.testing.assert_array_equal(a.rotation, b.rotation)
+        assert a.quality == b.quality

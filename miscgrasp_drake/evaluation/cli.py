@@ -71,7 +71,7 @@ def detection_options(args):
                                        "body_check") if getattr(args, name)}
     if args.yaw_select != "nearest":
         changes.update(refine_yaw=True, yaw_select=args.yaw_select)
-    for name in ("table_clearance", "turns", "band_dilation"):
+    for name in ("table_clearance", "turns", "band_dilation", "max_grasps"):
         if getattr(args, name) is not None:
             changes[name] = getattr(args, name)
     try:
@@ -221,6 +221,10 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--deepen", action="store_true",
                    help="move each grasp up to 2 cm further along its approach while it passes "
                         "the geometric checks (not in the paper)")
+    p.add_argument("--max-grasps", type=int_at_least(1), dest="max_grasps",
+                   help="return only the best N grasps that pass the checks, checked best "
+                        "first (the benchmark executes the best one, so 1 gives the same "
+                        "rounds as all at a fraction of the checks' time at low thresholds)")
     p.add_argument("--name", help="method label in outputs (default: network name)")
     p.add_argument("--device", default="cpu")
     p.add_argument("--rounds", type=int_at_least(1),

@@ -138,19 +138,32 @@ def detect_gripper_grasps(quality: np.ndarray, rotation: np.ndarray, width: np.n
         low = grasp_checks.below_table(grasps, table_z, o.table_clearance, gripper)
         return [g for g, b in zip(grasps, low, strict=True) if not b]
 
-    # The yaw and depth searches are the expensive checks: they see at most 4× what is kept.
-    def head(grasps: list[Grasp]) -> list[Grasp]:
-        return grasps[:4 * o.max_grasps] if o.max_grasps else grasps
+    def passing(grasps: list[Grasp]) -> list[Grasp]:
+        """The grasps that pass every check of ``o``, in their order (each grasp's fate is its
+        own: the checks never compare grasps)."""
+        if o.table_lift:
+            grasps = grasp_checks.lift_above_table(grasps, table_z, o.table_clearance, gripper)
+        grasps = above_table(grasps)
+        if o.deepen:
+            grasps = grasp_checks.deepen(grasps, tsdf, workspace, gripper, body=o.body_check)
+        if o.refine_yaw:
+            grasps = grasp_checks.refine_yaw(grasps, tsdf, workspace, gripper,
+                                             select=o.yaw_select, body=o.body_check)
+        elif o.geometric_check or o.body_check:
+            grasps = grasp_checks.drop_failing_grasps(grasps, tsdf, workspace, gripper,
+                                                      body=o.body_check)
+        return above_table(grasps)
 
-    if o.table_lift:
-        grasps = grasp_checks.lift_above_table(grasps, table_z, o.table_clearance, gripper)
-    grasps = above_table(grasps)
-    if o.deepen:
-        grasps = grasp_checks.deepen(head(grasps), tsdf, workspace, gripper, body=o.body_check)
-    if o.refine_yaw:
-        grasps = grasp_checks.refine_yaw(head(grasps), tsdf, workspace, gripper,
-                                         select=o.yaw_select, body=o.body_check)
-    elif o.geometric_check or o.body_check:
-        grasps = grasp_checks.drop_failing_grasps(grasps, tsdf, workspace, gripper,
-                                                  body=o.body_check)
-    return above_table(grasps)[:o.max_grasps]
+    if not o.max_grasps or not o.any_check:
+        return passing(grasps)[:o.max_grasps]
+    # The yaw and depth searches are the expensive checks: check best-first in chunks of 4×
+    # what is kept and stop once enough pass. The first max_grasps that pass are the ones
+    # checking every grasp would keep, at the cost of the chunks alone — a low threshold
+    # (hundreds of candidates) costs little more than a high one.
+    kept: list[Grasp] = []
+    step = 4 * o.max_grasps
+    for start in range(0, len(grasps), step):
+        kept += passing(grasps[start:start + step])
+        if len(kept) >= o.max_grasps:
+            break
+    return kept[:o.max_grasps]
