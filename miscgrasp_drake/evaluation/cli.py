@@ -8,6 +8,8 @@ Examples::
     miscgrasp evaluate --scene packed --objects vgn-packed-test --count 5 --planner top-down
     miscgrasp egad-classes --points 3 --workers 2        # writes benchmarks/results/egad_classes.*
     miscgrasp benchmark-tables --runs out/benchmark      # Markdown, CSV and PNG tables
+    miscgrasp threshold-sweep out/benchmark/pile-pile/misc-low   # SR/DR at every threshold
+    miscgrasp threshold-sweep out/tune/*/misc-low --choose --derive-into out/benchmark
 
 Runs go to ``OUT/<experiment>/<name>/`` and resume when that folder holds completed rounds.
 Protocols: ``paper`` (10 objects, six noise-free views; the default) and ``giga`` (5 objects,
@@ -150,6 +152,54 @@ def _tables(args) -> int:
     return 0
 
 
+def _threshold_sweep(args) -> int:
+    from miscgrasp_drake.evaluation.threshold_sweep import (
+        SWEEP_GRID,
+        attempt_outcomes,
+        choose_threshold,
+        derive_run,
+        run_threshold,
+        sweep_rows,
+    )
+
+    for d in args.runs:
+        check_input_dir("RUN", d)
+    grid = SWEEP_GRID
+    if args.thresholds:
+        try:
+            grid = tuple(float(t) for t in args.thresholds.split(","))
+        except ValueError:
+            raise UserError(f"--thresholds: a comma-separated list of numbers, got "
+                            f"{args.thresholds!r}") from None
+    for d in args.runs:
+        print(f"\n{d} (ran at threshold {run_threshold(d):g})\n")
+        print("| threshold | rounds | grasps | SR | DR | no-grasp ends % |")
+        print("|---|---|---|---|---|---|")
+        for r in sweep_rows(d, grid):
+            print(f"| {r['threshold']:.2f} | {r['rounds']} | {r['grasps']} | {r['SR']:.1f} "
+                  f"[{r['SR low']:.1f}, {r['SR high']:.1f}] | {r['DR']:.1f} "
+                  f"[{r['DR low']:.1f}, {r['DR high']:.1f}] | {r['no-grasp ends %']:.1f} |")
+    threshold = args.derive
+    if args.choose:
+        floor = max(run_threshold(d) for d in args.runs)
+        choice = choose_threshold(*attempt_outcomes(args.runs), floor=floor)
+        print(f"\nchosen threshold {choice['threshold']:.2f} ({choice['rule']}):")
+        for b in choice["bins"]:
+            print(f"  [{b['from']:.2f}, {b['to']:.2f}): {b['grasps']} grasps, "
+                  f"{b['success %']:.0f} % succeeded")
+        threshold = choice["threshold"] if threshold is None else threshold
+    if args.derive_into:
+        if threshold is None:
+            raise UserError("--derive-into needs --derive T or --choose")
+        for d in args.runs:
+            src = Path(d)
+            name = args.name or f"{src.name.removesuffix('-low')}@{threshold:.2f}"
+            out = derive_run(src, threshold, Path(args.derive_into) / src.parent.name / name,
+                             name=name)
+            print(f"wrote {out}")
+    return 0
+
+
 def register_cli(subparsers: argparse._SubParsersAction) -> None:
     """Add ``evaluate``, ``egad-classes`` and ``benchmark-tables`` to ``subparsers``."""
     p = subparsers.add_parser("evaluate", help="clutter-removal benchmark of a planner",
@@ -259,3 +309,20 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--classes", help="egad_classes.csv (default: in --out)")
     p.add_argument("--out", default=str(DEFAULT_OUT))
     p.set_defaults(func=_tables)
+
+    p = subparsers.add_parser(
+        "threshold-sweep", help="SR/DR at every detection threshold from one low-threshold run",
+        description="A round at threshold T is the first part of the same round at any lower "
+                    "threshold (evaluation.threshold_sweep): one run at a low threshold gives "
+                    "every threshold above it.")
+    p.add_argument("runs", nargs="+", metavar="RUN", help="`evaluate` run folders")
+    p.add_argument("--thresholds", help="comma-separated (default 0.05, 0.10, …, 0.95)")
+    p.add_argument("--choose", action="store_true",
+                   help="choose a threshold from the runs' grasps (tuning runs: never the "
+                        "benchmark you will report)")
+    p.add_argument("--derive", type=float_between(0, 1),
+                   help="the threshold to write runs at (default with --choose: the chosen)")
+    p.add_argument("--derive-into", dest="derive_into",
+                   help="write each run at that threshold as RUN_ROOT/EXPERIMENT/NAME")
+    p.add_argument("--name", help="method name of the derived runs (default RUN@T)")
+    p.set_defaults(func=_threshold_sweep)
