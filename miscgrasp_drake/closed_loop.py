@@ -131,7 +131,8 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
                            device=check_device("grasping.device", g.device))
     threshold = g.quality_threshold
     if threshold is None:
-        threshold, source = (checkpoint_threshold(net) if net is not None
+        threshold, source = (checkpoint_threshold(net, checks=g.detection.any_check)
+                             if net is not None
                              else (PAPER_THRESHOLD, "paper default"))
         logger.info("detection threshold %.2f: %s", threshold, source)
     X_WT, ws = workspace_in_world(scenario)

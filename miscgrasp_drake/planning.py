@@ -180,7 +180,8 @@ class NetworkPlanner:
         checkpoint: a checkpoint file or run directory (``learning.checkpoint``).
         device: torch device for inference.
         threshold: detection quality threshold; None: the checkpoint's calibrated one
-            (``checkpoint.checkpoint_threshold``), else the paper's 0.9.
+            (``checkpoint.checkpoint_threshold``; with checks in ``detection``, the one
+            calibrated on simulated rounds where the checkpoint has it), else the paper's 0.9.
         truncation_voxels: TSDF truncation for the observation (VGN 4, authors' code 8);
             None reads ``truncation_voxels`` from the checkpoint's training config, else 4.
         name: label in logs and tables (default: the checkpoint's network name).
@@ -225,7 +226,8 @@ class NetworkPlanner:
         if self.threshold is None:
             from miscgrasp_drake.learning.checkpoint import checkpoint_threshold
 
-            self.threshold, source = checkpoint_threshold(self.checkpoint)
+            self.threshold, source = checkpoint_threshold(self.checkpoint,
+                                                          checks=self.detection.any_check)
             logger.info("%s: detection threshold %.2f, %s", self.checkpoint, self.threshold,
                         source)
         if self.truncation_voxels is None:

@@ -150,7 +150,8 @@ class GraspingConfig:
     tsdf_backend: str = "open3d"
     truncation_voxels: float = 4.0
     # Detection threshold; None: the checkpoint's calibrated one (learning.checkpoint
-    # .checkpoint_threshold), else the paper's 0.9.
+    # .checkpoint_threshold: with checks in ``detection``, the one calibrated on simulated
+    # rounds where the checkpoint carries it), else the paper's 0.9.
     quality_threshold: float | None = None
     # How the network's volumes become grasps (learning.detection.DetectionOptions: the
     # geometric checks, the yaw refinement, the table clearance, test-time turns; the

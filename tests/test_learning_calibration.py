@@ -55,3 +55,29 @@ def test_checkpoint_threshold_reads_the_header_or_falls_back(tmp_path):
     with pytest.raises(CheckpointError, match="outside"):
         checkpoint_threshold(bad)
     assert torch.is_tensor(next(iter(tensors.values())))
+
+
+def test_checked_detection_uses_its_own_round_calibrated_threshold(tmp_path):
+    from miscgrasp_drake.learning.checkpoint import load_network, write_header_entry
+    from miscgrasp_drake.planning import network_planner
+    from miscgrasp_drake.learning.detection import DetectionOptions
+
+    net = build_network("vgn", resolution=16)
+    tensors = {k: v.contiguous() for k, v in net.state_dict().items()}
+    path = tmp_path / "release.safetensors"
+    save_file(tensors, str(path), metadata={
+        "format": FORMAT, "net_config": json.dumps(net.config.to_dict()), "train_config": "{}",
+        "step": "1", "detection_calibration": json.dumps({"threshold": 0.6, "method": "F0.5"})})
+    # Without a round calibration, checked detection falls back to the label-calibrated one.
+    assert checkpoint_threshold(path, checks=True)[0] == 0.6
+    write_header_entry(path, "checked_detection_calibration",
+                       {"threshold": 0.25, "method": "isotonic success on tuning rounds"})
+    assert checkpoint_threshold(path)[0] == 0.6
+    t, source = checkpoint_threshold(path, checks=True)
+    assert t == 0.25 and "checked" in source
+    assert checkpoint_threshold(load_network(path), checks=True)[0] == 0.25
+    # The weights are untouched by the header rewrite.
+    loaded = load_network(path).state_dict()
+    assert all(torch.equal(loaded[k], v) for k, v in tensors.items())
+    assert network_planner(path).threshold == 0.6
+    assert network_planner(path, detection=DetectionOptions.checked()).threshold == 0.25

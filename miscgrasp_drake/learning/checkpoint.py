@@ -160,12 +160,20 @@ def read_checkpoint(path: str | Path) -> tuple[NetConfig, dict[str, Any], int,
     return config, train_config, step, tensors
 
 
-def detection_calibration(path: str | Path) -> dict[str, Any] | None:
+#: Header keys of the two detection calibrations a release can carry: on labelled validation
+#: grasps (for VGN's detection) and on simulated rounds (for detection with the checks).
+CALIBRATION_KEYS = {False: "detection_calibration", True: "checked_detection_calibration"}
+
+
+def detection_calibration(path: str | Path, checks: bool = False) -> dict[str, Any] | None:
     """The detection threshold a released checkpoint carries, with how it was chosen.
 
-    ``{"threshold": t, "method": ..., ...}`` from the safetensors header's
-    ``detection_calibration`` (written by ``models/tools/release_checkpoint.py``), or None
-    for checkpoints without one (training checkpoints, older releases).
+    ``{"threshold": t, "method": ..., ...}`` from the safetensors header, or None for
+    checkpoints without one (training checkpoints, older releases). ``checks`` False: the
+    ``detection_calibration`` chosen on labelled validation grasps (``release_checkpoint.py``),
+    for VGN's detection; True: the ``checked_detection_calibration`` chosen on simulated
+    rounds of the training objects with the geometric checks on
+    (``record_checked_threshold.py``, ``evaluation.threshold_sweep``).
     """
     path = _resolve(path)
     if path.suffix != ".safetensors":
@@ -175,27 +183,52 @@ def detection_calibration(path: str | Path) -> dict[str, Any] | None:
             meta = f.metadata() or {}
     except (SafetensorError, OSError, ValueError) as e:
         raise CheckpointError(f"{path} is not a readable safetensors file: {e}") from e
-    if "detection_calibration" not in meta:
+    key = CALIBRATION_KEYS[bool(checks)]
+    if key not in meta:
         return None
     try:
-        cal = json.loads(meta["detection_calibration"])
+        cal = json.loads(meta[key])
         cal["threshold"] = float(cal["threshold"])
     except (KeyError, ValueError, TypeError) as e:
-        raise CheckpointError(f"{path}: malformed detection_calibration: {e}") from e
+        raise CheckpointError(f"{path}: malformed {key}: {e}") from e
     if not 0.0 < cal["threshold"] < 1.0:
         raise CheckpointError(f"{path}: detection threshold {cal['threshold']} outside (0, 1)")
     return cal
+
+
+def write_header_entry(path: str | Path, key: str, value: dict) -> Path:
+    """Rewrites a safetensors checkpoint with ``key`` set to ``value`` (JSON) in its header;
+    the tensors and every other entry stay as they are (atomic: a kill leaves the old file)."""
+    path = _resolve(path)
+    if path.suffix != ".safetensors":
+        raise CheckpointError(f"{path}: header entries live in .safetensors files only")
+    try:
+        with safe_open(str(path), framework="pt", device="cpu") as f:
+            meta = dict(f.metadata() or {})
+            tensors = {k: f.get_tensor(k) for k in f.keys()}
+    except (SafetensorError, OSError, ValueError) as e:
+        raise CheckpointError(f"{path} is not a readable safetensors file: {e}") from e
+    meta[key] = json.dumps(value)
+    atomic_write(path, lambda p: save_file(tensors, str(p), metadata=meta))
+    return path
 
 
 #: Detection threshold of checkpoints that carry none: the paper's and VGN's.
 PAPER_THRESHOLD = 0.9
 
 
-def checkpoint_threshold(path_or_net) -> tuple[float, str]:
+def checkpoint_threshold(path_or_net, checks: bool = False) -> tuple[float, str]:
     """(threshold, where it came from) for detection with a checkpoint path or a network
-    from ``load_network``."""
-    cal = (getattr(path_or_net, "detection_calibration", None)
-           if isinstance(path_or_net, torch.nn.Module) else detection_calibration(path_or_net))
+    from ``load_network``; ``checks``: detection with the geometric checks on, which uses
+    the round-calibrated threshold where the checkpoint carries one."""
+    def calibration(c: bool):
+        if isinstance(path_or_net, torch.nn.Module):
+            return (getattr(path_or_net, "detection_calibrations", None) or {}).get(c)
+        return detection_calibration(path_or_net, checks=c)
+
+    if checks and (cal := calibration(True)) is not None:
+        return cal["threshold"], f"calibrated for checked detection ({cal.get('method', '?')})"
+    cal = calibration(False)
     if cal is None:
         return PAPER_THRESHOLD, "paper default (the checkpoint carries no calibration)"
     return cal["threshold"], f"calibrated ({cal.get('method', 'unknown method')})"
@@ -221,8 +254,8 @@ def load_network(path: str | Path, device: str | torch.device = "cpu") -> GraspN
     config, _, _, tensors = read_checkpoint(path)
     net = build_network(config)
     load_state_checked(net, tensors, str(path))
-    # The calibrated detection threshold travels with the loaded network (None: none).
-    net.detection_calibration = detection_calibration(path)
+    # The calibrated detection thresholds travel with the loaded network (None: none).
+    net.detection_calibrations = {c: detection_calibration(path, checks=c) for c in (False, True)}
     return net.to(device).eval()
 
 
