@@ -59,8 +59,8 @@ def test_checkpoint_threshold_reads_the_header_or_falls_back(tmp_path):
 
 def test_checked_detection_uses_its_own_round_calibrated_threshold(tmp_path):
     from miscgrasp_drake.learning.checkpoint import load_network, write_header_entry
-    from miscgrasp_drake.planning import network_planner
     from miscgrasp_drake.learning.detection import DetectionOptions
+    from miscgrasp_drake.planning import network_planner
 
     net = build_network("vgn", resolution=16)
     tensors = {k: v.contiguous() for k, v in net.state_dict().items()}
