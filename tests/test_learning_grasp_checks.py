@@ -181,12 +181,19 @@ def test_low_grasps_are_lifted_along_their_approach_until_they_clear_the_table()
                    low.position + [0.0, 0.0, 0.02], 0.085, 1.0)  # needs 1.85 cm
     out = lift_above_table([level, low, too_low, tilted], 0.0, 0.005)
     assert out[0] is level and len(out) == 3
-    np.testing.assert_allclose(out[1].position, low.position + [0.0, 0.0, 0.009], atol=1e-9)
-    assert out[1].extras["table_lift"] == pytest.approx(0.009)
+    np.testing.assert_allclose(out[1].position, low.position + [0.0, 0.0, 0.009], atol=2e-6)
+    assert out[1].extras["table_lift"] == pytest.approx(0.009, abs=2e-6)
     np.testing.assert_allclose(out[1].rotation, low.rotation)
     lift = out[2].position - tilted.position
     np.testing.assert_allclose(lift / np.linalg.norm(lift), -tilted.rotation[:, 2], atol=1e-9)
-    assert not below_table(out, 0.0, 0.005 - 1e-9).any()
+    assert not below_table(out, 0.0, 0.005).any()
+    # Every lifted grasp clears the very check that follows it in detection (lifted exactly
+    # onto the clearance, rounding dropped about half of them).
+    for table_z in (0.0, 0.013):
+        many = [top_down((0.2, 0.2), table_z + z, yaw)
+                for z in np.linspace(d - 0.012, d + 0.005, 41) for yaw in (0.0, 0.3, 1.1)]
+        lifted = lift_above_table(many, table_z, 0.005)
+        assert len(lifted) == len(many) and not below_table(lifted, table_z, 0.005).any()
     # Horizontal approaches cannot rise by backing off: dropped.
     assert lift_above_table([side(0.0)], BOX.xyz[2] + 0.1, 0.0) == []
 

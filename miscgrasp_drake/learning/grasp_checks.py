@@ -305,6 +305,11 @@ def _lowest_finger_z(grasps: Sequence[Grasp], gripper: GripperSpec) -> np.ndarra
     return pts[:, :, 2].min(axis=1)
 
 
+#: How far past the table clearance ``lift_above_table`` lifts (m): far above rounding errors,
+#: far below anything the simulation or a robot resolves.
+LIFT_MARGIN = 1e-6
+
+
 def lift_above_table(grasps: Sequence[Grasp], table_z: float, clearance: float,
                      gripper: GripperSpec | None = None, max_lift: float = 0.02,
                      min_descent: float = 0.3) -> list[Grasp]:
@@ -321,10 +326,14 @@ def lift_above_table(grasps: Sequence[Grasp], table_z: float, clearance: float,
     """
     if len(grasps) == 0:
         return []
-    deficit = table_z + clearance - _lowest_finger_z(grasps, gripper or GripperSpec())
+    # Lifted to LIFT_MARGIN past the clearance: a grasp lifted exactly onto it lands a
+    # rounding error below as often as above, and ``below_table`` after the lift then
+    # dropped about half of the lifted grasps (measured: 14 of 30 kept).
+    lowest = _lowest_finger_z(grasps, gripper or GripperSpec())
+    deficit = table_z + clearance + LIFT_MARGIN - lowest
     out = []
     for g, d in zip(grasps, deficit, strict=True):
-        if d <= 0.0:
+        if d <= LIFT_MARGIN:  # clears the table already
             out.append(g)
             continue
         descent = -float(g.rotation[2, 2])  # approach z_G pointing down: positive
