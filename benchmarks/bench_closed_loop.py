@@ -29,6 +29,13 @@ DETECTION = {
 OBSERVATION = {"3 fixed cameras": "wrist_scan: null", "wrist scan (6 views)": "wrist_scan: {}"}
 MODES = {f"{o}, {d}": f"grasping: {{{ot}, {dt}}}"
          for o, ot in OBSERVATION.items() for d, dt in DETECTION.items()}
+# Appended so that the indices above keep naming what earlier results files say they ran:
+# the checked detection at the threshold the checkpoint carries for it (chosen on simulated
+# rounds of the training objects; models/tools/record_checked_threshold.py).
+MODES.update({f"{o}, checked detection (checkpoint's threshold)":
+              f"grasping: {{{ot}, quality_threshold: null, detection: {{refine_yaw: true, "
+              f"body_check: true, table_clearance: 0.005, table_lift: true, turns: 4}}}}"
+              for o, ot in OBSERVATION.items()})
 
 
 def main() -> None:
@@ -41,6 +48,7 @@ def main() -> None:
                     help="another checkpoint than the scenario's (e.g. package://miscgrasp_models/"
                          "checkpoints/miscgrasp_skip_40.safetensors); its table is "
                          "closed_loop_<file stem>")
+    ap.add_argument("--name", help="results table name (default closed_loop[_<file stem>])")
     args = ap.parse_args()
     chosen = [list(MODES)[int(i)] for i in args.modes.split(",")]
     rows = []
@@ -50,7 +58,7 @@ def main() -> None:
             text = text.replace("grasping: {", f"grasping: {{checkpoint: '{args.checkpoint}', ", 1)
         rows += round_rows(mode, text, range(args.seeds), args.objects)
     stem = Path(args.checkpoint).stem if args.checkpoint else None
-    write_table(f"closed_loop_{stem}" if stem else "closed_loop",
+    write_table(args.name or (f"closed_loop_{stem}" if stem else "closed_loop"),
                 "Closed loop (UR5 + 2F-85 diagram): paper vs checked detection",
                 rows, notes=(
                     f"{args.seeds} seeds × {args.objects}-object procedural piles, "
@@ -58,10 +66,13 @@ def main() -> None:
                     ", synchronous perception; the demo scenario with the "
                     "observation and detection of the mode's name (paper: VGN's detection at "
                     "the checkpoint's calibrated threshold; checked: learning.detection"
-                    ".DetectionOptions.checked() at quality threshold 0.4). SR = successes / attempts, DR = "
+                    ".DetectionOptions.checked() at quality threshold 0.4 or at the threshold the checkpoint "
+                    "carries for checked detection). SR = successes / attempts, DR = "
                     "objects removed by successful grasps / objects. Reproduce: "
                     ".venv/bin/python benchmarks/bench_closed_loop.py"
-                    + (f" --checkpoint {args.checkpoint} --modes {args.modes}" if stem else "")))
+                    + (f" --checkpoint {args.checkpoint}" if stem else "")
+                    + (f" --modes {args.modes}" if args.modes != ap.get_default("modes") else "")
+                    + (f" --name {args.name}" if args.name else "")))
 
 
 if __name__ == "__main__":
