@@ -35,10 +35,13 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
             break
         except FileExistsError:  # pragma: no cover - 32 random bits collided
             continue
+    usual = os.stat(tmp).st_mode & 0o777  # 0o666 less the umask
     try:
         yield tmp
         with open(tmp, "rb+") as f:
             os.fsync(f.fileno())
+        # A writer that recreates the file (safetensors does) leaves its own mode, 0o600.
+        os.chmod(tmp, usual)
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)

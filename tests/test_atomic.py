@@ -27,6 +27,12 @@ def test_writes_whole_files_and_leaves_no_temp(tmp_path):
     os.umask(umask)
     assert stat.S_IMODE(p.stat().st_mode) == 0o666 & ~umask
 
+    def recreate_private(tmp):  # as safetensors does: a new file of mode 0o600
+        tmp.unlink()
+        os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
+    atomic_write_path(p, recreate_private)
+    assert stat.S_IMODE(p.stat().st_mode) == 0o666 & ~umask
+
 
 def test_failure_keeps_the_old_file(tmp_path):
     p = tmp_path / "x.json"
