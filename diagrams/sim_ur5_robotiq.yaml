@@ -119,10 +119,12 @@ grasping:
   cameras: [scene_camera, left_camera, right_camera]
   tsdf_backend: open3d
   truncation_voxels: 4
-  # null: the threshold calibrated on the checkpoint's validation scenes, stored in its
-  # header (VGN 0.6, MISCGrasp 0.5; the paper's 0.9 is for networks trained at scale).
-  # 0.4 with the checked detection below: the checks drop what a lower threshold lets in.
-  quality_threshold: 0.4
+  # null: the threshold the checkpoint carries (learning.checkpoint.checkpoint_threshold).
+  # With the checked detection below that is its checked_detection_calibration, chosen on
+  # simulated rounds of the training objects (VGN 0.55, MISCGrasp-skip 0.15;
+  # models/tools/record_checked_threshold.py, benchmarks/results/threshold_sweep.md); with
+  # the paper's detection the one chosen on labelled validation grasps (VGN 0.6).
+  quality_threshold: null
   # How the network's volumes become grasps (learning.detection.DetectionOptions; every
   # field may be set here; all off is the paper's VGN detection). This is the project's
   # checked detection (DetectionOptions.checked(), not in the paper): the closing yaw turned

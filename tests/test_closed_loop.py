@@ -170,9 +170,9 @@ def test_released_checkpoint_removes_objects_in_the_closed_loop():
     scenario = load_scenario(SCENARIO)
     net = load_network(resolve_checkpoint(scenario.grasping.checkpoint),
                        device=scenario.grasping.device)
-    threshold = (scenario.grasping.quality_threshold
-                 if scenario.grasping.quality_threshold is not None
-                 else checkpoint_threshold(net)[0])
+    g = scenario.grasping
+    threshold = (g.quality_threshold if g.quality_threshold is not None
+                 else checkpoint_threshold(net, checks=g.detection.any_check)[0])
     results = []
     for seed in RELEASE_SEEDS:
         scene, assets = build_scene(load_object_set("procedural"),
