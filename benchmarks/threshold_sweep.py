@@ -54,17 +54,19 @@ def main(bench: Path, tune: Path, methods: list[str], heuristic: str) -> None:
         bins = ", ".join(f"[{b['from']:.1f}, {b['to']:.1f}) {b['success %']:.0f} % of "
                          f"{b['grasps']}" for b in choice["bins"])
         scenes = "; ".join(f"{d.parent.name}: {len(load_rounds(d))} rounds" for d in tuning)
-        notes.append(f"**{m}**: chosen threshold **{t_star:.2f}** from {len(q)} executed "
+        notes.append(f"**{m.removesuffix('-low')}**: chosen threshold **{t_star:.2f}** from {len(q)} executed "
                      f"grasps ({scenes}); success by quality: {bins}.")
         for d in _runs(bench, m):
             e = d.parent.name
             for r in sweep_rows(d, sorted({*GRID, t_star})):
-                rows.append({"experiment": e, "method": m, "threshold": r["threshold"],
+                rows.append({"experiment": e, "method": m.removesuffix("-low"),
+                             "threshold": r["threshold"],
                              "chosen": "◀" if abs(r["threshold"] - t_star) < 1e-9 else "",
                              "rounds": r["rounds"], "grasps": r["grasps"],
                              "SR": _fmt_rate(r, "SR"), "DR": _fmt_rate(r, "DR"),
                              "no-grasp ends %": round(r["no-grasp ends %"], 1)})
-                curves.setdefault(e, {}).setdefault(m, []).append((r, t_star))
+                curves.setdefault(e, {}).setdefault(m.removesuffix("-low"), []).append(
+                    (r, t_star))
     for e in EXPERIMENTS:
         h = bench / e / heuristic
         if h.is_dir() and e in curves:
