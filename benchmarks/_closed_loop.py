@@ -8,7 +8,7 @@ from miscgrasp_drake.closed_loop import resolve_checkpoint, run_declutter_round
 from miscgrasp_drake.learning.checkpoint import load_network
 from miscgrasp_drake.objects.registry import load_object_set
 from miscgrasp_drake.scenario import load_scenario
-from miscgrasp_drake.sim.scene_builders import SceneConfig, build_scene
+from miscgrasp_drake.sim.scene_builders import SceneConfig, build_scene_retrying
 
 SCENARIO = DIAGRAMS_DIR / "sim_ur5_robotiq.yaml"
 
@@ -23,8 +23,9 @@ def round_rows(mode: str, scenario_text: str, seeds: range, objects: int,
     rows = []
     totals = dict(objects=0, removed=0, successes=0, attempts=0, sim=0.0, wall=0.0, cleared=0)
     for seed in seeds:
-        scene, assets = build_scene(object_set, SceneConfig(scene_type="pile",
-                                                            fixed_count=objects), seed)
+        # A pile that does not settle is rebuilt from a derived seed (the demo's rule).
+        scene, assets, _ = build_scene_retrying(
+            object_set, SceneConfig(scene_type="pile", fixed_count=objects), seed)
         r = run_declutter_round(scenario, scene, assets, net=net, max_sim_time=120.0)
         print(mode, seed, r.removed, [a["outcome"] for a in r.attempts], r.stop_reason,
               flush=True)

@@ -433,7 +433,7 @@ def run_demo(scenario: Scenario, out_dir: Path, *, seed: int = 0, objects: int =
     chosen grasp (coloured by its outcome), and the same table beside it.
     """
     from miscgrasp_drake.objects.registry import load_object_set
-    from miscgrasp_drake.sim.scene_builders import SceneConfig, build_scene
+    from miscgrasp_drake.sim.scene_builders import SceneConfig, build_scene_retrying
     from miscgrasp_drake.viz.meshcat_systems import (
         frame_workspace,
         make_meshcat,
@@ -441,9 +441,11 @@ def run_demo(scenario: Scenario, out_dir: Path, *, seed: int = 0, objects: int =
     )
 
     resolve_checkpoint(scenario.grasping.checkpoint)  # fail before any work
-    scene, assets = build_scene(load_object_set(object_set),
-                                SceneConfig(scene_type="pile", fixed_count=objects), seed)
-    title = (f"pile of {len(scene.active_objects)} objects from '{object_set}' (seed {seed}): "
+    scene, assets, used = build_scene_retrying(
+        load_object_set(object_set), SceneConfig(scene_type="pile", fixed_count=objects), seed)
+    seed_text = f"seed {seed}" if used == seed else \
+        f"seed {seed}: it did not settle, derived seed {used}"
+    title = (f"pile of {len(scene.active_objects)} objects from '{object_set}' ({seed_text}): "
              + ", ".join(scene.objects[i].name for i in scene.active_objects))
     print(title)
     if meshcat is None:

@@ -85,6 +85,20 @@ def test_pile_of_ten_settles_in_workspace_and_is_deterministic(procedural):
     assert other.to_json() != scene.to_json()
 
 
+def test_a_pile_that_does_not_settle_is_rebuilt_from_a_derived_seed(procedural):
+    from miscgrasp_drake.seeds import derive_seed
+    from miscgrasp_drake.sim.scene_builders import SceneError, build_scene_retrying
+
+    # Seed 3 with five procedural objects diverges while settling (Drake's non-finite pose).
+    config = SceneConfig(scene_type="pile", fixed_count=5)
+    with pytest.raises(SceneError, match="seed 3"):
+        build_scene(procedural, config, seed=3)
+    scene, _, used = build_scene_retrying(procedural, config, 3)
+    assert used == derive_seed(3, 1) and scene.active_objects
+    with pytest.raises(SceneError, match="1 tries"):
+        build_scene_retrying(procedural, config, 3, retries=1)
+
+
 def test_scene_json_reloads_to_same_poses(procedural, tmp_path):
     scene, assets = build_scene(procedural, SceneConfig(scene_type="pile", fixed_count=4), seed=5)
     path = scene.save(tmp_path / "scene.json")

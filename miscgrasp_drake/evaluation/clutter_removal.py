@@ -52,7 +52,7 @@ from miscgrasp_drake.planning import (
 )
 from miscgrasp_drake.seeds import derive_seed
 from miscgrasp_drake.sim.scene import SceneDescription
-from miscgrasp_drake.sim.scene_builders import SceneError, build_scene
+from miscgrasp_drake.sim.scene_builders import SceneError, build_scene_retrying
 from miscgrasp_drake.sim.trial import TrialResult, execute_grasp
 
 logger = logging.getLogger(__name__)
@@ -333,18 +333,12 @@ def build_round_scene(experiment: ExperimentConfig, object_set: ObjectSet, scene
         entry = object_set.entries[round_index % len(object_set)]
         object_set = ObjectSet(object_set.name, (entry,), object_set.root, object_set.cache_dir)
     config = experiment.scene_config()
-    last = None
-    for k in range(experiment.scene_retries):
-        seed = scene_seed if k == 0 else round_seed(scene_seed, k)
-        try:
-            scene, assets = build_scene(object_set, config, seed,
-                                        scene_id=f"{experiment.name}-{round_index:05d}")
-            return scene, assets, seed
-        except SceneError as e:
-            logger.warning("round %d: %s; retrying with a derived seed", round_index, e)
-            last = e
-    raise SceneError(f"round {round_index}: no valid scene in {experiment.scene_retries} "
-                     f"seeds ({last})")
+    try:
+        return build_scene_retrying(object_set, config, scene_seed,
+                                    retries=experiment.scene_retries,
+                                    scene_id=f"{experiment.name}-{round_index:05d}")
+    except SceneError as e:
+        raise SceneError(f"round {round_index}: {e}") from None
 
 
 def run_round(planner, scene_seed: int, experiment: ExperimentConfig, *, round_index: int = 0,

@@ -124,6 +124,26 @@ def build_scene(object_set, config: SceneConfig, seed: int, *, scene_id: str = "
     return settled, assets
 
 
+def build_scene_retrying(object_set, config: SceneConfig, seed: int, *, retries: int = 5,
+                         scene_id: str = "") -> tuple[SceneDescription, list, int]:
+    """``build_scene``, retried with seeds derived from ``seed`` (``seeds.derive_seed(seed,
+    k)``, k = 1, 2, …) when the physics fails to settle a pile; returns (scene, assets, seed
+    used). The same seed gives the same scene, retries included; the benchmark's rounds and
+    the demo share this rule."""
+    from miscgrasp_drake.seeds import derive_seed
+
+    last = None
+    for k in range(max(1, retries)):
+        used = seed if k == 0 else derive_seed(seed, k)
+        try:
+            scene, assets = build_scene(object_set, config, used, scene_id=scene_id)
+            return scene, assets, used
+        except SceneError as e:
+            logger.warning("%s; retrying with a derived seed", e)
+            last = e
+    raise SceneError(f"no valid scene from seed {seed} in {retries} tries ({last})")
+
+
 def _half_height(asset, scale: float, R: RotationMatrix) -> float:
     """Half the vertical extent of the asset's bounding box after rotation R (approx.)."""
     ext = np.asarray(asset.extents) * scale / 2
