@@ -121,6 +121,14 @@ def test_untrained_network_planner_round_and_tables(objects_root, tmp_path):
     assert "202.9" in (out / "benchmark_egad_single.md").read_text()  # VGN (same data)
     assert np.isfinite(float((out / "benchmark_egad_single.csv").read_text().splitlines()[1]
                              .split(",")[-2]))
+    # A second method on the same rounds: the EGAD-Single table gains its paired difference.
+    twin = tmp_path / "runs" / exp.name / "vgn-twin"
+    twin.mkdir()
+    (twin / "run.json").write_text(json.dumps({"planner": "vgn-twin"}))
+    logs[0].save(round_path(twin, 0))
+    write_tables(tmp_path / "runs", out, classes_csv=classes, pairs=[("vgn", "vgn-twin")])
+    egad = (out / "benchmark_egad_single.md").read_text()
+    assert "| EGAD-Single | vgn − vgn-twin | 1 |" in egad and "0.0 [0.0, 0.0]" in egad
 
 
 @pytest.mark.slow

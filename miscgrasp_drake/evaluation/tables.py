@@ -318,18 +318,7 @@ def _multi_markdown(title: str, rows, experiments, pairs, oracle, protocol_note:
                     + [_cell(r, f"{e} {k}") for e in experiments for k in ("SR", "DR")]
                     + [" / ".join(ns)])
     lines = [f"# {title}", "", protocol_note, ""] + _md_table(header, body) + ["", NOTES, ""]
-    if pairs:
-        lines += ["## Paired differences (A − B, same scenes and seeds)", "",
-                  "Percentage points; both planners ran the same rounds (same scene seeds), "
-                  "so each bootstrap resample draws one set of rounds for both (paired "
-                  f"{BOOTSTRAP_METHOD}). An interval that excludes 0 is a difference these "
-                  "rounds resolve.", ""]
-        lines += _md_table(["experiment", "A − B", "rounds", "SR diff", "DR diff"], [
-            [TITLES.get(p["experiment"], p["experiment"]), f"{p['a']} − {p['b']}",
-             str(p["rounds"]),
-             Interval(p["SR diff"], p["SR diff low"], p["SR diff high"], 0).format(),
-             Interval(p["DR diff"], p["DR diff low"], p["DR diff high"], 0).format()]
-            for p in pairs]) + [""]
+    lines += _paired_markdown(pairs)
     if oracle:
         lines += ["## The harness's ceiling (oracle)", "",
                   "The oracle samples data generation's candidates (VGN points × 6 yaws and "
@@ -370,6 +359,23 @@ PROTOCOL_NOTES = {
             "noise-free views with polar angle ≤ π/4 (MODEL_CARD.md): a π/3 side view with "
             "noise is outside their training distribution.",
 }
+
+
+def _paired_markdown(pairs: list[dict]) -> list[str]:
+    """The paired-differences section of a table (nothing without pairs)."""
+    if not pairs:
+        return []
+    lines = ["## Paired differences (A − B, same scenes and seeds)", "",
+             "Percentage points; both planners ran the same rounds (same scene seeds), "
+             "so each bootstrap resample draws one set of rounds for both (paired "
+             f"{BOOTSTRAP_METHOD}). An interval that excludes 0 is a difference these "
+             "rounds resolve.", ""]
+    return lines + _md_table(["experiment", "A − B", "rounds", "SR diff", "DR diff"], [
+        [TITLES.get(p["experiment"], p["experiment"]), f"{p['a']} − {p['b']}",
+         str(p["rounds"]),
+         Interval(p["SR diff"], p["SR diff low"], p["SR diff high"], 0).format(),
+         Interval(p["DR diff"], p["DR diff low"], p["DR diff high"], 0).format()]
+        for p in pairs]) + [""]
 
 
 def write_tables(run_root: str | Path, out_dir: str | Path = DEFAULT_OUT, *,
@@ -421,7 +427,7 @@ def write_tables(run_root: str | Path, out_dir: str | Path = DEFAULT_OUT, *,
                 "", NOTES + f" Classes and weights: `{classes_csv.name}` (score out of 300, "
                 "100 per class); the score's interval resamples each class's objects and "
                 "renormalises their weights, the overall one sums the classes' resamples.",
-                ""])
+                ""] + _paired_markdown(paired_rows(runs, ("egad-single",), pairs)))
             (out / "benchmark_egad_single.md").write_text(md)
             _write_csv(out / "benchmark_egad_single.csv", rows)
             written += [out / "benchmark_egad_single.md", out / "benchmark_egad_single.csv"]
