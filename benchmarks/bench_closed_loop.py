@@ -5,7 +5,7 @@ and with the project's checked detection, on the same seeds: objects removed by 
 
 The issue's targets: ``make demo`` (seed 0, 3 objects) removes ≥ 2 objects by grasps, and
 seeds 0–7 remove objects by grasps in ≥ 7 of 8 rounds. Each variant is the demo scenario
-(``diagrams/sim_ur5_robotiq.yaml``: the released VGN, synchronous perception) with its
+(``diagrams/sim_ur5_robotiq.yaml``: its checkpoint, synchronous perception) with its
 observation (three fixed cameras or the wrist scan) and detection (the paper's or the
 checked one) set explicitly; results in ``benchmarks/results/closed_loop.md``.
 """
@@ -62,7 +62,7 @@ def main() -> None:
                 "Closed loop (UR5 + 2F-85 diagram): paper vs checked detection",
                 rows, notes=(
                     f"{args.seeds} seeds × {args.objects}-object procedural piles, "
-                    f"{'the checkpoint ' + args.checkpoint if stem else 'the released VGN checkpoint'}"
+                    f"{'the checkpoint ' + args.checkpoint if stem else 'the scenario checkpoint'}"
                     ", synchronous perception; the demo scenario with the "
                     "observation and detection of the mode's name (paper: VGN's detection at "
                     "the checkpoint's calibrated threshold; checked: learning.detection"

@@ -110,29 +110,32 @@ workspace:
   size: 0.4
   resolution: 40
 grasping:
-  # The released VGN checkpoint: at CPU scale it grasps best of the two releases (the
-  # MISCGrasp release got a fifth of its steps in the same wall time and its rotation head is
-  # still near a constant; models/checkpoints/MODEL_CARD.md). The paper's network is one
-  # line away: package://miscgrasp_models/checkpoints/miscgrasp_40.safetensors
-  checkpoint: package://miscgrasp_models/checkpoints/vgn_40.safetensors
+  # MISCGrasp with the paper's skip-connection fusion (the fourth release): the learned
+  # planner that beats the heuristic and VGN on all four benchmark experiments, and in this
+  # arm's loop removed objects in 8 of 8 rounds on 3-object piles and 7 of 8 on the demo's
+  # own 5-object piles (seeds 0-7; VGN 6 of 8 there; benchmarks/results/
+  # closed_loop_demo_scenes_*.md). On the demo's seed-0 round it drops both grasps (a ring
+  # held by its rim); VGN removes 2 of 3 there, one line away:
+  # package://miscgrasp_models/checkpoints/vgn_40.safetensors
+  checkpoint: package://miscgrasp_models/checkpoints/miscgrasp_skip_40.safetensors
   device: cpu
   cameras: [scene_camera, left_camera, right_camera]
   tsdf_backend: open3d
   truncation_voxels: 4
   # null: the threshold the checkpoint carries (learning.checkpoint.checkpoint_threshold).
   # With the checked detection below that is its checked_detection_calibration, chosen on
-  # simulated rounds of the training objects (VGN 0.55, MISCGrasp-skip 0.15;
+  # simulated rounds of the training objects (MISCGrasp-skip 0.15, VGN 0.55;
   # models/tools/record_checked_threshold.py, benchmarks/results/threshold_sweep.md); with
-  # the paper's detection the one chosen on labelled validation grasps (VGN 0.6).
+  # the paper's detection the one chosen on labelled validation grasps (0.5, VGN 0.6).
   quality_threshold: null
   # How the network's volumes become grasps (learning.detection.DetectionOptions; every
   # field may be set here; all off is the paper's VGN detection). This is the project's
   # checked detection (DetectionOptions.checked(), not in the paper): the closing yaw turned
   # to the nearest that passes the TSDF checks, the whole gripper swept from the pre-grasp
   # against the TSDF, grasps lifted clear of the table by 5 mm, the quality averaged over
-  # four turns of the grid. With the wrist scan below it removed objects in 8 of 8 rounds
-  # (seeds 0-7, 13 of 20 objects) where the paper's detection with the fixed cameras did in
-  # 4 (benchmarks/results/closed_loop.md).
+  # four turns of the grid. With the wrist scan below and this checkpoint it removed objects
+  # in 8 of 8 rounds (seeds 0-7, 3-object piles, 13 of 20 objects;
+  # benchmarks/results/closed_loop_miscgrasp_skip_40_calibrated.md).
   detection:
     refine_yaw: true
     body_check: true

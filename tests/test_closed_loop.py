@@ -154,9 +154,10 @@ def test_a_diverging_simulation_ends_the_round_with_a_named_reason(monkeypatch):
 
 #: Seeds of the released checkpoint's closed-loop check, and how many of those rounds must
 #: remove an object by a grasp. A bar that a working checkpoint and detection clear by a
-#: margin (the shipped scenario, wrist scan and checked detection with the December 2026 VGN
-#: release, did in 6 of these 6 and 8 of 8 seeds 0-7; the same checkpoint with the paper's
-#: detection and the fixed cameras in 3 of 6), not a tuned figure of one checkpoint.
+#: margin (the shipped scenario, wrist scan and checked detection: with miscgrasp_skip_40 at
+#: its threshold 6 of these 6 and 8 of 8 seeds 0-7; with the VGN release 4 of 6 at 0.4 and
+#: 3 of 6 at its own 0.55; VGN with the paper's detection and the fixed cameras 3 of 6),
+#: not a tuned figure of one checkpoint.
 RELEASE_SEEDS = range(6)
 RELEASE_MIN_ROUNDS = 4
 
