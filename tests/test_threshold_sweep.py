@@ -80,21 +80,20 @@ def test_a_run_cannot_be_read_below_its_own_threshold(tmp_path):
     assert r.planner == "net@0.50" and len(r.attempts) == 1 and r.end_reason == "no_grasp"
 
 
-def test_truncated_low_threshold_rounds_are_the_rounds_run_at_the_higher_threshold(
-        objects_root, tmp_path):
+def test_truncated_low_threshold_rounds_are_the_rounds_run_at_the_higher_threshold(tmp_path):
     # The premise of the sweep, on the real benchmark: same scenes, same network, two
     # thresholds. The higher one is set between executed qualities so that rounds are cut.
     from miscgrasp_drake.evaluation.planners import network_planner
     from miscgrasp_drake.learning.detection import DetectionOptions
 
-    exp = custom_experiment("pile", "vgn-pile-test", count=4, scale="vgn-pile", rounds=2,
+    # The embedded procedural set: runs on a fresh clone, without the shared object sets.
+    exp = custom_experiment("pile", "procedural", count=4, scale="paper", rounds=2,
                             max_attempts=4, settle_time=0.3)
     detection = DetectionOptions.checked(turns=1, max_grasps=1)
 
     def run(threshold, name):
         planner = network_planner(VGN_CHECKPOINT, threshold=threshold, detection=detection)
-        return run_experiment(planner, exp, tmp_path / name, seed=5, objects_root=objects_root,
-                              progress=False)
+        return run_experiment(planner, exp, tmp_path / name, seed=5, progress=False)
 
     low = run(0.05, "low")
     qualities = sorted(a.quality for r in low for a in r.attempts)
