@@ -28,7 +28,7 @@ csv_columns:
 scene_type: pile
 seed: 1
 created: '2026-12-16T15:12:13'
-updated: '2026-12-16T23:36:19'
+updated: '2026-12-17T23:10:31'
 versions:
   miscgrasp_drake: 0.1.0
   drake: 1.51.1
@@ -38,14 +38,14 @@ versions:
   trimesh: 5.2.5
   scipy: 1.17.1
 counts:
-  scenes: 702
-  grasps: 51649
-  positives: 15431
-  power: 39070
-  pruned: 19704
-  trials: 52900
-  negatives: 36218
-  pinch: 12579
+  scenes: 909
+  grasps: 66731
+  positives: 20076
+  power: 50272
+  pruned: 25338
+  trials: 68753
+  negatives: 46655
+  pinch: 16459
 config:
   scene_type: pile
   object_sets:
@@ -56,7 +56,7 @@ config:
   min_objects: 2
   max_objects: 12
   settle_time: 1.5
-  num_scenes: 2500
+  num_scenes: 1000
   seed: 1
   workspace_size: 0.4
   resolution: 40
@@ -94,10 +94,9 @@ config:
   pinch_width_fraction: 0.5
   occupancy_points: 10000
   save_depth: true
-  workers: 1
+  workers: 2
   ray_address: null
   objects_root: null
   merge_every_s: 30.0
   progress: false
-rebuilt_from: datasets/ap_pile
 compact_format_version: 1
