@@ -25,8 +25,7 @@ from miscgrasp_drake.evaluation.clutter_removal import load_rounds
 from miscgrasp_drake.evaluation.metrics import summarize
 from miscgrasp_drake.evaluation.threshold_sweep import (
     attempt_outcomes,
-    choose_threshold,
-    run_threshold,
+    choose_from_runs,
     sweep_rows,
 )
 
@@ -48,8 +47,8 @@ def main(bench: Path, tune: Path, methods: list[str], heuristic: str) -> None:
         tuning = _runs(tune, m)
         if not tuning:
             raise SystemExit(f"no tuning runs of {m} under {tune}")
-        q, y = attempt_outcomes(tuning)
-        choice = choose_threshold(q, y, floor=max(run_threshold(d) for d in tuning))
+        q, _ = attempt_outcomes(tuning)
+        choice = choose_from_runs(tuning)
         t_star = choice["threshold"]
         bins = ", ".join(f"[{b['from']:.1f}, {b['to']:.1f}) {b['success %']:.0f} % of "
                          f"{b['grasps']}" for b in choice["bins"])

@@ -155,8 +155,7 @@ def _tables(args) -> int:
 def _threshold_sweep(args) -> int:
     from miscgrasp_drake.evaluation.threshold_sweep import (
         SWEEP_GRID,
-        attempt_outcomes,
-        choose_threshold,
+        choose_from_runs,
         derive_run,
         run_threshold,
         sweep_rows,
@@ -181,8 +180,7 @@ def _threshold_sweep(args) -> int:
                   f"[{r['DR low']:.1f}, {r['DR high']:.1f}] | {r['no-grasp ends %']:.1f} |")
     threshold = args.derive
     if args.choose:
-        floor = max(run_threshold(d) for d in args.runs)
-        choice = choose_threshold(*attempt_outcomes(args.runs), floor=floor)
+        choice = choose_from_runs(args.runs)
         print(f"\nchosen threshold {choice['threshold']:.2f} ({choice['rule']}):")
         for b in choice["bins"]:
             print(f"  [{b['from']:.2f}, {b['to']:.2f}): {b['grasps']} grasps, "

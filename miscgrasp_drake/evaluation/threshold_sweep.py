@@ -166,6 +166,13 @@ def choose_threshold(qualities: np.ndarray, successes: np.ndarray, *,
                     "in quality, is < 50 %"}
 
 
+def choose_from_runs(run_dirs: Sequence[str | Path], **kwargs) -> dict:
+    """``choose_threshold`` on the executed grasps of tuning runs, floored at the highest
+    threshold any of them ran at (nothing below it was observed)."""
+    return choose_threshold(*attempt_outcomes(run_dirs),
+                            floor=max(run_threshold(d) for d in run_dirs), **kwargs)
+
+
 def derive_run(run_dir: str | Path, threshold: float, out_dir: str | Path,
                name: str | None = None) -> Path:
     """Writes the run at ``threshold`` read from ``run_dir`` as a run folder of its own (for

@@ -24,7 +24,7 @@ from miscgrasp_drake.errors import UserError
 from miscgrasp_drake.evaluation.clutter_removal import load_rounds
 from miscgrasp_drake.evaluation.threshold_sweep import (
     attempt_outcomes,
-    choose_threshold,
+    choose_from_runs,
     run_threshold,
 )
 from miscgrasp_drake.learning.checkpoint import CALIBRATION_KEYS, write_header_entry
@@ -49,7 +49,7 @@ def main(checkpoint: str, runs: list[str]) -> dict:
     dirs = [Path(r) for r in runs]
     summaries = [_run_summary(d, ckpt) for d in dirs]
     q, y = attempt_outcomes(dirs)
-    choice = choose_threshold(q, y, floor=max(s["threshold_run"] for s in summaries))
+    choice = choose_from_runs(dirs)
     value = {"threshold": choice["threshold"], "method": choice["rule"],
              "grasps": int(len(q)), "successes": int(y.sum()), "bins": choice["bins"],
              "tuning_runs": summaries}
