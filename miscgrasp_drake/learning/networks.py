@@ -37,6 +37,11 @@ NETWORKS: dict[str, RegistryEntry] = dict([
            contrast="intra-scene"),
     _entry("miscgrasp-skip", "no contrast / skip connections", contrast="none", fusion="skip"),
     _entry("miscgrasp-no-contrast", "no contrast / ours", contrast="none"),
+    # Not paper rows: the released skip-connection network with each contrast term back on,
+    # so that the contrast ablation runs on the architecture users get (model card).
+    _entry("miscgrasp-skip-contrast", "contrast ours / skip connections", fusion="skip"),
+    _entry("miscgrasp-skip-infonce", "contrast w/ negative samples (InfoNCE) / skip connections",
+           contrast="infonce", fusion="skip"),
     _entry("miscgrasp-no-et", "no contrast / ours w/o ET", contrast="none", use_et=False),
     _entry("miscgrasp-no-it", "no contrast / ours w/o IT", contrast="none", use_it=False),
     _entry("miscgrasp-no-it-et", "no contrast / neither IT nor ET", contrast="none",
