@@ -74,7 +74,7 @@ def existing_rows() -> list[dict]:
         r.setdefault("seed", "0")
         for c in COLUMNS:
             r.setdefault(c, "")
-        r["sr"] = float(r["Pile-Pile SR"].split()[0])
+        r["sr"] = float(r["Pile-Pile SR"].split()[0]) if r["Pile-Pile SR"] else float("nan")
     return rows
 
 
@@ -86,7 +86,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("runs", nargs="+", type=Path, help="run directories <net>_<scenes>_<steps>")
     ap.add_argument("--heldout", required=True, help="held-out dataset dirs, comma-separated")
-    ap.add_argument("--rounds", type=int, default=30)
+    ap.add_argument("--rounds", type=int, default=30,
+                    help="Pile-Pile rounds per run (0: held-out AP only)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--threshold", type=float, default=0.4)
     ap.add_argument("--bench-out", type=Path, default=Path("out/learning_curve"))
@@ -100,19 +101,23 @@ def main() -> int:
         net = load_network(run).eval()
         q, y = validation_scores(net, heldout)
         ap_ = average_precision(np.asarray(q, float), np.asarray(y, bool))
-        planner = NetworkPlanner.from_network(net, threshold=args.threshold,
-                                              truncation_voxels=4.0,
-                                              detection=DetectionOptions.checked())
-        planner.name = run.name
-        logs = run_experiment(planner, experiment, args.bench_out / run.name, seed=args.seed,
-                              rounds=args.rounds, progress=False)
-        s = summarize(logs)
-        rows.append({"network": net_name, "scenes": scenes, "train scenes": train_scenes(run),
-                     "steps": steps, "seed": seed, "held-out AP": round(ap_, 3),
-                     "Pile-Pile SR": s.sr_interval.format(),
-                     "Pile-Pile DR": s.dr_interval.format(),
-                     "first-grasp SR": round(s.first_grasp_sr, 1), "rounds": len(logs),
-                     "sr": s.sr})
+        row = {"network": net_name, "scenes": scenes, "train scenes": train_scenes(run),
+               "steps": steps, "seed": seed, "held-out AP": round(ap_, 3),
+               "Pile-Pile SR": "", "Pile-Pile DR": "", "first-grasp SR": "", "rounds": 0,
+               "sr": float("nan")}
+        if args.rounds > 0:  # --rounds 0: the threshold-free held-out AP only (ablations)
+            planner = NetworkPlanner.from_network(net, threshold=args.threshold,
+                                                  truncation_voxels=4.0,
+                                                  detection=DetectionOptions.checked())
+            planner.name = run.name
+            logs = run_experiment(planner, experiment, args.bench_out / run.name,
+                                  seed=args.seed, rounds=args.rounds, progress=False)
+            s = summarize(logs)
+            row.update({"Pile-Pile SR": s.sr_interval.format(),
+                        "Pile-Pile DR": s.dr_interval.format(),
+                        "first-grasp SR": round(s.first_grasp_sr, 1), "rounds": len(logs),
+                        "sr": s.sr})
+        rows.append(row)
         print(rows[-1], flush=True)
     # Two scorings of different runs may finish together: the read-merge-write holds a lock
     # so that neither drops the other's rows.
@@ -133,8 +138,9 @@ def _merge_and_write(rows: list[dict], args, *, heldout_scenes: int) -> None:
         "blank for runs older than the column); steps of 4 scenes × all their labels; "
         "seed: the training seed. first-grasp SR: rounds whose first grasp held (top-1). "
         f"Held-out AP on {heldout_scenes} scenes of another generator seed ({args.heldout}); "
-        f"Pile-Pile: seed {args.seed}, {args.rounds} rounds, checked detection at threshold "
-        f"{args.threshold}, 95 % bootstrap over rounds. Reproduce: "
+        f"Pile-Pile: seed {args.seed}, the row's rounds (blank: held-out AP only, "
+        f"--rounds 0), checked detection at threshold {args.threshold}, 95 % bootstrap over "
+        "rounds. Reproduce: "
         "benchmarks/learning_curve.py --heldout " + args.heldout + " " +
         " ".join(str(r) for r in args.runs) + " (rows of earlier calls are kept, with the "
         "held-out AP of the held-out files they were scored on)"))
@@ -147,21 +153,30 @@ def plot(rows: list[dict], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     rows = [r for r in rows if int(r["seed"] or 0) == 0]  # one line per network and budget
+    counts: dict = {}
+    for r in rows:
+        counts[r["network"], int(r["steps"])] = counts.get((r["network"], int(r["steps"])), 0) + 1
+    rows = [r for r in rows if counts[r["network"], int(r["steps"])] >= 2]
+    sizes = sorted({str(r["scenes"]) for r in rows}, key=lambda v: (v == "all", v.zfill(6)))
+    x_of = {v: i for i, v in enumerate(sizes)}
     keys = sorted({(r["network"], int(r["steps"])) for r in rows})
-    for net, steps in keys:
-        sel = [r for r in rows if (r["network"], int(r["steps"])) == (net, steps)]
-        labels = [r["scenes"] for r in sel]
-        axes[0].plot(labels, [float(r["held-out AP"]) for r in sel], "o-",
-                     label=f"{net}, {steps} steps")
-        sr = [r["sr"] for r in sel]
-        axes[1].plot(labels, sr, "o-", label=f"{net}, {steps} steps")
+    for net, steps in keys:  # one-off runs stay in the table; the plot shows curves
+        sel = sorted((r for r in rows if (r["network"], int(r["steps"])) == (net, steps)),
+                     key=lambda r: x_of[str(r["scenes"])])
+        x = [x_of[str(r["scenes"])] for r in sel]
+        style = "s--" if net.startswith("vgn") else "o-"
+        label = f"{net}, {steps} steps"
+        axes[0].plot(x, [float(r["held-out AP"]) for r in sel], style, label=label)
+        axes[1].plot(x, [r["sr"] for r in sel], style, label=label)
+    for a in axes:
+        a.set_xticks(range(len(sizes)), sizes)
     axes[0].set(xlabel="training scenes", ylabel="held-out AP", title="quality ranking")
     axes[1].set(xlabel="training scenes", ylabel="Pile-Pile SR (%)", title="clutter removal")
     for a in axes:
         a.grid(alpha=0.3)
-        a.legend()
+        a.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     print(f"wrote {path}")
