@@ -49,6 +49,9 @@ def main() -> None:
                          "checkpoints/miscgrasp_skip_40.safetensors); its table is "
                          "closed_loop_<file stem>")
     ap.add_argument("--name", help="results table name (default closed_loop[_<file stem>])")
+    ap.add_argument("--grasping", default="",
+                    help="more grasping fields on top of every mode, e.g. "
+                         "'protocol: {force_limit: 80}'")
     args = ap.parse_args()
     chosen = [list(MODES)[int(i)] for i in args.modes.split(",")]
     rows = []
@@ -56,6 +59,8 @@ def main() -> None:
         text = MODES[mode]
         if args.checkpoint:
             text = text.replace("grasping: {", f"grasping: {{checkpoint: '{args.checkpoint}', ", 1)
+        if args.grasping:
+            text = text.replace("grasping: {", f"grasping: {{{args.grasping}, ", 1)
         rows += round_rows(mode, text, range(args.seeds), args.objects)
     stem = Path(args.checkpoint).stem if args.checkpoint else None
     write_table(args.name or (f"closed_loop_{stem}" if stem else "closed_loop"),
@@ -72,7 +77,9 @@ def main() -> None:
                     ".venv/bin/python benchmarks/bench_closed_loop.py"
                     + (f" --checkpoint {args.checkpoint}" if stem else "")
                     + (f" --modes {args.modes}" if args.modes != ap.get_default("modes") else "")
-                    + (f" --name {args.name}" if args.name else "")))
+                    + (f" --name {args.name}" if args.name else "")
+                    + (f" --objects {args.objects}" if args.objects != 3 else "")
+                    + (f" --grasping '{args.grasping}'" if args.grasping else "")))
 
 
 if __name__ == "__main__":

@@ -47,13 +47,43 @@ def training_summary(run: Path) -> dict:
         v = np.array([_float(r.get(key)) for r in last])
         return round(float(np.nanmean(v)), 4) if np.isfinite(v).any() else ""
 
+    first = train[:max(1, len(train) // 10)]
+    spread0 = np.array([_float(r.get("contrast_spread")) for r in first])
     out = {"steps logged": int(train[-1]["step"]) if train else 0,
            "quality loss": mean("loss_quality"), "rotation loss": mean("loss_rotation"),
-           "contrast loss": mean("loss_contrast"), "embedding spread": mean("contrast_spread")}
+           "contrast loss": mean("loss_contrast"),
+           "embedding spread, first 10 %": (round(float(np.nanmean(spread0)), 4)
+                                            if np.isfinite(spread0).any() else ""),
+           "embedding spread": mean("contrast_spread")}
     if val:
         out["val loss"] = round(_float(val[-1]["val_loss"]), 3)
         out["val rotation error (deg)"] = round(_float(val[-1]["val_rotation_error_deg"]), 1)
     return out
+
+
+def write_seed_summary(rows: list[dict]) -> None:
+    """Per (network, steps) with ≥ 2 training seeds: the mean and the range across seeds of
+    the threshold-free figures (held-out AP, validation loss) and of the contrast's spread,
+    with the seed count: two or three seeds give a range, not an interval, and a gap smaller
+    than the ranges is not a finding."""
+    groups: dict = {}
+    for r in rows:
+        groups.setdefault((r["network"], r["steps"]), []).append(r)
+    table = []
+    for (net, steps), sel in groups.items():
+        if len(sel) < 2:
+            continue
+        row = {"network": net, "steps": steps, "seeds": len(sel)}
+        for key in ("held-out AP", "val loss", "quality loss", "embedding spread"):
+            v = np.array([_float(r.get(key)) for r in sel])
+            v = v[np.isfinite(v)]
+            row[key] = (f"{v.mean():.3f} [{v.min():.3f}, {v.max():.3f}]"
+                        if len(v) == len(sel) else "")
+        table.append(row)
+    if table:
+        write_table("contrast_ablation_seeds", "Contrast ablation across training seeds", table,
+                    notes="mean [min, max] across the training seeds of contrast_ablation.md; "
+                          "the same data, steps and schedule for every seed.")
 
 
 def main() -> int:
@@ -76,6 +106,7 @@ def main() -> int:
                      "Pile-Pile DR": s.get("Pile-Pile DR", ""),
                      "first-grasp SR": s.get("first-grasp SR", ""),
                      "rounds": s.get("rounds", "")})
+    write_seed_summary(rows)
     columns = list(dict.fromkeys(k for r in rows for k in r))
     table = [{c: r.get(c, "") for c in columns} for r in rows]
     write_table("contrast_ablation", "Contrastive enhancement at equal budget", table, notes=(

@@ -49,6 +49,21 @@ def test_contrast_ablations_share_the_network():
     assert all(arch(name) == arch("miscgrasp") for name in CONTRAST_ONLY)
 
 
+def test_skip_contrast_variants_train_the_released_skip_network():
+    """The contrast ablation on the released architecture: the same network as
+    ``miscgrasp-skip`` (weights interchangeable), only the training loss differs."""
+    def arch(name):
+        d = net_config(name).to_dict()
+        return {k: v for k, v in d.items() if k not in ("name", "contrast")}
+
+    assert net_config("miscgrasp-skip-contrast").contrast == "nn"
+    assert net_config("miscgrasp-skip-infonce").contrast == "infonce"
+    for name in ("miscgrasp-skip-contrast", "miscgrasp-skip-infonce"):
+        assert arch(name) == arch("miscgrasp-skip")
+        state = build_network(name, resolution=16).state_dict()
+        build_network("miscgrasp-skip", resolution=16).load_state_dict(state)
+
+
 @pytest.mark.parametrize(("name", "n"), SHAPE_CASES)
 def test_output_shapes(name, n):
     torch.manual_seed(0)
