@@ -74,10 +74,13 @@ def write_seed_summary(rows: list[dict]) -> None:
         if len(sel) < 2:
             continue
         row = {"network": net, "steps": steps, "seeds": len(sel)}
-        for key in ("held-out AP", "val loss", "quality loss", "embedding spread"):
-            v = np.array([_float(r.get(key)) for r in sel])
+        for key in ("held-out AP", "val loss", "quality loss", "embedding spread",
+                    "Pile-Pile SR", "Pile-Pile DR"):
+            # interval cells ("47.6 [37.3, 57.6]"): the point estimate
+            v = np.array([_float(str(r.get(key, "")).split(" [")[0]) for r in sel])
             v = v[np.isfinite(v)]
-            row[key] = (f"{v.mean():.3f} [{v.min():.3f}, {v.max():.3f}]"
+            digits = 1 if key.startswith("Pile") else 3
+            row[key] = (f"{v.mean():.{digits}f} [{v.min():.{digits}f}, {v.max():.{digits}f}]"
                         if len(v) == len(sel) else "")
         table.append(row)
     if table:
@@ -86,9 +89,31 @@ def write_seed_summary(rows: list[dict]) -> None:
                           "the same data, steps and schedule for every seed.")
 
 
+def paired_with_base(run: Path, base: str, bench_out: Path) -> dict:
+    """Pile-Pile SR and DR of ``run`` minus the ``base`` network's run of the same data, steps
+    and training seed, on the same rounds (paired bootstrap), from the rounds that
+    ``learning_curve.py`` kept under ``bench_out``; {} when either has no rounds."""
+    from miscgrasp_drake.evaluation.clutter_removal import load_rounds
+    from miscgrasp_drake.evaluation.metrics import paired_comparison
+
+    net, scenes, steps, seed = parse_run(run)
+    if net == base:
+        return {}
+    other = f"{base}_{scenes}_{steps}" + (f"_s{seed}" if seed else "")
+    a, b = bench_out / run.name, bench_out / other
+    if not (a / "run.json").exists() or not (b / "run.json").exists():
+        return {}
+    d = paired_comparison(load_rounds(a), load_rounds(b))
+    return {f"Pile SR − {base}": d["sr"].format(), f"Pile DR − {base}": d["dr"].format()}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("runs", nargs="+", type=Path)
+    ap.add_argument("--base", help="network every other row is paired with (same data, steps "
+                                   "and seed; e.g. miscgrasp-skip)")
+    ap.add_argument("--bench-out", type=Path, default=Path("out/learning_curve"),
+                    help="where learning_curve.py kept the rounds (its --bench-out)")
     args = ap.parse_args()
     scored = {}
     path = RESULTS / "learning_curve.csv"
@@ -105,7 +130,8 @@ def main() -> int:
                      "Pile-Pile SR": s.get("Pile-Pile SR", ""),
                      "Pile-Pile DR": s.get("Pile-Pile DR", ""),
                      "first-grasp SR": s.get("first-grasp SR", ""),
-                     "rounds": s.get("rounds", "")})
+                     "rounds": s.get("rounds", ""),
+                     **(paired_with_base(run, args.base, args.bench_out) if args.base else {})})
     write_seed_summary(rows)
     columns = list(dict.fromkeys(k for r in rows for k in r))
     table = [{c: r.get(c, "") for c in columns} for r in rows]
@@ -116,7 +142,12 @@ def main() -> int:
         "val: the run's own 5 % split at its last validation. Held-out AP and Pile-Pile (seed 1, "
         "30 rounds, checked detection at threshold 0.4, 95 % bootstrap) from "
         "learning_curve.csv. Reproduce: benchmarks/learning_curve.py (score), then "
-        "benchmarks/contrast_ablation.py " + " ".join(str(r) for r in args.runs)))
+        "benchmarks/contrast_ablation.py "
+        + (f"--base {args.base} --bench-out {args.bench_out} " if args.base else "")
+        + " ".join(str(r) for r in args.runs)
+        + (f". Paired columns: this row's Pile-Pile rates minus {args.base}'s of the same "
+           "data, steps and training seed on the same 30 rounds (paired 95 % bootstrap)"
+           if args.base else "")))
     return 0
 
 
