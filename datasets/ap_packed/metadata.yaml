@@ -38,14 +38,14 @@ versions:
   trimesh: 5.2.5
   scipy: 1.17.1
 counts:
-  scenes: 538
-  grasps: 42068
-  positives: 12523
-  power: 28649
-  pruned: 17148
-  trials: 43200
-  negatives: 29545
-  pinch: 13419
+  scenes: 654
+  grasps: 51085
+  positives: 15052
+  power: 35056
+  pruned: 21090
+  trials: 52074
+  negatives: 36033
+  pinch: 16029
 config:
   scene_type: packed
   object_sets:
@@ -99,4 +99,5 @@ config:
   objects_root: null
   merge_every_s: 30.0
   progress: false
+rebuilt_from: datasets/ap_packed
 compact_format_version: 1
