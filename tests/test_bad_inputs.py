@@ -169,6 +169,8 @@ CASES = [
     ("range", "train-steps-0", "train --model vgn --data {some_data} --steps 0", 2, "--steps"),
     ("range", "train-epochs-0", "train --model vgn --data {some_data} --epochs 0", 2,
      "--epochs"),
+    ("range", "train-stop-past-steps",
+     "train --model vgn --data {some_data} --steps 5 --stop-at 6", 2, ["--stop-at", "past"]),
     ("range", "scenario-force-limit", ["demo", "--scenario-text", "grasping: {{protocol: {{force_limit: 1.0e5}}}}"],
      2, ["scenario_text", "grasping.protocol.force_limit", "clamp"]),
     ("range", "evaluate-table-lift-alone", "evaluate --checkpoint {tmp}/nock --table-lift", 2,

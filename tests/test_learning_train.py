@@ -2,6 +2,7 @@
 
 import argparse
 import csv
+import dataclasses
 import json
 
 import numpy as np
@@ -200,6 +201,22 @@ def test_resume_after_interruption_matches_an_uninterrupted_run(data, tmp_path):
     with pytest.raises(CheckpointError):
         train(TrainConfig(model="vgn", data=[str(data)], out=str(tmp_path / "run"), steps=9,
                           progress=False))
+
+
+def test_stop_at_ends_a_schedule_early_and_resuming_finishes_it_as_one_run(data, tmp_path):
+    # "Step 4 of an 8-step one-cycle" is a recipe (models/tools/make_release.sh skip): the
+    # stopped run holds that step's weights, and going on reaches the uninterrupted run's.
+    ref = train(_resume_config(data, tmp_path / "ref"))
+    cfg = _resume_config(data, tmp_path / "run")
+    stopped = train(dataclasses.replace(cfg, stop_at=4))
+    assert stopped.step == 4 and latest_checkpoint(tmp_path / "run")["step"] == 4
+    finished = train(cfg)
+    assert finished.start_step == 4 and finished.step == 8
+    for (k, a), b in zip(ref.net.state_dict().items(), finished.net.state_dict().values(),
+                         strict=True):
+        assert torch.allclose(a, b, atol=1e-6), k
+    with pytest.raises(ValueError, match="past the schedule"):
+        train(dataclasses.replace(cfg, out=str(tmp_path / "late"), stop_at=9))
 
 
 def test_train_config_yaml_and_cli(data, tmp_path):

@@ -45,6 +45,8 @@ def register_cli(subparsers: argparse._SubParsersAction) -> argparse.ArgumentPar
     p.add_argument("--out", help="run directory (resumes when it holds a checkpoint)")
     p.add_argument("--config", help="TrainConfig YAML file")
     p.add_argument("--steps", type=int_at_least(1), help="optimisation steps (overrides --epochs)")
+    p.add_argument("--stop-at", type=int_at_least(1), dest="stop_at",
+                   help="end at this step of the --steps schedule (resume later to go on)")
     p.add_argument("--epochs", type=float_between(0, lo_open=True),
                    help="passes over the training scenes")
     p.add_argument("--resolution", type=grid_resolution(multiple_of=8),
@@ -72,7 +74,7 @@ def register_cli(subparsers: argparse._SubParsersAction) -> argparse.ArgumentPar
 _FLAG_OF = {"model": "--model", "out": "--out", "steps": "--steps", "epochs": "--epochs",
             "seed": "--seed", "device": "--device", "val_every": "--val-every",
             "checkpoint_every": "--checkpoint-every", "num_threads": "--num-threads",
-            "init_weights": "--init-weights", "data": "--data"}
+            "init_weights": "--init-weights", "data": "--data", "stop_at": "--stop-at"}
 
 
 def config_from_args(args: argparse.Namespace):
@@ -92,7 +94,7 @@ def config_from_args(args: argparse.Namespace):
         except (TypeError, ValueError) as e:
             raise UserError(f"--config {args.config}: {e}") from e
     given = set()
-    for key in ("model", "out", "steps", "epochs", "seed", "device", "val_every",
+    for key in ("model", "out", "steps", "stop_at", "epochs", "seed", "device", "val_every",
                 "checkpoint_every", "num_threads", "init_weights", "resume", "amp", "progress",
                 "channels_last"):
         value = getattr(args, key, None)
@@ -134,6 +136,10 @@ def validate_train_config(cfg) -> None:
             check_range(name, value, field=name, **kw)
 
     rng("steps", lo=1, integer=True)
+    rng("stop_at", lo=1, integer=True)
+    if cfg.stop_at is not None and cfg.steps is not None and cfg.stop_at > cfg.steps:
+        raise InputValueError(f"stop_at ({cfg.stop_at}) is past the schedule's {cfg.steps} "
+                              "steps", field="stop_at")
     rng("epochs", lo=0, lo_open=True)
     for name in ("scenes_per_batch", "val_every", "checkpoint_every", "keep_checkpoints",
                  "log_every", "num_threads"):

@@ -78,6 +78,9 @@ class TrainConfig:
             come from the data unless given here).
         steps: optimisation steps; if None, ``epochs`` passes over the training scenes.
         epochs: used when ``steps`` is None (paper: about 100).
+        stop_at: end the run at this step of its ``steps``-long schedule (checkpointed
+            there); a later call with a larger ``stop_at``, or none, resumes the same
+            schedule. A recipe such as "step 500 of a 750-step one-cycle" runs 500 steps.
         scenes_per_batch, positives_per_scene, negatives_per_scene: batch shape (paper 4, 8, 16).
         occupancy_points: occupancy queries per scene for networks with an occupancy head.
         lr_initial, lr_max, pct_start: one-cycle schedule (paper 4e-5 → 4e-4).
@@ -125,6 +128,7 @@ class TrainConfig:
     net: dict[str, Any] = field(default_factory=dict)
     steps: int | None = None
     epochs: float | None = 100.0
+    stop_at: int | None = None
     scenes_per_batch: int = 4
     positives_per_scene: int = 8
     negatives_per_scene: int = 16
@@ -442,6 +446,9 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
             raise ValueError("TrainConfig needs steps or epochs")
         per_epoch = math.ceil(len(train_data) / (cfg.scenes_per_batch * world))
         steps = max(1, int(round(cfg.epochs * per_epoch)))
+    if cfg.stop_at is not None and cfg.stop_at > steps:
+        raise ValueError(f"stop_at {cfg.stop_at} is past the schedule's {steps} steps")
+    end = steps if cfg.stop_at is None else cfg.stop_at
 
     torch.manual_seed(cfg.seed)
     net = build_network(config).to(device)
@@ -528,12 +535,12 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
     occ_points = cfg.occupancy_points if config.architecture == "giga" else 0
     max_rows = cfg.scenes_per_batch * (cfg.labels_per_scene if cfg.labels_per_scene > 0 else
                                        cfg.positives_per_scene + cfg.negatives_per_scene)
-    bar = tqdm(total=steps, initial=start_step, disable=not (cfg.progress and is_main),
+    bar = tqdm(total=end, initial=start_step, disable=not (cfg.progress and is_main),
                desc=config.name, dynamic_ncols=True)
     module.train()
     step = start_step
     try:
-        while step < steps:
+        while step < end:
             rng = np.random.default_rng([cfg.seed, step, rank])
             scenes = rng.integers(len(train_data), size=cfg.scenes_per_batch)
             batch = collate([train_data.sample(
@@ -568,7 +575,7 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
                 acc.setdefault(k, []).append(v)
             bar.update(1)
             bar.set_postfix(loss=f"{last['loss']:.3f}", refresh=False)
-            if is_main and (step % cfg.log_every == 0 or step == steps):
+            if is_main and (step % cfg.log_every == 0 or step == end):
                 row = {k: f"{np.mean(v):.6g}" for k, v in acc.items()}
                 _append_log(run_dir / "log.csv", {**row, "step": step, "lr": f"{lr:.6g}",
                                                   "elapsed_s": f"{time.time() - t0:.1f}"})
@@ -580,7 +587,7 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
                                 "output is a constant and will not recover; lower lr_max",
                                 step, active)
                 acc = {}
-            if step % cfg.val_every == 0 or step == steps:
+            if step % cfg.val_every == 0 or step == end:
                 if is_main and len(val_data):
                     metrics = validate(net, val_data, device, cfg.val_max_scenes)
                     _append_log(run_dir / "log.csv",
@@ -589,7 +596,7 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
                     log.info("step %d: %s", step, metrics)
                 if is_main:
                     plot_log(run_dir / "log.csv", run_dir / "training.png")
-            if step % cfg.checkpoint_every == 0 or step == steps:
+            if step % cfg.checkpoint_every == 0 or step == end:
                 if is_main:
                     ckpt_path = save_checkpoint(run_dir, net, step=step,
                                                 train_config=cfg.to_dict(),

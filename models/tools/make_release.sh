@@ -6,6 +6,8 @@
 #   models/tools/make_release.sh train    # MISCGrasp and VGN side by side, 1 thread each: same data, same wall time
 #   models/tools/make_release.sh release  # float16 safetensors + calibrated threshold into models/checkpoints/
 #   models/tools/make_release.sh skip     # miscgrasp_skip_40 (eighth session): 500 + 3,000 steps at 4e-4, ~75 min a core
+#   models/tools/make_release.sh skip-infonce  # miscgrasp_skip_infonce_40 (eleventh session): the same recipe, InfoNCE contrast
+#   models/tools/make_release.sh vgn-3500 # VGN on the same data, seed and 3,500 steps (train_cpu_40.yaml), ~25 min a core
 #
 # Environment: SCENES (scene indices per type, 2500), MISC_STEPS / VGN_STEPS (steps that fit
 # the same wall time), DATA (data), RUNS (runs), MISCGRASP_OBJECTS_ROOT (../shared/objects:
@@ -53,26 +55,41 @@ case "${1:-}" in
       "$PY" models/tools/release_checkpoint.py "$RUNS/release_${m}_40" \
         "models/checkpoints/${m}_40.safetensors"
     done ;;
-  skip)
+  skip|skip-infonce)
     # The eighth session's miscgrasp_skip_40: the paper's skip-connection fusion, no contrast,
-    # the paper's 4e-4 peak (models/tools/train_paper_lr_40.yaml). As it was run: the step-500
-    # checkpoint of a 750-step schedule (the rest of that run is not used), then a fresh
-    # 3,000-step one-cycle schedule from those weights; threshold calibrated on held-out
-    # scenes of another generator seed (data/heldout_*, datasets/README.md).
+    # the paper's 4e-4 peak (models/tools/train_paper_lr_40.yaml). As it was run: step 500 of
+    # a 750-step schedule (--stop-at 500; the eighth session ran all 750 and used step 500),
+    # then a fresh 3,000-step one-cycle schedule from those weights; threshold calibrated on
+    # held-out scenes of another generator seed (data/heldout_*, datasets/README.md).
+    # skip-infonce: the same with the InfoNCE contrast term (eleventh session).
+    case $1 in
+      skip) model=miscgrasp-skip; name=release_skip; dst=miscgrasp_skip_40 ;;
+      *) model=miscgrasp-skip-infonce; name=release_skip_infonce; dst=miscgrasp_skip_infonce_40 ;;
+    esac
     mkdir -p "$RUNS"
     skip() {  # $1 = run name, $2 = steps, $3... extra flags
       n=$1; s=$2; shift 2
-      OMP_NUM_THREADS=1 "$PY" -m miscgrasp_drake.cli train --model miscgrasp-skip \
+      OMP_NUM_THREADS=1 "$PY" -m miscgrasp_drake.cli train --model "$model" \
         --data "$DATA/ap_pile,$DATA/ap_packed" --out "$RUNS/$n" \
         --config models/tools/train_paper_lr_40.yaml --steps "$s" --num-threads 1 \
         --no-progress "$@" >> "$RUNS/$n.log" 2>&1
     }
-    skip release_skip_a 750
-    skip release_skip_b 3000 --init-weights "$RUNS/release_skip_a/checkpoints/step_00000500.safetensors"
-    "$PY" models/tools/release_checkpoint.py "$RUNS/release_skip_b" \
-      models/checkpoints/miscgrasp_skip_40.safetensors \
+    skip "${name}_a" 750 --stop-at 500
+    skip "${name}_b" 3000 --init-weights "$RUNS/${name}_a/checkpoints/step_00000500.safetensors"
+    "$PY" models/tools/release_checkpoint.py "$RUNS/${name}_b" \
+      "models/checkpoints/$dst.safetensors" \
+      --calibrate-on "$DATA/heldout_pile,$DATA/heldout_packed" ;;
+  vgn-3500)
+    # VGN at the InfoNCE release's data, seed and step budget, with VGN's own configuration.
+    mkdir -p "$RUNS"
+    OMP_NUM_THREADS=1 "$PY" -m miscgrasp_drake.cli train --model vgn \
+      --data "$DATA/ap_pile,$DATA/ap_packed" --out "$RUNS/release_vgn_3500" \
+      --config models/checkpoints/train_cpu_40.yaml --steps 3500 --num-threads 1 \
+      --channels-last --no-progress >> "$RUNS/release_vgn_3500.log" 2>&1
+    "$PY" models/tools/release_checkpoint.py "$RUNS/release_vgn_3500" \
+      models/checkpoints/vgn_3500_40.safetensors \
       --calibrate-on "$DATA/heldout_pile,$DATA/heldout_packed" ;;
   *)
-    sed -n '2,13p' "$0"
+    sed -n '2,15p' "$0"
     exit 2 ;;
 esac
