@@ -26,7 +26,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _results import RESULTS, write_table  # noqa: E402
-from learning_curve import parse_run  # noqa: E402
+from learning_curve import parse_run, point_estimate, run_name  # noqa: E402
 
 
 def _float(v: str) -> float:
@@ -76,8 +76,7 @@ def write_seed_summary(rows: list[dict]) -> None:
         row = {"network": net, "steps": steps, "seeds": len(sel)}
         for key in ("held-out AP", "val loss", "quality loss", "embedding spread",
                     "Pile-Pile SR", "Pile-Pile DR"):
-            # interval cells ("47.6 [37.3, 57.6]"): the point estimate
-            v = np.array([_float(str(r.get(key, "")).split(" [")[0]) for r in sel])
+            v = np.array([point_estimate(r.get(key, "")) for r in sel])
             v = v[np.isfinite(v)]
             digits = 1 if key.startswith("Pile") else 3
             row[key] = (f"{v.mean():.{digits}f} [{v.min():.{digits}f}, {v.max():.{digits}f}]"
@@ -99,8 +98,7 @@ def paired_with_base(run: Path, base: str, bench_out: Path) -> dict:
     net, scenes, steps, seed = parse_run(run)
     if net == base:
         return {}
-    other = f"{base}_{scenes}_{steps}" + (f"_s{seed}" if seed else "")
-    a, b = bench_out / run.name, bench_out / other
+    a, b = bench_out / run.name, bench_out / run_name(base, scenes, steps, seed)
     if not (a / "run.json").exists() or not (b / "run.json").exists():
         return {}
     d = paired_comparison(load_rounds(a), load_rounds(b))

@@ -54,6 +54,19 @@ def parse_run(path: Path) -> tuple[str, str, int, int]:
     return net, scenes, int(steps), seed
 
 
+def run_name(net: str, scenes: str, steps: int, seed: int = 0) -> str:
+    """The run directory name that ``parse_run`` reads (seed 0 carries no suffix)."""
+    return f"{net}_{scenes}_{steps}" + (f"_s{seed}" if seed else "")
+
+
+def point_estimate(cell: str) -> float:
+    """The estimate of an interval cell ("47.6 [37.3, 57.6]"); NaN for an empty cell."""
+    try:
+        return float(str(cell).split()[0])
+    except (IndexError, ValueError):
+        return float("nan")
+
+
 def train_scenes(run: Path) -> int | str:
     """The training split's size recorded in the run's ``config.yaml`` ('' for older runs)."""
     import yaml
@@ -74,7 +87,7 @@ def existing_rows() -> list[dict]:
         r.setdefault("seed", "0")
         for c in COLUMNS:
             r.setdefault(c, "")
-        r["sr"] = float(r["Pile-Pile SR"].split()[0]) if r["Pile-Pile SR"] else float("nan")
+        r["sr"] = point_estimate(r["Pile-Pile SR"])
     return rows
 
 
