@@ -1,0 +1,98 @@
+#!/usr/bin/env bash
+# The release protocol of the ninth session, end to end, for any checkpoints: choose each
+# checkpoint's checked-detection threshold on tuning rounds of the *training* objects (seed
+# TUNE_SEED: 80 procedural singles, 30 ten-object vgn-pile-train piles) and record it in the
+# checkpoint's header (models/tools/record_checked_threshold.py); run every benchmark once at
+# threshold 0.05 with --max-grasps 1 (seed SEED, the same scenes for every row); read each run
+# at its checkpoint's threshold (`miscgrasp threshold-sweep --derive`: a round at T is the
+# first part of the same round at any lower threshold); tables with the top-down heuristic
+# and the paired differences. Every stage resumes after a kill: rerun the same command.
+#
+#   benchmarks/run_calibrated_benchmark.sh \
+#     miscgrasp-skip=models/checkpoints/miscgrasp_skip_40.safetensors \
+#     vgn=models/checkpoints/vgn_40.safetensors
+#
+# Runs are named NAME+checked-low (at 0.05) and NAME+checked (derived). A checkpoint whose
+# header already holds a checked-detection threshold keeps it (RECORD=again chooses anew
+# from this call's tuning runs, rewriting the header).
+# Environment: SEED (1), TUNE_SEED (0), RUNS (out/calibrated), OUT
+# (benchmarks/results/calibrated), WORKERS (2), ROUNDS_MULTI (100: Pile-Pile, Packed-Packed),
+# ROUNDS_ADV (100: EGAD+Adv-Pile), TUNE_SINGLE (80), TUNE_PILE (30), EXPERIMENTS (all four),
+# PY, MISCGRASP_OBJECTS_ROOT.
+# Cost on this 2-core machine: ~2 core-hours a checkpoint (tuning ~10 min; Pile 28, Packed 35,
+# EGAD+Adv 32, EGAD-Single 5 core-minutes of rounds for MISCGrasp-skip), the heuristic ~20.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY=${PY:-.venv/bin/python}
+SEED=${SEED:-1}
+TUNE_SEED=${TUNE_SEED:-0}
+RUNS=${RUNS:-out/calibrated}
+OUT=${OUT:-benchmarks/results/calibrated}
+WORKERS=${WORKERS:-2}
+EXPERIMENTS=${EXPERIMENTS:-"pile-pile packed-packed egad-adv-pile egad-single"}
+export MISCGRASP_OBJECTS_ROOT=${MISCGRASP_OBJECTS_ROOT:-../shared/objects}
+[ $# -ge 1 ] || { sed -n '2,23p' "$0"; exit 2; }
+LOW=(--detection checked --threshold 0.05 --max-grasps 1 --workers "$WORKERS")
+miscgrasp() { "$PY" -m miscgrasp_drake.cli "$@"; }
+rounds_of() {
+  case $1 in
+    egad-single) ;;
+    egad-adv-pile) echo "--rounds ${ROUNDS_ADV:-100}" ;;
+    *) echo "--rounds ${ROUNDS_MULTI:-100}" ;;
+  esac
+}
+
+for exp in $EXPERIMENTS; do
+  echo "== $exp / top-down"
+  # shellcheck disable=SC2046
+  miscgrasp evaluate --experiment "$exp" --planner top-down --name top-down --seed "$SEED" \
+    --workers "$WORKERS" --out "$RUNS/bench" $(rounds_of "$exp")
+done
+
+pairs=()
+for spec in "$@"; do
+  name=${spec%%=*}; ckpt=${spec#*=}
+  [ -f "$ckpt" ] || { echo "no checkpoint $ckpt (argument $spec)" >&2; exit 2; }
+  echo "== $name: tuning rounds (training objects, seed $TUNE_SEED)"
+  miscgrasp evaluate --checkpoint "$ckpt" --name "$name+checked-low" "${LOW[@]}" \
+    --seed "$TUNE_SEED" --out "$RUNS/tune" --scene single --objects procedural --scale paper \
+    --rounds "${TUNE_SINGLE:-80}"
+  miscgrasp evaluate --checkpoint "$ckpt" --name "$name+checked-low" "${LOW[@]}" \
+    --seed "$TUNE_SEED" --out "$RUNS/tune" --scene pile --objects vgn-pile-train --count 10 \
+    --scale vgn-pile --rounds "${TUNE_PILE:-30}"
+  recorded=$("$PY" -c "import sys
+from miscgrasp_drake.learning.checkpoint import detection_calibration
+print(int(detection_calibration(sys.argv[1], checks=True) is not None))" "$ckpt")
+  if [ "$recorded" = 0 ] || [ "${RECORD:-}" = again ]; then
+    "$PY" models/tools/record_checked_threshold.py "$ckpt" "$RUNS"/tune/*/"$name+checked-low"
+  fi
+  threshold=$("$PY" -c "import sys
+from miscgrasp_drake.learning.checkpoint import checkpoint_threshold
+print('%.2f' % checkpoint_threshold(sys.argv[1], checks=True)[0])" "$ckpt")
+  for exp in $EXPERIMENTS; do
+    echo "== $exp / $name at 0.05 (read at $threshold)"
+    # shellcheck disable=SC2046
+    miscgrasp evaluate --experiment "$exp" --checkpoint "$ckpt" --name "$name+checked-low" \
+      "${LOW[@]}" --seed "$SEED" --out "$RUNS/bench" $(rounds_of "$exp")
+  done
+  for exp in $EXPERIMENTS; do
+    miscgrasp threshold-sweep "$RUNS/bench/$exp/$name+checked-low" --thresholds "$threshold" \
+      --derive "$threshold" --derive-into "$RUNS/derived" --name "$name+checked" > /dev/null
+  done
+  pairs+=("$name+checked:top-down")
+done
+for exp in $EXPERIMENTS; do
+  mkdir -p "$RUNS/derived/$exp"
+  rm -rf "$RUNS/derived/$exp/top-down"
+  cp -r "$RUNS/bench/$exp/top-down" "$RUNS/derived/$exp/"
+done
+# Every pair of checkpoints too, in the order given (first minus second).
+for ((i = 1; i <= $#; i++)); do
+  for ((j = i + 1; j <= $#; j++)); do
+    a=${!i}; b=${!j}; pairs+=("${a%%=*}+checked:${b%%=*}+checked")
+  done
+done
+miscgrasp benchmark-tables --runs "$RUNS/derived" --out "$OUT" \
+  --classes benchmarks/results/egad_classes.csv --pairs "$(IFS=,; echo "${pairs[*]}")"
+# The SR-against-DR curves over every threshold: benchmarks/threshold_sweep.py --bench
+# "$RUNS/bench" --tune "$RUNS/tune" --methods NAME-low,... (writes results/threshold_sweep.*).
