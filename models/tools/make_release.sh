@@ -10,8 +10,10 @@
 #   models/tools/make_release.sh vgn-3500 # VGN on the same data, seed and 3,500 steps (train_cpu_40.yaml), ~25 min a core
 #
 # Environment: SCENES (scene indices per type, 2500), MISC_STEPS / VGN_STEPS (steps that fit
-# the same wall time), DATA (data), RUNS (runs), MISCGRASP_OBJECTS_ROOT (../shared/objects:
-# needs the VGN pile/packed training meshes). The shipped compact datasets (datasets/) give
+# the same wall time), DATA (data), RUNS (runs), TRAIN_SEED (skip, skip-infonce, vgn-3500: 0;
+# another seed trains the same recipe into runs named *_s<seed> and releases the checkpoint
+# into RUNS, not models/checkpoints: the training-seed spread of a released configuration),
+# MISCGRASP_OBJECTS_ROOT (../shared/objects: needs the VGN pile/packed training meshes). The shipped compact datasets (datasets/) give
 # the same scenes without generating: miscgrasp dataset rebuild datasets/ap_pile data/ap_pile.
 set -eu
 cd "$(dirname "$0")/../.."
@@ -21,6 +23,9 @@ MISC_STEPS=${MISC_STEPS:-1300}
 VGN_STEPS=${VGN_STEPS:-5000}
 DATA=${DATA:-data}
 RUNS=${RUNS:-runs}
+TRAIN_SEED=${TRAIN_SEED:-0}
+SUFFIX=; CKPTS=models/checkpoints
+[ "$TRAIN_SEED" = 0 ] || { SUFFIX=_s$TRAIN_SEED; CKPTS=$RUNS; }
 TRAIN_DATA=${TRAIN_DATA:-$DATA/ap_pile,$DATA/ap_packed,$DATA/train_pile,$DATA/train_packed}
 export MISCGRASP_OBJECTS_ROOT="${MISCGRASP_OBJECTS_ROOT:-$(pwd)/../shared/objects}"
 
@@ -71,25 +76,25 @@ case "${1:-}" in
       n=$1; s=$2; shift 2
       OMP_NUM_THREADS=1 "$PY" -m miscgrasp_drake.cli train --model "$model" \
         --data "$DATA/ap_pile,$DATA/ap_packed" --out "$RUNS/$n" \
-        --config models/tools/train_paper_lr_40.yaml --steps "$s" --num-threads 1 \
-        --no-progress "$@" >> "$RUNS/$n.log" 2>&1
+        --config models/tools/train_paper_lr_40.yaml --steps "$s" --seed "$TRAIN_SEED" \
+        --num-threads 1 --no-progress "$@" >> "$RUNS/$n.log" 2>&1
     }
-    skip "${name}_a" 750 --stop-at 500
-    skip "${name}_b" 3000 --init-weights "$RUNS/${name}_a/checkpoints/step_00000500.safetensors"
-    "$PY" models/tools/release_checkpoint.py "$RUNS/${name}_b" \
-      "models/checkpoints/$dst.safetensors" \
+    a=${name}_a$SUFFIX; b=${name}_b$SUFFIX
+    skip "$a" 750 --stop-at 500
+    skip "$b" 3000 --init-weights "$RUNS/$a/checkpoints/step_00000500.safetensors"
+    "$PY" models/tools/release_checkpoint.py "$RUNS/$b" "$CKPTS/$dst$SUFFIX.safetensors" \
       --calibrate-on "$DATA/heldout_pile,$DATA/heldout_packed" ;;
   vgn-3500)
     # VGN at the InfoNCE release's data, seed and step budget, with VGN's own configuration.
     mkdir -p "$RUNS"
+    n=release_vgn_3500$SUFFIX
     OMP_NUM_THREADS=1 "$PY" -m miscgrasp_drake.cli train --model vgn \
-      --data "$DATA/ap_pile,$DATA/ap_packed" --out "$RUNS/release_vgn_3500" \
-      --config models/checkpoints/train_cpu_40.yaml --steps 3500 --num-threads 1 \
-      --channels-last --no-progress >> "$RUNS/release_vgn_3500.log" 2>&1
-    "$PY" models/tools/release_checkpoint.py "$RUNS/release_vgn_3500" \
-      models/checkpoints/vgn_3500_40.safetensors \
+      --data "$DATA/ap_pile,$DATA/ap_packed" --out "$RUNS/$n" \
+      --config models/checkpoints/train_cpu_40.yaml --steps 3500 --seed "$TRAIN_SEED" \
+      --num-threads 1 --channels-last --no-progress >> "$RUNS/$n.log" 2>&1
+    "$PY" models/tools/release_checkpoint.py "$RUNS/$n" "$CKPTS/vgn_3500_40$SUFFIX.safetensors" \
       --calibrate-on "$DATA/heldout_pile,$DATA/heldout_packed" ;;
   *)
-    sed -n '2,15p' "$0"
+    sed -n '2,17p' "$0"
     exit 2 ;;
 esac
