@@ -219,6 +219,34 @@ def test_stop_at_ends_a_schedule_early_and_resuming_finishes_it_as_one_run(data,
         train(dataclasses.replace(cfg, out=str(tmp_path / "late"), stop_at=9))
 
 
+def test_split_seed_keeps_the_scenes_of_a_seed_study_fixed(tmp_path, monkeypatch):
+    import miscgrasp_drake.learning.train as train_module
+
+    data = write_box_dataset(tmp_path / "data", n_scenes=8, resolution=RES)
+    splits = []
+    real = train_module.GraspDataset
+
+    def recording(roots, *, split="train", **kw):
+        ds = real(roots, split=split, **kw)
+        if split == "val":
+            splits.append(sorted(s[1] for s in ds.scenes))
+        return ds
+
+    monkeypatch.setattr(train_module, "GraspDataset", recording)
+
+    def run(seed, **kw):
+        train(TrainConfig(model="vgn", data=[str(data)], out=str(tmp_path / f"r{len(splits)}"),
+                          steps=1, val_fraction=0.3, seed=seed, progress=False,
+                          scenes_per_batch=1, **kw))
+        return splits[-1]
+
+    # By default the training seed also draws the split: some seed moves a scene across.
+    default = [run(seed) for seed in range(4)]
+    assert any(v != default[0] for v in default[1:])
+    # With split_seed every training seed validates on the same scenes as seed 0 did.
+    assert all(run(seed, split_seed=0) == default[0] for seed in range(1, 4))
+
+
 def test_train_config_yaml_and_cli(data, tmp_path):
     (tmp_path / "bad.yaml").write_text("steps: 3\nno_such_key: 1\n")
     with pytest.raises(ValueError):

@@ -54,6 +54,8 @@ def register_cli(subparsers: argparse._SubParsersAction) -> argparse.ArgumentPar
     p.add_argument("--fuse", choices=["torch", "open3d"],
                    help="TSDF backend that fuses VGN raw data (depth images, no grid)")
     p.add_argument("--seed", type=int_at_least(0))
+    p.add_argument("--split-seed", type=int_at_least(0), dest="split_seed",
+                   help="seeds the train/val split alone (default: --seed)")
     p.add_argument("--device", help="auto, cpu, cuda, cuda:1 ...")
     p.add_argument("--val-every", type=int_at_least(1), dest="val_every")
     p.add_argument("--checkpoint-every", type=int_at_least(1), dest="checkpoint_every")
@@ -74,7 +76,8 @@ def register_cli(subparsers: argparse._SubParsersAction) -> argparse.ArgumentPar
 _FLAG_OF = {"model": "--model", "out": "--out", "steps": "--steps", "epochs": "--epochs",
             "seed": "--seed", "device": "--device", "val_every": "--val-every",
             "checkpoint_every": "--checkpoint-every", "num_threads": "--num-threads",
-            "init_weights": "--init-weights", "data": "--data", "stop_at": "--stop-at"}
+            "init_weights": "--init-weights", "data": "--data", "stop_at": "--stop-at",
+            "split_seed": "--split-seed"}
 
 
 def config_from_args(args: argparse.Namespace):
@@ -94,7 +97,8 @@ def config_from_args(args: argparse.Namespace):
         except (TypeError, ValueError) as e:
             raise UserError(f"--config {args.config}: {e}") from e
     given = set()
-    for key in ("model", "out", "steps", "stop_at", "epochs", "seed", "device", "val_every",
+    for key in ("model", "out", "steps", "stop_at", "epochs", "seed", "split_seed", "device",
+                "val_every",
                 "checkpoint_every", "num_threads", "init_weights", "resume", "amp", "progress",
                 "channels_last"):
         value = getattr(args, key, None)
@@ -146,7 +150,7 @@ def validate_train_config(cfg) -> None:
         rng(name, lo=1, integer=True)
     for name in ("positives_per_scene", "negatives_per_scene", "occupancy_points",
                  "geometric_queries_per_scene", "geometric_hardest_per_scene",
-                 "val_max_scenes", "seed"):
+                 "val_max_scenes", "seed", "split_seed"):
         rng(name, lo=0, integer=True)
     for name in ("lr_initial", "lr_max", "grad_clip"):
         rng(name, lo=0, lo_open=True)

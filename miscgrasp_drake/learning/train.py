@@ -97,7 +97,10 @@ class TrainConfig:
         checkpoint_every, keep_checkpoints: checkpoint period (steps) and how many to keep.
         log_every: steps averaged per training row of ``log.csv``.
         augment: VGN's rotation/shift augmentation.
-        seed: seeds the split, the initial weights, batches and dropout.
+        seed: seeds the initial weights, batches and dropout, and the split unless
+            ``split_seed`` is given.
+        split_seed: seeds the train/val split alone (None: ``seed``), so that runs of
+            several training seeds can train on the same scenes (a seed study).
         device: ``auto`` (CUDA if available), ``cpu``, ``cuda``, ``cuda:1`` ...
         amp: mixed precision on CUDA (bf16 where supported, else fp16 with loss scaling).
         num_threads: torch CPU threads (None leaves torch's default).
@@ -148,6 +151,7 @@ class TrainConfig:
     log_every: int = 10
     augment: bool = True
     seed: int = 0
+    split_seed: int | None = None
     device: str = "auto"
     amp: bool = True
     num_threads: int | None = None
@@ -435,10 +439,11 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
     is_main = rank == 0
     run_dir = Path(cfg.out)
 
+    split_seed = cfg.seed if cfg.split_seed is None else cfg.split_seed
     train_data = GraspDataset(cfg.data, split="train", val_fraction=cfg.val_fraction,
-                              seed=cfg.seed, resolution=cfg.net.get("resolution"), fuse=fuse)
-    val_data = GraspDataset(cfg.data, split="val", val_fraction=cfg.val_fraction, seed=cfg.seed,
-                            resolution=cfg.net.get("resolution"), fuse=fuse)
+                              seed=split_seed, resolution=cfg.net.get("resolution"), fuse=fuse)
+    val_data = GraspDataset(cfg.data, split="val", val_fraction=cfg.val_fraction,
+                            seed=split_seed, resolution=cfg.net.get("resolution"), fuse=fuse)
     config = _resolve_net_config(cfg, train_data)
     steps = cfg.steps
     if steps is None:

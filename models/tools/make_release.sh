@@ -11,10 +11,11 @@
 #
 # Environment: SCENES (scene indices per type, 2500), MISC_STEPS / VGN_STEPS (steps that fit
 # the same wall time), DATA (data), RUNS (runs), TRAIN_SEED (skip, skip-infonce, vgn-3500: 0;
-# another seed trains the same recipe into runs named *_s<seed> and releases the checkpoint
-# into RUNS, not models/checkpoints: the training-seed spread of a released configuration),
-# MISCGRASP_OBJECTS_ROOT (../shared/objects: needs the VGN pile/packed training meshes). The shipped compact datasets (datasets/) give
-# the same scenes without generating: miscgrasp dataset rebuild datasets/ap_pile data/ap_pile.
+# another seed trains the same recipe, on the same training split (--split-seed 0), into
+# runs named *_s<seed> and releases into RUNS, not models/checkpoints: the training-seed
+# spread of a released configuration), MISCGRASP_OBJECTS_ROOT (../shared/objects: needs the
+# VGN pile/packed training meshes). The shipped compact datasets (datasets/) give the same
+# scenes without generating: miscgrasp dataset rebuild datasets/ap_pile data/ap_pile.
 set -eu
 cd "$(dirname "$0")/../.."
 PY=${PY:-.venv/bin/python}
@@ -77,7 +78,7 @@ case "${1:-}" in
       OMP_NUM_THREADS=1 "$PY" -m miscgrasp_drake.cli train --model "$model" \
         --data "$DATA/ap_pile,$DATA/ap_packed" --out "$RUNS/$n" \
         --config models/tools/train_paper_lr_40.yaml --steps "$s" --seed "$TRAIN_SEED" \
-        --num-threads 1 --no-progress "$@" >> "$RUNS/$n.log" 2>&1
+        --split-seed 0 --num-threads 1 --no-progress "$@" >> "$RUNS/$n.log" 2>&1
     }
     a=${name}_a$SUFFIX; b=${name}_b$SUFFIX
     skip "$a" 750 --stop-at 500
@@ -91,10 +92,10 @@ case "${1:-}" in
     OMP_NUM_THREADS=1 "$PY" -m miscgrasp_drake.cli train --model vgn \
       --data "$DATA/ap_pile,$DATA/ap_packed" --out "$RUNS/$n" \
       --config models/checkpoints/train_cpu_40.yaml --steps 3500 --seed "$TRAIN_SEED" \
-      --num-threads 1 --channels-last --no-progress >> "$RUNS/$n.log" 2>&1
+      --split-seed 0 --num-threads 1 --channels-last --no-progress >> "$RUNS/$n.log" 2>&1
     "$PY" models/tools/release_checkpoint.py "$RUNS/$n" "$CKPTS/vgn_3500_40$SUFFIX.safetensors" \
       --calibrate-on "$DATA/heldout_pile,$DATA/heldout_packed" ;;
   *)
-    sed -n '2,17p' "$0"
+    sed -n '2,18p' "$0"
     exit 2 ;;
 esac
