@@ -98,9 +98,8 @@ def config_from_args(args: argparse.Namespace):
             raise UserError(f"--config {args.config}: {e}") from e
     given = set()
     for key in ("model", "out", "steps", "stop_at", "epochs", "seed", "split_seed", "device",
-                "val_every",
-                "checkpoint_every", "num_threads", "init_weights", "resume", "amp", "progress",
-                "channels_last"):
+                "val_every", "checkpoint_every", "num_threads", "init_weights", "resume", "amp",
+                "progress", "channels_last"):
         value = getattr(args, key, None)
         if value is not None:
             base[key] = value
