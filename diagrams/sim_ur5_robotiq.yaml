@@ -114,9 +114,12 @@ grasping:
   # planner that beats the heuristic and VGN on all four benchmark experiments, and in this
   # arm's loop removed objects in 8 of 8 rounds on 3-object piles and 7 of 8 on the demo's
   # own 5-object piles (seeds 0-7; VGN 6 of 8 there; benchmarks/results/
-  # closed_loop_demo_scenes_*.md). On the demo's seed-0 round it drops both grasps (a ring
-  # held by its rim); VGN removes 2 of 3 there, one line away:
-  # package://miscgrasp_models/checkpoints/vgn_40.safetensors
+  # closed_loop_demo_scenes_*.md). On the demo's seed-0 round it drops both grasps (the
+  # triangular prism); VGN removes 2 of 3 there, one line away:
+  # package://miscgrasp_models/checkpoints/vgn_40.safetensors. The same network trained with
+  # the InfoNCE contrast term (eleventh session) is ahead in 7 of 8 paired benchmark cells,
+  # none resolved, and removed objects in 8 of 8 demo piles (13 of 27):
+  # package://miscgrasp_models/checkpoints/miscgrasp_skip_infonce_40.safetensors
   checkpoint: package://miscgrasp_models/checkpoints/miscgrasp_skip_40.safetensors
   device: cpu
   cameras: [scene_camera, left_camera, right_camera]
