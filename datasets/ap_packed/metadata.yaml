@@ -28,7 +28,7 @@ csv_columns:
 scene_type: packed
 seed: 1
 created: '2026-12-16T15:12:13'
-updated: '2026-12-16T23:36:19'
+updated: '2026-12-18T05:18:06'
 versions:
   miscgrasp_drake: 0.1.0
   drake: 1.51.1
@@ -38,14 +38,14 @@ versions:
   trimesh: 5.2.5
   scipy: 1.17.1
 counts:
-  scenes: 654
-  grasps: 51085
-  positives: 15052
-  power: 35056
-  pruned: 21090
-  trials: 52074
-  negatives: 36033
-  pinch: 16029
+  scenes: 749
+  grasps: 58341
+  positives: 17239
+  power: 40192
+  pruned: 24151
+  trials: 59445
+  negatives: 41102
+  pinch: 18149
 config:
   scene_type: packed
   object_sets:
@@ -99,5 +99,4 @@ config:
   objects_root: null
   merge_every_s: 30.0
   progress: false
-rebuilt_from: datasets/ap_packed
 compact_format_version: 1

@@ -28,7 +28,7 @@ csv_columns:
 scene_type: pile
 seed: 1
 created: '2026-12-16T15:12:13'
-updated: '2026-12-17T23:10:31'
+updated: '2026-12-18T05:18:00'
 versions:
   miscgrasp_drake: 0.1.0
   drake: 1.51.1
@@ -38,14 +38,14 @@ versions:
   trimesh: 5.2.5
   scipy: 1.17.1
 counts:
-  scenes: 909
-  grasps: 66731
-  positives: 20076
-  power: 50272
-  pruned: 25338
-  trials: 68753
-  negatives: 46655
-  pinch: 16459
+  scenes: 1029
+  grasps: 75479
+  positives: 22550
+  power: 56742
+  pruned: 28794
+  trials: 77444
+  negatives: 52929
+  pinch: 18737
 config:
   scene_type: pile
   object_sets:
@@ -56,7 +56,7 @@ config:
   min_objects: 2
   max_objects: 12
   settle_time: 1.5
-  num_scenes: 1000
+  num_scenes: 2500
   seed: 1
   workspace_size: 0.4
   resolution: 40
@@ -94,7 +94,7 @@ config:
   pinch_width_fraction: 0.5
   occupancy_points: 10000
   save_depth: true
-  workers: 2
+  workers: 1
   ray_address: null
   objects_root: null
   merge_every_s: 30.0
