@@ -16,7 +16,7 @@ from miscgrasp_drake.datagen.compact import (
 )
 from miscgrasp_drake.datagen.config import DataGenConfig
 from miscgrasp_drake.datagen.runner import run
-from miscgrasp_drake.datagen.storage import read_labels
+from miscgrasp_drake.datagen.storage import DatasetWriter, read_labels
 from miscgrasp_drake.geometry import GripperSpec
 from miscgrasp_drake.learning.dataset import GraspDataset
 
@@ -127,3 +127,57 @@ def test_generating_more_into_a_rebuilt_dataset_resumes_after_its_scenes(small, 
     # A second rebuild into the grown folder keeps the labels of the scene it does not know.
     rebuild(tmp_path / "c", full, progress=False)
     assert len(read_labels(full)) == len(after)
+
+
+def test_skipped_scenes_travel_with_the_compact_form_and_gaps_never_stall_a_run(
+        small, tmp_path, monkeypatch):
+    """A rebuilt folder must grow after the generator's skipped scenes, not retry them; and
+    where a compact set lacks its skips (shipped before it carried them), retrying the gaps
+    that fail again must not read as a streak of failures (20 such gaps stopped a run)."""
+    import dataclasses
+    import shutil
+
+    from miscgrasp_drake.datagen import runner
+    from miscgrasp_drake.datagen.pipeline import SceneResult
+
+    config, out = small
+    src = tmp_path / "src"
+    shutil.copytree(out, src)
+    # Index 1 becomes a scene the generator skipped; index 0 stays labelled.
+    for f in list((src / "scenes").glob("pile_000001*")) + [src / "labels" / "pile_000001.csv"]:
+        f.unlink()
+    (src / "skipped" / "pile_000001.json").write_text(json.dumps(
+        {"index": 1, "scene_id": "pile_000001", "seed": 7, "reason": "physics failed " * 40}))
+    DatasetWriter(src, config).merge()
+    counts = export_compact(src, tmp_path / "c")
+    meta, records, _ = read_compact(tmp_path / "c")
+    assert counts["scenes"] == 1 and counts["skipped"] == 1
+    assert [s["index"] for s in meta["skipped"]] == [1]
+    assert len(meta["skipped"][0]["reason"]) <= 200
+    full = tmp_path / "full"
+    rebuild(tmp_path / "c", full, progress=False)
+    assert (full / "skipped" / "pile_000001.json").is_file()
+    assert merge([tmp_path / "c", tmp_path / "c"], tmp_path / "m")["skipped"] == 1
+
+    calls = []
+
+    def fake_scene(cfg, index):  # a gap fails again; a new index is a real scene
+        calls.append(index)
+        if index < 3:
+            return SceneResult(index, f"pile_{index:06d}", 0, False, reason="settle failed")
+        return real(cfg, index)
+
+    real = runner.generate_scene
+    monkeypatch.setattr(runner, "generate_scene", fake_scene)
+    run(dataclasses.replace(config, num_scenes=2), full)
+    assert calls == [2, 3]  # index 1 is a known skip: not tried again; 2 fails, 3 is made
+    # The same folder without its skip markers (an older compact set): indices 1 and 2 are
+    # gaps below index 3; with a streak limit of 1 the run would stop at the first gap if
+    # gaps counted.
+    for d in (full / "skipped").glob("*.json"):
+        d.unlink()
+    monkeypatch.setattr(runner, "MAX_CONSECUTIVE_FAILURES", 1)
+    calls.clear()
+    summary = run(dataclasses.replace(config, num_scenes=3), full)
+    assert calls == [1, 2, 4] and summary.counts["scenes"] == 3
+    assert (full / "skipped" / "pile_000001.json").is_file()

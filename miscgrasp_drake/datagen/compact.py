@@ -12,6 +12,10 @@ form keeps exactly that plus the labels (file names and versions: ``dataset_form
   ``seed``, the ``SceneDescription`` and the rig (``X_TC`` 4×4 per view, intrinsics);
 * ``COMPACT_DIR/grasps.csv.gz`` — the labels, every column of ``grasps.csv``.
 
+The metadata's ``skipped`` lists the scene indices the generator skipped (misbehaving
+physics: index, scene id, seed, reason), so that a rebuilt folder grows after them instead
+of retrying each one.
+
 :func:`rebuild` turns it back into the full layout that training reads (``grasps.csv``,
 ``scenes/<id>.npz`` with the 40³ TSDF and occupancy): each scene is rendered again at its
 rig poses with the same renderer and fused with the same fuser, so the TSDF agrees with the
@@ -93,11 +97,22 @@ def export_compact(root: str | Path, out: str | Path) -> dict:
     rows = read_labels(root)
     ids = sorted({r["scene_id"] for r in rows})
     records = [_scene_record(root, sid) for sid in ids]
-    return _write_compact(out, meta, records, rows)
+    skipped = [json.loads(p.read_text()) for p in sorted((root / "skipped").glob("*.json"))]
+    return _write_compact(out, meta, records, rows, skipped)
 
 
-def _write_compact(out: Path, meta: dict, records: list[dict], rows: list[dict]) -> dict:
+#: A skipped scene's reason is kept to this many characters (Drake's messages run long).
+_REASON_CHARS = 200
+
+
+def _write_compact(out: Path, meta: dict, records: list[dict], rows: list[dict],
+                   skipped: list[dict]) -> dict:
     out.mkdir(parents=True, exist_ok=True)
+    labelled = {r["scene_id"] for r in records}
+    skipped = sorted(({"index": int(s["index"]), "scene_id": s["scene_id"],
+                       "seed": int(s["seed"]), "reason": str(s.get("reason", ""))[:_REASON_CHARS]}
+                      for s in skipped if s["scene_id"] not in labelled),
+                     key=lambda s: s["index"])
     records = sorted(records, key=lambda r: r["scene_id"])
     _write_gz(out / COMPACT_SCENES_FILE, "".join(json.dumps(r, separators=(",", ":")) + "\n"
                                          for r in records))
@@ -110,7 +125,9 @@ def _write_compact(out: Path, meta: dict, records: list[dict], rows: list[dict])
               "trials": sum(int(r["n_trials"] or 0) for r in rows)}
     counts["negatives"] = counts["grasps"] - counts["positives"]
     counts["pinch"] = counts["grasps"] - counts["power"]
-    meta = {**meta, "compact_format_version": COMPACT_FORMAT_VERSION, "counts": counts}
+    counts["skipped"] = len(skipped)
+    meta = {**meta, "compact_format_version": COMPACT_FORMAT_VERSION, "counts": counts,
+            "skipped": skipped}
     write_metadata(out, meta)
     return counts
 
@@ -139,7 +156,7 @@ def merge(shards: Sequence[str | Path], out: str | Path) -> dict:
     """
     if not shards:
         raise CompactDatasetError("merge needs at least one shard")
-    base_meta, by_id, rows_by_id = None, {}, {}
+    base_meta, by_id, rows_by_id, skipped = None, {}, {}, {}
     for shard in shards:
         meta, records, rows = read_compact(shard)
         identity = DataGenConfig.from_dict(meta.get("config", {})).identity()
@@ -148,6 +165,8 @@ def merge(shards: Sequence[str | Path], out: str | Path) -> dict:
         elif identity != base_identity:
             raise CompactDatasetError(f"{shard}: generated with another config than "
                                       f"{shards[0]}")
+        for s in meta.get("skipped") or []:
+            skipped.setdefault(s["scene_id"], s)
         shard_rows: dict[str, list[dict]] = {}
         for r in rows:
             shard_rows.setdefault(r["scene_id"], []).append(r)
@@ -161,7 +180,8 @@ def merge(shards: Sequence[str | Path], out: str | Path) -> dict:
             by_id[sid] = rec
             rows_by_id[sid] = shard_rows.get(sid, [])
     rows = [r for sid in sorted(rows_by_id) for r in rows_by_id[sid]]
-    return _write_compact(Path(out), base_meta, list(by_id.values()), rows)
+    return _write_compact(Path(out), base_meta, list(by_id.values()), rows,
+                          list(skipped.values()))
 
 
 def _world_for(scene, config: DataGenConfig, objects_root: str | None, renderer: bool):
@@ -218,13 +238,19 @@ def rebuild(compact: str | Path, out: str | Path, *, objects_root: str | None = 
                 scene, assets, config.occupancy_points, ws.size, occ_rng)
         atomic_write(target, lambda f, a=arrays: np.savez_compressed(f, **a), mode="wb")
         rebuilt += 1
+    # The generator's skip markers, so that growing the folder does not retry those scenes.
+    for s in meta.get("skipped") or []:
+        marker = out / "skipped" / f"{s['scene_id']}.json"
+        if not marker.is_file() and not (out / "labels" / f"{s['scene_id']}.csv").is_file():
+            marker.parent.mkdir(exist_ok=True)
+            atomic_write(marker, lambda f, v=s: json.dump(v, f))
     # A folder grown by generation after an earlier rebuild holds labels of scenes the
     # compact set lacks: they stay (rewriting grasps.csv from the compact rows alone lost them).
     ids = {r["scene_id"] for r in records}
     grown = [r for r in read_labels(out) if r["scene_id"] not in ids] \
         if (out / GRASPS_FILE).is_file() else []
     atomic_write(out / GRASPS_FILE, lambda f: f.write(rows_csv(rows + grown, header=True)))
-    m = {k: v for k, v in meta.items() if k != "compact_format_version"}
+    m = {k: v for k, v in meta.items() if k not in ("compact_format_version", "skipped")}
     m["rebuilt_from"] = str(compact)
     write_metadata(out, m)
     return {"scenes": len(records), "rebuilt": rebuilt, "skipped_existing": existing}

@@ -174,6 +174,11 @@ def run(config: DataGenConfig, out_dir: str | Path) -> RunSummary:
     # Failed scenes are written when a later scene succeeds (or the run ends): a run stopped
     # by a streak of failures leaves no marker of them, so a rerun after the fix retries them.
     streak: list[SceneResult] = []
+    # Indices below the highest finished one that hold no marker are gaps: scenes skipped
+    # by an earlier run whose markers a compact set did not carry. Retrying one that fails
+    # again confirms the old skip; it is not a sign that no scene can be built, so it is
+    # recorded at once and never joins the streak (20 such gaps stopped a resumed run).
+    frontier = max(done, default=-1)
     stalled = False
     try:
         while True:
@@ -188,6 +193,9 @@ def run(config: DataGenConfig, out_dir: str | Path) -> RunSummary:
             result = pool.next_result()
             in_flight -= 1
             done[result.index] = result.ok
+            if not result.ok and result.index < frontier:
+                writer.write(result)
+                continue
             if not result.ok:
                 streak.append(result)
                 if len(streak) >= MAX_CONSECUTIVE_FAILURES:
