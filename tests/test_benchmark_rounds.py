@@ -61,6 +61,11 @@ def test_egad_single_smoke_and_resume(objects_root, tmp_path):
     assert round_path(tmp_path, 0).read_text() == first  # not rerun
     assert len(calls) - n == len(again[1].attempts)
     assert [r.scene for r in again] == [r.scene for r in logs]
+    # A smaller --rounds on the larger run reports the first round; the folder's tidy
+    # tables keep listing both, as the tools that read round files see them.
+    assert len(run_experiment(planner, exp, tmp_path, seed=0, rounds=1,
+                              objects_root=objects_root, progress=False)) == 1
+    assert len((tmp_path / "rounds.csv").read_text().strip().splitlines()) == 1 + 2
     with pytest.raises(ValueError, match="another"):
         run_experiment(planner, exp, tmp_path, seed=1, objects_root=objects_root)
 

@@ -502,8 +502,16 @@ def run_experiment(planner, experiment: ExperimentConfig, out_dir: str | Path, *
             raise ValueError(f"unknown backend {backend!r} (local, ray)")
     finally:
         bar.close()
-    logs = [r for r in load_rounds(out) if r.round_index < n]
-    write_tables(logs, out)
+    every = load_rounds(out)
+    logs = [r for r in every if r.round_index < n]
+    # The tidy tables list every completed round in the folder, as threshold-sweep and
+    # benchmark-tables read them: rewriting them to the first n (a smaller --rounds on a
+    # larger run) made the folder's tables and its round files disagree.
+    write_tables(every, out)
+    if len(every) > len(logs):
+        logger.warning("%s holds %d completed rounds; this run's figures are the first %d "
+                       "(rounds.csv and grasps.csv list all %d)", out, len(every), n,
+                       len(every))
     return logs
 
 
