@@ -84,7 +84,9 @@ def main():
     write_table("station", "Station: real-time factor and rendering", rows,
                 "Real-time factor = simulated seconds / wall seconds (higher is faster). The "
                 "scripted pick carries a 5 cm, 100 g box with compliant hydroelastic pads; "
-                "slip is the box's largest displacement in the grasp frame while carried.")
+                "slip is the box's largest displacement in the grasp frame while carried. The "
+                "table is compliant hydroelastic (1e7 Pa; before 2026-12-18 rigid, when sap "
+                "5 ms gave rise 9.3 cm, slip 0.473 mm: benchmarks/results/rest.md).")
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@ simulation_duration: 5.0
 plant_config:
   time_step: 0.005
   contact_model: hydroelastic_with_fallback
-  discrete_contact_approximation: lagged
+  discrete_contact_approximation: sap  # objects rest still on the compliant table (benchmarks/results/rest.md)
 simulator_config:
   target_realtime_rate: 0.0
   publish_every_time_step: false

@@ -91,12 +91,14 @@ class WorkspaceConfig:
 
 
 def _default_plant_config() -> MultibodyPlantConfig:
-    # Measured (benchmarks/results/station.md): SAP-family "lagged" at 5 ms with compliant
-    # hydroelastic pads holds a carried box with sub-millimetre slip at > 1× real time.
+    # Measured (benchmarks/results/rest.md, station.md): SAP at 5 ms on the compliant
+    # table keeps untouched piles within 1.5 mm during a scan (lagged: 4 of 27 objects
+    # drift > 5 mm, one diverges; a rigid table rocks point contacts: cones walk off) and
+    # holds a carried box with sub-millimetre slip at > 1× real time.
     return MultibodyPlantConfig(
         time_step=0.005,
         contact_model="hydroelastic_with_fallback",
-        discrete_contact_approximation="lagged",
+        discrete_contact_approximation="sap",
     )
 
 
