@@ -17,22 +17,21 @@ Results in ``benchmarks/results/rest.md``.
 
 import argparse
 import dataclasses as dc
+import re
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 from _results import write_table
-from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from miscgrasp_drake import MODELS_DIR
 from miscgrasp_drake.cli import DEFAULT_SCENARIO
-from miscgrasp_drake.closed_loop import build_declutter_diagram
+from miscgrasp_drake.closed_loop import rest_drift
 from miscgrasp_drake.objects.registry import load_object_set
-from miscgrasp_drake.planning import TopDownPlanner
 from miscgrasp_drake.scenario import load_scenario
 from miscgrasp_drake.sim.scene_builders import SceneConfig, build_scene_retrying
-from miscgrasp_drake.sim.world import GraspWorld, object_model_name
+from miscgrasp_drake.sim.world import GraspWorld
 
 TABLE = MODELS_DIR / "table" / "table.sdf"
 RIGID = "<drake:rigid_hydroelastic/>"
@@ -43,7 +42,8 @@ def table_variant(kind: str, folder: Path) -> str:
     """A copy of the shipped table whose top is ``rigid`` or ``compliant`` hydroelastic."""
     text = TABLE.read_text()
     if kind == "rigid":
-        text = text.replace(COMPLIANT, RIGID)
+        text = re.sub(r"\s*<drake:hydroelastic_modulus>[^<]*</drake:hydroelastic_modulus>", "",
+                      text.replace(COMPLIANT, RIGID))
     elif RIGID in text:
         text = text.replace(RIGID, COMPLIANT + "<drake:hydroelastic_modulus>1e7"
                                    "</drake:hydroelastic_modulus>")
@@ -65,25 +65,10 @@ def station_drift(table_uri: str, approx: str, seeds: int) -> tuple[np.ndarray, 
     for d in scenario.directives:
         if d.add_model is not None and d.add_model.name == "table":
             d.add_model.file = table_uri
-    drift, wall = [], time.perf_counter()
-    for scene, assets in piles(seeds):
-        h = build_declutter_diagram(scenario, scene, assets, planner=TopDownPlanner())
-        sim = Simulator(h.diagram)
-        ApplySimulatorConfig(scenario.simulator_config, sim)
-        plant = h.station.GetSubsystemByName("plant")
-        pc = plant.GetMyContextFromRoot(sim.get_mutable_context())
-        bodies = [plant.GetBodyByName("body", plant.GetModelInstanceByName(object_model_name(i)))
-                  for i in scene.active_objects]
-        sim.Initialize()
-        try:
-            sim.AdvanceTo(1.0)
-            p1 = [plant.EvalBodyPoseInWorld(pc, b).translation().copy() for b in bodies]
-            sim.AdvanceTo(8.0)
-            drift += [np.linalg.norm(plant.EvalBodyPoseInWorld(pc, b).translation() - p)
-                      for b, p in zip(bodies, p1, strict=True)]
-        except RuntimeError:  # diverged: every object of the pile counts as lost
-            drift += [np.inf] * len(bodies)
-    return np.asarray(drift), time.perf_counter() - wall
+    wall = time.perf_counter()
+    drift = np.concatenate([rest_drift(scenario, scene, assets, start=1.0, end=8.0)
+                            for scene, assets in piles(seeds)])
+    return drift, time.perf_counter() - wall
 
 
 def world_drift(seeds: int) -> tuple[np.ndarray, float]:

@@ -398,6 +398,35 @@ def run_declutter_round(scenario: Scenario, scene: SceneDescription, assets, *,
                        removed_objects=removed_objects, fallen_objects=fallen_objects)
 
 
+def rest_drift(scenario: Scenario, scene: SceneDescription, assets, *, start: float = 1.0,
+               end: float = 8.0) -> np.ndarray:
+    """How far each object of ``scene`` moves (m) between ``start`` and ``end`` of a round in
+    the station while nothing touches it (the arm scans first: 8 s ends the wrist scan).
+
+    A settled pile should stay put; where the contact model lets resting objects rock, the
+    TSDF fuses a moving scene (``benchmarks/results/rest.md``). ``inf`` for every object when
+    the simulation diverges.
+    """
+    from miscgrasp_drake.planning import TopDownPlanner
+
+    h = build_declutter_diagram(scenario, scene, assets, planner=TopDownPlanner())
+    simulator = Simulator(h.diagram)
+    ApplySimulatorConfig(scenario.simulator_config, simulator)
+    plant = h.station.GetSubsystemByName("plant")
+    context = plant.GetMyContextFromRoot(simulator.get_mutable_context())
+    bodies = [plant.GetBodyByName("body", plant.GetModelInstanceByName(object_model_name(i)))
+              for i in scene.active_objects]
+    simulator.Initialize()
+    try:
+        simulator.AdvanceTo(start)
+        before = [plant.EvalBodyPoseInWorld(context, b).translation().copy() for b in bodies]
+        simulator.AdvanceTo(end)
+    except RuntimeError:  # diverged: non-finite poses
+        return np.full(len(bodies), np.inf)
+    return np.array([np.linalg.norm(plant.EvalBodyPoseInWorld(context, b).translation() - p)
+                     for b, p in zip(bodies, before, strict=True)])
+
+
 def format_round(result: RoundResult, scene: SceneDescription | None = None) -> str:
     """A readable table of the round's attempts and its rates (the demo prints it and its
     recording shows it)."""

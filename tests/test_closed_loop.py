@@ -197,26 +197,11 @@ def test_released_checkpoint_removes_objects_in_the_closed_loop():
 def test_an_untouched_pile_stays_where_it_settled_in_the_station():
     """The demo's seed-0 pile (ring, triangular prism, cone) must rest while the arm scans:
     on a rigid table each rigid object touched it at one point per convex piece and rocked,
-    and the cone walked 27 mm in 8 s and off the table before the first grasp
+    and the cone walked 85 mm in 7 s and off the table before the first grasp
     (``benchmarks/results/rest.md``: ≤ 1.5 mm for every object of seeds 0–7 now)."""
-    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+    from miscgrasp_drake.closed_loop import rest_drift
 
-    from miscgrasp_drake.sim.world import object_model_name
-
-    scenario = load_scenario(SCENARIO)
     scene, assets = build_scene(load_object_set("procedural"),
                                 SceneConfig(scene_type="pile", fixed_count=5), seed=0)
-    h = build_declutter_diagram(scenario, scene, assets, planner=TOP_DOWN)
-    sim = Simulator(h.diagram)
-    ApplySimulatorConfig(scenario.simulator_config, sim)
-    plant = h.station.GetSubsystemByName("plant")
-    pc = plant.GetMyContextFromRoot(sim.get_mutable_context())
-    bodies = [plant.GetBodyByName("body", plant.GetModelInstanceByName(object_model_name(i)))
-              for i in scene.active_objects]
-    sim.Initialize()
-    sim.AdvanceTo(1.0)  # the compliant table takes the settled poses' last millimetre
-    before = [plant.EvalBodyPoseInWorld(pc, b).translation().copy() for b in bodies]
-    sim.AdvanceTo(8.0)  # the scan's views
-    drift = [np.linalg.norm(plant.EvalBodyPoseInWorld(pc, b).translation() - p)
-             for b, p in zip(bodies, before, strict=True)]
-    assert len(bodies) == 3 and max(drift) < 0.004, drift
+    drift = rest_drift(load_scenario(SCENARIO), scene, assets, start=1.0, end=8.0)
+    assert len(drift) == 3 and drift.max() < 0.004, drift
