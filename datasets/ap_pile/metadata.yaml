@@ -28,7 +28,7 @@ csv_columns:
 scene_type: pile
 seed: 1
 created: '2026-12-16T15:12:13'
-updated: '2026-12-18T05:18:00'
+updated: '2026-12-18T23:44:57'
 versions:
   miscgrasp_drake: 0.1.0
   drake: 1.51.1
@@ -38,14 +38,15 @@ versions:
   trimesh: 5.2.5
   scipy: 1.17.1
 counts:
-  scenes: 1029
-  grasps: 75479
-  positives: 22550
-  power: 56742
-  pruned: 28794
-  trials: 77444
-  negatives: 52929
-  pinch: 18737
+  scenes: 1823
+  grasps: 134222
+  positives: 40593
+  power: 101198
+  pruned: 50858
+  trials: 138260
+  negatives: 93629
+  pinch: 33024
+  skipped: 62
 config:
   scene_type: pile
   object_sets:
@@ -98,5 +99,363 @@ config:
   ray_address: null
   objects_root: null
   merge_every_s: 30.0
-  progress: false
+  progress: true
 compact_format_version: 1
+skipped:
+- index: 36
+  scene_id: pile_000036
+  seed: 2649647853
+  reason: 'SceneError: scene seed 2649647853: no object stayed in the workspace'
+- index: 59
+  scene_id: pile_000059
+  seed: 876673636
+  reason: 'SceneError: scene seed 876673636: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source i'
+- index: 105
+  scene_id: pile_000105
+  seed: 3556873808
+  reason: 'SceneError: scene seed 3556873808: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 134
+  scene_id: pile_000134
+  seed: 3198161907
+  reason: 'SceneError: scene seed 3198161907: physics failed while settling (The initial
+    guess for line search is NaN. The typical root cause for this failure is usually
+    outside the solver, when there are not en'
+- index: 173
+  scene_id: pile_000173
+  seed: 1491093012
+  reason: 'SceneError: scene seed 1491093012: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 195
+  scene_id: pile_000195
+  seed: 2511766274
+  reason: 'SceneError: scene seed 2511766274: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 235
+  scene_id: pile_000235
+  seed: 3933273917
+  reason: 'SceneError: scene seed 3933273917: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 243
+  scene_id: pile_000243
+  seed: 66584251
+  reason: 'SceneError: scene seed 66584251: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source id'
+- index: 299
+  scene_id: pile_000299
+  seed: 1548898682
+  reason: 'SceneError: scene seed 1548898682: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 304
+  scene_id: pile_000304
+  seed: 3184146291
+  reason: 'SceneError: scene seed 3184146291: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 306
+  scene_id: pile_000306
+  seed: 3585537998
+  reason: 'SceneError: scene seed 3585537998: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 325
+  scene_id: pile_000325
+  seed: 525462714
+  reason: 'SceneError: scene seed 525462714: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source i'
+- index: 375
+  scene_id: pile_000375
+  seed: 3485763336
+  reason: 'RuntimeError: SceneGraph encountered a non-finite value (e.g., NaN or infinity)
+    on a pose input port. It came from the input associated with source id 2742 and
+    name ''plant''.'
+- index: 388
+  scene_id: pile_000388
+  seed: 4109187907
+  reason: 'SceneError: scene seed 4109187907: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 396
+  scene_id: pile_000396
+  seed: 3771925421
+  reason: 'SceneError: scene seed 3771925421: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 397
+  scene_id: pile_000397
+  seed: 1084341423
+  reason: 'SceneError: scene seed 1084341423: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 435
+  scene_id: pile_000435
+  seed: 1837223164
+  reason: 'SceneError: scene seed 1837223164: physics failed while settling (Call
+    to Solve() failed: factorization not ready.)'
+- index: 451
+  scene_id: pile_000451
+  seed: 3241036867
+  reason: 'SceneError: scene seed 3241036867: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 502
+  scene_id: pile_000502
+  seed: 2797674575
+  reason: 'SceneError: scene seed 2797674575: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 564
+  scene_id: pile_000564
+  seed: 3019349969
+  reason: 'SceneError: scene seed 3019349969: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 616
+  scene_id: pile_000616
+  seed: 3639802144
+  reason: 'SceneError: scene seed 3639802144: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 626
+  scene_id: pile_000626
+  seed: 1880094863
+  reason: 'SceneError: scene seed 1880094863: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 658
+  scene_id: pile_000658
+  seed: 1663143478
+  reason: 'SceneError: scene seed 1663143478: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 690
+  scene_id: pile_000690
+  seed: 1713287562
+  reason: 'SceneError: scene seed 1713287562: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 692
+  scene_id: pile_000692
+  seed: 1533086495
+  reason: 'SceneError: scene seed 1533086495: no object stayed in the workspace'
+- index: 782
+  scene_id: pile_000782
+  seed: 359460662
+  reason: 'SceneError: scene seed 359460662: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source i'
+- index: 788
+  scene_id: pile_000788
+  seed: 2584480671
+  reason: 'SceneError: scene seed 2584480671: physics failed while settling (Call
+    to Solve() failed: factorization not ready.)'
+- index: 869
+  scene_id: pile_000869
+  seed: 4007015297
+  reason: 'SceneError: scene seed 4007015297: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 937
+  scene_id: pile_000937
+  seed: 77567369
+  reason: 'SceneError: scene seed 77567369: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source id'
+- index: 1031
+  scene_id: pile_001031
+  seed: 3949741331
+  reason: 'SceneError: scene seed 3949741331: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 1055
+  scene_id: pile_001055
+  seed: 4173195191
+  reason: 'SceneError: scene seed 4173195191: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 1061
+  scene_id: pile_001061
+  seed: 3608995350
+  reason: 'RuntimeError: SceneGraph encountered a non-finite value (e.g., NaN or infinity)
+    on a pose input port. It came from the input associated with source id 6937 and
+    name ''plant''.'
+- index: 1095
+  scene_id: pile_001095
+  seed: 226099748
+  reason: 'SceneError: scene seed 226099748: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source i'
+- index: 1105
+  scene_id: pile_001105
+  seed: 2004856640
+  reason: 'SceneError: scene seed 2004856640: physics failed while settling (Call
+    to Solve() failed: factorization not ready.)'
+- index: 1137
+  scene_id: pile_001137
+  seed: 1479516096
+  reason: 'SceneError: scene seed 1479516096: no object stayed in the workspace'
+- index: 1221
+  scene_id: pile_001221
+  seed: 3633362188
+  reason: 'SceneError: scene seed 3633362188: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 1245
+  scene_id: pile_001245
+  seed: 357469888
+  reason: 'SceneError: scene seed 357469888: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source i'
+- index: 1299
+  scene_id: pile_001299
+  seed: 39225275
+  reason: 'SceneError: scene seed 39225275: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source id'
+- index: 1326
+  scene_id: pile_001326
+  seed: 1823005475
+  reason: 'SceneError: scene seed 1823005475: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 1337
+  scene_id: pile_001337
+  seed: 2560902361
+  reason: 'RuntimeError: SceneGraph encountered a non-finite value (e.g., NaN or infinity)
+    on a pose input port. It came from the input associated with source id 788240
+    and name ''plant''.'
+- index: 1346
+  scene_id: pile_001346
+  seed: 453589304
+  reason: 'SceneError: scene seed 453589304: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source i'
+- index: 1378
+  scene_id: pile_001378
+  seed: 1201537963
+  reason: 'SceneError: scene seed 1201537963: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 1383
+  scene_id: pile_001383
+  seed: 76370178
+  reason: 'SceneError: scene seed 76370178: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source id'
+- index: 1415
+  scene_id: pile_001415
+  seed: 2042544645
+  reason: 'SceneError: scene seed 2042544645: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 1426
+  scene_id: pile_001426
+  seed: 3822366425
+  reason: 'SceneError: scene seed 3822366425: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 1551
+  scene_id: pile_001551
+  seed: 1095722390
+  reason: 'RuntimeError: SceneGraph encountered a non-finite value (e.g., NaN or infinity)
+    on a pose input port. It came from the input associated with source id 357830
+    and name ''plant''.'
+- index: 1563
+  scene_id: pile_001563
+  seed: 682213227
+  reason: 'SceneError: scene seed 682213227: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source i'
+- index: 1564
+  scene_id: pile_001564
+  seed: 497546652
+  reason: 'SceneError: scene seed 497546652: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source i'
+- index: 1629
+  scene_id: pile_001629
+  seed: 2227978952
+  reason: 'SceneError: scene seed 2227978952: no object stayed in the workspace'
+- index: 1656
+  scene_id: pile_001656
+  seed: 3652729974
+  reason: 'SceneError: scene seed 3652729974: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 1658
+  scene_id: pile_001658
+  seed: 3921084741
+  reason: 'SceneError: scene seed 3921084741: physics failed while settling (Call
+    to Solve() failed: factorization not ready.)'
+- index: 1685
+  scene_id: pile_001685
+  seed: 2462377003
+  reason: 'RuntimeError: SceneGraph encountered a non-finite value (e.g., NaN or infinity)
+    on a pose input port. It came from the input associated with source id 1116813
+    and name ''plant''.'
+- index: 1686
+  scene_id: pile_001686
+  seed: 3279887492
+  reason: 'SceneError: scene seed 3279887492: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 1690
+  scene_id: pile_001690
+  seed: 374552591
+  reason: 'RuntimeError: Call to Solve() failed: factorization not ready.'
+- index: 1697
+  scene_id: pile_001697
+  seed: 4028674477
+  reason: 'SceneError: scene seed 4028674477: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 1731
+  scene_id: pile_001731
+  seed: 3184227142
+  reason: 'RuntimeError: SceneGraph encountered a non-finite value (e.g., NaN or infinity)
+    on a pose input port. It came from the input associated with source id 1359271
+    and name ''plant''.'
+- index: 1774
+  scene_id: pile_001774
+  seed: 3377485511
+  reason: 'SceneError: scene seed 3377485511: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 1790
+  scene_id: pile_001790
+  seed: 51179974
+  reason: 'RuntimeError: SceneGraph encountered a non-finite value (e.g., NaN or infinity)
+    on a pose input port. It came from the input associated with source id 1697990
+    and name ''plant''.'
+- index: 1796
+  scene_id: pile_001796
+  seed: 4121224477
+  reason: 'SceneError: scene seed 4121224477: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 1797
+  scene_id: pile_001797
+  seed: 2119863115
+  reason: 'SceneError: scene seed 2119863115: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 1844
+  scene_id: pile_001844
+  seed: 1787288902
+  reason: 'SceneError: scene seed 1787288902: physics failed while settling (Call
+    to Solve() failed: factorization not ready.)'
+- index: 1883
+  scene_id: pile_001883
+  seed: 129740223
+  reason: 'SceneError: scene seed 129740223: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source i'
