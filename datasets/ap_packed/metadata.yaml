@@ -28,7 +28,7 @@ csv_columns:
 scene_type: packed
 seed: 1
 created: '2026-12-16T15:12:13'
-updated: '2026-12-18T05:18:06'
+updated: '2026-12-19T00:15:52'
 versions:
   miscgrasp_drake: 0.1.0
   drake: 1.51.1
@@ -38,14 +38,15 @@ versions:
   trimesh: 5.2.5
   scipy: 1.17.1
 counts:
-  scenes: 749
-  grasps: 58341
-  positives: 17239
-  power: 40192
-  pruned: 24151
-  trials: 59445
-  negatives: 41102
-  pinch: 18149
+  scenes: 884
+  grasps: 68850
+  positives: 20490
+  power: 47248
+  pruned: 28441
+  trials: 70402
+  negatives: 48360
+  pinch: 21602
+  skipped: 3
 config:
   scene_type: packed
   object_sets:
@@ -98,5 +99,24 @@ config:
   ray_address: null
   objects_root: null
   merge_every_s: 30.0
-  progress: false
+  progress: true
 compact_format_version: 1
+skipped:
+- index: 90
+  scene_id: packed_000090
+  seed: 2621275219
+  reason: 'RuntimeError: SceneGraph encountered a non-finite value (e.g., NaN or infinity)
+    on a pose input port. It came from the input associated with source id 308 and
+    name ''plant''.'
+- index: 499
+  scene_id: packed_000499
+  seed: 3953877106
+  reason: 'RuntimeError: SceneGraph encountered a non-finite value (e.g., NaN or infinity)
+    on a pose input port. It came from the input associated with source id 4031 and
+    name ''plant''.'
+- index: 616
+  scene_id: packed_000616
+  seed: 3639802144
+  reason: 'RuntimeError: SceneGraph encountered a non-finite value (e.g., NaN or infinity)
+    on a pose input port. It came from the input associated with source id 6834 and
+    name ''plant''.'
