@@ -16,7 +16,6 @@ Results in ``benchmarks/results/rest.md``.
 """
 
 import argparse
-import dataclasses as dc
 import re
 import tempfile
 import time
@@ -52,14 +51,17 @@ def table_variant(kind: str, folder: Path) -> str:
     return path.as_uri()
 
 
-def piles(seeds: int):
+def build_piles(seeds: int) -> list:
+    """The demo's piles (scene, assets), built once for every variant."""
+    piles = []
     for seed in range(seeds):
         scene, assets, _ = build_scene_retrying(
             load_object_set("procedural"), SceneConfig(scene_type="pile", fixed_count=5), seed)
-        yield scene, assets
+        piles.append((scene, assets))
+    return piles
 
 
-def station_drift(table_uri: str, approx: str, seeds: int) -> tuple[np.ndarray, float]:
+def station_drift(table_uri: str, approx: str, piles: list) -> tuple[np.ndarray, float]:
     scenario = load_scenario(DEFAULT_SCENARIO, scenario_text="plant_config: "
                              f"{{discrete_contact_approximation: {approx}}}")
     for d in scenario.directives:
@@ -67,14 +69,14 @@ def station_drift(table_uri: str, approx: str, seeds: int) -> tuple[np.ndarray, 
             d.add_model.file = table_uri
     wall = time.perf_counter()
     drift = np.concatenate([rest_drift(scenario, scene, assets, start=1.0, end=8.0)
-                            for scene, assets in piles(seeds)])
+                            for scene, assets in piles])
     return drift, time.perf_counter() - wall
 
 
-def world_drift(seeds: int) -> tuple[np.ndarray, float]:
+def world_drift(piles: list) -> tuple[np.ndarray, float]:
     drift, wall = [], time.perf_counter()
-    for scene, assets in piles(seeds):
-        world = GraspWorld(scene, assets, dc.replace(SceneConfig().world), renderer=False)
+    for scene, assets in piles:
+        world = GraspWorld(scene, assets, SceneConfig().world, renderer=False)
         p0 = [world.object_pose(i).translation().copy() for i in scene.active_objects]
         world.advance(6.0)
         drift += [np.linalg.norm(world.object_pose(i).translation() - p)
@@ -94,15 +96,15 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, default=8)
     args = ap.parse_args()
-    rows = []
+    piles, rows = build_piles(args.seeds), []
     with tempfile.TemporaryDirectory() as tmp:
         for table in ("rigid", "compliant"):
             uri = table_variant(table, Path(tmp))
             for approx in ("lagged", "sap"):
-                d, wall = station_drift(uri, approx, args.seeds)
+                d, wall = station_drift(uri, approx, piles)
                 rows.append(row(f"station, {table} table, {approx} 5 ms (scan, 7 s)", d, wall))
                 print(rows[-1], flush=True)
-    d, wall = world_drift(args.seeds)
+    d, wall = world_drift(piles)
     rows.append(row("data-generation world, rigid table, lagged 10 ms (6 s)", d, wall))
     print(rows[-1])
     write_table("rest", "Objects at rest: drift of untouched piles", rows,

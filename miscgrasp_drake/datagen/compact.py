@@ -97,8 +97,9 @@ def export_compact(root: str | Path, out: str | Path) -> dict:
     rows = read_labels(root)
     ids = sorted({r["scene_id"] for r in rows})
     records = [_scene_record(root, sid) for sid in ids]
-    skipped = [json.loads(p.read_text()) for p in sorted((root / "skipped").glob("*.json"))]
-    return _write_compact(out, meta, records, rows, skipped)
+    from miscgrasp_drake.datagen.storage import skipped_scenes
+
+    return _write_compact(out, meta, records, rows, skipped_scenes(root))
 
 
 #: A skipped scene's reason is kept to this many characters (Drake's messages run long).
@@ -205,6 +206,7 @@ def rebuild(compact: str | Path, out: str | Path, *, objects_root: str | None = 
 
     from miscgrasp_drake.datagen.occupancy import sample_occupancy
     from miscgrasp_drake.datagen.pipeline import _intrinsics, _vgn_extrinsics, scene_streams
+    from miscgrasp_drake.datagen.storage import mark_skipped, skipped_scenes
     from miscgrasp_drake.geometry import Workspace
     from miscgrasp_drake.perception.tsdf import fuse_views
     from miscgrasp_drake.sim.scene import SceneDescription
@@ -239,11 +241,11 @@ def rebuild(compact: str | Path, out: str | Path, *, objects_root: str | None = 
         atomic_write(target, lambda f, a=arrays: np.savez_compressed(f, **a), mode="wb")
         rebuilt += 1
     # The generator's skip markers, so that growing the folder does not retry those scenes.
+    known = {s["scene_id"] for s in skipped_scenes(out)} | \
+        {p.stem for p in (out / "labels").glob("*.csv")}
     for s in meta.get("skipped") or []:
-        marker = out / "skipped" / f"{s['scene_id']}.json"
-        if not marker.is_file() and not (out / "labels" / f"{s['scene_id']}.csv").is_file():
-            marker.parent.mkdir(exist_ok=True)
-            atomic_write(marker, lambda f, v=s: json.dump(v, f))
+        if s["scene_id"] not in known:
+            mark_skipped(out, s)
     # A folder grown by generation after an earlier rebuild holds labels of scenes the
     # compact set lacks: they stay (rewriting grasps.csv from the compact rows alone lost them).
     ids = {r["scene_id"] for r in records}

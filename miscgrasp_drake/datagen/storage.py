@@ -70,6 +70,18 @@ def package_versions() -> dict[str, str]:
     return out
 
 
+def skipped_scenes(root: str | Path) -> list[dict]:
+    """The skip markers of ``root`` (index, scene_id, seed, reason), by scene id."""
+    return [json.loads(p.read_text()) for p in sorted((Path(root) / "skipped").glob("*.json"))]
+
+
+def mark_skipped(root: str | Path, info: dict) -> None:
+    """Writes a skipped scene's completion marker (``info``: index, scene_id, seed, reason)."""
+    path = Path(root) / "skipped" / f"{info['scene_id']}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write(path, lambda f: json.dump(info, f))
+
+
 class DatasetWriter:
     """Writes scenes into ``root`` and knows which are done (see module doc).
 
@@ -167,7 +179,7 @@ class DatasetWriter:
         if not result.ok:
             info = {"index": result.index, "scene_id": sid, "seed": result.seed,
                     "reason": result.reason}
-            atomic_write(self.root / "skipped" / f"{sid}.json", lambda f: json.dump(info, f))
+            mark_skipped(self.root, info)
             return
         atomic_write(scene_path(self.root, sid, ".npz"),
                      lambda f: np.savez_compressed(f, **result.arrays), mode="wb")
@@ -204,8 +216,7 @@ class DatasetWriter:
         counts["pinch"] = counts["grasps"] - counts["power"]
         header = ",".join(ALL_COLUMNS) + "\n"
         atomic_write(self.root / GRASPS_FILE, lambda f: f.write(header + "".join(parts)))
-        skipped = [json.loads(p.read_text())
-                   for p in sorted((self.root / "skipped").glob("*.json"))]
+        skipped = skipped_scenes(self.root)
         counts["skipped"] = len(skipped)
 
         def write_skipped(f):
