@@ -255,17 +255,21 @@ def read_grasps_csv(path: str | Path) -> dict[str, np.ndarray]:
 
 
 # -- views ------------------------------------------------------------------------------------
-def write_head_view(src: str | Path, dst: str | Path, scenes: int) -> int:
+def write_head_view(src: str | Path, dst: str | Path, scenes: int, *,
+                    exact: bool = False) -> int:
     """``dst``: the first ``scenes`` scenes (by id) of the dataset ``src``, for learning
-    curves on nested subsets. ``metadata.yaml`` is copied, ``grasps.csv`` holds those scenes'
-    rows, and ``scenes/`` links to ``src``'s files (a view: nothing is copied, so ``src``
-    must stay). Returns the number of scenes in the view."""
+    curves on nested subsets and for retraining a release on the scenes it saw. ``metadata.yaml``
+    is copied, ``grasps.csv`` holds those scenes' rows, and ``scenes/`` links to ``src``'s
+    files (a view: nothing is copied, so ``src`` must stay). Returns the number of scenes in
+    the view; with ``exact``, fewer than ``scenes`` is an error."""
     src, dst = Path(src), Path(dst)
     if scenes < 1:
         raise DatasetError(f"a view needs at least one scene, got {scenes}")
     meta = read_metadata(src)
     rows = parse_label_rows((src / GRASPS_FILE).read_text(), src / GRASPS_FILE)
     keep = set(sorted({r["scene_id"] for r in rows})[:scenes])
+    if exact and len(keep) < scenes:
+        raise DatasetError(f"{src} has {len(keep)} scenes, fewer than the {scenes} asked for")
     (dst / SCENES_DIR).mkdir(parents=True, exist_ok=True)
     write_metadata(dst, meta)
     columns = meta.get("csv_columns") or ALL_COLUMNS

@@ -93,6 +93,8 @@ def test_a_head_view_trains_on_the_first_scenes_without_copying_them(written, tm
     assert fmt.scene_path(view, scenes[0].scene_id).is_symlink()
     assert [r["scene_id"] for r in fmt.read_labels(view)] == [scenes[0].scene_id] * 5
     assert fmt.write_head_view(root, tmp_path / "all", 10) == 2  # no more than there are
+    with pytest.raises(fmt.DatasetError, match="has 2 scenes, fewer than the 10"):
+        fmt.write_head_view(root, tmp_path / "release", 10, exact=True)  # a release's scenes
     with pytest.raises(fmt.DatasetError, match="at least one"):
         fmt.write_head_view(root, tmp_path / "none", 0)
 

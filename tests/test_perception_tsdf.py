@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 from test_perception_scenes import (
     INTRINSICS,
+    TABLE_Z,
     WORKSPACE,
+    Primitive,
     box_scene,
     pile_scene,
     render_scene,
@@ -16,6 +18,7 @@ from test_perception_scenes import (
     sphere_scene,
 )
 
+from miscgrasp_drake.geometry import Workspace
 from miscgrasp_drake.perception.tsdf import (
     BAND,
     TsdfState,
@@ -87,6 +90,28 @@ def test_backends_agree_on_pile(resolution):
     assert np.mean(sa.in_band == sb.in_band) > 0.99
     na, nb = len(a.point_cloud()[0]), len(b.point_cloud()[0])
     assert abs(na - nb) <= 0.02 * na
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_an_object_lower_than_two_voxels_has_surface_points_on_the_floor_layer(backend):
+    # The station's volume starts at the table top. A 12 mm plate's top lies between voxel
+    # layers 0 and 1 at 40³, where Open3D's extraction starts no crossing: without the floor
+    # points the executive saw an empty table beside a flat ring.
+    c = WORKSPACE.center
+    plate = (Primitive("box", (0.08, 0.06, 0.012), (c[0], c[1], TABLE_Z + 0.006)),)
+    depths, poses = render_scene(plate)
+    ws = Workspace(origin=(WORKSPACE.origin[0], WORKSPACE.origin[1], TABLE_Z), size=0.4,
+                   resolution=40)
+    fuser = fuse_views(depths, INTRINSICS, poses, backend=backend, workspace=ws)
+    pts, _ = fuser.point_cloud()
+    assert not np.any(pts[:, 2] > TABLE_Z + 0.007)  # Open3D's cloud: the plate is missing
+    floor, normals = fuser.floor_points()
+    assert len(floor) >= 0.8 * (0.08 * 0.06) / ws.voxel_size**2  # 48 voxel columns
+    assert np.all(np.abs(floor[:, 2] - (TABLE_Z + 0.012)) < 0.5 * ws.voxel_size)
+    assert np.all(np.abs(floor[:, :2] - c[:2]) < np.array([0.04, 0.03]) + ws.voxel_size)
+    assert np.all(normals[:, 2] == 1.0)
+    both, _ = fuser.point_cloud_with_floor()
+    assert len(both) == len(pts) + len(floor)
 
 
 def test_grid_convention_and_state_roundtrip():

@@ -42,7 +42,7 @@ def _merge(args) -> int:
 def _head(args) -> int:
     from miscgrasp_drake.dataset_format import write_head_view
 
-    n = write_head_view(args.dataset, args.out, args.scenes)
+    n = write_head_view(args.dataset, args.out, args.scenes, exact=args.exact)
     print(f"wrote {args.out}: the first {n} scenes of {args.dataset} (linked, not copied)")
     return 0
 
@@ -70,5 +70,7 @@ def register_cli(subparsers: argparse._SubParsersAction) -> argparse.ArgumentPar
     h.add_argument("dataset")
     h.add_argument("out")
     h.add_argument("--scenes", type=int, required=True)
+    h.add_argument("--exact", action="store_true",
+                   help="fail if the dataset has fewer scenes than --scenes")
     h.set_defaults(func=_head)
     return p

@@ -1,8 +1,8 @@
 """TSDF fusion of depth images into the workspace volume, with two interchangeable backends.
 
 ``make_tsdf_fuser("open3d" | "torch", workspace)`` returns a fuser with one interface:
-``integrate(depth, intrinsics, X_WC)``, ``grid()``, ``point_cloud()``, ``state()``,
-``set_state()`` and ``reset()``.
+``integrate(depth, intrinsics, X_WC)``, ``grid()``, ``point_cloud()``, ``floor_points()``,
+``state()``, ``set_state()`` and ``reset()``.
 
 Volume and conventions
 ----------------------
@@ -193,6 +193,16 @@ class TsdfFuser:
     def point_cloud(self) -> tuple[np.ndarray, np.ndarray]:
         """Surface points and outward unit normals, both (P, 3) float64 in the world frame."""
         raise NotImplementedError
+
+    def floor_points(self) -> tuple[np.ndarray, np.ndarray]:
+        """Surface points between the volume's two lowest layers, which ``point_cloud`` omits
+        (see :func:`floor_crossings`); world frame, normals ±z."""
+        return floor_crossings(self.state(), self.workspace)
+
+    def point_cloud_with_floor(self) -> tuple[np.ndarray, np.ndarray]:
+        """``point_cloud`` plus ``floor_points``: every surface the volume holds."""
+        (p, n), (fp, fn) = self.point_cloud(), self.floor_points()
+        return np.concatenate([p, fp]), np.concatenate([n, fn])
 
     def integrate(self, depth: Any, intrinsics: CameraIntrinsics, X_WC: Any) -> None:
         """Fuse one depth image (H, W, metres) taken by a camera at pose X_WC (4×4)."""
@@ -417,6 +427,30 @@ def _zero_crossings_torch(tsdf, weight):
         grad[:, i] = _trilinear_torch(tsdf, p + e) - _trilinear_torch(tsdf, p - e)
     nrm = grad / grad.norm(dim=1, keepdim=True).clamp(min=1e-12)
     return p, nrm
+
+
+def floor_crossings(state: TsdfState, workspace: Workspace) -> tuple[np.ndarray, np.ndarray]:
+    """Zero crossings between voxel layers k = 0 and k = 1 (world points, ±z unit normals).
+
+    Open3D's ``extract_point_cloud`` (and ``point_cloud`` of both backends, which follow it)
+    starts a crossing only at an interior voxel, so a surface between the two lowest layers
+    yields no point. Where the workspace's floor is the table top (the station's volume), that
+    is the top of every object lower than 1.5 voxels: a ring lying flat, 14 mm high, has no
+    surface point at 40³ although the grid holds it (20 voxel pairs change sign). The station's
+    point cloud adds these points (``TsdfFusion``, ``AsyncPerception``), so the executive's
+    clear check sees such an object; the benchmark's observation keeps Open3D's cloud.
+    """
+    t, w = state.tsdf, state.weight
+    f0, f1 = t[:, :, 0], t[:, :, 1]
+    ok = (w[:, :, 0] != 0) & (w[:, :, 1] != 0) & (f0 < BAND) & (f0 >= -BAND) \
+        & (f1 < BAND) & (f1 >= -BAND)
+    hit = ok & (f0 * f1 < 0)
+    i, j = np.nonzero(hit)
+    r0, r1 = np.abs(f0[hit]).astype(float), np.abs(f1[hit]).astype(float)
+    vox = np.stack([i, j, r0 / (r0 + r1)], axis=1).astype(float)
+    normals = np.zeros((len(vox), 3))
+    normals[:, 2] = np.sign(f1[hit] - f0[hit])  # towards free space
+    return workspace.voxel_to_world(vox), normals
 
 
 def make_tsdf_fuser(backend: str = "open3d", workspace: Workspace | None = None, *,

@@ -121,7 +121,7 @@ def fuse_and_detect(frames, *, workspace: Workspace, backend: str, truncation_vo
     for f in frames:
         fuser.integrate(f.depth, f.intrinsics, f.X_WC)
     tsdf = vgn_grid(fuser.state())
-    points, normals = fuser.point_cloud()
+    points, normals = fuser.point_cloud_with_floor()
     fused = time.perf_counter()
     detections = detect(tsdf)
     return PerceptionResult(tsdf, np.asarray(points), np.asarray(normals), detections,
@@ -163,7 +163,7 @@ class AsyncPerception(LeafSystem):
     however fast the machine: simulation); with ``latency`` None, at the first one after the
     worker is done (real time: hardware, where nothing may wait). The outputs come from that
     state: ``tsdf`` (N³, VGN convention), ``point_cloud`` (surface xyz and normals, world
-    frame), ``grasps`` (a ``GraspDetections`` whose ``scan`` attribute is the number of the
+    frame, with ``TsdfFusion``'s floor crossings), ``grasps`` (a ``GraspDetections`` whose ``scan`` attribute is the number of the
     scan it belongs to: 1 for the first RESET's, 0 before any result) and ``status`` =
     [scan, frames captured, job pending (0/1), scan of the result]. A job's exception is
     raised from the update that applies it (it stops the simulator; on hardware the drivers

@@ -75,7 +75,10 @@ class ExecutiveConfig:
     settle_time: float = 0.3
     fuse_time: float = 0.15  # each of reset and integrate (≥ 2 TsdfFusion update periods)
     max_opening: float = 0.085
-    clear_points: int = 20  # fewer TSDF surface points above the table: workspace clear
+    # Fewer surface points than this above the table: workspace clear. An empty simulated
+    # table gives 0; the flattest object of the procedural set (a ring lying flat, 14 mm) gives
+    # 20 at 40³, all of them floor crossings (``TsdfFusion``'s point cloud).
+    clear_points: int = 10
     clear_height: float = 0.007  # surface points this far above the table count as objects
     table_height: float = 0.0  # world z of the table top
     # Skip grasps whose open fingertips would end below table_height + this (m). None (the
@@ -363,8 +366,10 @@ class GraspExecutive(LeafSystem):
         detections = self.get_input_port(2).Eval(context)
         cloud = self.get_input_port(3).Eval(context)
         xyz = np.asarray(cloud.xyzs()).T if hasattr(cloud, "xyzs") else np.zeros((0, 3))
-        clear = int(np.sum(xyz[:, 2] > cfg.table_height + cfg.clear_height)) < cfg.clear_points \
-            if len(xyz) else True
+        above = int(np.sum(xyz[:, 2] > cfg.table_height + cfg.clear_height)) if len(xyz) else 0
+        clear = above < cfg.clear_points
+        logger.info("executive: scan sees %d surface points over %.0f mm above the table "
+                    "(clear below %d)", above, 1e3 * cfg.clear_height, cfg.clear_points)
         grasps = list(getattr(detections, "grasps", []))
         policy = copy.copy(s.policy)
         if not policy.observe(workspace_clear=clear, grasp_found=bool(grasps)):

@@ -119,7 +119,9 @@ class TsdfFusion(LeafSystem):
     independent and a Monte-Carlo run starts from a clean one. ``tsdf`` is the (N, N, N)
     float32 grid in the VGN convention of ``perception.tsdf`` (0.5 at the surface, 0 where
     unobserved or beyond the band); ``point_cloud`` is a ``PointCloud`` with xyz and outward
-    normals in the world frame.
+    normals in the world frame: Open3D's surface extraction plus the crossings between the two
+    lowest layers that it skips (``perception.tsdf.floor_crossings``: the top of an object
+    lower than 1.5 voxels, such as a flat ring at 40³).
     """
 
     def __init__(self, *, num_cameras: int, workspace: Workspace, backend: str = "torch",
@@ -242,7 +244,7 @@ class TsdfFusion(LeafSystem):
 
     def _calc_point_cloud(self, context, output) -> None:
         self._fuser.set_state(self.fusion_state(context).volume)
-        output.set_value(surface_point_cloud(*self._fuser.point_cloud()))
+        output.set_value(surface_point_cloud(*self._fuser.point_cloud_with_floor()))
 
     @staticmethod
     def AddToBuilder(builder, sensors, *, workspace: Workspace, name: str = "tsdf_fusion",

@@ -36,6 +36,19 @@ generate() {  # $1 = pile | packed
     --object-sets "procedural,vgn-$1-train" --workers 1 --seed 1 --no-progress
 }
 
+release_data() {  # $1 = view name, $2 = pile scenes, $3 = packed scenes
+  # The scenes a release trained on: the first N of each shipped set (the sets only grow,
+  # by appending scene indices). The views keep the folder names ap_pile / ap_packed, which
+  # the train/validation split hashes, so the split is the release's too.
+  d=$DATA/release_data/$1
+  for t in pile packed; do
+    [ "$t" = pile ] && n=$2 || n=$3
+    [ -f "$d/ap_$t/grasps.csv" ] ||
+      "$PY" -m miscgrasp_drake.cli dataset head "$DATA/ap_$t" "$d/ap_$t" --scenes "$n" --exact
+  done
+  RELEASE_DATA="$d/ap_pile,$d/ap_packed"
+}
+
 train() {  # $1 = network name, $2 = steps, $3... extra flags
   m=$1; s=$2; shift 2
   OMP_NUM_THREADS=1 "$PY" -m miscgrasp_drake.cli train --model "$m" --data "$TRAIN_DATA" \
@@ -68,15 +81,19 @@ case "${1:-}" in
     # then a fresh 3,000-step one-cycle schedule from those weights; threshold calibrated on
     # held-out scenes of another generator seed (data/heldout_*, datasets/README.md).
     # skip-infonce: the same with the InfoNCE contrast term (eleventh session).
+    # Data: the eighth session's 702 pile + 538 packed scenes (skip), the eleventh's 909 + 654
+    # (skip-infonce, vgn-3500), not everything on disk: a seed run is the same configuration.
     case $1 in
-      skip) model=miscgrasp-skip; name=release_skip; dst=miscgrasp_skip_40 ;;
-      *) model=miscgrasp-skip-infonce; name=release_skip_infonce; dst=miscgrasp_skip_infonce_40 ;;
+      skip) model=miscgrasp-skip; name=release_skip; dst=miscgrasp_skip_40
+            release_data skip 702 538 ;;
+      *) model=miscgrasp-skip-infonce; name=release_skip_infonce; dst=miscgrasp_skip_infonce_40
+         release_data s11 909 654 ;;
     esac
     mkdir -p "$RUNS"
     skip() {  # $1 = run name, $2 = steps, $3... extra flags
       n=$1; s=$2; shift 2
       OMP_NUM_THREADS=1 "$PY" -m miscgrasp_drake.cli train --model "$model" \
-        --data "$DATA/ap_pile,$DATA/ap_packed" --out "$RUNS/$n" \
+        --data "$RELEASE_DATA" --out "$RUNS/$n" \
         --config models/tools/train_paper_lr_40.yaml --steps "$s" --seed "$TRAIN_SEED" \
         --split-seed 0 --num-threads 1 --no-progress "$@" >> "$RUNS/$n.log" 2>&1
     }
@@ -88,9 +105,10 @@ case "${1:-}" in
   vgn-3500)
     # VGN at the InfoNCE release's data, seed and step budget, with VGN's own configuration.
     mkdir -p "$RUNS"
+    release_data s11 909 654
     n=release_vgn_3500$SUFFIX
     OMP_NUM_THREADS=1 "$PY" -m miscgrasp_drake.cli train --model vgn \
-      --data "$DATA/ap_pile,$DATA/ap_packed" --out "$RUNS/$n" \
+      --data "$RELEASE_DATA" --out "$RUNS/$n" \
       --config models/checkpoints/train_cpu_40.yaml --steps 3500 --seed "$TRAIN_SEED" \
       --split-seed 0 --num-threads 1 --channels-last --no-progress >> "$RUNS/$n.log" 2>&1
     "$PY" models/tools/release_checkpoint.py "$RUNS/$n" "$CKPTS/vgn_3500_40$SUFFIX.safetensors" \
