@@ -112,13 +112,12 @@ workspace:
 grasping:
   # MISCGrasp with the paper's skip-connection fusion (the fourth release): the learned
   # planner that beats the heuristic and VGN on all four benchmark experiments, and in this
-  # arm's loop removed objects in 8 of 8 rounds on 3-object piles and 7 of 8 on the demo's
-  # own 5-object piles (seeds 0-7; VGN 6 of 8 there; benchmarks/results/
-  # closed_loop_demo_scenes_*.md). On the demo's seed-0 round it drops both grasps (the
-  # triangular prism); VGN removes 2 of 3 there, one line away:
-  # package://miscgrasp_models/checkpoints/vgn_40.safetensors. The same network trained with
-  # the InfoNCE contrast term (eleventh session) is ahead in 7 of 8 paired benchmark cells,
-  # none resolved, and removed objects in 8 of 8 demo piles (13 of 27):
+  # arm's loop (compliant table, SAP; twelfth session) removed objects in 8 of 8 rounds on
+  # 3-object piles and 8 of 8 on the demo's own 5-object piles (seeds 0-7: 16 of 27;
+  # benchmarks/results/closed_loop_demo_scenes_*.md); the demo's seed-0 round removes 2 of 3.
+  # VGN is one line away: package://miscgrasp_models/checkpoints/vgn_40.safetensors. The
+  # same network trained with the InfoNCE contrast term (eleventh session) is ahead in 7 of 8
+  # paired benchmark cells, none resolved, and removed 15 of 27 on the demo piles:
   # package://miscgrasp_models/checkpoints/miscgrasp_skip_infonce_40.safetensors
   checkpoint: package://miscgrasp_models/checkpoints/miscgrasp_skip_40.safetensors
   device: cpu
