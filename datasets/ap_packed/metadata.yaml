@@ -28,7 +28,7 @@ csv_columns:
 scene_type: packed
 seed: 1
 created: '2026-12-16T15:12:13'
-updated: '2026-12-19T00:15:52'
+updated: '2026-12-19T01:28:35'
 versions:
   miscgrasp_drake: 0.1.0
   drake: 1.51.1
@@ -38,14 +38,14 @@ versions:
   trimesh: 5.2.5
   scipy: 1.17.1
 counts:
-  scenes: 884
-  grasps: 68850
-  positives: 20490
-  power: 47248
-  pruned: 28441
-  trials: 70402
-  negatives: 48360
-  pinch: 21602
+  scenes: 1148
+  grasps: 89142
+  positives: 26510
+  power: 61306
+  pruned: 36901
+  trials: 91137
+  negatives: 62632
+  pinch: 27836
   skipped: 3
 config:
   scene_type: packed

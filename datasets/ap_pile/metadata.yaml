@@ -28,7 +28,7 @@ csv_columns:
 scene_type: pile
 seed: 1
 created: '2026-12-16T15:12:13'
-updated: '2026-12-18T23:44:57'
+updated: '2026-12-19T01:26:37'
 versions:
   miscgrasp_drake: 0.1.0
   drake: 1.51.1
@@ -38,15 +38,15 @@ versions:
   trimesh: 5.2.5
   scipy: 1.17.1
 counts:
-  scenes: 1823
-  grasps: 134222
-  positives: 40593
-  power: 101198
-  pruned: 50858
-  trials: 138260
-  negatives: 93629
-  pinch: 33024
-  skipped: 62
+  scenes: 2092
+  grasps: 153954
+  positives: 46798
+  power: 115417
+  pruned: 57926
+  trials: 159353
+  negatives: 107156
+  pinch: 38537
+  skipped: 71
 config:
   scene_type: pile
   object_sets:
@@ -459,3 +459,55 @@ skipped:
   reason: 'SceneError: scene seed 129740223: physics failed while settling (SceneGraph
     encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
     came from the input associated with source i'
+- index: 1896
+  scene_id: pile_001896
+  seed: 1942998042
+  reason: 'RuntimeError: SceneGraph encountered a non-finite value (e.g., NaN or infinity)
+    on a pose input port. It came from the input associated with source id 58710 and
+    name ''plant''.'
+- index: 1917
+  scene_id: pile_001917
+  seed: 3452941796
+  reason: 'SceneError: scene seed 3452941796: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 1930
+  scene_id: pile_001930
+  seed: 2475017302
+  reason: 'SceneError: scene seed 2475017302: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 2048
+  scene_id: pile_002048
+  seed: 743444227
+  reason: 'RuntimeError: SceneGraph encountered a non-finite value (e.g., NaN or infinity)
+    on a pose input port. It came from the input associated with source id 977362
+    and name ''plant''.'
+- index: 2053
+  scene_id: pile_002053
+  seed: 2041814765
+  reason: 'SceneError: scene seed 2041814765: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 2057
+  scene_id: pile_002057
+  seed: 3555892196
+  reason: 'RuntimeError: SceneGraph encountered a non-finite value (e.g., NaN or infinity)
+    on a pose input port. It came from the input associated with source id 1022193
+    and name ''plant''.'
+- index: 2110
+  scene_id: pile_002110
+  seed: 1943179070
+  reason: 'SceneError: scene seed 1943179070: no object stayed in the workspace'
+- index: 2117
+  scene_id: pile_002117
+  seed: 1560748632
+  reason: 'SceneError: scene seed 1560748632: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 2150
+  scene_id: pile_002150
+  seed: 3158529730
+  reason: 'SceneError: scene seed 3158529730: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
