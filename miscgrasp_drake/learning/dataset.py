@@ -137,6 +137,9 @@ def split_draw(seed: int, dataset_name: str, scene_id: str) -> float:
     A hash of (seed, dataset directory name, scene id), not a permutation of the scene
     list: a permutation reshuffles every scene when a dataset grows, which leaks earlier
     validation scenes into training and makes thresholds calibrated on them optimistic.
+    The folder's name keeps two datasets' ``pile_000000`` apart, so a copy or a ``dataset
+    head`` view under another name splits differently: a view meant to reproduce a run keeps
+    the name (``models/tools/make_release.sh``'s ``release_data/<run>/ap_pile``).
     """
     digest = hashlib.blake2b(f"{seed}/{dataset_name}/{scene_id}".encode(), digest_size=8)
     return int.from_bytes(digest.digest(), "little") / 2.0**64
