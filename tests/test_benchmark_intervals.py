@@ -127,6 +127,8 @@ def test_tables_print_intervals_pairs_seeds_oracle_and_anchors(tmp_path):
     _save_run(runs, "pile-pile", "vgn", b)
     for s, script in enumerate(("S", "SF", "SS")):
         _save_run(runs, "packed-packed", f"vgn@s{s}", [_round(0, script, 4)])
+        # The calibrated benchmark's names: the seed before the detection variant.
+        _save_run(runs, "packed-packed", f"vgn@s{s}+checked", [_round(0, script, 4)])
     oracle = [_round(0, "SS", 5), _round(1, "S", 5)]
     for r in oracle:
         r.end_reason = "no_grasp"
@@ -146,6 +148,7 @@ def test_tables_print_intervals_pairs_seeds_oracle_and_anchors(tmp_path):
     assert "miscgrasp − vgn" in md and "20.0 [0.0, 50.0]" in md  # the paired difference
     assert "84.8" in md and "MISCGrasp paper, Table II" in md  # the anchors and their source
     assert "1×3" in md  # vgn on Packed-Packed: 1 round × 3 training seeds
+    assert "| vgn+checked |" in md and md.count("1×3") >= 2  # and so is vgn+checked
     assert "ceiling (physics look-ahead oracle)" in md
     oracle_csv = (out / "benchmark_multi_object_oracle.csv").read_text().splitlines()
     row = dict(zip(oracle_csv[0].split(","), oracle_csv[1].split(","), strict=True))

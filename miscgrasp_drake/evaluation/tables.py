@@ -88,13 +88,15 @@ PAPER_EGAD: dict[str, tuple[tuple[float, float], tuple[float, float], tuple[floa
 PAPER_NAMES = {"miscgrasp": "MISCGrasp", "vgn": "VGN (same data)",
                "vgn-vgn-data": "VGN (VGN data)", "giga": "GIGA (same data)"}
 
-_SEED = re.compile(r"^(?P<base>.+)@s(?P<seed>\d+)$")
+_SEED = re.compile(r"^(?P<base>.+?)@s(?P<seed>\d+)(?P<variant>\+.*)?$")
 
 
 def split_seed(method: str) -> tuple[str, int | None]:
-    """``miscgrasp@s2`` → (``miscgrasp``, 2); a name without a seed suffix → (name, None)."""
+    """``miscgrasp@s2`` → (``miscgrasp``, 2); ``miscgrasp@s2+checked`` (the names that
+    ``benchmarks/run_calibrated_benchmark.sh`` gives a ``NAME@s2=`` argument's runs) →
+    (``miscgrasp+checked``, 2); a name without a seed suffix → (name, None)."""
     m = _SEED.match(method)
-    return (m["base"], int(m["seed"])) if m else (method, None)
+    return (m["base"] + (m["variant"] or ""), int(m["seed"])) if m else (method, None)
 
 
 def collect_runs(run_root: str | Path) -> dict[str, dict[str, list]]:
