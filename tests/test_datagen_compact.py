@@ -181,3 +181,39 @@ def test_skipped_scenes_travel_with_the_compact_form_and_gaps_never_stall_a_run(
     summary = run(dataclasses.replace(config, num_scenes=3), full)
     assert calls == [1, 2, 4] and summary.counts["scenes"] == 3
     assert (full / "skipped" / "pile_000001.json").is_file()
+
+
+def test_recycled_worker_processes_give_the_same_scenes_and_volumes(small, tmp_path):
+    """pydrake keeps every world built with a Python LeafSystem in memory (≈ 5 MB a scene), so
+    long runs replace their worker processes (``worker_scenes``). A scene must not depend on
+    the process it ran in: a run and a rebuild whose workers last one scene each give what the
+    in-process ones gave."""
+    import dataclasses
+
+    from miscgrasp_drake.datagen.runner import RecyclingPool
+
+    config, out = small
+    pool = RecyclingPool(_worker_pid, 1, 2)  # the recycling itself: 4 tasks, 2 processes
+    try:
+        for i in range(4):
+            pool.submit(i)
+        pids = []
+        while len(pool):
+            pids += [f.result() for f in pool.wait()]
+    finally:
+        pool.close()
+    assert len(pids) == 4 and len(set(pids)) == 2
+    recycled = tmp_path / "recycled"
+    run(dataclasses.replace(config, worker_scenes=1), recycled)  # 2 scenes > 1: a pool
+    assert (recycled / "grasps.csv").read_text() == (out / "grasps.csv").read_text()
+    export_compact(out, tmp_path / "c")
+    rebuild(tmp_path / "c", tmp_path / "full", progress=False, workers=2, worker_scenes=1)
+    for sid in ("pile_000000", "pile_000001"):
+        a, b = (np.load(d / "scenes" / f"{sid}.npz") for d in (out, tmp_path / "full"))
+        assert np.mean(np.sign(a["tsdf"] - 0.5) == np.sign(b["tsdf"] - 0.5)) >= 0.999, sid
+
+
+def _worker_pid(_):
+    import os
+
+    return os.getpid()

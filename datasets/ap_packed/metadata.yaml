@@ -28,7 +28,7 @@ csv_columns:
 scene_type: packed
 seed: 1
 created: '2026-12-16T15:12:13'
-updated: '2026-12-19T01:28:35'
+updated: '2026-12-22T02:59:03'
 versions:
   miscgrasp_drake: 0.1.0
   drake: 1.51.1
@@ -38,14 +38,14 @@ versions:
   trimesh: 5.2.5
   scipy: 1.17.1
 counts:
-  scenes: 1148
-  grasps: 89142
-  positives: 26510
-  power: 61306
-  pruned: 36901
-  trials: 91137
-  negatives: 62632
-  pinch: 27836
+  scenes: 1362
+  grasps: 105932
+  positives: 31262
+  power: 72963
+  pruned: 44221
+  trials: 107414
+  negatives: 74670
+  pinch: 32969
   skipped: 3
 config:
   scene_type: packed

@@ -28,7 +28,7 @@ csv_columns:
 scene_type: pile
 seed: 1
 created: '2026-12-16T15:12:13'
-updated: '2026-12-19T01:26:37'
+updated: '2026-12-22T02:59:04'
 versions:
   miscgrasp_drake: 0.1.0
   drake: 1.51.1
@@ -38,15 +38,15 @@ versions:
   trimesh: 5.2.5
   scipy: 1.17.1
 counts:
-  scenes: 2092
-  grasps: 153954
-  positives: 46798
-  power: 115417
-  pruned: 57926
-  trials: 159353
-  negatives: 107156
-  pinch: 38537
-  skipped: 71
+  scenes: 2254
+  grasps: 166145
+  positives: 50775
+  power: 124338
+  pruned: 62086
+  trials: 172667
+  negatives: 115370
+  pinch: 41807
+  skipped: 80
 config:
   scene_type: pile
   object_sets:
@@ -511,3 +511,54 @@ skipped:
   reason: 'SceneError: scene seed 3158529730: physics failed while settling (SceneGraph
     encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
     came from the input associated with source '
+- index: 2203
+  scene_id: pile_002203
+  seed: 1503532867
+  reason: 'SceneError: scene seed 1503532867: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 2211
+  scene_id: pile_002211
+  seed: 1963690711
+  reason: 'SceneError: scene seed 1963690711: physics failed while settling (Call
+    to Solve() failed: factorization not ready.)'
+- index: 2216
+  scene_id: pile_002216
+  seed: 321856571
+  reason: 'SceneError: scene seed 321856571: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source i'
+- index: 2225
+  scene_id: pile_002225
+  seed: 1298694348
+  reason: 'SceneError: scene seed 1298694348: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 2242
+  scene_id: pile_002242
+  seed: 4239895208
+  reason: 'SceneError: scene seed 4239895208: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 2281
+  scene_id: pile_002281
+  seed: 14687527
+  reason: 'SceneError: scene seed 14687527: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source id'
+- index: 2307
+  scene_id: pile_002307
+  seed: 2177892487
+  reason: 'SceneError: scene seed 2177892487: no object stayed in the workspace'
+- index: 2309
+  scene_id: pile_002309
+  seed: 3376077824
+  reason: 'SceneError: scene seed 3376077824: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 2329
+  scene_id: pile_002329
+  seed: 185934755
+  reason: 'SceneError: scene seed 185934755: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source i'

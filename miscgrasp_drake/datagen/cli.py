@@ -24,6 +24,7 @@ _FLAGS = {
     "--scale-mode": ("scale_mode", str), "--grasp-points": ("grasp_points", int),
     "--positives": ("positives", int), "--negatives": ("negatives", int),
     "--occupancy-points": ("occupancy_points", int), "--workers": ("workers", int),
+    "--worker-scenes": ("worker_scenes", int),
     "--ray-address": ("ray_address", str), "--objects-root": ("objects_root", str),
     "--tsdf-backend": ("tsdf_backend", str),
     "--antipodal-grasps": ("antipodal_grasps", int),

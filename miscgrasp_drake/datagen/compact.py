@@ -195,51 +195,81 @@ def _world_for(scene, config: DataGenConfig, objects_root: str | None, renderer:
     return world, assets
 
 
-def rebuild(compact: str | Path, out: str | Path, *, objects_root: str | None = None,
-            progress: bool = True) -> dict:
-    """Rebuilds the training layout (``grasps.csv``, ``scenes/<id>.npz``) from a compact set.
-
-    Scenes already rebuilt in ``out`` are skipped (so an interrupted rebuild resumes).
-    Returns ``{"scenes": n, "rebuilt": k, "skipped_existing": s}``.
-    """
-    from tqdm.auto import tqdm
-
+def _rebuild_scene(config: DataGenConfig, rec: dict, objects_root: str | None,
+                   target: Path) -> None:
+    """Renders, fuses and samples one scene of a compact set into ``target`` (``.npz``)."""
     from miscgrasp_drake.datagen.occupancy import sample_occupancy
     from miscgrasp_drake.datagen.pipeline import _intrinsics, _vgn_extrinsics, scene_streams
-    from miscgrasp_drake.datagen.storage import mark_skipped, skipped_scenes
     from miscgrasp_drake.geometry import Workspace
     from miscgrasp_drake.perception.tsdf import fuse_views
     from miscgrasp_drake.sim.scene import SceneDescription
 
-    meta, records, rows = read_compact(compact)
-    config = DataGenConfig.from_dict(meta["config"])
-    out = Path(out)
-    (out / SCENES_DIR).mkdir(parents=True, exist_ok=True)
     K = _intrinsics(config.rig.intrinsics)
     ws = Workspace(size=config.workspace_size, resolution=config.resolution)
-    rebuilt = existing = 0
-    for rec in tqdm(records, desc=f"rebuild {Path(compact).name}", disable=not progress,
-                    unit="scene"):
+    scene = SceneDescription.from_json(json.dumps(rec["scene"]))
+    world, assets = _world_for(scene, config, objects_root, renderer=True)
+    X_TC = np.asarray(rec["X_TC"], dtype=float)
+    fuser = fuse_views([world.render_depth(X, K) for X in X_TC], K, X_TC,
+                       backend=config.tsdf_backend, workspace=ws,
+                       truncation_voxels=config.truncation_voxels)
+    arrays = {"tsdf": fuser.grid().astype(np.float32), "X_TC": X_TC,
+              "extrinsics": _vgn_extrinsics(X_TC),
+              "intrinsics": np.asarray(rec["intrinsics"], dtype=np.float64), "K": K.K}
+    if config.occupancy_points > 0:
+        occ_rng = scene_streams(rec["seed"])[3]  # the generator's occupancy stream
+        arrays["occupancy_points"], arrays["occupancy"] = sample_occupancy(
+            scene, assets, config.occupancy_points, ws.size, occ_rng)
+    atomic_write(target, lambda f, a=arrays: np.savez_compressed(f, **a), mode="wb")
+
+
+def rebuild(compact: str | Path, out: str | Path, *, objects_root: str | None = None,
+            progress: bool = True, workers: int = 1,
+            worker_scenes: int | None = None) -> dict:
+    """Rebuilds the training layout (``grasps.csv``, ``scenes/<id>.npz``) from a compact set.
+
+    Scenes already rebuilt in ``out`` are skipped (so an interrupted rebuild resumes).
+    ``workers`` processes render in parallel; like data generation's, each is replaced after
+    ``worker_scenes`` scenes (default ``DataGenConfig.worker_scenes``; see
+    ``runner.RecyclingPool``), and a short one-worker rebuild stays in this process.
+    Returns ``{"scenes": n, "rebuilt": k, "skipped_existing": s}``.
+    """
+    from tqdm.auto import tqdm
+
+    from miscgrasp_drake.datagen.runner import RecyclingPool, runs_in_process
+    from miscgrasp_drake.datagen.storage import mark_skipped, skipped_scenes
+
+    meta, records, rows = read_compact(compact)
+    config = DataGenConfig.from_dict(meta["config"])
+    if worker_scenes is None:
+        worker_scenes = DataGenConfig.worker_scenes
+    out = Path(out)
+    (out / SCENES_DIR).mkdir(parents=True, exist_ok=True)
+    todo = []
+    for rec in records:
         _write_description(out, rec)
         target = scene_path(out, rec["scene_id"], ".npz")
-        if target.is_file():
-            existing += 1
-            continue
-        scene = SceneDescription.from_json(json.dumps(rec["scene"]))
-        world, assets = _world_for(scene, config, objects_root, renderer=True)
-        X_TC = np.asarray(rec["X_TC"], dtype=float)
-        fuser = fuse_views([world.render_depth(X, K) for X in X_TC], K, X_TC,
-                           backend=config.tsdf_backend, workspace=ws,
-                           truncation_voxels=config.truncation_voxels)
-        arrays = {"tsdf": fuser.grid().astype(np.float32), "X_TC": X_TC,
-                  "extrinsics": _vgn_extrinsics(X_TC),
-                  "intrinsics": np.asarray(rec["intrinsics"], dtype=np.float64), "K": K.K}
-        if config.occupancy_points > 0:
-            occ_rng = scene_streams(rec["seed"])[3]  # the generator's occupancy stream
-            arrays["occupancy_points"], arrays["occupancy"] = sample_occupancy(
-                scene, assets, config.occupancy_points, ws.size, occ_rng)
-        atomic_write(target, lambda f, a=arrays: np.savez_compressed(f, **a), mode="wb")
-        rebuilt += 1
+        if not target.is_file():
+            todo.append((rec, target))
+    existing = len(records) - len(todo)
+    bar = tqdm(total=len(records), initial=existing, desc=f"rebuild {Path(compact).name}",
+               disable=not progress, unit="scene")
+    with bar:
+        if runs_in_process(workers, worker_scenes, len(todo)):
+            for rec, target in todo:
+                _rebuild_scene(config, rec, objects_root, target)
+                bar.update(1)
+        else:
+            pool = RecyclingPool(_rebuild_scene, workers, worker_scenes)
+            try:
+                for rec, target in todo:
+                    pool.submit(config, rec, objects_root, target)
+                while len(pool):
+                    for f in pool.wait():
+                        f.result()
+                        bar.update(1)
+            finally:
+                pool.close()
+    rebuilt = len(todo)
     # The generator's skip markers, so that growing the folder does not retry those scenes.
     known = {s["scene_id"] for s in skipped_scenes(out)} | \
         {p.stem for p in (out / "labels").glob("*.csv")}

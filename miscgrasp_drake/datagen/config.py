@@ -27,8 +27,8 @@ from miscgrasp_drake.errors import (
 #: ``sim.scene_builders.ScaleConfig.mode`` values (not imported: that module pulls in Drake).
 SCALE_MODES = ("paper", "vgn-pile", "vgn-packed", "fixed")
 #: Fields that say how a run executes, not what it generates: they may differ on resume.
-EXECUTION_FIELDS = ("num_scenes", "workers", "ray_address", "objects_root", "merge_every_s",
-                    "progress")
+EXECUTION_FIELDS = ("num_scenes", "workers", "worker_scenes", "ray_address", "objects_root",
+                    "merge_every_s", "progress")
 
 
 @dc.dataclass
@@ -99,6 +99,11 @@ class DataGenConfig:
     save_depth: bool = True
     # -- execution (EXECUTION_FIELDS) ----------------------------------------------------
     workers: int = 1
+    # Scenes a worker process runs before a fresh one replaces it (0: never). pydrake 1.51
+    # never frees a Diagram that holds a Python LeafSystem (``runner.RecyclingPool``), so a
+    # long run in one process grows by ≈ 5 MB a scene. A run of at most this many scenes
+    # with workers=1 stays in this process.
+    worker_scenes: int = 200
     ray_address: str | None = None  # "local" starts a local Ray; else a cluster address
     objects_root: str | None = None  # default $MISCGRASP_OBJECTS_ROOT
     merge_every_s: float = 30.0  # how often grasps.csv is re-merged while running
@@ -127,7 +132,8 @@ class DataGenConfig:
         check_choice("prune_grid", self.prune_grid, ("train", "highres"), field="prune_grid")
         check_choice("rig.intrinsics", self.rig.intrinsics, ("d435", "vgn"),
                      field="rig.intrinsics")
-        at_least = {"num_scenes": 1, "workers": 1, "seed": 0, "min_objects": 1, "yaws": 1,
+        at_least = {"num_scenes": 1, "workers": 1, "worker_scenes": 0, "seed": 0,
+                    "min_objects": 1, "yaws": 1,
                     "grasp_points": 0, "antipodal_grasps": 0, "prune_finger_samples": 1,
                     "prune_sweep_samples": 0, "positives": 0, "negatives": 0,
                     "occupancy_points": 0}

@@ -11,6 +11,8 @@ from __future__ import annotations
 import argparse
 import logging
 
+from miscgrasp_drake.errors import int_at_least
+
 log = logging.getLogger(__name__)
 
 
@@ -26,7 +28,8 @@ def _rebuild(args) -> int:
     from miscgrasp_drake.datagen.compact import rebuild
 
     result = rebuild(args.compact, args.out, objects_root=args.objects_root,
-                     progress=not args.no_progress)
+                     progress=not args.no_progress, workers=args.workers,
+                     worker_scenes=args.worker_scenes)
     print(f"rebuilt {args.out}: {result}")
     return 0
 
@@ -61,6 +64,12 @@ def register_cli(subparsers: argparse._SubParsersAction) -> argparse.ArgumentPar
     r.add_argument("out")
     r.add_argument("--objects-root", dest="objects_root")
     r.add_argument("--no-progress", action="store_true")
+    r.add_argument("--workers", type=int_at_least(1), default=1,
+                   help="processes rendering in parallel (one a core)")
+    r.add_argument("--worker-scenes", dest="worker_scenes", type=int_at_least(0),
+                   help="scenes a worker runs before a fresh process replaces it (0: never; "
+                        "default as generate-data's: pydrake keeps each scene's world in "
+                        "memory, ≈ 5 MB a scene)")
     r.set_defaults(func=_rebuild)
     m = sub.add_parser("merge", help="join compact shards of one config")
     m.add_argument("out")

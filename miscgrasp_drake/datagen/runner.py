@@ -8,6 +8,7 @@ whatever the worker count, and a rerun after a kill picks up exactly where it st
 
 from __future__ import annotations
 
+import collections
 import concurrent.futures as cf
 import dataclasses as dc
 import logging
@@ -26,6 +27,70 @@ logger = logging.getLogger(__name__)
 #: (none in 117 scenes of the shipped data), but a streak means no scene can be built (an
 #: object set whose meshes are all rejected) and would otherwise never end.
 MAX_CONSECUTIVE_FAILURES = 20
+
+class RecyclingPool:
+    """Runs ``fn(*args)`` tasks on ``workers`` spawned processes; after ``worker_scenes``
+    tasks a worker (0: never), the processes are replaced by fresh ones.
+
+    Why: pydrake 1.51 keeps every Diagram that holds a Python ``LeafSystem`` alive for good —
+    the C++ system holds its Python object, which the garbage collector cannot see
+    (drake#22515, drake#23161). Each scene's world (plant, scene graph, VTK renderer, the
+    gripper controller) stays in memory: measured 5–11 MB a scene, 9 GB in a 2,000-scene
+    rebuild. A fresh process every few hundred scenes bounds it, and the labels do not change
+    (each scene is seeded alone). Not ``ProcessPoolExecutor(max_tasks_per_child=…)``: on
+    Python 3.11 it hangs when the first worker retires (CPython gh-115634). Tasks wait here,
+    not in the executor, so that a retiring set of processes can drain before the next one
+    starts (the machine never runs more than ``workers`` tasks).
+    """
+
+    def __init__(self, fn, workers: int, worker_scenes: int):
+        self.fn, self.workers = fn, workers
+        self.per_executor = workers * worker_scenes if worker_scenes else None
+        self.backlog: collections.deque = collections.deque()
+        self.running: set = set()
+        self.executor: cf.ProcessPoolExecutor | None = None
+        self.started = 0
+
+    def __len__(self) -> int:
+        return len(self.backlog) + len(self.running)
+
+    def submit(self, *args) -> None:
+        self.backlog.append(args)
+        self._top_up()
+
+    def wait(self) -> set:
+        """Blocks until at least one task is done; returns the done futures."""
+        done, _ = cf.wait(self.running, return_when=cf.FIRST_COMPLETED)
+        self.running -= done
+        self._top_up()
+        return done
+
+    def _top_up(self) -> None:
+        while self.backlog and len(self.running) < self.workers:
+            if self.executor is None or (self.per_executor and
+                                         self.started >= self.per_executor):
+                if self.running:
+                    return  # the retiring processes finish their tasks first
+                if self.executor is not None:
+                    self.executor.shutdown()
+                self.executor = cf.ProcessPoolExecutor(
+                    self.workers, mp_context=mp.get_context("spawn"))
+                self.started = 0
+            self.running.add(self.executor.submit(self.fn, *self.backlog.popleft()))
+            self.started += 1
+
+    def close(self) -> None:
+        self.backlog.clear()
+        for f in self.running:
+            f.cancel()
+        if self.executor is not None:
+            self.executor.shutdown(cancel_futures=True)
+
+
+def runs_in_process(workers: int, worker_scenes: int, scenes: int) -> bool:
+    """Whether ``scenes`` scenes run in this process: one worker, and few enough scenes that
+    the leak stays small (tests and short runs keep in-process tracebacks and monkeypatches)."""
+    return workers == 1 and (worker_scenes == 0 or scenes <= worker_scenes)
 
 
 class DataGenStalledError(UserError, RuntimeError):
@@ -96,26 +161,26 @@ class _InProcess:
 
 
 class _ProcessPool:
-    """A spawn-context process pool; each worker builds its own worlds."""
+    """Spawned worker processes (``RecyclingPool``); each builds its own worlds and is
+    replaced after ``config.worker_scenes`` scenes."""
 
     def __init__(self, config, workers: int):
         self.config = config
-        self.pool = cf.ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"))
-        self.pending: set = set()
+        self.pool = RecyclingPool(generate_scene, workers, config.worker_scenes)
+        self.ready: list = []
 
     def submit(self, index: int) -> None:
-        self.pending.add(self.pool.submit(generate_scene, self.config, index))
+        self.pool.submit(self.config, index)
 
     def next_result(self) -> SceneResult:
-        done, _ = cf.wait(self.pending, return_when=cf.FIRST_COMPLETED)
-        fut = min(done, key=lambda f: f.result().index)  # deterministic among simultaneous
-        self.pending.remove(fut)
+        if not self.ready:
+            self.ready.extend(self.pool.wait())
+        fut = min(self.ready, key=lambda f: f.result().index)  # deterministic among simultaneous
+        self.ready.remove(fut)
         return fut.result()
 
     def close(self) -> None:
-        for f in self.pending:
-            f.cancel()
-        self.pool.shutdown(cancel_futures=True)
+        self.pool.close()
 
 
 class _RayPool:
@@ -131,7 +196,8 @@ class _RayPool:
                          log_to_driver=False)
             else:
                 ray.init(address=address, log_to_driver=False)
-        self.remote = ray.remote(generate_scene)
+        # max_calls: a Ray worker is recycled like a local one (see RecyclingPool).
+        self.remote = ray.remote(max_calls=config.worker_scenes or 0)(generate_scene)
         self.pending: list = []
 
     def submit(self, index: int) -> None:
@@ -146,12 +212,13 @@ class _RayPool:
             self.ray.cancel(ref, force=True)
 
 
-def _make_pool(config: DataGenConfig):
+def _make_pool(config: DataGenConfig, scenes: int):
+    """The pool that runs ``scenes`` more scenes of ``config``."""
     if config.ray_address:
         return _RayPool(config, config.ray_address, config.workers)
-    if config.workers > 1:
-        return _ProcessPool(config, config.workers)
-    return _InProcess(config)
+    if runs_in_process(config.workers, config.worker_scenes, scenes):
+        return _InProcess(config)
+    return _ProcessPool(config, config.workers)
 
 
 def run(config: DataGenConfig, out_dir: str | Path) -> RunSummary:
@@ -165,7 +232,7 @@ def run(config: DataGenConfig, out_dir: str | Path) -> RunSummary:
     target = config.num_scenes
     t0 = time.perf_counter()
     new_scenes = new_labels = new_trials = 0
-    pool = _make_pool(config)
+    pool = _make_pool(config, max(target - n_ok, 0))
     in_flight = 0
     next_index = 0
     last_merge = time.monotonic()

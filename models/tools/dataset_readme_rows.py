@@ -1,4 +1,4 @@
-"""Rewrites the count columns of ``datasets/README.md``'s table from each set's metadata.
+r"""Rewrites the count columns of ``datasets/README.md``'s table from each set's metadata.
 
 Run after ``miscgrasp dataset export``: the table then states what ``metadata.yaml`` counts
 (scenes, labels, positives, grasp types, pruned negatives, physics trials) and nothing typed
