@@ -28,7 +28,7 @@ csv_columns:
 scene_type: packed
 seed: 1
 created: '2026-12-16T15:12:13'
-updated: '2026-12-22T02:59:03'
+updated: '2026-12-22T03:27:46'
 versions:
   miscgrasp_drake: 0.1.0
   drake: 1.51.1
@@ -38,14 +38,14 @@ versions:
   trimesh: 5.2.5
   scipy: 1.17.1
 counts:
-  scenes: 1362
-  grasps: 105932
-  positives: 31262
-  power: 72963
-  pruned: 44221
-  trials: 107414
-  negatives: 74670
-  pinch: 32969
+  scenes: 1515
+  grasps: 117910
+  positives: 34749
+  power: 81344
+  pruned: 49415
+  trials: 119332
+  negatives: 83161
+  pinch: 36566
   skipped: 3
 config:
   scene_type: packed
@@ -96,6 +96,7 @@ config:
   occupancy_points: 10000
   save_depth: true
   workers: 1
+  worker_scenes: 200
   ray_address: null
   objects_root: null
   merge_every_s: 30.0

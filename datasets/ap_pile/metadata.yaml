@@ -28,7 +28,7 @@ csv_columns:
 scene_type: pile
 seed: 1
 created: '2026-12-16T15:12:13'
-updated: '2026-12-22T02:59:04'
+updated: '2026-12-22T03:25:30'
 versions:
   miscgrasp_drake: 0.1.0
   drake: 1.51.1
@@ -38,15 +38,15 @@ versions:
   trimesh: 5.2.5
   scipy: 1.17.1
 counts:
-  scenes: 2254
-  grasps: 166145
-  positives: 50775
-  power: 124338
-  pruned: 62086
-  trials: 172667
-  negatives: 115370
-  pinch: 41807
-  skipped: 80
+  scenes: 2400
+  grasps: 176724
+  positives: 53947
+  power: 132265
+  pruned: 66065
+  trials: 183770
+  negatives: 122777
+  pinch: 44459
+  skipped: 87
 config:
   scene_type: pile
   object_sets:
@@ -96,6 +96,7 @@ config:
   occupancy_points: 10000
   save_depth: true
   workers: 1
+  worker_scenes: 200
   ray_address: null
   objects_root: null
   merge_every_s: 30.0
@@ -562,3 +563,41 @@ skipped:
   reason: 'SceneError: scene seed 185934755: physics failed while settling (SceneGraph
     encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
     came from the input associated with source i'
+- index: 2360
+  scene_id: pile_002360
+  seed: 1581771943
+  reason: 'SceneError: scene seed 1581771943: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 2379
+  scene_id: pile_002379
+  seed: 187654002
+  reason: 'SceneError: scene seed 187654002: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source i'
+- index: 2393
+  scene_id: pile_002393
+  seed: 4264515125
+  reason: 'SceneError: scene seed 4264515125: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 2416
+  scene_id: pile_002416
+  seed: 2981374368
+  reason: 'SceneError: scene seed 2981374368: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 2424
+  scene_id: pile_002424
+  seed: 4032911586
+  reason: 'SceneError: scene seed 4032911586: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 2461
+  scene_id: pile_002461
+  seed: 1840230492
+  reason: 'RuntimeError: Call to Solve() failed: factorization not ready.'
+- index: 2470
+  scene_id: pile_002470
+  seed: 2807847977
+  reason: 'SceneError: scene seed 2807847977: no object stayed in the workspace'
