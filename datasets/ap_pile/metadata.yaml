@@ -28,7 +28,7 @@ csv_columns:
 scene_type: pile
 seed: 1
 created: '2026-12-16T15:12:13'
-updated: '2026-12-22T03:25:30'
+updated: '2026-12-22T03:42:45'
 versions:
   miscgrasp_drake: 0.1.0
   drake: 1.51.1
@@ -38,15 +38,15 @@ versions:
   trimesh: 5.2.5
   scipy: 1.17.1
 counts:
-  scenes: 2400
-  grasps: 176724
-  positives: 53947
-  power: 132265
-  pruned: 66065
-  trials: 183770
-  negatives: 122777
-  pinch: 44459
-  skipped: 87
+  scenes: 2500
+  grasps: 184195
+  positives: 56336
+  power: 137654
+  pruned: 68756
+  trials: 191596
+  negatives: 127859
+  pinch: 46541
+  skipped: 90
 config:
   scene_type: pile
   object_sets:
@@ -601,3 +601,20 @@ skipped:
   scene_id: pile_002470
   seed: 2807847977
   reason: 'SceneError: scene seed 2807847977: no object stayed in the workspace'
+- index: 2495
+  scene_id: pile_002495
+  seed: 3442658880
+  reason: 'SceneError: scene seed 3442658880: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 2506
+  scene_id: pile_002506
+  seed: 1783836121
+  reason: 'SceneError: scene seed 1783836121: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 2545
+  scene_id: pile_002545
+  seed: 118262020
+  reason: 'SceneError: scene seed 118262020: physics failed while settling (Call to
+    Solve() failed: factorization not ready.)'
