@@ -28,7 +28,7 @@ csv_columns:
 scene_type: packed
 seed: 1
 created: '2026-12-16T15:12:13'
-updated: '2026-12-22T03:27:46'
+updated: '2026-12-22T04:37:20'
 versions:
   miscgrasp_drake: 0.1.0
   drake: 1.51.1
@@ -38,15 +38,15 @@ versions:
   trimesh: 5.2.5
   scipy: 1.17.1
 counts:
-  scenes: 1515
-  grasps: 117910
-  positives: 34749
-  power: 81344
-  pruned: 49415
-  trials: 119332
-  negatives: 83161
-  pinch: 36566
-  skipped: 3
+  scenes: 2070
+  grasps: 161277
+  positives: 47436
+  power: 111938
+  pruned: 67875
+  trials: 162936
+  negatives: 113841
+  pinch: 49339
+  skipped: 9
 config:
   scene_type: packed
   object_sets:
@@ -95,7 +95,7 @@ config:
   pinch_width_fraction: 0.5
   occupancy_points: 10000
   save_depth: true
-  workers: 1
+  workers: 2
   worker_scenes: 200
   ray_address: null
   objects_root: null
@@ -121,3 +121,39 @@ skipped:
   reason: 'RuntimeError: SceneGraph encountered a non-finite value (e.g., NaN or infinity)
     on a pose input port. It came from the input associated with source id 6834 and
     name ''plant''.'
+- index: 1526
+  scene_id: packed_001526
+  seed: 3496696993
+  reason: 'RuntimeError: SceneGraph encountered a non-finite value (e.g., NaN or infinity)
+    on a pose input port. It came from the input associated with source id 957039
+    and name ''plant''.'
+- index: 1665
+  scene_id: packed_001665
+  seed: 2983471152
+  reason: 'RuntimeError: SceneGraph encountered a non-finite value (e.g., NaN or infinity)
+    on a pose input port. It came from the input associated with source id 218209
+    and name ''plant''.'
+- index: 1916
+  scene_id: packed_001916
+  seed: 797522662
+  reason: 'RuntimeError: SceneGraph encountered a non-finite value (e.g., NaN or infinity)
+    on a pose input port. It came from the input associated with source id 981057
+    and name ''plant''.'
+- index: 1917
+  scene_id: packed_001917
+  seed: 3452941796
+  reason: 'SceneError: scene seed 3452941796: physics failed while settling (SceneGraph
+    encountered a non-finite value (e.g., NaN or infinity) on a pose input port. It
+    came from the input associated with source '
+- index: 2009
+  scene_id: packed_002009
+  seed: 1393265058
+  reason: 'RuntimeError: SceneGraph encountered a non-finite value (e.g., NaN or infinity)
+    on a pose input port. It came from the input associated with source id 56343 and
+    name ''plant''.'
+- index: 2051
+  scene_id: packed_002051
+  seed: 2041773296
+  reason: 'RuntimeError: SceneGraph encountered a non-finite value (e.g., NaN or infinity)
+    on a pose input port. It came from the input associated with source id 182882
+    and name ''plant''.'
