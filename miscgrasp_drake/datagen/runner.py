@@ -28,6 +28,7 @@ logger = logging.getLogger(__name__)
 #: object set whose meshes are all rejected) and would otherwise never end.
 MAX_CONSECUTIVE_FAILURES = 20
 
+
 class RecyclingPool:
     """Runs ``fn(*args)`` tasks on ``workers`` spawned processes; after ``worker_scenes``
     tasks a worker (0: never), the processes are replaced by fresh ones.
@@ -197,7 +198,7 @@ class _RayPool:
             else:
                 ray.init(address=address, log_to_driver=False)
         # max_calls: a Ray worker is recycled like a local one (see RecyclingPool).
-        self.remote = ray.remote(max_calls=config.worker_scenes or 0)(generate_scene)
+        self.remote = ray.remote(max_calls=config.worker_scenes)(generate_scene)
         self.pending: list = []
 
     def submit(self, index: int) -> None:
