@@ -9,7 +9,7 @@ run's own validation split when a run is fine-tuned from earlier weights. Per ch
 average precision of the quality ranking (threshold-free), precision and recall at 0.5, at
 the checkpoint's own threshold and at the held-out F0.5 threshold, the rotation error of
 positive labels (symmetric about the closing axis, degrees) and the width error (mm).
-Writes ``benchmarks/results/heldout_validation.md``.
+Writes ``benchmarks/results/<name>.md`` (``--name``, default ``heldout_validation``).
 """
 
 from __future__ import annotations
@@ -67,17 +67,21 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("checkpoints", nargs="+", help="checkpoint files or run directories")
     ap.add_argument("--data", required=True, help="held-out dataset directories, comma-separated")
+    ap.add_argument("--name", default="heldout_validation",
+                    help="result file name under benchmarks/results/ (default %(default)s)")
+    ap.add_argument("--title", default="Checkpoints on held-out scenes (never trained on)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     data = GraspDataset(args.data.split(","), split="all")
     rows = [row(p, data) for p in args.checkpoints]
     n_grasps = sum(len(data.grasps(i).labels) for i in range(len(data)))
     n_pos = int(sum(data.grasps(i).labels.sum() for i in range(len(data))))
-    write_table("heldout_validation", "Checkpoints on held-out scenes (never trained on)", rows,
+    name_flag = "" if args.name == "heldout_validation" else f" --name {args.name}"
+    write_table(args.name, args.title, rows,
                 notes=(f"{len(data)} held-out scenes ({args.data}), {n_grasps} labelled "
                        f"grasps, {n_pos} positive. AP: average precision of the quality "
                        "ranking over all labelled grasps. Reproduce: "
-                       "benchmarks/heldout_validation.py --data " + args.data + " " +
+                       "benchmarks/heldout_validation.py --data " + args.data + name_flag + " " +
                        " ".join(args.checkpoints)))
     return 0
 

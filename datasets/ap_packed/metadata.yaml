@@ -28,7 +28,7 @@ csv_columns:
 scene_type: packed
 seed: 1
 created: '2026-12-16T15:12:13'
-updated: '2026-12-22T04:37:20'
+updated: '2026-12-22T05:22:50'
 versions:
   miscgrasp_drake: 0.1.0
   drake: 1.51.1
@@ -38,14 +38,14 @@ versions:
   trimesh: 5.2.5
   scipy: 1.17.1
 counts:
-  scenes: 2070
-  grasps: 161277
-  positives: 47436
-  power: 111938
-  pruned: 67875
-  trials: 162936
-  negatives: 113841
-  pinch: 49339
+  scenes: 2214
+  grasps: 172340
+  positives: 50800
+  power: 119203
+  pruned: 72333
+  trials: 174585
+  negatives: 121540
+  pinch: 53137
   skipped: 9
 config:
   scene_type: packed
