@@ -28,7 +28,7 @@ csv_columns:
 scene_type: packed
 seed: 1
 created: '2026-12-16T15:12:13'
-updated: '2026-12-22T05:22:50'
+updated: '2026-12-22T05:51:57'
 versions:
   miscgrasp_drake: 0.1.0
   drake: 1.51.1
@@ -38,14 +38,14 @@ versions:
   trimesh: 5.2.5
   scipy: 1.17.1
 counts:
-  scenes: 2214
-  grasps: 172340
-  positives: 50800
-  power: 119203
-  pruned: 72333
-  trials: 174585
-  negatives: 121540
-  pinch: 53137
+  scenes: 2500
+  grasps: 194824
+  positives: 57523
+  power: 134581
+  pruned: 81620
+  trials: 197335
+  negatives: 137301
+  pinch: 60243
   skipped: 9
 config:
   scene_type: packed
