@@ -13,8 +13,8 @@
 #     vgn=models/checkpoints/vgn_40.safetensors
 #
 # Runs are named NAME+checked-low (at 0.05) and NAME+checked (derived). A checkpoint whose
-# header already holds a checked-detection threshold keeps it (RECORD=again chooses anew
-# from this call's tuning runs, rewriting the header).
+# header already holds a checked-detection threshold keeps it and skips the tuning rounds
+# (RECORD=again runs them and chooses anew, rewriting the header).
 # Environment: SEED (1), TUNE_SEED (0), RUNS (out/calibrated), OUT
 # (benchmarks/results/calibrated), WORKERS (2), ROUNDS_MULTI (100: Pile-Pile, Packed-Packed),
 # ROUNDS_ADV (100: EGAD+Adv-Pile), TUNE_SINGLE (80), TUNE_PILE (30), EXPERIMENTS (all four),
@@ -53,17 +53,18 @@ pairs=()
 for spec in "$@"; do
   name=${spec%%=*}; ckpt=${spec#*=}
   [ -f "$ckpt" ] || { echo "no checkpoint $ckpt (argument $spec)" >&2; exit 2; }
-  echo "== $name: tuning rounds (training objects, seed $TUNE_SEED)"
-  miscgrasp evaluate --checkpoint "$ckpt" --name "$name+checked-low" "${LOW[@]}" \
-    --seed "$TUNE_SEED" --out "$RUNS/tune" --scene single --objects procedural --scale paper \
-    --rounds "${TUNE_SINGLE:-80}"
-  miscgrasp evaluate --checkpoint "$ckpt" --name "$name+checked-low" "${LOW[@]}" \
-    --seed "$TUNE_SEED" --out "$RUNS/tune" --scene pile --objects vgn-pile-train --count 10 \
-    --scale vgn-pile --rounds "${TUNE_PILE:-30}"
   recorded=$("$PY" -c "import sys
 from miscgrasp_drake.learning.checkpoint import detection_calibration
 print(int(detection_calibration(sys.argv[1], checks=True) is not None))" "$ckpt")
+  # The tuning rounds only choose the threshold: a checkpoint that has one skips them.
   if [ "$recorded" = 0 ] || [ "${RECORD:-}" = again ]; then
+    echo "== $name: tuning rounds (training objects, seed $TUNE_SEED)"
+    miscgrasp evaluate --checkpoint "$ckpt" --name "$name+checked-low" "${LOW[@]}" \
+      --seed "$TUNE_SEED" --out "$RUNS/tune" --scene single --objects procedural --scale paper \
+      --rounds "${TUNE_SINGLE:-80}"
+    miscgrasp evaluate --checkpoint "$ckpt" --name "$name+checked-low" "${LOW[@]}" \
+      --seed "$TUNE_SEED" --out "$RUNS/tune" --scene pile --objects vgn-pile-train --count 10 \
+      --scale vgn-pile --rounds "${TUNE_PILE:-30}"
     "$PY" models/tools/record_checked_threshold.py "$ckpt" "$RUNS"/tune/*/"$name+checked-low"
   fi
   threshold=$("$PY" -c "import sys
@@ -86,10 +87,28 @@ for exp in $EXPERIMENTS; do
   rm -rf "$RUNS/derived/$exp/top-down"
   cp -r "$RUNS/bench/$exp/top-down" "$RUNS/derived/$exp/"
 done
-# Every pair of checkpoints too, in the order given (first minus second).
+# Every pair of checkpoints too, in the order given (first minus second). Training seeds
+# (NAME@sK): seed K of one method against seed K of another (the same rounds), never two seeds
+# of one method; and each seeded method as a whole (its seed mean, a t interval across seeds)
+# against the heuristic and the other methods.
+base_of() { local n=${1%%=*}; echo "${n%@s*}"; }
+seed_of() { local n=${1%%=*}; [[ $n == *@s* ]] && echo "${n##*@s}" || echo; }
+bases=()
 for ((i = 1; i <= $#; i++)); do
   for ((j = i + 1; j <= $#; j++)); do
-    a=${!i}; b=${!j}; pairs+=("${a%%=*}+checked:${b%%=*}+checked")
+    a=${!i}; b=${!j}
+    if [ "$(base_of "$a")" != "$(base_of "$b")" ] && [ "$(seed_of "$a")" = "$(seed_of "$b")" ]; then
+      pairs+=("${a%%=*}+checked:${b%%=*}+checked")
+    fi
+  done
+  if [ -n "$(seed_of "${!i}")" ] && [[ " ${bases[*]} " != *" $(base_of "${!i}") "* ]]; then
+    bases+=("$(base_of "${!i}")")
+  fi
+done
+for ((i = 0; i < ${#bases[@]}; i++)); do
+  pairs+=("${bases[i]}+checked:top-down")
+  for ((j = i + 1; j < ${#bases[@]}; j++)); do
+    pairs+=("${bases[i]}+checked:${bases[j]}+checked")
   done
 done
 miscgrasp benchmark-tables --runs "$RUNS/derived" --out "$OUT" \

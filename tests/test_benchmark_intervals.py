@@ -10,6 +10,7 @@ from miscgrasp_drake.evaluation.metrics import (
     BOOTSTRAP_SAMPLES,
     across_seeds,
     bootstrap_interval,
+    difference_across_seeds,
     paired_comparison,
     paired_difference,
     rate_intervals,
@@ -105,6 +106,34 @@ def test_summary_intervals_and_paired_rounds_from_logs():
         paired_comparison(a, [_round(0, "FF", 5, seed=99)])
 
 
+def test_difference_across_seeds_against_hand_computed_t_intervals():
+    from scipy import stats
+
+    # One round of 10 attempts per run: A's seeds have SR 60 / 70 / 80, B's 50 / 50 / 60.
+    def run(successes, extra_round=False):
+        logs = [_round(0, "S" * successes + "F" * (10 - successes), 10)]
+        return logs + ([_round(1, "FFFF", 10)] if extra_round else [])
+
+    a = {0: run(6), 1: run(7, extra_round=True), 2: run(8)}  # round 1: not in every run
+    b = {0: run(5), 1: run(5), 2: run(6)}
+    d = difference_across_seeds(a, b)["sr"]
+    va, vb = 100.0 / 3, (100.0 / 3) / 3  # sample variances / seeds: 100/3 and 33.3/3
+    df = (va + vb) ** 2 / (va ** 2 / 2 + vb ** 2 / 2)  # Welch-Satterthwaite, ≈ 3.2
+    half = stats.t.ppf(0.975, df) * math.sqrt(va + vb)
+    assert d.estimate == pytest.approx(70.0 - 160.0 / 3)
+    assert (d.low, d.high) == (pytest.approx(d.estimate - half), pytest.approx(d.estimate + half))
+    assert d.n == 1 and "Welch" in d.method  # only the round every run has
+    # Against a single run (the heuristic): the per-seed differences 10 / 20 / 30, one-sample t.
+    one = difference_across_seeds(a, {None: run(5)})["sr"]
+    half = 4.302652729911275 * 10.0 / math.sqrt(3)
+    assert (one.estimate, one.low, one.high) == (pytest.approx(20.0), pytest.approx(20 - half),
+                                                  pytest.approx(20 + half))
+    with pytest.raises(ValueError, match="scene seeds differ"):
+        difference_across_seeds(a, {0: [_round(0, "S", 10, seed=99)]})
+    with pytest.raises(ValueError, match="several seeds"):
+        difference_across_seeds({0: run(5)}, {0: run(6)})
+
+
 def _save_run(root, experiment, method, logs):
     import json
 
@@ -138,8 +167,11 @@ def test_tables_print_intervals_pairs_seeds_oracle_and_anchors(tmp_path):
             x.lookahead = "success"
     _save_run(runs, "pile-pile", "oracle", oracle)
     _save_run(runs, "pile-pile-giga", "vgn", b)
+    for s, script in enumerate(("SS", "SSF", "SSS")):  # three seeds of a second method
+        _save_run(runs, "packed-packed", f"mg@s{s}+checked", [_round(0, script, 4)])
     out = tmp_path / "results"
-    written = {p.name for p in write_tables(runs, out, plot=False)}
+    written = {p.name for p in write_tables(
+        runs, out, plot=False, pairs=(("miscgrasp", "vgn"), ("mg+checked", "vgn+checked")))}
     assert {"benchmark_multi_object.md", "benchmark_multi_object_paired.csv",
             "benchmark_multi_object_oracle.csv", "benchmark_giga.md"} <= written
     md = (out / "benchmark_multi_object.md").read_text()
@@ -149,6 +181,8 @@ def test_tables_print_intervals_pairs_seeds_oracle_and_anchors(tmp_path):
     assert "84.8" in md and "MISCGrasp paper, Table II" in md  # the anchors and their source
     assert "1×3" in md  # vgn on Packed-Packed: 1 round × 3 training seeds
     assert "| vgn+checked |" in md and md.count("1×3") >= 2  # and so is vgn+checked
+    # Seed means: mg 88.9 (100, 66.7, 100) against vgn 83.3 (100, 50, 100), Welch across seeds.
+    assert "| Packed-Packed | mg+checked − vgn+checked | 1 | 3/3 | 5.6 [" in md
     assert "ceiling (physics look-ahead oracle)" in md
     oracle_csv = (out / "benchmark_multi_object_oracle.csv").read_text().splitlines()
     row = dict(zip(oracle_csv[0].split(","), oracle_csv[1].split(","), strict=True))

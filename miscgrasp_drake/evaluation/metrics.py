@@ -220,6 +220,68 @@ def paired_comparison(logs_a: Sequence[RoundLog], logs_b: Sequence[RoundLog],
     return {k: paired_difference(*ra[k], *rb[k], **kw).scaled(100.0) for k in ("sr", "dr")}
 
 
+SEED_DIFFERENCE_METHOD = ("mean over training seeds and 95 % Student-t interval (Welch's "
+                          "over both methods' seeds; one-sample over the per-seed paired "
+                          "differences when one side has a single run), on the rounds all "
+                          "runs share")
+
+
+def difference_across_seeds(runs_a: Mapping[object, Sequence[RoundLog]],
+                            runs_b: Mapping[object, Sequence[RoundLog]], *,
+                            level: float = BOOTSTRAP_LEVEL) -> dict[str, Interval]:
+    """SR and DR of A − B (percentage points) when A or B has several training seeds.
+
+    ``runs_a`` / ``runs_b`` map a training seed to its run on one experiment. Every run is cut
+    to the rounds they all completed (same scenes, checked as ``pair_rounds`` does), so the
+    scene-to-scene variance is common to all and cancels in the difference; what is left is
+    the seeds' spread, the part the paper's single runs cannot show. Two seeded sides: Welch's
+    t on the per-seed pooled rates (the seeds of A and B are independent trainings). A side
+    with a single run (the heuristic, a one-seed checkpoint): the per-seed differences against
+    it and a one-sample t. ``n`` of each interval is the number of rounds used.
+    """
+    from scipy import stats
+
+    if len(runs_a) < 2 and len(runs_b) < 2:
+        raise ValueError("difference_across_seeds needs several seeds on one side; "
+                         "use paired_comparison for two single runs")
+    all_runs = [*runs_a.values(), *runs_b.values()]
+    common = set.intersection(*({r.round_index for r in logs} for logs in all_runs))
+    if not common:
+        raise ValueError("the runs share no rounds")
+    reference = {r.round_index: r.scene_seed for r in all_runs[0]}
+    for logs in all_runs[1:]:
+        for r in logs:
+            if r.round_index in common and r.scene_seed != reference[r.round_index]:
+                raise ValueError(f"round {r.round_index}: scene seeds differ "
+                                 f"({r.scene_seed} vs {reference[r.round_index]})")
+
+    def rates(logs) -> dict[str, float]:
+        kept = [r for r in logs if r.round_index in common]
+        return {k: 100.0 * _estimate(num, den) for k, (num, den) in round_rates(kept).items()}
+
+    ra = [rates(logs) for logs in runs_a.values()]
+    rb = [rates(logs) for logs in runs_b.values()]
+    out = {}
+    for k in ("sr", "dr"):
+        a = np.array([x[k] for x in ra])
+        b = np.array([x[k] for x in rb])
+        if len(a) == 1 or len(b) == 1:  # numpy broadcasts the single run over the seeds
+            d = across_seeds(a - b, level=level)
+            est, lo, hi = d.estimate, d.low, d.high
+        else:
+            va, vb = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
+            est = float(a.mean() - b.mean())
+            se = float(np.sqrt(va + vb))
+            if se == 0.0:
+                lo = hi = est
+            else:
+                df = (va + vb) ** 2 / (va ** 2 / (len(a) - 1) + vb ** 2 / (len(b) - 1))
+                half = float(stats.t.ppf(0.5 + level / 2, df)) * se
+                lo, hi = est - half, est + half
+        out[k] = Interval(est, lo, hi, len(common), level, SEED_DIFFERENCE_METHOD)
+    return out
+
+
 @dc.dataclass
 class ExperimentMetrics:
     """Summary of one planner on one experiment (rates in percent, times in seconds)."""

@@ -38,6 +38,7 @@ from miscgrasp_drake.evaluation.metrics import (
     NAN_INTERVAL,
     Interval,
     across_seeds,
+    difference_across_seeds,
     egad_single_metrics,
     paired_comparison,
     summarize,
@@ -210,22 +211,40 @@ def _cell(row: dict, key: str) -> str:
 
 def paired_rows(runs: dict[str, dict[str, list]], experiments: tuple[str, ...],
                 pairs=DEFAULT_PAIRS) -> list[dict]:
-    """A − B on the rounds both ran (identical scenes), SR and DR in percentage points."""
+    """A − B on the rounds both ran (identical scenes), SR and DR in percentage points.
+
+    A name is a run folder (``vgn-3500@s1+checked``: that seed alone, paired bootstrap over
+    rounds) or a method with training seeds (``vgn-3500+checked``: every ``@sK`` folder of it,
+    the difference of seed means with a Student-t interval across seeds,
+    ``metrics.difference_across_seeds``)."""
     rows = []
     for a, b in pairs:
         for e in experiments:
-            ra, rb = runs.get(e, {}).get(a), runs.get(e, {}).get(b)
-            if not ra or not rb:
-                continue
+            runs_e, groups = runs.get(e, {}), grouped(runs.get(e, {}))
+            seeded = {m: (groups[m] if m not in runs_e and len(groups.get(m, {})) > 1
+                          else None) for m in (a, b)}
             try:
-                d = paired_comparison(ra, rb)
+                if seeded[a] or seeded[b]:
+                    side = {m: seeded[m] or ({None: runs_e[m]} if m in runs_e else None)
+                            for m in (a, b)}
+                    if not side[a] or not side[b]:
+                        continue
+                    d = difference_across_seeds(side[a], side[b])
+                    seeds = f"{len(side[a])}/{len(side[b])}"
+                else:
+                    ra, rb = runs_e.get(a), runs_e.get(b)
+                    if not ra or not rb:
+                        continue
+                    d, seeds = paired_comparison(ra, rb), "1/1"
             except ValueError as err:
                 logger.warning("%s: %s − %s not paired: %s", e, a, b, err)
                 continue
             rows.append({"experiment": e, "a": a, "b": b, "rounds": d["sr"].n,
+                         "seeds (A/B)": seeds,
                          "SR diff": d["sr"].estimate, "SR diff low": d["sr"].low,
                          "SR diff high": d["sr"].high, "DR diff": d["dr"].estimate,
-                         "DR diff low": d["dr"].low, "DR diff high": d["dr"].high})
+                         "DR diff low": d["dr"].low, "DR diff high": d["dr"].high,
+                         "interval": d["sr"].method})
     return rows
 
 
@@ -370,11 +389,15 @@ def _paired_markdown(pairs: list[dict]) -> list[str]:
     lines = ["## Paired differences (A − B, same scenes and seeds)", "",
              "Percentage points; both planners ran the same rounds (same scene seeds), "
              "so each bootstrap resample draws one set of rounds for both (paired "
-             f"{BOOTSTRAP_METHOD}). An interval that excludes 0 is a difference these "
-             "rounds resolve.", ""]
-    return lines + _md_table(["experiment", "A − B", "rounds", "SR diff", "DR diff"], [
+             f"{BOOTSTRAP_METHOD}). A row whose seeds (A/B) column names several training "
+             "seeds compares the methods' seed means instead, with a Student-t interval "
+             "across the seeds (Welch's for two seeded sides; on the rounds all runs share, "
+             "so the scenes' variance cancels and the seeds' remains). An interval that "
+             "excludes 0 is a difference these rounds (and seeds) resolve.", ""]
+    return lines + _md_table(["experiment", "A − B", "rounds", "seeds (A/B)", "SR diff",
+                              "DR diff"], [
         [TITLES.get(p["experiment"], p["experiment"]), f"{p['a']} − {p['b']}",
-         str(p["rounds"]),
+         str(p["rounds"]), p["seeds (A/B)"],
          Interval(p["SR diff"], p["SR diff low"], p["SR diff high"], 0).format(),
          Interval(p["DR diff"], p["DR diff low"], p["DR diff high"], 0).format()]
         for p in pairs]) + [""]
