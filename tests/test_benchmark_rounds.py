@@ -141,8 +141,23 @@ def test_parallel_workers_give_the_same_rounds(objects_root, tmp_path):
     exp = paper_experiment("egad-single", **FAST)
     serial = run_experiment(TopDownPlanner(), exp, tmp_path / "serial",
                             objects_root=objects_root, progress=False)
+    # worker_rounds=1: every round in a fresh process (the leak's bound must not move a round).
     parallel = run_experiment(TopDownPlanner(), exp, tmp_path / "parallel", workers=2,
-                              objects_root=objects_root, progress=False)
+                              objects_root=objects_root, progress=False, worker_rounds=1)
     assert [r.scene for r in parallel] == [r.scene for r in serial]
     assert [[a.outcome for a in r.attempts] for r in parallel] == \
         [[a.outcome for a in r.attempts] for r in serial]
+
+
+def test_a_run_longer_than_a_workers_budget_gives_the_same_rounds(objects_root, tmp_path):
+    """pydrake keeps every round's world, so a run of more than ``worker_rounds`` rounds goes
+    to worker processes that are replaced (``worker_pool.RecyclingPool``); the rounds must
+    not depend on the process they ran in, and the workers get the run's thread count."""
+    exp = paper_experiment("egad-single", **FAST)
+    serial = run_experiment(TopDownPlanner(), exp, tmp_path / "serial",
+                            objects_root=objects_root, progress=False)
+    recycled = run_experiment(TopDownPlanner(), exp, tmp_path / "recycled", workers=1,
+                              worker_rounds=1, objects_root=objects_root, progress=False)
+    assert [r.scene for r in recycled] == [r.scene for r in serial]
+    assert [[(a.outcome, a.position) for a in r.attempts] for r in recycled] == \
+        [[(a.outcome, a.position) for a in r.attempts] for r in serial]

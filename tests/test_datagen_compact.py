@@ -190,7 +190,7 @@ def test_recycled_worker_processes_give_the_same_scenes_and_volumes(small, tmp_p
     in-process ones gave."""
     import dataclasses
 
-    from miscgrasp_drake.datagen.runner import RecyclingPool
+    from miscgrasp_drake.worker_pool import RecyclingPool
 
     config, out = small
     pool = RecyclingPool(_worker_pid, 1, 2)  # the recycling itself: 4 tasks, 2 processes

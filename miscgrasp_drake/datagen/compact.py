@@ -230,13 +230,14 @@ def rebuild(compact: str | Path, out: str | Path, *, objects_root: str | None = 
     Scenes already rebuilt in ``out`` are skipped (so an interrupted rebuild resumes).
     ``workers`` processes render in parallel; like data generation's, each is replaced after
     ``worker_scenes`` scenes (default ``DataGenConfig.worker_scenes``; see
-    ``runner.RecyclingPool``), and a short one-worker rebuild stays in this process.
+    ``worker_pool.RecyclingPool``), and a short one-worker rebuild stays in this process.
     Returns ``{"scenes": n, "rebuilt": k, "skipped_existing": s}``.
     """
     from tqdm.auto import tqdm
 
-    from miscgrasp_drake.datagen.runner import RecyclingPool, runs_in_process
+    from miscgrasp_drake.datagen.runner import runs_in_process
     from miscgrasp_drake.datagen.storage import mark_skipped, skipped_scenes
+    from miscgrasp_drake.worker_pool import RecyclingPool
 
     meta, records, rows = read_compact(compact)
     config = DataGenConfig.from_dict(meta["config"])

@@ -100,7 +100,7 @@ class DataGenConfig:
     # -- execution (EXECUTION_FIELDS) ----------------------------------------------------
     workers: int = 1
     # Scenes a worker process runs before a fresh one replaces it (0: never). pydrake 1.51
-    # never frees a Diagram that holds a Python LeafSystem (``runner.RecyclingPool``), so a
+    # never frees a Diagram that holds a Python LeafSystem (``worker_pool.RecyclingPool``), so a
     # long run in one process grows by 5–11 MB a scene. A run of at most this many scenes
     # with workers=1 stays in this process.
     worker_scenes: int = 200

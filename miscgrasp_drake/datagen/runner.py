@@ -8,11 +8,8 @@ whatever the worker count, and a rerun after a kill picks up exactly where it st
 
 from __future__ import annotations
 
-import collections
-import concurrent.futures as cf
 import dataclasses as dc
 import logging
-import multiprocessing as mp
 import time
 from pathlib import Path
 
@@ -20,6 +17,7 @@ from miscgrasp_drake.datagen.config import DataGenConfig
 from miscgrasp_drake.datagen.pipeline import SceneResult, generate_scene
 from miscgrasp_drake.datagen.storage import DatasetWriter
 from miscgrasp_drake.errors import InputValueError, UserError
+from miscgrasp_drake.worker_pool import RecyclingPool, runs_in_process
 
 logger = logging.getLogger(__name__)
 
@@ -27,71 +25,6 @@ logger = logging.getLogger(__name__)
 #: (none in 117 scenes of the shipped data), but a streak means no scene can be built (an
 #: object set whose meshes are all rejected) and would otherwise never end.
 MAX_CONSECUTIVE_FAILURES = 20
-
-
-class RecyclingPool:
-    """Runs ``fn(*args)`` tasks on ``workers`` spawned processes; after ``worker_scenes``
-    tasks a worker (0: never), the processes are replaced by fresh ones.
-
-    Why: pydrake 1.51 keeps every Diagram that holds a Python ``LeafSystem`` alive for good —
-    the C++ system holds its Python object, which the garbage collector cannot see
-    (drake#22515, drake#23161). Each scene's world (plant, scene graph, VTK renderer, the
-    gripper controller) stays in memory: measured 5–11 MB a scene, 9 GB in a 2,000-scene
-    rebuild. A fresh process every few hundred scenes bounds it, and the labels do not change
-    (each scene is seeded alone). Not ``ProcessPoolExecutor(max_tasks_per_child=…)``: on
-    Python 3.11 it hangs when the first worker retires (CPython gh-115634). Tasks wait here,
-    not in the executor, so that a retiring set of processes can drain before the next one
-    starts (the machine never runs more than ``workers`` tasks).
-    """
-
-    def __init__(self, fn, workers: int, worker_scenes: int):
-        self.fn, self.workers = fn, workers
-        self.per_executor = workers * worker_scenes if worker_scenes else None
-        self.backlog: collections.deque = collections.deque()
-        self.running: set = set()
-        self.executor: cf.ProcessPoolExecutor | None = None
-        self.started = 0
-
-    def __len__(self) -> int:
-        return len(self.backlog) + len(self.running)
-
-    def submit(self, *args) -> None:
-        self.backlog.append(args)
-        self._top_up()
-
-    def wait(self) -> set:
-        """Blocks until at least one task is done; returns the done futures."""
-        done, _ = cf.wait(self.running, return_when=cf.FIRST_COMPLETED)
-        self.running -= done
-        self._top_up()
-        return done
-
-    def _top_up(self) -> None:
-        while self.backlog and len(self.running) < self.workers:
-            if self.executor is None or (self.per_executor and
-                                         self.started >= self.per_executor):
-                if self.running:
-                    return  # the retiring processes finish their tasks first
-                if self.executor is not None:
-                    self.executor.shutdown()
-                self.executor = cf.ProcessPoolExecutor(
-                    self.workers, mp_context=mp.get_context("spawn"))
-                self.started = 0
-            self.running.add(self.executor.submit(self.fn, *self.backlog.popleft()))
-            self.started += 1
-
-    def close(self) -> None:
-        self.backlog.clear()
-        for f in self.running:
-            f.cancel()
-        if self.executor is not None:
-            self.executor.shutdown(cancel_futures=True)
-
-
-def runs_in_process(workers: int, worker_scenes: int, scenes: int) -> bool:
-    """Whether ``scenes`` scenes run in this process: one worker, and few enough scenes that
-    the leak stays small (tests and short runs keep in-process tracebacks and monkeypatches)."""
-    return workers == 1 and (worker_scenes == 0 or scenes <= worker_scenes)
 
 
 class DataGenStalledError(UserError, RuntimeError):

@@ -24,12 +24,10 @@ and the tidy tables ``OUT/rounds.csv`` and ``OUT/grasps.csv`` rewritten at the e
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import csv
 import dataclasses as dc
 import json
 import logging
-import multiprocessing
 import os
 import time
 from pathlib import Path
@@ -54,6 +52,7 @@ from miscgrasp_drake.seeds import derive_seed
 from miscgrasp_drake.sim.scene import SceneDescription
 from miscgrasp_drake.sim.scene_builders import SceneError, build_scene_retrying
 from miscgrasp_drake.sim.trial import TrialResult, execute_grasp
+from miscgrasp_drake.worker_pool import RecyclingPool, runs_in_process
 
 logger = logging.getLogger(__name__)
 
@@ -437,18 +436,30 @@ def _upgrade_experiment(old: dict, defaults: dict) -> dict:
     return old
 
 
+#: Rounds a benchmark worker runs before it is replaced: pydrake keeps every round's world
+#: (``worker_pool.RecyclingPool``), measured 13–15 MB a Pile-Pile round (25 heuristic rounds
+#: in one process: RSS 479 → 873 MB), so 50 bound a worker's growth to about 0.7 GB whatever
+#: the run's length (1,000 rounds in one process would add ~14 GB). A fresh process costs a
+#: few seconds against ~250 s of rounds; 100 rounds on 2 workers never replace one.
+WORKER_ROUNDS = 50
+
+
 def run_experiment(planner, experiment: ExperimentConfig, out_dir: str | Path, *,
                    seed: int = 0, rounds: int | None = None, workers: int = 1,
                    backend: str = "local", objects_root: str | Path | None = None,
-                   tsdf_backend: str = "open3d", progress: bool = True) -> list[RoundLog]:
+                   tsdf_backend: str = "open3d", progress: bool = True,
+                   worker_rounds: int = WORKER_ROUNDS) -> list[RoundLog]:
     """Runs (or resumes) ``rounds`` rounds and writes the logs under ``out_dir``.
 
     Args:
         planner: a planner (picklable when ``workers > 1``).
         seed: the run seed; round ``i`` uses ``round_seed(seed, i)``.
         rounds: default ``experiment.rounds``.
-        workers: parallel rounds; 1 runs in this process.
+        workers: parallel rounds; 1 runs in this process (a run of more than
+            ``worker_rounds`` rounds in one recycled worker process).
         backend: ``local`` (processes) or ``ray`` (needs ``ray`` installed).
+        worker_rounds: rounds a worker process runs before a fresh one replaces it (0:
+            never); the rounds do not change (each is seeded alone).
     """
     out = Path(out_dir)
     n = experiment.rounds if rounds is None else int(rounds)
@@ -479,7 +490,7 @@ def run_experiment(planner, experiment: ExperimentConfig, out_dir: str | Path, *
                unit="round", disable=not progress)
     args = (experiment, seed)
     try:
-        if workers <= 1 or len(todo) <= 1:
+        if len(todo) <= 1 or runs_in_process(workers, worker_rounds, len(todo)):
             object_set = resolve_object_set(experiment, root)
             for i in todo:
                 log = run_round(planner, round_seed(seed, i), experiment, round_index=i,
@@ -488,16 +499,21 @@ def run_experiment(planner, experiment: ExperimentConfig, out_dir: str | Path, *
                 bar.update()
         elif backend == "local":
             threads = max(1, (os.cpu_count() or 1) // workers)
-            ctx = multiprocessing.get_context("spawn")  # Drake and torch do not survive fork
-            with cf.ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
-                                        initargs=(threads,)) as pool:
-                futures = [pool.submit(_round_job, planner, *args, i, str(out), root,
-                                       tsdf_backend) for i in todo]
-                for f in cf.as_completed(futures):
-                    f.result()
-                    bar.update()
+            # Spawned (Drake and torch do not survive fork) and replaced every worker_rounds
+            # rounds: each round's world stays in memory for good (worker_pool.RecyclingPool).
+            pool = RecyclingPool(_round_job, workers, worker_rounds, initializer=_init_worker,
+                                 initargs=(threads,))
+            try:
+                for i in todo:
+                    pool.submit(planner, *args, i, str(out), root, tsdf_backend)
+                while len(pool):
+                    for f in pool.wait():
+                        f.result()
+                        bar.update()
+            finally:
+                pool.close()
         elif backend == "ray":
-            _run_ray(planner, args, todo, out, root, tsdf_backend, workers, bar)
+            _run_ray(planner, args, todo, out, root, tsdf_backend, workers, bar, worker_rounds)
         else:
             raise ValueError(f"unknown backend {backend!r} (local, ray)")
     finally:
@@ -515,13 +531,15 @@ def run_experiment(planner, experiment: ExperimentConfig, out_dir: str | Path, *
     return logs
 
 
-def _run_ray(planner, args, todo, out, root, tsdf_backend, workers, bar) -> None:
+def _run_ray(planner, args, todo, out, root, tsdf_backend, workers, bar,
+             worker_rounds: int) -> None:
     try:
         import ray
     except ImportError as e:
         raise MissingDependencyError("--backend ray needs `pip install ray==2.60.0`") from e
     ray.init(ignore_reinit_error=True, num_cpus=workers, log_to_driver=False)
-    job = ray.remote(num_cpus=1)(_round_job)
+    # max_calls: a Ray worker is recycled like a local one (0: never, Ray's default).
+    job = ray.remote(num_cpus=1, max_calls=worker_rounds)(_round_job)
     pending = [job.remote(planner, *args, i, str(out), root, tsdf_backend) for i in todo]
     while pending:
         done, pending = ray.wait(pending, num_returns=1)

@@ -1,0 +1,79 @@
+"""Worker processes that are replaced after a number of tasks, for pydrake's leak.
+
+Data generation (``datagen.runner``, ``datagen.compact``) and the clutter-removal benchmark
+(``evaluation.clutter_removal``) build one Drake world per scene or round; both run them here.
+"""
+
+from __future__ import annotations
+
+import collections
+import concurrent.futures as cf
+import multiprocessing as mp
+
+
+class RecyclingPool:
+    """Runs ``fn(*args)`` tasks on ``workers`` spawned processes; after ``worker_scenes``
+    tasks a worker (0: never), the processes are replaced by fresh ones.
+
+    Why: pydrake 1.51 keeps every Diagram that holds a Python ``LeafSystem`` alive for good —
+    the C++ system holds its Python object, which the garbage collector cannot see
+    (drake#22515, drake#23161). Each scene's world (plant, scene graph, VTK renderer, the
+    gripper controller) stays in memory: measured 5–11 MB a scene, 9 GB in a 2,000-scene
+    rebuild. A fresh process every few hundred scenes bounds it, and the labels do not change
+    (each scene is seeded alone). Not ``ProcessPoolExecutor(max_tasks_per_child=…)``: on
+    Python 3.11 it hangs when the first worker retires (CPython gh-115634). Tasks wait here,
+    not in the executor, so that a retiring set of processes can drain before the next one
+    starts (the machine never runs more than ``workers`` tasks).
+    """
+
+    def __init__(self, fn, workers: int, worker_scenes: int, *, initializer=None,
+                 initargs: tuple = ()):
+        self.fn, self.workers = fn, workers
+        self.initializer, self.initargs = initializer, initargs
+        self.per_executor = workers * worker_scenes if worker_scenes else None
+        self.backlog: collections.deque = collections.deque()
+        self.running: set = set()
+        self.executor: cf.ProcessPoolExecutor | None = None
+        self.started = 0
+
+    def __len__(self) -> int:
+        return len(self.backlog) + len(self.running)
+
+    def submit(self, *args) -> None:
+        self.backlog.append(args)
+        self._top_up()
+
+    def wait(self) -> set:
+        """Blocks until at least one task is done; returns the done futures."""
+        done, _ = cf.wait(self.running, return_when=cf.FIRST_COMPLETED)
+        self.running -= done
+        self._top_up()
+        return done
+
+    def _top_up(self) -> None:
+        while self.backlog and len(self.running) < self.workers:
+            if self.executor is None or (self.per_executor and
+                                         self.started >= self.per_executor):
+                if self.running:
+                    return  # the retiring processes finish their tasks first
+                if self.executor is not None:
+                    self.executor.shutdown()
+                self.executor = cf.ProcessPoolExecutor(
+                    self.workers, mp_context=mp.get_context("spawn"),
+                    initializer=self.initializer, initargs=self.initargs)
+                self.started = 0
+            self.running.add(self.executor.submit(self.fn, *self.backlog.popleft()))
+            self.started += 1
+
+    def close(self) -> None:
+        self.backlog.clear()
+        for f in self.running:
+            f.cancel()
+        if self.executor is not None:
+            self.executor.shutdown(cancel_futures=True)
+
+
+def runs_in_process(workers: int, worker_tasks: int, tasks: int) -> bool:
+    """Whether ``tasks`` tasks run in this process: one worker, and few enough tasks that
+    the leak stays small (tests and short runs keep in-process tracebacks and monkeypatches)."""
+    return workers == 1 and (worker_tasks == 0 or tasks <= worker_tasks)

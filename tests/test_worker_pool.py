@@ -1,0 +1,46 @@
+"""``worker_pool.RecyclingPool``: processes replaced after a number of tasks, each set
+initialised as the benchmark's workers are (their torch threads)."""
+
+import os
+
+from miscgrasp_drake.worker_pool import RecyclingPool
+
+_SETTING = {"threads": None}
+
+
+def _set(threads: int) -> None:
+    _SETTING["threads"] = threads
+
+
+def _task(i: int) -> tuple[int, int, int | None]:
+    return i, os.getpid(), _SETTING["threads"]
+
+
+def _run(pool: RecyclingPool, tasks: int) -> list[tuple]:
+    try:
+        for i in range(tasks):
+            pool.submit(i)
+        out = []
+        while len(pool):
+            out += [f.result() for f in pool.wait()]
+    finally:
+        pool.close()
+    return sorted(out)
+
+
+def test_every_process_set_runs_the_initializer_and_no_more_tasks_than_allowed():
+    results = _run(RecyclingPool(_task, 2, 2, initializer=_set, initargs=(3,)), 7)
+    assert [i for i, _, _ in results] == list(range(7))  # every task once
+    assert {t for _, _, t in results} == {3}  # each fresh process was initialised
+    per_process: dict[int, int] = {}
+    for _, pid, _ in results:
+        per_process[pid] = per_process.get(pid, 0) + 1
+    # 2 workers × 2 tasks: a process set runs at most 4 tasks (the executor may hand them all
+    # to one of its processes), so 7 tasks need a second set; the parent runs none.
+    assert os.getpid() not in per_process and len(per_process) >= 2
+    assert max(per_process.values()) <= 4
+
+
+def test_zero_means_the_processes_are_never_replaced():
+    results = _run(RecyclingPool(_task, 1, 0), 5)
+    assert len({pid for _, pid, _ in results}) == 1
