@@ -190,19 +190,7 @@ def test_recycled_worker_processes_give_the_same_scenes_and_volumes(small, tmp_p
     in-process ones gave."""
     import dataclasses
 
-    from miscgrasp_drake.worker_pool import RecyclingPool
-
-    config, out = small
-    pool = RecyclingPool(_worker_pid, 1, 2)  # the recycling itself: 4 tasks, 2 processes
-    try:
-        for i in range(4):
-            pool.submit(i)
-        pids = []
-        while len(pool):
-            pids += [f.result() for f in pool.wait()]
-    finally:
-        pool.close()
-    assert len(pids) == 4 and len(set(pids)) == 2
+    config, out = small  # the recycling itself: tests/test_worker_pool.py
     recycled = tmp_path / "recycled"
     run(dataclasses.replace(config, worker_scenes=1), recycled)  # 2 scenes > 1: a pool
     assert (recycled / "grasps.csv").read_text() == (out / "grasps.csv").read_text()
@@ -211,9 +199,3 @@ def test_recycled_worker_processes_give_the_same_scenes_and_volumes(small, tmp_p
     for sid in ("pile_000000", "pile_000001"):
         a, b = (np.load(d / "scenes" / f"{sid}.npz") for d in (out, tmp_path / "full"))
         assert np.mean(np.sign(a["tsdf"] - 0.5) == np.sign(b["tsdf"] - 0.5)) >= 0.999, sid
-
-
-def _worker_pid(_):
-    import os
-
-    return os.getpid()

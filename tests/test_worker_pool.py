@@ -41,6 +41,7 @@ def test_every_process_set_runs_the_initializer_and_no_more_tasks_than_allowed()
     assert max(per_process.values()) <= 4
 
 
-def test_zero_means_the_processes_are_never_replaced():
-    results = _run(RecyclingPool(_task, 1, 0), 5)
-    assert len({pid for _, pid, _ in results}) == 1
+def test_one_worker_is_replaced_after_its_budget_and_zero_means_never():
+    pids = [pid for _, pid, _ in _run(RecyclingPool(_task, 1, 2), 4)]
+    assert len(set(pids)) == 2 and pids.count(pids[0]) == 2  # 4 tasks, 2 a process
+    assert len({pid for _, pid, _ in _run(RecyclingPool(_task, 1, 0), 5)}) == 1
