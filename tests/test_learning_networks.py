@@ -207,6 +207,36 @@ def test_test_time_turns_map_turned_scenes_to_turned_grasps():
         predict_volumes(net, grid, turns=3)
 
 
+def test_turned_orientations_are_those_of_turning_every_volume():
+    """``predict_volumes`` turns back only the orientation each voxel keeps (its best turn's):
+    the same bits as turning every turn's whole volume back and then choosing."""
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+
+    from miscgrasp_drake.learning.inference import predict_volumes, to_network_input
+
+    torch.manual_seed(1)
+    net = build_network("vgn", resolution=16).eval()
+    grid = np.random.default_rng(1).uniform(-1.0, 1.0, (16, 16, 16)).astype(np.float32)
+    x = to_network_input(torch.from_numpy(grid)[None, None], net.config.input_convention)
+    for turns in (2, 4):
+        qualities, rotations = [], []
+        for k in range(0, 4, 4 // turns):
+            with torch.no_grad():
+                out = net(torch.rot90(x, k, dims=(2, 3)))
+            qualities.append(np.rot90(torch.sigmoid(out["quality"][0, 0]).numpy(), -k))
+            r = np.rot90(out["rotation"][0].permute(1, 2, 3, 0).numpy(), -k)
+            if k:
+                r = (Rotation.from_euler("z", -k * np.pi / 2)
+                     * Rotation.from_quat(r.reshape(-1, 4))).as_quat().reshape(r.shape)
+            rotations.append(r)
+        best = np.argmax(np.stack(qualities), axis=0)
+        expected = np.take_along_axis(np.stack(rotations), best[None, ..., None], axis=0)[0]
+        _, rotation, _ = predict_volumes(net, grid, turns=turns)
+        assert len(np.unique(best)) == turns  # every turn wins somewhere
+        assert rotation.dtype == expected.dtype and np.array_equal(rotation, expected)
+
+
 def test_heads_report_how_many_hidden_units_a_query_activates():
     """The dead-head detector training logs (``quality_head_active``): a quality head whose
     ReLU layer died predicts one constant everywhere."""

@@ -94,19 +94,25 @@ def predict_volumes(net: GraspNetwork, tsdf_grid: np.ndarray | torch.Tensor, *,
             # turns the orientations (dataset.rotate_z90 turned them by +k in training).
             qualities.append(np.rot90(torch.sigmoid(out["quality"][0, 0]).cpu().numpy(), -k))
             widths.append(np.rot90((out["width"][0, 0] * cfg.voxel_size).cpu().numpy(), -k))
-            r = np.rot90(out["rotation"][0].permute(1, 2, 3, 0).cpu().numpy(), -k)
-            if k:
-                flat = Rotation.from_quat(r.reshape(-1, 4))
-                r = (Rotation.from_euler("z", -k * np.pi / 2) * flat).as_quat().reshape(r.shape)
-            rotations.append(r)
+            # The orientations are turned back below, only the winning turn's of each voxel.
+            rotations.append(np.rot90(out["rotation"][0].permute(1, 2, 3, 0).cpu().numpy(), -k))
     finally:
         net.train(was_training)
     if len(qualities) == 1:
         return qualities[0], np.ascontiguousarray(rotations[0]), widths[0]
     q = np.stack(qualities)
-    best = np.argmax(q, axis=0)[None]
-    rotation = np.take_along_axis(np.stack(rotations), best[..., None], axis=0)[0]
-    width = np.take_along_axis(np.stack(widths), best, axis=0)[0]
+    best = np.argmax(q, axis=0)
+    rotation = np.take_along_axis(np.stack(rotations), best[None, ..., None],
+                                  axis=0)[0].astype(np.float64)
+    width = np.take_along_axis(np.stack(widths), best[None], axis=0)[0]
+    # R_z(−k·90°) on the voxels turn k won: the same per-voxel product as turning every
+    # turn's whole volume, a third of the work (it was ≈ 15 % of a 4-turn detection).
+    step = 4 // turns
+    for i, k in enumerate(range(0, 4, step)):
+        won = best == i
+        if k and won.any():
+            rotation[won] = (Rotation.from_euler("z", -k * np.pi / 2)
+                             * Rotation.from_quat(rotation[won])).as_quat()
     return q.mean(axis=0), np.ascontiguousarray(rotation), np.ascontiguousarray(width)
 
 
