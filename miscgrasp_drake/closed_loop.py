@@ -26,7 +26,7 @@ from miscgrasp_drake import station_ports as ports
 from miscgrasp_drake.atomic import atomic_write_text
 from miscgrasp_drake.errors import check_device
 from miscgrasp_drake.geometry import Workspace
-from miscgrasp_drake.grasp_protocol import StopReason
+from miscgrasp_drake.grasp_protocol import StopReason, is_physics_failure
 from miscgrasp_drake.hardware.config import Ur5RtdeDriver
 from miscgrasp_drake.robot_plant import driver_instance_names, make_parser, make_robot_plant
 from miscgrasp_drake.scenario import Scenario, ScenarioError
@@ -364,7 +364,7 @@ def run_declutter_round(scenario: Scenario, scene: SceneDescription, assets, *,
         except RuntimeError as e:
             # Contact can blow up (NaN poses) when a grasp wedges an object; end the round
             # with what it did rather than a traceback from inside Drake.
-            if "non-finite" not in str(e) and "NaN" not in str(e):
+            if not is_physics_failure(e):
                 raise
             diverged = str(e).splitlines()[0]
             logger.warning("declutter round: the simulation diverged at t=%.1f s (%s); "

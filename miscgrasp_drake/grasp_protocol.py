@@ -57,6 +57,19 @@ class StopReason(enum.Enum):
     TIME_LIMIT = "time_limit"  # the closed loop's simulated-time cap
 
 
+#: Messages of the ``RuntimeError`` Drake raises when contact physics blows up: a non-finite
+#: pose reaching SceneGraph, or the SAP solver failing to factor its contact problem (seen
+#: while a scene settles after a grasp: "Call to Solve() failed: factorization not ready").
+_PHYSICS_FAILURE_MARKERS = ("non-finite", "NaN", "Call to Solve() failed")
+
+
+def is_physics_failure(error: BaseException) -> bool:
+    """Whether ``error`` is Drake reporting diverged or unsolvable contact physics (what ends a
+    round with ``SIMULATION_DIVERGED``), rather than a bug to raise."""
+    return isinstance(error, RuntimeError) and any(m in str(error)
+                                                   for m in _PHYSICS_FAILURE_MARKERS)
+
+
 @dc.dataclass
 class GraspProtocol:
     """Distances, timing, force and rules of a grasp trial and of a round (SI units).

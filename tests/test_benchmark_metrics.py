@@ -181,6 +181,16 @@ def test_a_diverging_simulation_ends_the_round_by_name_and_keeps_earlier_attempt
                              max_attempts=50)
     assert end == END_DIVERGED and [a.success for a in logs] == [True, False]
 
+    class UnsolvableEnv(ScriptedEnv):  # SAP failing while the scene settles after a grasp
+        def execute(self, grasp):
+            if self.script and self.script[0] == "X":
+                raise RuntimeError("Call to Solve() failed: factorization not ready.")
+            return super().execute(grasp)
+
+    logs, end = clutter_loop(_planner(), UnsolvableEnv(5, "SX"), max_consecutive_failures=2,
+                             max_attempts=50)
+    assert end == END_DIVERGED and [a.success for a in logs] == [True]
+
     class BrokenEnv(ScriptedEnv):
         def execute(self, grasp):
             raise RuntimeError("some other failure")

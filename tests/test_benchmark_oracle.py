@@ -9,7 +9,12 @@ import pytest
 from miscgrasp_drake.datagen.config import DataGenConfig
 from miscgrasp_drake.evaluation.clutter_removal import END_NO_GRASP, clutter_loop, run_round
 from miscgrasp_drake.evaluation.experiments import custom_experiment
-from miscgrasp_drake.evaluation.oracle import OracleConfig, OraclePlanner, sample_candidates
+from miscgrasp_drake.evaluation.oracle import (
+    PHYSICS_FAILURE,
+    OracleConfig,
+    OraclePlanner,
+    sample_candidates,
+)
 from miscgrasp_drake.evaluation.planners import Observation
 from miscgrasp_drake.geometry import GripperSpec, Workspace
 from miscgrasp_drake.sim.trial import Outcome, TrialResult
@@ -127,6 +132,32 @@ def test_oracle_never_executes_a_grasp_that_failed_its_lookahead(rate, select, v
         for st in stats:
             if st["found"]:
                 assert st["trials_to_success"] == st["trials"]
+
+
+def test_a_lookahead_whose_physics_fails_is_a_failed_candidate():
+    class UnstableEnv(LookaheadEnv):
+        """Every other candidate's trial makes the copy's contact solver fail."""
+
+        def lookahead(self, g, saved=None):
+            if int(hashlib.sha256(self.key(g)).hexdigest()[8:10], 16) % 2:
+                self.lookaheads.append((self.key(g), False))
+                raise RuntimeError("Call to Solve() failed: factorization not ready.")
+            return super().lookahead(g, saved)
+
+    env = UnstableEnv(n_objects=3, success_rate=0.2)
+    stats = []
+    attempts, _ = clutter_loop(OraclePlanner(OracleConfig(max_trials=25)), env,
+                               max_consecutive_failures=2, max_attempts=10, planner_stats=stats)
+    failed = {k for k, ok in env.lookaheads if not ok}
+    assert attempts and not failed & set(env.executed)
+    assert sum(st["outcomes"].get(PHYSICS_FAILURE, 0) for st in stats) > 0
+
+    class BrokenEnv(LookaheadEnv):
+        def lookahead(self, g, saved=None):
+            raise RuntimeError("a bug, not physics")
+
+    with pytest.raises(RuntimeError, match="a bug"):
+        clutter_loop(OraclePlanner(), BrokenEnv(), max_consecutive_failures=2, max_attempts=5)
 
 
 def test_oracle_candidates_are_data_generations():

@@ -40,7 +40,7 @@ from miscgrasp_drake.atomic import atomic_write, atomic_write_text
 from miscgrasp_drake.errors import MissingDependencyError, UserError
 from miscgrasp_drake.evaluation.experiments import ExperimentConfig, resolve_object_set
 from miscgrasp_drake.geometry import Grasp, Workspace
-from miscgrasp_drake.grasp_protocol import RoundPolicy, StopReason
+from miscgrasp_drake.grasp_protocol import RoundPolicy, StopReason, is_physics_failure
 from miscgrasp_drake.objects.registry import ObjectSet
 from miscgrasp_drake.planning import (
     Observation,
@@ -64,10 +64,6 @@ END_CLEARED, END_NO_GRASP, END_FAILURES, END_MAX_ATTEMPTS = (
 #: Drake's contact diverged (non-finite poses) during a grasp or the settling after it: the
 #: round ends there, the unfinished attempt is not counted, earlier removals are.
 END_DIVERGED = StopReason.SIMULATION_DIVERGED.value
-
-
-def _diverged(e: RuntimeError) -> bool:
-    return "non-finite" in str(e) or "NaN" in str(e)
 
 
 #: The scene seed of round ``round_index`` of a run (planner- and worker-independent).
@@ -192,7 +188,7 @@ def clutter_loop(planner, env: GraspEnv, *, max_consecutive_failures: int,
         try:
             result, name = env.execute(grasp)
         except RuntimeError as e:
-            if not _diverged(e):
+            if not is_physics_failure(e):
                 raise
             logger.warning("round ended: the simulation diverged during a grasp (%s)", e)
             return attempts, END_DIVERGED

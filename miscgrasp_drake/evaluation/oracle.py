@@ -37,12 +37,14 @@ import time
 import numpy as np
 
 from miscgrasp_drake.geometry import Grasp, GripperSpec
-from miscgrasp_drake.grasp_protocol import Outcome
+from miscgrasp_drake.grasp_protocol import Outcome, is_physics_failure
 from miscgrasp_drake.planning import Observation
 
 logger = logging.getLogger(__name__)
 
 SELECT = ("first", "least-disturbance")
+#: The look-ahead outcome of a candidate whose trial made the physics fail (``outcomes``).
+PHYSICS_FAILURE = "physics_failure"
 VIEWS = ("clean", "protocol")
 
 
@@ -240,7 +242,16 @@ class OraclePlanner:
         chosen = None
         for k in order[: c.max_trials]:
             g = Grasp(cands.rotations[k], cands.positions[k], spec.max_opening, quality=1.0)
-            result = env.lookahead(g, saved)
+            try:
+                result = env.lookahead(g, saved)
+            except RuntimeError as e:
+                # The copy's physics blew up on this candidate (the state is restored): a
+                # candidate that cannot be shown to succeed, not the end of the round.
+                if not is_physics_failure(e):
+                    raise
+                outcomes[PHYSICS_FAILURE] = outcomes.get(PHYSICS_FAILURE, 0) + 1
+                tried.append((int(k), PHYSICS_FAILURE, 0.0))
+                continue
             outcomes[result.outcome.value] = outcomes.get(result.outcome.value, 0) + 1
             disturbance = 0.0
             if before is not None and result.success:
