@@ -172,24 +172,24 @@ def test_a_diverging_simulation_ends_the_round_by_name_and_keeps_earlier_attempt
     from miscgrasp_drake.evaluation.clutter_removal import END_DIVERGED
 
     class DivergingEnv(ScriptedEnv):
+        """Raises ``message`` from Drake where the script says X."""
+
+        def __init__(self, n, script, message):
+            super().__init__(n, script)
+            self.message = message
+
         def execute(self, grasp):
             if self.script and self.script[0] == "X":
-                raise RuntimeError("SceneGraph encountered a non-finite value (e.g., NaN)")
+                raise RuntimeError(self.message)
             return super().execute(grasp)
 
-    logs, end = clutter_loop(_planner(), DivergingEnv(5, "SFX"), max_consecutive_failures=2,
-                             max_attempts=50)
-    assert end == END_DIVERGED and [a.success for a in logs] == [True, False]
-
-    class UnsolvableEnv(ScriptedEnv):  # SAP failing while the scene settles after a grasp
-        def execute(self, grasp):
-            if self.script and self.script[0] == "X":
-                raise RuntimeError("Call to Solve() failed: factorization not ready.")
-            return super().execute(grasp)
-
-    logs, end = clutter_loop(_planner(), UnsolvableEnv(5, "SX"), max_consecutive_failures=2,
-                             max_attempts=50)
-    assert end == END_DIVERGED and [a.success for a in logs] == [True]
+    # A non-finite pose during a grasp; SAP failing while the scene settles after one.
+    for script, message, successes in [
+            ("SFX", "SceneGraph encountered a non-finite value (e.g., NaN)", [True, False]),
+            ("SX", "Call to Solve() failed: factorization not ready.", [True])]:
+        logs, end = clutter_loop(_planner(), DivergingEnv(5, script, message),
+                                 max_consecutive_failures=2, max_attempts=50)
+        assert end == END_DIVERGED and [a.success for a in logs] == successes
 
     class BrokenEnv(ScriptedEnv):
         def execute(self, grasp):
