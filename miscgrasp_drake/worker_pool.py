@@ -9,10 +9,11 @@ from __future__ import annotations
 import collections
 import concurrent.futures as cf
 import multiprocessing as mp
+from collections.abc import Iterable, Iterator
 
 
 class RecyclingPool:
-    """Runs ``fn(*args)`` tasks on ``workers`` spawned processes; after ``worker_scenes``
+    """Runs ``fn(*args)`` tasks on ``workers`` spawned processes; after ``worker_tasks``
     tasks a worker (0: never), the processes are replaced by fresh ones.
 
     Why: pydrake 1.51 keeps every Diagram that holds a Python ``LeafSystem`` alive for good —
@@ -26,11 +27,11 @@ class RecyclingPool:
     starts (the machine never runs more than ``workers`` tasks).
     """
 
-    def __init__(self, fn, workers: int, worker_scenes: int, *, initializer=None,
+    def __init__(self, fn, workers: int, worker_tasks: int, *, initializer=None,
                  initargs: tuple = ()):
         self.fn, self.workers = fn, workers
         self.initializer, self.initargs = initializer, initargs
-        self.per_executor = workers * worker_scenes if worker_scenes else None
+        self.per_executor = workers * worker_tasks if worker_tasks else None
         self.backlog: collections.deque = collections.deque()
         self.running: set = set()
         self.executor: cf.ProcessPoolExecutor | None = None
@@ -64,6 +65,18 @@ class RecyclingPool:
                 self.started = 0
             self.running.add(self.executor.submit(self.fn, *self.backlog.popleft()))
             self.started += 1
+
+    def map_unordered(self, tasks: Iterable[tuple]) -> Iterator:
+        """``fn(*args)`` of every ``args`` in ``tasks``, in the order they finish; the pool is
+        closed at the end, or when the first task raises (its exception is raised here)."""
+        try:
+            for args in tasks:
+                self.submit(*args)
+            while len(self):
+                for f in self.wait():
+                    yield f.result()
+        finally:
+            self.close()
 
     def close(self) -> None:
         self.backlog.clear()

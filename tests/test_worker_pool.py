@@ -17,15 +17,7 @@ def _task(i: int) -> tuple[int, int, int | None]:
 
 
 def _run(pool: RecyclingPool, tasks: int) -> list[tuple]:
-    try:
-        for i in range(tasks):
-            pool.submit(i)
-        out = []
-        while len(pool):
-            out += [f.result() for f in pool.wait()]
-    finally:
-        pool.close()
-    return sorted(out)
+    return sorted(pool.map_unordered((i,) for i in range(tasks)))
 
 
 def test_every_process_set_runs_the_initializer_and_no_more_tasks_than_allowed():

@@ -235,9 +235,8 @@ def rebuild(compact: str | Path, out: str | Path, *, objects_root: str | None = 
     """
     from tqdm.auto import tqdm
 
-    from miscgrasp_drake.datagen.runner import runs_in_process
     from miscgrasp_drake.datagen.storage import mark_skipped, skipped_scenes
-    from miscgrasp_drake.worker_pool import RecyclingPool
+    from miscgrasp_drake.worker_pool import RecyclingPool, runs_in_process
 
     meta, records, rows = read_compact(compact)
     config = DataGenConfig.from_dict(meta["config"])
@@ -261,15 +260,9 @@ def rebuild(compact: str | Path, out: str | Path, *, objects_root: str | None = 
                 bar.update(1)
         else:
             pool = RecyclingPool(_rebuild_scene, workers, worker_scenes)
-            try:
-                for rec, target in todo:
-                    pool.submit(config, rec, objects_root, target)
-                while len(pool):
-                    for f in pool.wait():
-                        f.result()
-                        bar.update(1)
-            finally:
-                pool.close()
+            for _ in pool.map_unordered((config, rec, objects_root, target)
+                                        for rec, target in todo):
+                bar.update(1)
     rebuilt = len(todo)
     # The generator's skip markers, so that growing the folder does not retry those scenes.
     known = {s["scene_id"] for s in skipped_scenes(out)} | \

@@ -499,15 +499,9 @@ def run_experiment(planner, experiment: ExperimentConfig, out_dir: str | Path, *
             # rounds: each round's world stays in memory for good (worker_pool.RecyclingPool).
             pool = RecyclingPool(_round_job, workers, worker_rounds, initializer=_init_worker,
                                  initargs=(threads,))
-            try:
-                for i in todo:
-                    pool.submit(planner, *args, i, str(out), root, tsdf_backend)
-                while len(pool):
-                    for f in pool.wait():
-                        f.result()
-                        bar.update()
-            finally:
-                pool.close()
+            for _ in pool.map_unordered((planner, *args, i, str(out), root, tsdf_backend)
+                                        for i in todo):
+                bar.update()
         elif backend == "ray":
             _run_ray(planner, args, todo, out, root, tsdf_backend, workers, bar, worker_rounds)
         else:
