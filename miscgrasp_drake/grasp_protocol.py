@@ -6,12 +6,20 @@ clutter-removal benchmark (``evaluation.clutter_removal.clutter_loop``) and the 
 closed-loop success mean (VGN's ``ClutterRemovalSim.execute_grasp``)::
 
     pre-grasp  pregrasp_distance back along the approach (contact there: COLLISION_PREGRASP)
-    approach   straight line to the grasp in approach_duration (contact: COLLISION_APPROACH)
+    approach   straight line to the grasp in approach_duration; contact stops it there, and
+               then either fails the grasp (COLLISION_APPROACH; allow_approach_contact off)
+               or the gripper closes where the approach stopped (allow_approach_contact on)
     close      at force_limit for close_duration; closed on nothing: MISS
     lift       lift_distance in lift_duration (lift_direction: back along the approach when it
                is within vertical_cone of straight down, else straight up), then hold_duration
     judge      held (opening above min_opening_fraction of the maximum, object between the
                pads): SUCCESS, else DROPPED
+
+Which rule uses which (``allow_approach_contact``), as VGN's ``execute_grasp(allow_contact)``:
+data generation labels with the rule of VGN's generator (off: a touched approach is a failed
+label), the clutter-removal benchmark under the ``paper`` and ``giga`` protocols with the rule
+of VGN's clutter-removal experiment, which the MISCGrasp and GIGA authors ran (on: judged by the
+lift); ``evaluate --approach-contact fail`` runs the benchmark with the stricter rule.
 
 A round stops (``RoundPolicy``) when the workspace is clear, after ``max_consecutive_failures``
 failed grasps in a row, at its attempt cap, or when the planner finds no grasp — checked in
@@ -98,6 +106,10 @@ class GraspProtocol:
     vertical_cone: float = math.pi / 3
     # A round ends after this many failed grasps in a row.
     max_consecutive_failures: int = 2
+    # Contact during the approach: False fails the grasp (COLLISION_APPROACH, VGN's data
+    # generation), True closes the gripper where the approach stopped and judges the lift
+    # (VGN's clutter-removal benchmark). Contact at the pre-grasp fails either way.
+    allow_approach_contact: bool = False
 
     def __post_init__(self):
         self.validate()
@@ -122,6 +134,11 @@ class GraspProtocol:
                 self.max_consecutive_failures < 1:
             raise ValueError("protocol.max_consecutive_failures must be an integer ≥ 1, got "
                              f"{self.max_consecutive_failures}")
+
+    def approach_stopped(self) -> Outcome | None:
+        """The outcome of an approach that contact stopped: COLLISION_APPROACH, or None to
+        close the gripper there (``allow_approach_contact``)."""
+        return None if self.allow_approach_contact else Outcome.COLLISION_APPROACH
 
     def pregrasp_position(self, position, approach) -> np.ndarray:
         """Where the pre-grasp puts the grasp frame's origin."""

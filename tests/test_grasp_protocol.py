@@ -21,7 +21,8 @@ S, M, D = Outcome.SUCCESS, Outcome.MISS, Outcome.DROPPED
 
 def test_the_trial_the_benchmark_and_the_executive_share_one_protocol():
     p = GraspProtocol()
-    assert ExperimentConfig("x", ("x",)).trial == p  # data generation and benchmark
+    # data generation and the benchmark: the same protocol but for the approach rule
+    assert dc.replace(ExperimentConfig("x", ("x",)).trial, allow_approach_contact=False) == p
     assert ExecutiveConfig().protocol == p == GraspingConfig().protocol  # the arm
     assert load_scenario(SCENARIO).grasping.protocol == p  # the scenario file: VGN's values
     assert GripperSpec().pregrasp_distance == p.pregrasp_distance  # what pruning checks
@@ -106,3 +107,42 @@ def test_the_benchmark_failure_limit_lives_in_the_protocol():
            "trial": {k: v for k, v in defaults["trial"].items()
                      if k not in ("pregrasp_distance", "max_consecutive_failures")}}
     assert clutter_removal._upgrade_experiment(old, defaults) == defaults
+
+
+def test_the_benchmark_allows_approach_contact_and_data_generation_does_not():
+    from miscgrasp_drake.evaluation.cli import _experiment
+    from miscgrasp_drake.evaluation.experiments import benchmark_grasp_protocol
+
+    assert not GraspProtocol().allow_approach_contact  # sim.trial's default: data generation
+    assert GraspProtocol().approach_stopped() is Outcome.COLLISION_APPROACH
+    assert GraspProtocol(allow_approach_contact=True).approach_stopped() is None
+    assert paper_experiment("pile-pile").trial == benchmark_grasp_protocol()
+    assert benchmark_grasp_protocol().allow_approach_contact
+
+    class Args:
+        scene = None; experiment = "pile-pile"; protocol = "paper"  # noqa: E702
+        max_failures = None; approach_contact = "fail"  # noqa: E702
+
+    assert not _experiment(Args()).trial.allow_approach_contact
+    Args.approach_contact = "allow"
+    assert _experiment(Args()).trial.allow_approach_contact
+
+
+def test_a_run_from_before_the_approach_rule_resumes_only_under_the_strict_rule(tmp_path):
+    import json
+
+    from miscgrasp_drake.evaluation.clutter_removal import RunMismatchError, run_experiment
+    from miscgrasp_drake.evaluation.experiments import benchmark_grasp_protocol
+    from miscgrasp_drake.planning import TopDownPlanner
+
+    strict = ExperimentConfig("pile", ("procedural",), object_count=3, rounds=0,
+                              trial=benchmark_grasp_protocol(False))
+    run_experiment(TopDownPlanner(), strict, tmp_path, progress=False)
+    meta = json.loads((tmp_path / "run.json").read_text())
+    assert meta["experiment"]["trial"]["allow_approach_contact"] is False
+    del meta["experiment"]["trial"]["allow_approach_contact"]  # as an older run wrote it
+    (tmp_path / "run.json").write_text(json.dumps(meta))
+    run_experiment(TopDownPlanner(), strict, tmp_path, progress=False)
+    with pytest.raises(RunMismatchError, match="allow_approach_contact"):
+        run_experiment(TopDownPlanner(), strict.replace(trial=benchmark_grasp_protocol()),
+                       tmp_path, progress=False)

@@ -1,5 +1,6 @@
 """Memory bank, projection and the contrastive loss variants."""
 
+import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
@@ -47,7 +48,7 @@ def _features(b=2, res=16, seed=0):
             for c, s in ((32, 2), (64, 4), (128, 8))]
 
 
-@pytest.mark.parametrize("mode", ["nn", "infonce", "intra-scene"])
+@pytest.mark.parametrize("mode", ["nnclr", "nn", "infonce", "intra-scene"])
 @pytest.mark.parametrize("levels", ["all", "top"])
 def test_loss_variants_are_finite_and_reach_the_features(mode, levels):
     cfg = net_config("miscgrasp", resolution=16, contrast=mode, contrast_levels=levels,
@@ -69,7 +70,7 @@ def test_loss_variants_are_finite_and_reach_the_features(mode, levels):
 
 
 def test_nn_loss_is_minus_mean_cosine_to_the_bank_neighbour():
-    cfg = net_config("miscgrasp", resolution=16, bank_size=8)
+    cfg = net_config("miscgrasp-cosine", resolution=16, bank_size=8)
     module = ContrastiveModule(cfg, [32, 64, 128])
     feats = [f.detach() for f in _features(b=1)]
     pts = torch.rand(1, 4, 3) * 15
@@ -111,3 +112,41 @@ def test_module_passes_scene_ids_to_the_bank():
     assert z.shape[0] == 3 and module.last_scene.tolist() == [4, 4, 9]
     module.update(z, module.last_scene)
     assert module.bank.scene[:3].tolist() == [4, 4, 9] and module.bank.scene[3] == -1
+
+
+def _loss_on_fixed_embeddings(mode, z_pos, z_neg, bank):
+    """The loss of ``mode`` with the projection head replaced by fixed embeddings."""
+    cfg = net_config("miscgrasp", resolution=16, contrast=mode, bank_size=len(bank),
+                     embed_dim=z_pos.shape[1])
+    module = ContrastiveModule(cfg, [32, 64, 128])
+    module.bank.update(bank)
+    z_all = torch.cat([z_pos, z_neg])[None]
+    module.embed = lambda *a, **k: z_all
+    labels = torch.cat([torch.ones(len(z_pos)), torch.zeros(len(z_neg))])[None]
+    return module.loss(None, torch.zeros(1, len(labels[0]), 3), labels)[0]
+
+
+def test_nnclr_is_infonce_with_the_bank_neighbour_as_query_over_the_batch():
+    g = torch.Generator().manual_seed(0)
+    z_pos, z_neg = torch.randn(3, 8, generator=g), torch.randn(2, 8, generator=g)
+    bank = F.normalize(torch.randn(6, 8, generator=g), dim=1)
+    loss = _loss_on_fixed_embeddings("nnclr", z_pos, z_neg, bank)
+    nn = bank[(F.normalize(z_pos, dim=1) @ bank.T).argmax(1)]
+    keys = F.normalize(torch.cat([z_pos, z_neg]), dim=1)
+    logits = nn @ keys.T / 0.1
+    expected = -(logits.log_softmax(1)[torch.arange(3), torch.arange(3)]).mean()
+    assert loss.item() == pytest.approx(expected.item(), rel=1e-5)
+
+
+def test_collapse_minimises_the_cosine_form_but_not_nnclr():
+    """Every positive on one direction: the paper's −cos form reaches its minimum −1 (the
+    collapse measured in training); for NNCLR it is the chance level log(M), far above the
+    loss of spread-out embeddings that match their neighbours."""
+    one = F.normalize(torch.ones(1, 8), dim=1)
+    collapsed = one.repeat(4, 1)
+    assert _loss_on_fixed_embeddings("nn", collapsed, torch.zeros(0, 8), one).item() == \
+        pytest.approx(-1.0, abs=1e-5)
+    assert _loss_on_fixed_embeddings("nnclr", collapsed, torch.zeros(0, 8), one).item() == \
+        pytest.approx(np.log(4), rel=1e-4)
+    spread = torch.eye(8)[:4]
+    assert _loss_on_fixed_embeddings("nnclr", spread, torch.zeros(0, 8), spread).item() < 0.01

@@ -166,3 +166,22 @@ def test_every_label_of_a_scene_in_one_sample_padded_and_masked(box_data):
     assert s["labels"].sum() == ds.grasps(0).labels.sum()
     few = ds.sample(0, np.random.default_rng(1), augment=False, labels=10)
     assert few["valid"].all() and few["points"].shape == (10, 3)
+
+
+def test_crop_holds_a_label_and_keeps_points_on_their_voxels(box_data):
+    ds = GraspDataset([box_data], split="all")
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        s = ds.sample(0, rng, augment=False, labels=48, crop=8)
+        whole = ds.sample(0, np.random.default_rng(seed), augment=False, labels=48)
+        assert s["tsdf"].shape == (1, 8, 8, 8)
+        assert s["valid"].sum() >= 1
+        idx = np.round(s["points"][s["valid"] > 0]).astype(int)
+        assert ((idx >= 0) & (idx < 8)).all()
+        # The crop is a window of the whole grid: the same label sees the same TSDF value.
+        origin = np.round(whole["points"] - s["points"])[0].astype(int)
+        grid = ds.tsdf(0)
+        for p in idx:
+            q = p + origin
+            assert s["tsdf"][0][tuple(p)] == grid[tuple(q)]
+        assert s["labels"][s["valid"] == 0].sum() == 0

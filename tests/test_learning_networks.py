@@ -254,3 +254,37 @@ def test_heads_report_how_many_hidden_units_a_query_activates():
     assert float(heads.active_fraction["quality"]) == 0.0
     q = out["quality"].squeeze()
     assert torch.allclose(q, q[0].expand_as(q))  # a constant, whatever the input
+
+
+def test_paper_cells_keep_the_papers_levels_on_a_40_grid():
+    """stage_strides (1, 2, 2) at 40³: levels 40³/20³/10³ (1, 2, 4 cm over 0.4 m), as the
+    paper's (2, 2, 2) at 80³; IT and ET see a 10³ top level in both."""
+    for name, n, levels in (("miscgrasp-paper-cells", 40, [40, 20, 10]),
+                            ("miscgrasp", 80, [40, 20, 10]),
+                            ("miscgrasp", 40, [20, 10, 5])):
+        net = build_network(name, resolution=n).eval()
+        assert net.et is not None and net.it2 is not None and net.it3 is not None
+        with torch.no_grad():
+            feats = net.trunk(torch.zeros(1, 1, n, n, n))[1]
+        assert [f.shape[-1] for f in feats] == levels
+        assert net.config.workspace_size / levels[-1] == pytest.approx(0.04 if levels[-1] == 10
+                                                                      else 0.08)
+
+
+@pytest.mark.parametrize("name", ["miscgrasp-paper-cells", "miscgrasp-paper-cells-skip"])
+def test_paper_cells_output_shapes(name):
+    torch.manual_seed(0)
+    net = build_network(name, resolution=16).eval()
+    with torch.no_grad():
+        out = net(torch.rand(1, 1, 16, 16, 16) * 2 - 1)
+    _check_outputs(out, 16)
+    assert [f.shape[-1] for f in out["features"]] == [16, 8, 4]
+
+
+def test_stage_strides_are_checked():
+    with pytest.raises(ValueError, match="stage_strides"):
+        NetConfig(stage_strides=(2, 1, 2))
+    with pytest.raises(ValueError, match="multiple of 4"):
+        NetConfig(stage_strides=(1, 2, 2), resolution=42)
+    assert NetConfig.from_dict(NetConfig(stage_strides=(1, 2, 2)).to_dict()).stage_strides \
+        == (1, 2, 2)

@@ -76,8 +76,12 @@ def test_miscgrasp_overfits_with_contrast(misc_run):
     result, data = misc_run
     losses = _grasp_losses(result.run_dir)
     assert losses[-1] <= 0.5 * losses[0], losses
-    contrast = [float(r["loss_contrast"]) for r in _log_rows(result.run_dir) if r["loss_contrast"]]
-    assert all(-1.0 - 1e-5 <= c <= 1.0 for c in contrast)
+    rows = _log_rows(result.run_dir)
+    contrast = [float(r["loss_contrast"]) for r in rows if r["loss_contrast"]]
+    assert result.net.config.contrast == "nnclr"
+    assert contrast and all(c >= 0.0 for c in contrast)  # a cross-entropy
+    spread = [float(r["contrast_spread"]) for r in rows if r["contrast_spread"]]
+    assert min(spread) > 0.005  # no collapse
     assert (result.run_dir / "training.png").stat().st_size > 0
     ds = GraspDataset([data], split="all")
     metrics = validate(result.net, ds, torch.device("cpu"))
@@ -332,3 +336,24 @@ def test_fine_tuning_starts_from_the_given_weights(misc_run, tmp_path):
     with pytest.raises(CheckpointError, match="different network"):
         train(_overfit_config("vgn", data, tmp_path / "bad", steps=1,
                               init_weights=str(result.checkpoint)))
+
+
+def test_paper_cells_network_trains_on_crops_and_detects_on_whole_volumes(data, tmp_path):
+    """Random crops in training (TrainConfig.crop_size), the whole grid at test time."""
+    result = train(_overfit_config("miscgrasp-paper-cells", data, tmp_path / "run", steps=6,
+                                   log_every=1, crop_size=8, labels_per_scene=32,
+                                   augment=True))
+    rows = _log_rows(result.run_dir)
+    assert len(rows) == 6 and all(np.isfinite(float(r["loss"])) for r in rows)
+    net = load_network(result.run_dir)
+    assert net.config.stage_strides == (1, 2, 2)
+    quality, _, _ = predict_volumes(net, GraspDataset([data], split="all").tsdf(0))
+    assert quality.shape == (RES, RES, RES) and np.isfinite(quality).all()
+
+
+def test_crop_size_must_fit_the_network(data, tmp_path):
+    with pytest.raises(ValueError, match="top stride"):
+        train(_overfit_config("miscgrasp", data, tmp_path / "a", steps=1, crop_size=12))
+    with pytest.raises(ValueError, match="larger than the volume"):
+        train(_overfit_config("miscgrasp-paper-cells", data, tmp_path / "b", steps=1,
+                              crop_size=24))

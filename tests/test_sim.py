@@ -121,3 +121,18 @@ def test_packed_objects_stand_upright(procedural):
         w, x, y, z = scene.objects[i].quaternion_wxyz
         up = Rotation.from_quat([x, y, z, w]).as_matrix()[:, 2]
         assert up[2] > np.cos(np.radians(10)), (scene.objects[i].name, up)
+
+
+def test_an_approach_stopped_by_contact_fails_or_closes_there_by_the_protocols_rule(cube_world):
+    """VGN's two rules: data generation fails a touched approach; the clutter-removal
+    benchmark (allow_approach_contact) closes where contact stopped the hand."""
+    from miscgrasp_drake.grasp_protocol import GraspProtocol
+
+    world, settled = cube_world
+    deep = _cube_grasp(settled, dz=-0.02)  # the palm meets the cube's top before the end
+    world.set_object_poses(settled)
+    assert execute_grasp(world, deep).outcome is Outcome.COLLISION_APPROACH
+    world.set_object_poses(settled)
+    result = execute_grasp(world, deep, GraspProtocol(allow_approach_contact=True))
+    assert result.outcome is Outcome.SUCCESS, result
+    assert result.opening == pytest.approx(0.05, abs=0.004)

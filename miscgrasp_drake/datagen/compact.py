@@ -29,6 +29,7 @@ check that label truth survives the generator's shortcuts.
 
 from __future__ import annotations
 
+import dataclasses
 import gzip
 import json
 import logging
@@ -224,13 +225,18 @@ def _rebuild_scene(config: DataGenConfig, rec: dict, objects_root: str | None,
 
 def rebuild(compact: str | Path, out: str | Path, *, objects_root: str | None = None,
             progress: bool = True, workers: int = 1,
-            worker_scenes: int | None = None) -> dict:
+            worker_scenes: int | None = None, resolution: int | None = None,
+            scenes: int | None = None) -> dict:
     """Rebuilds the training layout (``grasps.csv``, ``scenes/<id>.npz``) from a compact set.
 
     Scenes already rebuilt in ``out`` are skipped (so an interrupted rebuild resumes).
     ``workers`` processes render in parallel; like data generation's, each is replaced after
     ``worker_scenes`` scenes (default ``DataGenConfig.worker_scenes``; see
     ``worker_pool.RecyclingPool``), and a short one-worker rebuild stays in this process.
+    ``resolution`` fuses the volumes on another grid than the generator's (80 for the
+    paper's 5 mm voxels over 0.4 m) with the same physical truncation distance; the labels
+    are in metres and do not change. ``scenes`` rebuilds only the first that many scenes
+    (the set's index order) with their labels: a smaller view of the same data.
     Returns ``{"scenes": n, "rebuilt": k, "skipped_existing": s}``.
     """
     from tqdm.auto import tqdm
@@ -239,7 +245,16 @@ def rebuild(compact: str | Path, out: str | Path, *, objects_root: str | None = 
     from miscgrasp_drake.worker_pool import RecyclingPool, runs_in_process
 
     meta, records, rows = read_compact(compact)
+    if scenes is not None:
+        records = records[:scenes]
+        kept = {r["scene_id"] for r in records}
+        rows = [r for r in rows if r["scene_id"] in kept]
     config = DataGenConfig.from_dict(meta["config"])
+    if resolution is not None and resolution != config.resolution:
+        config = dataclasses.replace(
+            config, resolution=resolution,
+            truncation_voxels=config.truncation_voxels * resolution / config.resolution)
+        meta = {**meta, "resolution": resolution, "config": config.to_dict()}
     if worker_scenes is None:
         worker_scenes = DataGenConfig.worker_scenes
     out = Path(out)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 import logging
 
-from miscgrasp_drake.errors import int_at_least
+from miscgrasp_drake.errors import grid_resolution, int_at_least
 
 log = logging.getLogger(__name__)
 
@@ -29,7 +29,8 @@ def _rebuild(args) -> int:
 
     result = rebuild(args.compact, args.out, objects_root=args.objects_root,
                      progress=not args.no_progress, workers=args.workers,
-                     worker_scenes=args.worker_scenes)
+                     worker_scenes=args.worker_scenes, resolution=args.resolution,
+                     scenes=args.scenes)
     print(f"rebuilt {args.out}: {result}")
     return 0
 
@@ -70,6 +71,11 @@ def register_cli(subparsers: argparse._SubParsersAction) -> argparse.ArgumentPar
                    help="scenes a worker runs before a fresh process replaces it (0: never; "
                         "default as generate-data's: pydrake keeps each scene's world in "
                         "memory, ≈ 5 MB a scene)")
+    r.add_argument("--resolution", type=grid_resolution(multiple_of=8), default=None,
+                   help="voxels per side of the rebuilt volumes (default: the generator's; "
+                        "80 gives the paper's 5 mm voxels, same truncation in metres)")
+    r.add_argument("--scenes", type=int_at_least(1), default=None,
+                   help="rebuild only the first N scenes (default: all)")
     r.set_defaults(func=_rebuild)
     m = sub.add_parser("merge", help="join compact shards of one config")
     m.add_argument("out")

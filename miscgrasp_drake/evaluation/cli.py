@@ -21,6 +21,7 @@ look-ahead ceiling (``evaluation.oracle``).
 from __future__ import annotations
 
 import argparse
+import dataclasses as dc
 import logging
 from pathlib import Path
 
@@ -107,6 +108,8 @@ def _experiment(args):
             raise UserError(f"{e.args[0]}") from None
         if args.max_failures:
             exp = exp.replace(max_consecutive_failures=args.max_failures)
+    if args.approach_contact == "fail":
+        exp = exp.replace(trial=dc.replace(exp.trial, allow_approach_contact=False))
     return exp
 
 
@@ -215,6 +218,11 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--protocol", choices=_PROTOCOLS, default="paper",
                    help="evaluation protocol: paper (10 objects, six views, no noise) or giga "
                         "(5 objects, one side view, dex noise; pile-pile and packed-packed)")
+    p.add_argument("--approach-contact", choices=("allow", "fail"), default="allow",
+                   dest="approach_contact",
+                   help="an approach stopped by contact: close there and judge the lift (VGN's "
+                        "clutter-removal benchmark, as the paper ran it), or fail the grasp "
+                        "(the stricter rule of data generation) (default: %(default)s)")
     p.add_argument("--planner", choices=("top-down", "oracle"),
                    help="instead of a checkpoint: the top-down heuristic, or the oracle "
                         "(data generation's candidates tried with physics look-ahead)")

@@ -422,10 +422,11 @@ def _differences(old: dict, new: dict, keys: list[str]) -> str:
 
 def _upgrade_experiment(old: dict, defaults: dict) -> dict:
     """An experiment dict of an earlier run in today's shape: the failure limit moved into
-    the grasp protocol (``trial``), and protocol fields added since compare at their
-    defaults."""
+    the grasp protocol (``trial``), protocol fields added since compare at their defaults,
+    and a trial without ``allow_approach_contact`` ran the strict rule (False)."""
     old = dict(old)
-    trial = {**defaults["trial"], **old.get("trial", {})}
+    # A run from before the approach rule was a field ran the strict rule.
+    trial = {**defaults["trial"], "allow_approach_contact": False, **old.get("trial", {})}
     if "max_consecutive_failures" in old:
         trial["max_consecutive_failures"] = old.pop("max_consecutive_failures")
     old["trial"] = trial

@@ -54,6 +54,15 @@ PAPER_EXPERIMENTS = ("egad-single", "pile-pile", "packed-packed", "egad-adv-pile
 EGAD_ADV_SET = "egad+adv"  # a merged set built by ``resolve_object_set``
 
 
+def benchmark_grasp_protocol(allow_approach_contact: bool = True) -> GraspProtocol:
+    """The grasp protocol of the clutter-removal benchmark: VGN's ``clutter_removal``
+    experiment (which the MISCGrasp and GIGA authors ran) calls ``execute_grasp(grasp,
+    allow_contact=True)``: contact at the pre-grasp fails, an approach stopped by contact
+    closes there and is judged by the lift. ``False`` is the stricter rule of data
+    generation (``evaluate --approach-contact fail``)."""
+    return GraspProtocol(allow_approach_contact=allow_approach_contact)
+
+
 @dc.dataclass
 class ExperimentConfig:
     """One clutter-removal experiment.
@@ -76,7 +85,8 @@ class ExperimentConfig:
         truncation_voxels: TSDF truncation; None takes the planner's (else 4 voxels).
         scene_retries: seeds tried (derived from the round seed) when a scene fails to build.
         world: physics settings.
-        trial: the grasp protocol (``grasp_protocol.GraspProtocol``: trial and stop rule).
+        trial: the grasp protocol (``grasp_protocol.GraspProtocol``: trial and stop rule);
+            by default ``benchmark_grasp_protocol()``, VGN's clutter-removal rule.
         depth_noise: ``perception.depth_noise.make_depth_noise`` name (None: noise-free).
         protocol: the evaluation protocol this config was built under (``PROTOCOLS``).
     """
@@ -96,7 +106,7 @@ class ExperimentConfig:
     truncation_voxels: float | None = None
     scene_retries: int = 5
     world: WorldConfig = dc.field(default_factory=WorldConfig)
-    trial: GraspProtocol = dc.field(default_factory=GraspProtocol)
+    trial: GraspProtocol = dc.field(default_factory=benchmark_grasp_protocol)
     depth_noise: str | None = None
     protocol: str = "paper"
 

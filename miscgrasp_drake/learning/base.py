@@ -138,11 +138,12 @@ class ConvNormAct(nn.Sequential):
 
 
 class ResidualStage(nn.Module):
-    """One FPN stage: stride-2 conv, then a residual block of two 3×3 convs."""
+    """One FPN stage: a strided conv (2 halves the resolution), then a residual block of two
+    3×3 convs."""
 
-    def __init__(self, cin: int, cout: int, groups: int):
+    def __init__(self, cin: int, cout: int, groups: int, stride: int = 2):
         super().__init__()
-        self.down = ConvNormAct(cin, cout, 3, stride=2, groups=groups)
+        self.down = ConvNormAct(cin, cout, 3, stride=stride, groups=groups)
         self.conv1 = ConvNormAct(cout, cout, 3, groups=groups)
         self.conv2 = nn.Sequential(conv3d(cout, cout, 3), norm(cout, groups))
 

@@ -47,10 +47,12 @@ class CheckpointError(UserError, RuntimeError):
 def save_checkpoint(run_dir: str | Path, net: GraspNetwork, *, step: int,
                     train_config: dict[str, Any] | None = None,
                     training_state: dict[str, Any] | None = None,
-                    keep_last: int | None = 3) -> Path:
+                    keep_last: int | None = 3, keep_every: int = 0) -> Path:
     """Write weights (+ training state) for ``step`` and point ``latest.json`` at them.
 
-    Returns the path of the weights file. Older checkpoints beyond ``keep_last`` are removed.
+    Returns the path of the weights file. Older checkpoints beyond ``keep_last`` are removed,
+    except the weights of steps that are multiples of ``keep_every`` (> 0): the points of a
+    learning curve.
     """
     ckpt_dir = Path(run_dir) / CHECKPOINT_DIR
     stem = f"step_{step:08d}"
@@ -70,16 +72,18 @@ def save_checkpoint(run_dir: str | Path, net: GraspNetwork, *, step: int,
         entry["state"] = state.name
     atomic_write(ckpt_dir / LATEST, lambda p: p.write_text(json.dumps(entry)))
     if keep_last:
-        _prune(ckpt_dir, keep_last)
+        _prune(ckpt_dir, keep_last, keep_every)
     log.info("saved checkpoint %s", weights)
     return weights
 
 
-def _prune(ckpt_dir: Path, keep_last: int) -> None:
+def _prune(ckpt_dir: Path, keep_last: int, keep_every: int = 0) -> None:
     stems = sorted({p.name.split(".")[0] for p in ckpt_dir.glob("step_*.safetensors")})
     for stem in stems[:-keep_last]:
+        kept = keep_every > 0 and int(stem.removeprefix("step_")) % keep_every == 0
         for p in ckpt_dir.glob(f"{stem}.*"):
-            p.unlink()
+            if not (kept and p.name.endswith(".safetensors")):
+                p.unlink()
 
 
 def latest_checkpoint(run_dir: str | Path) -> dict[str, Any] | None:

@@ -23,7 +23,7 @@ import torch
 
 Architecture = Literal["miscgrasp", "vgn", "giga"]
 Fusion = Literal["transformer", "skip", "none"]
-ContrastMode = Literal["none", "nn", "infonce", "intra-scene"]
+ContrastMode = Literal["none", "nnclr", "nn", "infonce", "intra-scene"]
 ContrastLevels = Literal["all", "top"]
 InputConvention = Literal["unit", "signed"]
 
@@ -35,11 +35,17 @@ class NetConfig:
     Args:
         name: registry name (``miscgrasp``, ``vgn``, ``giga``, or an ablation name).
         architecture: which network family to build.
-        resolution: voxels per side of the input TSDF; must be divisible by 8.
+        resolution: voxels per side of the input TSDF; must be divisible by the product of
+            ``stage_strides``.
         workspace_size: side of the workspace cube (m); converts widths to metres.
         input_convention: how the stored TSDF grid maps to the network input (module doc).
         stem_channels: MISCGrasp stem width at full resolution.
-        fpn_channels: channels of the three stride-2 residual stages (p2, p3, p4).
+        fpn_channels: channels of the three residual stages (p2, p3, p4).
+        stage_strides: stride of each residual stage. (2, 2, 2) is the paper's pyramid at
+            80³ (40³/20³/10³ levels, 1/2/4 cm cells over 0.4 m); at 40³ it ends at 5³ (8 cm
+            cells). (1, 2, 2) keeps the paper's cell sizes on a 40³ grid: the levels are
+            40³/20³/10³, IT and ET see the 10³ level as at 80³, and the decoder has two
+            upsampling steps instead of three.
         lateral_channels: width of the FPN lateral 1×1 convs and of the fused volume.
         up_kernel: kernel of the decoder's stride-2 transposed convs: 4 (overlapping, default)
             or 2 (non-overlapping: each top-level cell decodes to an independent 8³ block).
@@ -53,12 +59,16 @@ class NetConfig:
         attn_dropout: dropout on the ET attention map.
         norm_groups: GroupNorm groups in MISCGrasp blocks.
         head_channels: hidden width of the per-voxel output heads.
-        contrast: contrastive feature enhancement: ``nn`` (NN memory bank, paper),
-            ``infonce`` (with negative samples), ``intra-scene`` (no bank), ``none``.
+        contrast: contrastive feature enhancement: ``nnclr`` (the memory bank as NNCLR
+            reads it: the bank's nearest neighbour of each positive is the positive key of
+            an InfoNCE loss over every grasp of the batch), ``nn`` (the paper's written
+            form, ``−cos(z, NN(z))``, no negatives: it can collapse), ``infonce`` (the
+            paper's "w/ negative samples": the step's negative grasps are the negatives),
+            ``intra-scene`` (no bank), ``none``.
         contrast_levels: embeddings from all FPN levels (paper) or the top level only.
         embed_dim: projection-head hidden and output width.
         bank_size: entries in the NN memory bank.
-        infonce_temperature: temperature of the InfoNCE ablation.
+        infonce_temperature: temperature of the ``nnclr`` and ``infonce`` losses.
         giga_channels: GIGA feature width (encoder, planes and decoder conditioning).
         giga_hidden: hidden width of GIGA's implicit decoders.
         giga_blocks: residual blocks per GIGA decoder.
@@ -73,6 +83,7 @@ class NetConfig:
     # MISCGrasp
     stem_channels: int = 16
     fpn_channels: tuple[int, int, int] = (32, 64, 128)
+    stage_strides: tuple[int, int, int] = (2, 2, 2)
     lateral_channels: int = 128
     fpn_top_down: bool = True
     up_kernel: int = 4
@@ -98,10 +109,17 @@ class NetConfig:
     extras: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self):
-        if self.resolution % 8 != 0 or self.resolution < 8:
+        object.__setattr__(self, "stage_strides", tuple(int(s) for s in self.stage_strides))
+        if len(self.stage_strides) != 3 or any(s not in (1, 2) for s in self.stage_strides):
+            raise ValueError(f"NetConfig.stage_strides must be three strides of 1 or 2, got "
+                             f"{list(self.stage_strides)}")
+        if self.stage_strides[1:] != (2, 2):
+            raise ValueError("NetConfig.stage_strides: only the first stage may keep its "
+                             "input's resolution (IT needs p3 and p4 below p2)")
+        if self.resolution % self.top_stride != 0 or self.resolution < self.top_stride:
             raise ValueError(
-                f"NetConfig.resolution must be a positive multiple of 8 (three stride-2 "
-                f"levels), got {self.resolution}"
+                f"NetConfig.resolution must be a positive multiple of {self.top_stride} "
+                f"(stage strides {list(self.stage_strides)}), got {self.resolution}"
             )
         if self.up_kernel not in (2, 4):
             raise ValueError(f"NetConfig.up_kernel must be 2 or 4, got {self.up_kernel}")
@@ -109,7 +127,7 @@ class NetConfig:
             raise ValueError(f"unknown architecture {self.architecture!r}")
         if self.fusion not in ("transformer", "skip", "none"):
             raise ValueError(f"unknown fusion {self.fusion!r}")
-        if self.contrast not in ("none", "nn", "infonce", "intra-scene"):
+        if self.contrast not in ("none", "nnclr", "nn", "infonce", "intra-scene"):
             raise ValueError(f"unknown contrast mode {self.contrast!r}")
         if self.contrast_levels not in ("all", "top"):
             raise ValueError(f"unknown contrast_levels {self.contrast_levels!r}")
@@ -121,6 +139,11 @@ class NetConfig:
         object.__setattr__(self, "fpn_channels", tuple(int(c) for c in self.fpn_channels))
 
     @property
+    def top_stride(self) -> int:
+        """Voxels of the input grid per cell of the top pyramid level."""
+        return self.stage_strides[0] * self.stage_strides[1] * self.stage_strides[2]
+
+    @property
     def voxel_size(self) -> float:
         return self.workspace_size / self.resolution
 
@@ -130,6 +153,7 @@ class NetConfig:
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["fpn_channels"] = list(self.fpn_channels)
+        d["stage_strides"] = list(self.stage_strides)
         return d
 
     @classmethod

@@ -1,10 +1,19 @@
 """Contrastive feature enhancement (paper §III-D) and its ablations.
 
-* ``nn`` (paper): embeddings of positive grasps, trilinearly interpolated from all FPN levels
-  (32 + 64 + 128 = 224 channels) and projected by a 3-layer MLP to 128-D, are pulled towards
-  their nearest neighbour in a FIFO memory bank of past positives (NNCLR-style):
-  ``L = −mean cos(z, NN(z))``. The bank is updated after each step with the step's positive
-  embeddings (detached, L2-normalised).
+Embeddings of positive grasps, trilinearly interpolated from all FPN levels (32 + 64 + 128 =
+224 channels) and projected by a 3-layer MLP to 128-D, meet a FIFO memory bank of past
+positives; the bank is updated after each step with the step's positive embeddings (detached,
+L2-normalised). The modes:
+
+* ``nnclr`` (the default of the MISCGrasp entries): the bank as NNCLR, which the paper cites
+  for it, uses it. The nearest neighbour ``NN(z_i)`` is the positive key of ``z_i`` in an
+  InfoNCE loss whose other keys are the embeddings of every other grasp of the batch
+  (positives and negatives): ``L = −mean_i log softmax_k(NN(z_i) · z_k / τ)[i]``. The other
+  keys keep the embeddings apart, so the loss cannot be met by mapping every positive to one
+  direction.
+* ``nn`` (the paper's written form, kept as its named ablation): ``L = −mean cos(z, NN(z))``.
+  With no negatives and no predictor it has a trivial minimum (every positive on one
+  direction; ``embedding_spread`` → 0), which training warns about.
 * ``infonce`` ("w/ negative samples"): InfoNCE with NN(z) as the positive key and the
   embeddings of the step's negative grasps as negatives.
 * ``intra-scene`` ("w/ intra-scene similarity"): no bank; the nearest other positive of the
@@ -115,17 +124,20 @@ class ContrastiveModule(nn.Module):
         cin = sum(feature_channels[i] for i in self.levels)
         self.head = ProjectionHead(cin, config.embed_dim)
         self.bank = (NNMemoryBank(config.bank_size, config.embed_dim, seed)
-                     if self.mode in ("nn", "infonce") else None)
+                     if self.mode in ("nnclr", "nn", "infonce") else None)
 
-    def embed(self, features: list[torch.Tensor], points: torch.Tensor) -> torch.Tensor:
-        """Projected embeddings (B, M, D) at points (B, M, 3) in full-resolution voxels."""
-        x = torch.cat([sample_trilinear(features[i], points, self.resolution)
+    def embed(self, features: list[torch.Tensor], points: torch.Tensor,
+              input_size: int | None = None) -> torch.Tensor:
+        """Projected embeddings (B, M, D) at points (B, M, 3) in voxels of the input grid,
+        ``input_size`` per side (the network's resolution unless a crop is given)."""
+        size = self.resolution if input_size is None else input_size
+        x = torch.cat([sample_trilinear(features[i], points, size)
                        for i in self.levels], dim=-1)
         return self.head(x.float())
 
     def loss(self, features: list[torch.Tensor], points: torch.Tensor, labels: torch.Tensor,
              valid: torch.Tensor | None = None, scene: torch.Tensor | None = None,
-             ) -> tuple[torch.Tensor, torch.Tensor]:
+             input_size: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """The contrastive loss and the positive embeddings to enqueue after the step.
 
         Args:
@@ -135,10 +147,11 @@ class ContrastiveModule(nn.Module):
             valid: optional (B, M) mask of real (not padding) grasps.
             scene: optional (B,) scene ids; with ``other_scenes_only`` the bank lookup skips
                 entries of the same scene.
+            input_size: voxels per side of the network input (a training crop).
         """
         mask_valid = torch.ones_like(labels, dtype=torch.bool) if valid is None else valid.bool()
         pos = (labels > 0.5) & mask_valid
-        z_all = self.embed(features, points)  # (B, M, D)
+        z_all = self.embed(features, points, input_size)  # (B, M, D)
         z = z_all[pos]
         z_scene = (scene[:, None].expand_as(pos)[pos] if scene is not None
                    and self.other_scenes_only else None)
@@ -146,7 +159,14 @@ class ContrastiveModule(nn.Module):
         zero = z_all.sum() * 0.0  # keeps the graph (and DDP) happy when there are no positives
         if z.shape[0] == 0:
             return zero, z.detach()
-        if self.mode == "nn":
+        if self.mode == "nnclr":
+            # Keys: the batch's positives first (row i's own key is column i), then its
+            # negatives; the bank supplies the query side (NNCLR's NN(z_i) · z_k).
+            keys = F.normalize(torch.cat([z, z_all[~pos & mask_valid]]), dim=1)
+            target = self.bank.nearest(z, z_scene)
+            logits = target @ keys.T / self.temperature
+            loss = F.cross_entropy(logits, torch.arange(len(z), device=z.device))
+        elif self.mode == "nn":
             target = self.bank.nearest(z, z_scene)
             loss = -F.cosine_similarity(z, target, dim=1).mean()
         elif self.mode == "infonce":
@@ -175,6 +195,11 @@ class ContrastiveModule(nn.Module):
         """Enqueue the step's positive embeddings (call after the optimiser step)."""
         if self.bank is not None and z_pos.shape[0] > 0:
             self.bank.update(z_pos, scene)
+
+
+#: Below this ``embedding_spread`` the projection head has collapsed (random unit vectors in
+#: 128-D give ≈ 0.088; the −cos form's collapse measured 0.0003).
+COLLAPSED_SPREAD = 0.005
 
 
 def embedding_spread(z: torch.Tensor) -> torch.Tensor:

@@ -278,7 +278,7 @@ class GraspDataset:
     def sample(self, index: int, rng: np.random.Generator, *, positives: int = 8,
                negatives: int = 16, augment: bool = True,
                occupancy_points: int = 0, band_queries: int = 0,
-               labels: int = 0, rotate: bool = True) -> dict[str, np.ndarray]:
+               labels: int = 0, rotate: bool = True, crop: int = 0) -> dict[str, np.ndarray]:
         """One scene with ``positives + negatives`` grasps (with replacement when short).
 
         A scene lacking positives (negatives) fills those slots with the other label.
@@ -294,7 +294,15 @@ class GraspDataset:
         ``band_queries`` > 0 adds ``band_points`` (K, 3): voxels drawn uniformly from the
         detection band of the (augmented) grid, where training checks the network's own
         grasps by geometry (``learning.grasp_checks``).
+
+        ``crop`` > 0 (smaller than the grid) cuts a ``crop``³ cube out of the augmented grid,
+        placed at random so that it holds one randomly chosen labelled voxel; the grasps
+        outside it become padding (``valid`` 0) and ``points`` are in the crop's voxels. A
+        step's cost falls with the cube's volume while the network still sees whole
+        objects (``TrainConfig.crop_size``).
         """
+        if crop and (band_queries > 0 or occupancy_points > 0):
+            raise ValueError("crop cannot be combined with band queries or occupancy points")
         g = self.grasps(index)
         pos_idx, neg_idx = np.flatnonzero(g.labels > 0.5), np.flatnonzero(g.labels <= 0.5)
         if len(pos_idx) == 0:
@@ -340,6 +348,8 @@ class GraspDataset:
             points = both[: len(points)]
             if occ is not None:
                 occ_pts = both[len(points):]
+        if 0 < crop < grid.shape[0]:
+            grid, points, valid = _crop_around_label(grid, points, valid, crop, rng)
         out["tsdf"] = grid[None].astype(np.float32)
         if band_queries > 0:
             out["band_points"] = self._band_voxels(grid, rng, band_queries)
@@ -368,6 +378,21 @@ class GraspDataset:
             "widths": g.widths, "labels": g.labels,
             "valid": np.ones(len(g.labels), dtype=np.float32),
         }])
+
+
+def _crop_around_label(grid: np.ndarray, points: np.ndarray, valid: np.ndarray, crop: int,
+                       rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A ``crop``³ cube of ``grid`` holding a random valid label, its points and validity."""
+    n = grid.shape[0]
+    real = np.flatnonzero(valid)
+    anchor = np.round(points[rng.choice(real)] if len(real) else np.full(3, n / 2))
+    origin = np.clip(anchor - rng.integers(crop, size=3), 0, n - crop).astype(int)
+    i, j, k = origin
+    grid = grid[i:i + crop, j:j + crop, k:k + crop]
+    points = points - origin
+    idx = np.round(points)
+    inside = np.all((idx >= 0) & (idx <= crop - 1), axis=1)
+    return grid, points, valid & inside
 
 
 def collate(samples: Sequence[dict[str, np.ndarray]]) -> dict[str, torch.Tensor]:

@@ -1,9 +1,11 @@
 """MISCGrasp: FPN backbone, Insight/Empower Transformers, fusion, decoder, heads (§III-C).
 
-Resolutions: a 16-channel stem at the input resolution N, then three stride-2 residual stages
-(32, 64, 128 channels) at N/2, N/4, N/8: 40³/20³/10³ at 80³ as in the authors' design, and
-20³/10³/5³ at 40³ (so all three levels, and ET on a 5³ top level, exist at VGN's resolution).
-Three stride-2 transposed convs bring the fused 128-channel top level back to N³.
+Resolutions: a 16-channel stem at the input resolution N, then three residual stages (32, 64,
+128 channels) of ``NetConfig.stage_strides``. With the default (2, 2, 2) they sit at N/2,
+N/4, N/8: 40³/20³/10³ at 80³ as in the authors' design, 20³/10³/5³ at 40³. With (1, 2, 2) a
+40³ grid keeps the paper's cell sizes (40³/20³/10³ levels of 1, 2 and 4 cm over 0.4 m).
+The decoder inverts the stages: a stride-2 transposed conv for each stride-2 stage and a 3×3
+conv for a stride-1 one, bringing the fused 128-channel top level back to N³.
 """
 
 from __future__ import annotations
@@ -44,10 +46,11 @@ class MISCGraspNet(GraspNetwork):
         g = config.norm_groups
         c2, c3, c4 = config.fpn_channels
         lat = config.lateral_channels
+        s2, s3, s4 = config.stage_strides
         self.stem = ConvNormAct(1, config.stem_channels, 3, groups=g)
-        self.stage2 = ResidualStage(config.stem_channels, c2, g)
-        self.stage3 = ResidualStage(c2, c3, g)
-        self.stage4 = ResidualStage(c3, c4, g)
+        self.stage2 = ResidualStage(config.stem_channels, c2, g, s2)
+        self.stage3 = ResidualStage(c2, c3, g, s3)
+        self.stage4 = ResidualStage(c3, c4, g, s4)
         self.lat2 = nn.Conv3d(c2, lat, 1)
         self.lat3 = nn.Conv3d(c3, lat, 1)
         self.lat4 = nn.Conv3d(c4, lat, 1)
@@ -56,8 +59,9 @@ class MISCGraspNet(GraspNetwork):
         self.et = (EmpowerTransformer(lat, config.mos_mixtures, config.shared_qk,
                                       config.attn_dropout, g)
                    if transformer and config.use_et else None)
-        self.it3 = InsightTransformer(lat, lat, 2, g) if transformer and config.use_it else None
-        self.it2 = InsightTransformer(lat, lat, 4, g) if transformer and config.use_it else None
+        use_it = transformer and config.use_it
+        self.it3 = InsightTransformer(lat, lat, s4, g) if use_it else None
+        self.it2 = InsightTransformer(lat, lat, s3 * s4, g) if use_it else None
         branches = 1 + (self.et is not None) + 2 * (self.it3 is not None)
         self.fuse = ConvNormAct(branches * lat, lat, 3, groups=g)
 
@@ -65,7 +69,8 @@ class MISCGraspNet(GraspNetwork):
         k = config.up_kernel
         self.up1 = _Up(lat, d1, g, k)
         self.up2 = _Up(d1, d2, g, k)
-        self.up3 = _Up(d2, d2, g, k)
+        # A stride-1 first stage has no resolution to give back: a 3×3 conv takes its place.
+        self.up3 = _Up(d2, d2, g, k) if s2 == 2 else ConvNormAct(d2, d2, 3, groups=g)
         if config.fusion == "skip":
             # "Skip connection" ablation: U-Net style additions of the finer levels.
             self.skip3 = nn.Conv3d(lat, d1, 1)

@@ -27,8 +27,24 @@ def _entry(name: str, description: str, **kw) -> tuple[str, RegistryEntry]:
     return name, RegistryEntry(NetConfig(name=name, **kw), description)
 
 
+#: The stage strides that keep the paper's cell sizes (1, 2, 4 cm levels over 0.4 m) on a 40³
+#: grid; the default (2, 2, 2) is the paper's pyramid at its own 80³.
+PAPER_CELLS_40 = (1, 2, 2)
+
 NETWORKS: dict[str, RegistryEntry] = dict([
-    _entry("miscgrasp", "MISCGrasp: contrast ours / multi-scale ours"),
+    _entry("miscgrasp", "MISCGrasp: contrast ours (bank read as NNCLR) / multi-scale ours",
+           contrast="nnclr"),
+    _entry("miscgrasp-cosine", "MISCGrasp with the paper's written contrast, −cos(z, NN(z))",
+           contrast="nn"),
+    # The paper's network at the paper's cell sizes on a 40³ grid (levels 40³/20³/10³).
+    _entry("miscgrasp-paper-cells", "MISCGrasp at the paper's cell sizes on 40³: contrast "
+           "ours (NNCLR) / multi-scale ours", contrast="nnclr", stage_strides=PAPER_CELLS_40),
+    _entry("miscgrasp-paper-cells-cosine", "the same, the paper's −cos contrast",
+           contrast="nn", stage_strides=PAPER_CELLS_40),
+    _entry("miscgrasp-paper-cells-no-contrast", "the same, no contrast / multi-scale ours",
+           contrast="none", stage_strides=PAPER_CELLS_40),
+    _entry("miscgrasp-paper-cells-skip", "the same cell sizes, no contrast / skip connections",
+           contrast="none", fusion="skip", stage_strides=PAPER_CELLS_40),
     _entry("miscgrasp-contrast-top-only", "contrast w/o multi-scale features / ours",
            contrast_levels="top"),
     _entry("miscgrasp-infonce", "contrast w/ negative samples (InfoNCE) / ours",

@@ -45,7 +45,11 @@ from miscgrasp_drake.learning.checkpoint import (
     save_checkpoint,
 )
 from miscgrasp_drake.learning.config import NetConfig, to_network_input
-from miscgrasp_drake.learning.contrastive import ContrastiveModule, embedding_spread
+from miscgrasp_drake.learning.contrastive import (
+    COLLAPSED_SPREAD,
+    ContrastiveModule,
+    embedding_spread,
+)
 from miscgrasp_drake.learning.dataset import FuseFn, GraspDataset, collate
 from miscgrasp_drake.learning.grasp_checks import closing_lattice, geometric_failure_mask
 from miscgrasp_drake.learning.losses import LossWeights, grasp_losses, rotation_error_deg
@@ -95,6 +99,8 @@ class TrainConfig:
         val_fraction: scenes held out for validation (paper 100 of 5,100).
         val_every, val_max_scenes: validation period (steps) and size.
         checkpoint_every, keep_checkpoints: checkpoint period (steps) and how many to keep.
+        keep_weights_every: the weights of every step that is a multiple of this (> 0) are
+            kept past ``keep_checkpoints`` (a learning curve's points from one run).
         log_every: steps averaged per training row of ``log.csv``.
         augment: VGN's rotation/shift augmentation.
         seed: seeds the initial weights, batches and dropout, and the split unless
@@ -118,6 +124,9 @@ class TrainConfig:
         contrast_other_scenes: the memory bank's nearest neighbour of a positive comes from
             another scene (``contrastive.NNMemoryBank``); False is the paper's lookup.
         rotation_weight: factor of the rotation loss (1 in the paper; ``LossWeights``).
+        crop_size: > 0 trains on a random ``crop_size``³ cube of each (augmented) volume
+            that holds a labelled voxel (``GraspDataset.sample``); validation and detection
+            see whole volumes. A multiple of the network's top stride; 0: whole volumes.
         augment_rotation: with ``augment``, also turn scenes by k·90° about z (VGN). Off,
             only the z shift: measured at CPU scale, the turns keep VGN's rotation head at
             the constant-predictor loss (0.11–0.14 after 300 steps even on 6 scenes, against
@@ -148,6 +157,7 @@ class TrainConfig:
     val_max_scenes: int = 100
     checkpoint_every: int = 1000
     keep_checkpoints: int = 3
+    keep_weights_every: int = 0
     log_every: int = 10
     augment: bool = True
     seed: int = 0
@@ -164,6 +174,7 @@ class TrainConfig:
     contrast_other_scenes: bool = False
     rotation_weight: float = 1.0
     augment_rotation: bool = True
+    crop_size: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -262,7 +273,8 @@ class TrainModule(nn.Module):
             total = total + self.geometric_weight * losses["loss_geometric"]
         if self.contrast is not None:
             lc, z_pos = self.contrast.loss(pred["features"], batch["points"], batch["labels"],
-                                           batch["valid"], batch.get("scene"))
+                                           batch["valid"], batch.get("scene"),
+                                           input_size=batch["tsdf"].shape[-1])
             losses["loss_contrast"] = lc
             losses["contrast_spread"] = embedding_spread(z_pos)
             total = total + self.contrast_weight * lc
@@ -451,6 +463,12 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
             raise ValueError("TrainConfig needs steps or epochs")
         per_epoch = math.ceil(len(train_data) / (cfg.scenes_per_batch * world))
         steps = max(1, int(round(cfg.epochs * per_epoch)))
+    if cfg.crop_size and (cfg.crop_size % config.top_stride or cfg.crop_size < 0):
+        raise ValueError(f"crop_size {cfg.crop_size} is not a positive multiple of the "
+                         f"network's top stride {config.top_stride}")
+    if cfg.crop_size and cfg.crop_size > config.resolution:
+        raise ValueError(f"crop_size {cfg.crop_size} is larger than the volume "
+                         f"({config.resolution})")
     if cfg.stop_at is not None and cfg.stop_at > steps:
         raise ValueError(f"stop_at {cfg.stop_at} is past the schedule's {steps} steps")
     end = steps if cfg.stop_at is None else cfg.stop_at
@@ -533,7 +551,7 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
 
     t0 = time.time()
     acc: dict[str, list[float]] = {}
-    warned_dead = False
+    warned_dead = warned_collapse = False
     metrics: dict[str, float] = {}
     last: dict[str, float] = {}
     ckpt_path: Path | None = latest["weights"] if latest else None
@@ -552,7 +570,8 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
                 int(i), rng, positives=cfg.positives_per_scene,
                 negatives=cfg.negatives_per_scene, augment=cfg.augment,
                 occupancy_points=occ_points, band_queries=cfg.geometric_queries_per_scene,
-                labels=cfg.labels_per_scene, rotate=cfg.augment_rotation)
+                labels=cfg.labels_per_scene, rotate=cfg.augment_rotation,
+                crop=cfg.crop_size)
                 for i in scenes])
             batch["scene"] = torch.from_numpy(scenes.astype(np.int64))
             batch = {k: v.to(device, non_blocking=True) for k, v in batch.items()}
@@ -591,6 +610,13 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
                                 "(%.4f of its units active on labelled voxels): the quality "
                                 "output is a constant and will not recover; lower lr_max",
                                 step, active)
+                spread = float(row.get("contrast_spread", "nan"))
+                if spread < COLLAPSED_SPREAD and step >= 100 and not warned_collapse:
+                    warned_collapse = True
+                    log.warning("step %d: the contrastive embeddings have collapsed (spread "
+                                "%.5f < %.3f: every positive maps to nearly one direction); "
+                                "the contrast term teaches nothing — use contrast 'nnclr'",
+                                step, spread, COLLAPSED_SPREAD)
                 acc = {}
             if step % cfg.val_every == 0 or step == end:
                 if is_main and len(val_data):
@@ -606,7 +632,8 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
                     ckpt_path = save_checkpoint(run_dir, net, step=step,
                                                 train_config=cfg.to_dict(),
                                                 training_state=training_state(step),
-                                                keep_last=cfg.keep_checkpoints)
+                                                keep_last=cfg.keep_checkpoints,
+                                                keep_every=cfg.keep_weights_every)
                 if distributed:
                     dist.barrier()
             if step_callback is not None:

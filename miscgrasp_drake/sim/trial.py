@@ -63,8 +63,12 @@ def execute_grasp(world: GraspWorld, grasp: Grasp, config: GraspProtocol | None 
         world.park_hand()
         return TrialResult(Outcome.COLLISION_PREGRASP, None, max_opening)
     if not _move_linear(world, X_pre, X_grasp, c.approach_duration, abort_on_contact=True):
-        world.park_hand()
-        return TrialResult(Outcome.COLLISION_APPROACH, None, max_opening)
+        stopped = c.approach_stopped()
+        if stopped is not None:
+            world.park_hand()
+            return TrialResult(stopped, None, max_opening)
+        # Closed where contact stopped the hand; the lift starts from there.
+        X_grasp = world.hand_pose()
 
     world.set_gripper(opening=0.0, force=c.force_limit)
     world.advance(c.close_duration)
@@ -77,7 +81,7 @@ def execute_grasp(world: GraspWorld, grasp: Grasp, config: GraspProtocol | None 
         return TrialResult(miss, None, opening)
     target = min(held)
 
-    p_lift = c.lift_position(grasp.position, grasp.approach)
+    p_lift = c.lift_position(X_grasp.translation(), grasp.approach)
     _move_linear(world, X_grasp, RigidTransform(R, p_lift), c.lift_duration,
                  abort_on_contact=False)
     world.advance(c.hold_duration)

@@ -1,0 +1,83 @@
+#!/bin/sh
+# The paper's network at the paper's cell sizes (miscgrasp-paper-cells) and the measurements
+# that chose it. Every stage resumes after a kill: rerun the same command.
+#
+#   models/tools/train_paper_cells.sh data     # volumes of the shipped sets (40³) and the held-out scenes
+#   models/tools/train_paper_cells.sh train    # the release run: all 5,000 scenes, 6,000 steps, one thread
+#   models/tools/train_paper_cells.sh probe    # 80³ (48³ crops) against 40³ paper cells (24³ crops):
+#                                              # the same 1,000 scenes, schedule and seed, 500 steps each
+#   models/tools/train_paper_cells.sh skip     # the skip ablation on the same data and schedule
+#
+# Environment: DATA (data), RUNS (runs), STEPS (6000: the schedule's length), PROBE_STEPS
+# (500), PROBE_SCENES (500 of each type), TRAIN_SEED (0), MISCGRASP_OBJECTS_ROOT
+# (../shared/objects: the VGN training meshes of the shipped scenes).
+set -eu
+cd "$(dirname "$0")/../.."
+PY=${PY:-.venv/bin/python}
+DATA=${DATA:-data}
+RUNS=${RUNS:-runs}
+STEPS=${STEPS:-6000}
+PROBE_STEPS=${PROBE_STEPS:-500}
+PROBE_SCENES=${PROBE_SCENES:-500}
+TRAIN_SEED=${TRAIN_SEED:-0}
+SUFFIX=; [ "$TRAIN_SEED" = 0 ] || SUFFIX=_s$TRAIN_SEED
+export MISCGRASP_OBJECTS_ROOT="${MISCGRASP_OBJECTS_ROOT:-$(pwd)/../shared/objects}"
+export OMP_NUM_THREADS=1
+CONFIG=models/checkpoints/train_paper_cells_40.yaml
+
+cli() { "$PY" -m miscgrasp_drake.cli "$@"; }
+
+train() {  # $1 = model, $2 = data, $3 = run name, $4... extra flags
+  m=$1; d=$2; n=$3; shift 3
+  mkdir -p "$RUNS"
+  cli train --model "$m" --data "$d" --out "$RUNS/$n" --config "$CONFIG" --steps "$STEPS" \
+    --seed "$TRAIN_SEED" --split-seed 0 --num-threads 1 --no-progress "$@" >> "$RUNS/$n.log" 2>&1
+}
+
+heldout() {  # $1 = pile | packed: 12 scenes of another generator seed, training objects
+  [ -f "$DATA/heldout_$1/grasps.csv" ] ||
+    cli generate-data "$DATA/heldout_$1" --config models/datagen/antipodal.yaml \
+      --scene-type "$1" --scenes 12 --object-sets "procedural,vgn-$1-train" --seed 7 --no-progress
+}
+
+case "${1:-}" in
+  data)
+    mkdir -p "$DATA"
+    for t in pile packed; do
+      cli dataset rebuild "datasets/ap_$t" "$DATA/ap_$t" --no-progress &
+    done
+    wait
+    heldout pile; heldout packed ;;
+  train)
+    train miscgrasp-paper-cells "$DATA/ap_pile,$DATA/ap_packed" "paper_cells_40$SUFFIX" ;;
+  skip)
+    # The skip ablation of the paper's Table II at the same cell sizes and on whole volumes
+    # would cost as much as the network itself; the released skip architecture
+    # (miscgrasp-skip-infonce, 40³ levels 20³/10³/5³) is the one its curve extends.
+    CONFIG=models/tools/train_paper_lr_40.yaml
+    train miscgrasp-skip-infonce "$DATA/ap_pile,$DATA/ap_packed" "skip_infonce_all_$STEPS$SUFFIX" ;;
+  probe)
+    # The same first scenes of each set at both grids (folder names kept: the split hashes
+    # them), the same 6,000-step schedule stopped at PROBE_STEPS, the same seed.
+    for t in pile packed; do
+      [ -f "$DATA/probe80/ap_$t/grasps.csv" ] ||
+        cli dataset rebuild "datasets/ap_$t" "$DATA/probe80/ap_$t" --resolution 80 \
+          --scenes "$PROBE_SCENES" --no-progress
+      [ -f "$DATA/probe40/ap_$t/grasps.csv" ] ||
+        cli dataset head "$DATA/ap_$t" "$DATA/probe40/ap_$t" --scenes "$PROBE_SCENES" --exact
+      [ -f "$DATA/heldout80/heldout_$t/grasps.csv" ] || {
+        cli dataset export "$DATA/heldout_$t" "$DATA/heldout_compact/heldout_$t"
+        cli dataset rebuild "$DATA/heldout_compact/heldout_$t" "$DATA/heldout80/heldout_$t" \
+          --resolution 80 --no-progress; }
+    done
+    paper_cells=$CONFIG
+    CONFIG=models/tools/probe_80_crop48.yaml
+    train miscgrasp "$DATA/probe80/ap_pile,$DATA/probe80/ap_packed" "probe_80_crop48" \
+      --stop-at "$PROBE_STEPS"
+    CONFIG=$paper_cells
+    train miscgrasp-paper-cells "$DATA/probe40/ap_pile,$DATA/probe40/ap_packed" \
+      "probe_40_paper_cells_crop24" --stop-at "$PROBE_STEPS" ;;
+  *)
+    sed -n '2,14p' "$0"
+    exit 2 ;;
+esac
