@@ -1,7 +1,7 @@
 # Two commands set everything up on a fresh machine (see README.md):
 #   make demo   the main job     make test   the test suite
-# Both create .venv, install the pinned packages and, when run as root, the Debian packages
-# that Open3D and the diagram renderer need. A second run installs nothing.
+# Both create .venv, install the tested versions (constraints.txt) and, when run as root,
+# the Debian packages that Open3D and the diagram renderer need. A second run installs nothing.
 
 PYTHON ?= python3.11
 VENV := .venv
@@ -40,8 +40,8 @@ $(PY):
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 
-$(STAMP): pyproject.toml | $(PY)
-	$(PY) -m pip install -q -e '.[test]'
+$(STAMP): pyproject.toml constraints.txt | $(PY)
+	$(PY) -m pip install -q -c constraints.txt -e '.[test]'
 	@touch $@
 
 clean-venv:

@@ -70,7 +70,10 @@ def _demo(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from miscgrasp_drake import __version__
+
     parser = argparse.ArgumentParser(prog="miscgrasp", description=__doc__.split("\n")[0])
+    parser.add_argument("--version", action="version", version=f"miscgrasp {__version__}")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     parser.add_argument("--debug", action="store_true",
                         help="show the traceback of an error (anywhere on the line; or set "
