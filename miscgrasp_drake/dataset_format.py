@@ -34,6 +34,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -241,6 +242,7 @@ def read_grasps_csv(path: str | Path) -> dict[str, np.ndarray]:
     """VGN's columns grouped by scene: ``{scene_id: (M, 9) [qx..qw, x, y, z, width, label]}``."""
     path = Path(path)
     rows: dict[str, list[list[float]]] = {}
+    seen: dict[tuple, int] = {}
     with open(path, newline="") as f:
         reader = csv.reader(f)
         check_header(next(reader, None), path)
@@ -248,10 +250,31 @@ def read_grasps_csv(path: str | Path) -> dict[str, np.ndarray]:
             try:
                 if len(row) < len(CSV_COLUMNS):
                     raise ValueError("too few columns")
-                rows.setdefault(row[0], []).append([float(v) for v in row[1:10]])
+                values = [float(v) for v in row[1:10]]
             except ValueError:
                 raise DatasetError(f"{path}:{n}: malformed row {row!r}") from None
+            _check_label_row(values, path, n)
+            key = (row[0], *values)
+            if key in seen:
+                raise DatasetError(f"{path}:{n}: duplicate of row {seen[key]} "
+                                   f"(scene {row[0]})")
+            seen[key] = n
+            rows.setdefault(row[0], []).append(values)
     return {k: np.asarray(v, dtype=np.float64) for k, v in rows.items()}
+
+
+def _check_label_row(values: list[float], path: Path, line: int) -> None:
+    """Refuses a label row a network cannot train on: a non-finite number, a label other
+    than 0 or 1, a zero quaternion or a negative width."""
+    for name, v in zip(CSV_COLUMNS[1:10], values, strict=True):
+        if not math.isfinite(v):
+            raise DatasetError(f"{path}:{line}: {name} is {v} (every value must be finite)")
+    if values[8] not in (0.0, 1.0):
+        raise DatasetError(f"{path}:{line}: label is {values[8]:g} (must be 0 or 1)")
+    if sum(q * q for q in values[:4]) < 1e-12:
+        raise DatasetError(f"{path}:{line}: the quaternion (qx, qy, qz, qw) is zero")
+    if values[7] < 0:
+        raise DatasetError(f"{path}:{line}: width is {values[7]:g} (must be ≥ 0)")
 
 
 # -- views ------------------------------------------------------------------------------------

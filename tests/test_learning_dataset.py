@@ -185,3 +185,48 @@ def test_crop_holds_a_label_and_keeps_points_on_their_voxels(box_data):
             q = p + origin
             assert s["tsdf"][0][tuple(p)] == grid[tuple(q)]
         assert s["labels"][s["valid"] == 0].sum() == 0
+
+
+@pytest.mark.parametrize(("row", "message"), [
+    ("a,0,0,0,1,nan,0.1,0.1,0.05,1", "x is nan"),
+    ("a,0,0,0,1,0.1,0.1,0.1,inf,1", "width is inf"),
+    ("a,0,0,0,1,0.1,0.1,0.1,0.05,0.5", "label is 0.5"),
+    ("a,0,0,0,0,0.1,0.1,0.1,0.05,1", "the quaternion"),
+    ("a,0,0,0,1,0.1,0.1,0.1,-0.01,0", "width is -0.01"),
+])
+def test_label_rows_a_network_cannot_train_on_are_refused_with_their_line(tmp_path, row,
+                                                                          message):
+    p = tmp_path / "grasps.csv"
+    p.write_text("scene_id,qx,qy,qz,qw,x,y,z,width,label\na,0,0,0,1,0.2,0.1,0.1,0.05,0\n"
+                 f"{row}\n")
+    with pytest.raises(DatasetError, match=f"grasps.csv:3: {message}"):
+        read_grasps_csv(p)
+
+
+def test_duplicate_rows_and_a_dataset_named_twice_are_refused(tmp_path, box_data):
+    p = tmp_path / "grasps.csv"
+    p.write_text("scene_id,qx,qy,qz,qw,x,y,z,width,label\na,0,0,0,1,0.1,0.1,0.1,0.05,1\n"
+                 "b,0,0,0,1,0.1,0.1,0.1,0.05,1\na,0,0,0,1,0.1,0.1,0.1,0.05,1\n")
+    with pytest.raises(DatasetError, match="grasps.csv:4: duplicate of row 2"):
+        read_grasps_csv(p)
+    with pytest.raises(DatasetError, match="named twice"):
+        GraspDataset([box_data, str(box_data) + "/"], split="all")
+
+
+def test_a_non_finite_or_truncated_scene_file_is_a_dataset_error(tmp_path):
+    import shutil
+
+    root = write_box_dataset(tmp_path / "d", n_scenes=2, resolution=16)
+    ds = GraspDataset([root], split="all")
+    scene = root / "scenes" / f"{ds.scene_id(0)}.npz"
+    with np.load(scene) as z:
+        arrays = dict(z)
+    arrays["tsdf"][3, 3, 3] = np.nan
+    np.savez_compressed(scene, **arrays)
+    with pytest.raises(DatasetError, match="1 non-finite values"):
+        GraspDataset([root], split="all").tsdf(0)
+    other = root / "scenes" / f"{ds.scene_id(1)}.npz"
+    shutil.copy(other, tmp_path / "whole.npz")
+    other.write_bytes((tmp_path / "whole.npz").read_bytes()[:100])
+    with pytest.raises(DatasetError, match="not a readable scene file"):
+        GraspDataset([root], split="all").tsdf(1)

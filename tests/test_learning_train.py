@@ -357,3 +357,41 @@ def test_crop_size_must_fit_the_network(data, tmp_path):
     with pytest.raises(ValueError, match="larger than the volume"):
         train(_overfit_config("miscgrasp-paper-cells", data, tmp_path / "b", steps=1,
                               crop_size=24))
+
+
+def test_a_non_finite_loss_stops_training_without_a_checkpoint(data, tmp_path, monkeypatch):
+    from miscgrasp_drake.learning import train as train_module
+
+    calls = {"n": 0}
+    real = train_module.grasp_losses
+
+    def poisoned(pred, batch, weights=None):
+        out = real(pred, batch) if weights is None else real(pred, batch, weights)
+        calls["n"] += 1
+        if calls["n"] == 3:
+            out["loss_grasp"] = out["loss_grasp"] * float("nan")
+        return out
+
+    monkeypatch.setattr(train_module, "grasp_losses", poisoned)
+    with pytest.raises(train_module.TrainingDivergedError, match="step 3: the loss is not finite"):
+        train(_overfit_config("vgn", data, tmp_path / "run", steps=5, checkpoint_every=2))
+    # The step-2 checkpoint is the last one, and its weights are finite.
+    latest = latest_checkpoint(tmp_path / "run")
+    assert latest["weights"].name == "step_00000002.safetensors"
+    load_network(tmp_path / "run")
+
+
+def test_a_checkpoint_with_non_finite_weights_is_refused(misc_run, tmp_path):
+    result, _ = misc_run
+    config, train_config, step, tensors = read_checkpoint(result.run_dir)
+    tensors = {k: v.clone() for k, v in tensors.items()}
+    name = next(k for k, v in tensors.items() if v.is_floating_point())
+    tensors[name].view(-1)[0] = float("nan")
+    bad = tmp_path / "bad"
+    save_checkpoint(bad, build_network(config).eval(), step=1)
+    weights = latest_checkpoint(bad)["weights"]
+    header = json.loads(weights.read_bytes()[8:8 + int.from_bytes(
+        weights.read_bytes()[:8], "little")]).get("__metadata__", {})
+    save_file(tensors, weights, metadata=header)
+    with pytest.raises(CheckpointError, match="non-finite"):
+        load_network(weights)

@@ -256,6 +256,11 @@ def load_state_checked(net: torch.nn.Module, tensors: dict[str, torch.Tensor],
 def load_network(path: str | Path, device: str | torch.device = "cpu") -> GraspNetwork:
     """Rebuild a network from a checkpoint (file or run dir) alone, in eval mode."""
     config, _, _, tensors = read_checkpoint(path)
+    bad = [k for k, v in tensors.items() if v.is_floating_point() and not torch.isfinite(v).all()]
+    if bad:
+        raise CheckpointError(f"{path}: {len(bad)} weight tensors hold non-finite values "
+                              f"({', '.join(bad[:3])}{', …' if len(bad) > 3 else ''}): a "
+                              f"diverged training run; use an earlier checkpoint")
     net = build_network(config)
     load_state_checked(net, tensors, str(path))
     # The calibrated detection thresholds travel with the loaded network (None: none).

@@ -26,6 +26,7 @@ from __future__ import annotations
 import hashlib
 import logging
 import math
+import zipfile
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -165,6 +166,11 @@ class GraspDataset:
                  fuse: FuseFn | None = None, cache_size: int = 64):
         if split not in ("train", "val", "all"):
             raise ValueError(f"split must be train, val or all, got {split!r}")
+        resolved = [Path(r).resolve() for r in roots]
+        for k, r in enumerate(resolved):
+            if r in resolved[:k]:
+                raise DatasetError(f"{roots[k]} is named twice in the data (its scenes would "
+                                   "train twice, and its validation scenes would train too)")
         self.infos = [read_dataset_info(Path(r), resolution) for r in roots]
         if not self.infos:
             raise DatasetError("no dataset directories given")
@@ -234,7 +240,10 @@ class GraspDataset:
         path = scene_path(self.infos[d].root, scene_id, ".npz")
         if not path.is_file():
             raise DatasetError(f"missing scene file {path}")
-        return np.load(path, allow_pickle=False)
+        try:
+            return np.load(path, allow_pickle=False)
+        except (OSError, ValueError, zipfile.BadZipFile) as e:
+            raise DatasetError(f"{path}: not a readable scene file ({e}); rebuild it") from None
 
     def tsdf(self, index: int) -> np.ndarray:
         """The scene's TSDF grid (N, N, N) float32 (fused on first use for the VGN layout)."""
@@ -261,6 +270,9 @@ class GraspDataset:
         n = info.workspace.resolution
         if grid.shape != (n, n, n):
             raise DatasetError(f"{scene_id}: tsdf shape {grid.shape} ≠ ({n}, {n}, {n})")
+        if not np.isfinite(grid).all():
+            raise DatasetError(f"{info.root}/scenes/{scene_id}.npz: the TSDF holds "
+                               f"{int((~np.isfinite(grid)).sum())} non-finite values")
         self._cache[key] = grid
         if len(self._cache) > self._cache_size:
             self._cache.popitem(last=False)

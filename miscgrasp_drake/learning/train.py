@@ -34,6 +34,7 @@ import yaml
 from torch import nn
 from tqdm import tqdm
 
+from miscgrasp_drake.errors import UserError
 from miscgrasp_drake.geometry import GripperSpec, Workspace
 from miscgrasp_drake.learning.checkpoint import (
     CheckpointError,
@@ -206,6 +207,10 @@ class TrainResult:
     last_losses: dict[str, float]
     val_metrics: dict[str, float]
     net: nn.Module | None = None
+
+
+class TrainingDivergedError(UserError, RuntimeError):
+    """The training loss became non-finite: the run stops before that step's update."""
 
 
 class TrainModule(nn.Module):
@@ -577,6 +582,13 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
             batch = {k: v.to(device, non_blocking=True) for k, v in batch.items()}
             with torch.autocast(device.type, dtype=amp_dtype, enabled=use_amp):
                 losses, z_pos = ddp(batch)
+            if not torch.isfinite(losses["loss"]):
+                bad = ", ".join(f"{k} {float(v.detach()):.4g}" for k, v in losses.items()
+                                if not torch.isfinite(v))
+                raise TrainingDivergedError(
+                    f"step {step + 1}: the loss is not finite ({bad}); nothing of this step "
+                    f"was written (last checkpoint: {ckpt_path or 'none'}). Lower lr_max or "
+                    f"check the data")
             optimizer.zero_grad(set_to_none=True)
             scaler.scale(losses["loss"]).backward()
             if cfg.grad_clip:
