@@ -12,7 +12,18 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["derive_seed"]
+__all__ = ["GENERATOR_SEEDS", "TEST_SEED", "VALIDATION_SEED", "derive_seed"]
+
+#: The seed discipline (benchmarks/README.md). Every choice — architecture, learning rate,
+#: contrast, thresholds, detection presets — is made on benchmark rounds of this seed with
+#: the *training* objects.
+VALIDATION_SEED = 11
+#: The benchmark seed of the published tables, on the test objects: no choice is made on it.
+TEST_SEED = 23
+#: Run seeds of the shipped data's generators (``ap_*`` 1, ``train_*`` 0, the held-out
+#: scenes 7): disjoint from both benchmark seeds, so no benchmark round is a training scene's
+#: twin (``derive_seed`` is the same function for scenes and rounds).
+GENERATOR_SEEDS = (0, 1, 7)
 
 
 def derive_seed(run_seed: int, index: int) -> int:

@@ -21,3 +21,50 @@ def test_derived_seeds_keep_their_values():
 
 def test_one_definition():
     assert scene_seed is derive_seed and round_seed is derive_seed
+
+
+def test_the_benchmark_seeds_are_disjoint_from_the_generators_and_each_other():
+    """derive_seed is the same function for scenes and rounds: a benchmark seed equal to a
+    generator seed would replay training scenes' seeds as test rounds."""
+    from miscgrasp_drake.seeds import GENERATOR_SEEDS, TEST_SEED, VALIDATION_SEED
+
+    assert TEST_SEED != VALIDATION_SEED
+    assert not {TEST_SEED, VALIDATION_SEED} & set(GENERATOR_SEEDS)
+    generated = {derive_seed(g, i) for g in GENERATOR_SEEDS for i in range(5000)}
+    test = {derive_seed(TEST_SEED, i) for i in range(500)}
+    validation = {derive_seed(VALIDATION_SEED, i) for i in range(500)}
+    assert not test & generated and not validation & generated and not test & validation
+
+
+def test_evaluate_defaults_to_the_test_seed_and_all_cores():
+    import argparse
+    import os
+
+    from miscgrasp_drake.evaluation.cli import register_cli
+    from miscgrasp_drake.seeds import TEST_SEED
+
+    parser = argparse.ArgumentParser()
+    register_cli(parser.add_subparsers())
+    args = parser.parse_args(["evaluate", "--experiment", "pile-pile"])
+    assert args.seed == TEST_SEED and args.workers == (os.cpu_count() or 1)
+    assert args.detection is None and args.approach_contact == "allow"
+
+
+def test_evaluate_uses_the_detection_a_checkpoint_was_released_for():
+    import argparse
+
+    from miscgrasp_drake import MODELS_DIR
+    from miscgrasp_drake.evaluation.cli import detection_preset, register_cli
+
+    parser = argparse.ArgumentParser()
+    register_cli(parser.add_subparsers())
+    ckpts = MODELS_DIR / "checkpoints"
+
+    def preset(*flags):
+        return detection_preset(parser.parse_args(["evaluate", *flags]))
+
+    # The skip-InfoNCE release carries a checked-detection threshold; miscgrasp_40 has none.
+    assert preset("--checkpoint", str(ckpts / "miscgrasp_skip_infonce_40.safetensors")) == "checked"
+    assert preset("--checkpoint", str(ckpts / "miscgrasp_40.safetensors")) == "paper"
+    assert preset("--checkpoint", str(ckpts / "miscgrasp_40.safetensors"),
+                  "--detection", "checked") == "checked"

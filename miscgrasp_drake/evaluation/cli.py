@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import dataclasses as dc
 import logging
+import os
 from pathlib import Path
 
 from miscgrasp_drake.errors import (
@@ -33,6 +34,7 @@ from miscgrasp_drake.errors import (
     grid_resolution,
     int_at_least,
 )
+from miscgrasp_drake.seeds import TEST_SEED, VALIDATION_SEED
 
 logger = logging.getLogger(__name__)
 
@@ -65,11 +67,25 @@ def _planner(args):
     raise UserError("give --checkpoint PATH or --planner top-down|oracle")
 
 
+def detection_preset(args) -> str:
+    """``--detection``, or the preset the checkpoint was released for: ``checked`` when its
+    header holds a checked-detection threshold (chosen on validation rounds), else ``paper``."""
+    if args.detection is not None:
+        return args.detection
+    if getattr(args, "checkpoint", None):
+        from miscgrasp_drake.learning.checkpoint import detection_calibration
+
+        if detection_calibration(args.checkpoint, checks=True) is not None:
+            return "checked"
+    return "paper"
+
+
 def detection_options(args):
     """``DetectionOptions`` of the ``--detection`` preset with the flags switched on."""
     from miscgrasp_drake.learning.detection import DetectionOptions
 
-    base = DetectionOptions.checked() if args.detection == "checked" else DetectionOptions()
+    base = (DetectionOptions.checked() if detection_preset(args) == "checked"
+            else DetectionOptions())
     changes = {name: True for name in ("geometric_check", "refine_yaw", "deepen", "table_lift",
                                        "body_check") if getattr(args, name)}
     if args.yaw_select != "nearest":
@@ -120,6 +136,7 @@ def _evaluate(args) -> int:
 
     planner, exp = _planner(args), _experiment(args)
     out = Path(args.out) / exp.name / (args.name or planner_name(planner))
+    print(run_description(args, planner, exp, out), flush=True)
     logs = run_experiment(planner, exp, out, seed=args.seed, rounds=args.rounds,
                           workers=args.workers, backend=args.backend,
                           objects_root=args.objects_root, tsdf_backend=args.tsdf_backend)
@@ -130,6 +147,23 @@ def _evaluate(args) -> int:
           f"{1000 * m.planning_time_mean:.0f} ms/grasp, {m.round_time_mean:.1f} s/round, "
           f"ended with no grasp {m.no_grasp_share:.0f} % → {out}")
     return 0
+
+
+def run_description(args, planner, exp, out) -> str:
+    """The run's configuration in one line (its first output)."""
+    from miscgrasp_drake.planning import planner_name
+
+    parts = [f"{exp.name}: {planner_name(planner)}"]
+    config = getattr(planner, "config", None)
+    if args.checkpoint and config is not None:
+        parts.append(f"detection {detection_preset(args)} at threshold {config.threshold:g}")
+    rounds = exp.rounds if args.rounds is None else args.rounds
+    contact = "closes" if exp.trial.allow_approach_contact else "fails"
+    parts += [f"protocol {exp.protocol} (a touched approach {contact})",
+              f"seed {args.seed}" + (" (test)" if args.seed == TEST_SEED else
+                                     " (validation)" if args.seed == VALIDATION_SEED else ""),
+              f"{rounds} rounds", f"{args.workers} workers", f"→ {out}"]
+    return "evaluate " + ", ".join(parts)
 
 
 def _egad_classes(args) -> int:
@@ -247,11 +281,12 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--band-dilation", type=int_at_least(0), dest="band_dilation",
                    help="valid-band dilation in voxels (default: up to one finger depth from "
                         "the surface; VGN's rule at 40³ is 2)")
-    p.add_argument("--detection", choices=("paper", "checked"), default="paper",
+    p.add_argument("--detection", choices=("paper", "checked"), default=None,
                    help="detection preset: the paper's VGN detection, or the project's checks "
                         "(--refine-yaw --body-check --table-clearance 0.005 --table-lift "
                         "--turns 4; learning.detection.DetectionOptions.checked); the flags "
-                        "below add to it")
+                        "below add to it (default: checked when the checkpoint carries a "
+                        "checked-detection threshold, as the released ones do, else paper)")
     p.add_argument("--geometric-check", action="store_true", dest="geometric_check",
                    help="drop grasps that close on nothing or collide (not in the paper)")
     p.add_argument("--refine-yaw", action="store_true", dest="refine_yaw",
@@ -285,10 +320,14 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--device", default="cpu")
     p.add_argument("--rounds", type=int_at_least(1),
                    help="default: the experiment's (147 or 100)")
-    p.add_argument("--seed", type=int_at_least(0), default=0,
-                   help="run seed (same scenes for every model)")
-    p.add_argument("--workers", type=int_at_least(1), default=1, help="parallel rounds")
-    p.add_argument("--backend", choices=("local", "ray"), default="local")
+    p.add_argument("--seed", type=int_at_least(0), default=TEST_SEED,
+                   help=f"run seed: the same scenes for every model (default: %(default)s, the "
+                        f"test seed of the published tables; make choices on "
+                        f"{VALIDATION_SEED}, the validation seed, with training objects)")
+    p.add_argument("--workers", type=int_at_least(1), default=os.cpu_count() or 1,
+                   help="parallel rounds (default: the cores here, %(default)s)")
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="worker processes here, or a Ray cluster (default: %(default)s)")
     p.add_argument("--tsdf-backend", choices=("open3d", "torch"), default="open3d",
                    dest="tsdf_backend")
     p.add_argument("--objects-root", dest="objects_root", help="default $MISCGRASP_OBJECTS_ROOT")
