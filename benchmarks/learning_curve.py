@@ -8,8 +8,10 @@ Each run directory's name is ``<network>_<scenes>_<steps>[_s<seed>]`` (``models/
 trains them: the first 50 / 150 scenes of each of ``ap_pile`` and ``ap_packed``, or all of
 them, with ``train_cpu_40.yaml``, one thread). Per run: the average precision of the quality
 ranking on held-out scenes of another generator seed (threshold-free; ``heldout_validation``)
-and the Pile-Pile success and declutter rates of the clutter-removal benchmark (seed 1, the
-checked detection at threshold 0.4: ``DetectionOptions.checked()``), with 95 % bootstrap
+and the Pile-Pile success and declutter rates of the clutter-removal benchmark on the
+validation rounds of the seed discipline (``seeds.VALIDATION_SEED``, the training objects:
+``experiments.validation_experiment``; the checked detection at threshold 0.4:
+``DetectionOptions.checked()``), with 95 % bootstrap
 intervals, and the first-grasp success (top-1: the fraction of rounds whose first grasp held).
 Benchmark rounds are kept under ``--bench-out`` and resume. Rows of the existing table whose
 (network, scenes, steps, seed) this call does not score are kept, so runs scored on another
@@ -32,16 +34,19 @@ from heldout_validation import average_precision  # noqa: E402
 
 from miscgrasp_drake.errors import RunLock  # noqa: E402
 from miscgrasp_drake.evaluation.clutter_removal import run_experiment  # noqa: E402
-from miscgrasp_drake.evaluation.experiments import protocol_experiment  # noqa: E402
+from miscgrasp_drake.evaluation.experiments import validation_experiment  # noqa: E402
 from miscgrasp_drake.evaluation.metrics import summarize  # noqa: E402
 from miscgrasp_drake.learning.calibration import validation_scores  # noqa: E402
 from miscgrasp_drake.learning.checkpoint import load_network  # noqa: E402
 from miscgrasp_drake.learning.dataset import GraspDataset  # noqa: E402
 from miscgrasp_drake.learning.detection import DetectionOptions  # noqa: E402
 from miscgrasp_drake.planning import NetworkPlanner  # noqa: E402
+from miscgrasp_drake.seeds import VALIDATION_SEED  # noqa: E402
 
 COLUMNS = ("network", "scenes", "train scenes", "steps", "seed", "held-out AP", "Pile-Pile SR",
-           "Pile-Pile DR", "first-grasp SR", "rounds")
+           "Pile-Pile DR", "first-grasp SR", "rounds", "rounds on")
+#: What the rows scored before the validation rounds existed were measured on.
+OLD_ROUNDS = "seed 1, vgn-pile-test"
 
 
 def parse_run(path: Path) -> tuple[str, str, int, int]:
@@ -87,6 +92,8 @@ def existing_rows() -> list[dict]:
         r.setdefault("seed", "0")
         for c in COLUMNS:
             r.setdefault(c, "")
+        if r["rounds"] not in ("", "0") and not r["rounds on"]:
+            r["rounds on"] = OLD_ROUNDS
         r["sr"] = point_estimate(r["Pile-Pile SR"])
     return rows
 
@@ -101,13 +108,14 @@ def main() -> int:
     ap.add_argument("--heldout", required=True, help="held-out dataset dirs, comma-separated")
     ap.add_argument("--rounds", type=int, default=30,
                     help="Pile-Pile rounds per run (0: held-out AP only)")
-    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--seed", type=int, default=VALIDATION_SEED,
+                    help="benchmark seed (default: the validation seed, %(default)s)")
     ap.add_argument("--threshold", type=float, default=0.4)
     ap.add_argument("--bench-out", type=Path, default=Path("out/learning_curve"))
     args = ap.parse_args()
     torch.set_num_threads(1)
     heldout = GraspDataset(args.heldout.split(","), split="all")
-    experiment = protocol_experiment("pile-pile")
+    experiment = validation_experiment("pile-pile")
     rows = []
     for run in args.runs:
         net_name, scenes, steps, seed = parse_run(run)
@@ -117,7 +125,7 @@ def main() -> int:
         row = {"network": net_name, "scenes": scenes, "train scenes": train_scenes(run),
                "steps": steps, "seed": seed, "held-out AP": round(ap_, 3),
                "Pile-Pile SR": "", "Pile-Pile DR": "", "first-grasp SR": "", "rounds": 0,
-               "sr": float("nan")}
+               "rounds on": "", "sr": float("nan")}
         if args.rounds > 0:  # --rounds 0: the threshold-free held-out AP only (ablations)
             planner = NetworkPlanner.from_network(net, threshold=args.threshold,
                                                   truncation_voxels=4.0,
@@ -129,6 +137,7 @@ def main() -> int:
             row.update({"Pile-Pile SR": s.sr_interval.format(),
                         "Pile-Pile DR": s.dr_interval.format(),
                         "first-grasp SR": round(s.first_grasp_sr, 1), "rounds": len(logs),
+                        "rounds on": f"seed {args.seed}, {','.join(experiment.objects)}",
                         "sr": s.sr})
         rows.append(row)
         print(rows[-1], flush=True)
@@ -151,8 +160,11 @@ def _merge_and_write(rows: list[dict], args, *, heldout_scenes: int) -> None:
         "blank for runs older than the column); steps of 4 scenes × all their labels; "
         "seed: the training seed. first-grasp SR: rounds whose first grasp held (top-1). "
         f"Held-out AP on {heldout_scenes} scenes of another generator seed ({args.heldout}); "
-        f"Pile-Pile: seed {args.seed}, the row's rounds (blank: held-out AP only, "
-        f"--rounds 0), checked detection at threshold {args.threshold}, 95 % bootstrap over "
+        "Pile-Pile: the row's rounds on the seed and objects of 'rounds on' (the validation "
+        f"seed {VALIDATION_SEED} on the training objects; rows on '{OLD_ROUNDS}' were scored "
+        "on test-object rounds that the release tables also report, so they are not a "
+        "validation measurement), blank: held-out AP only "
+        f"(--rounds 0), checked detection at threshold {args.threshold}, 95 % bootstrap over "
         "rounds. Reproduce: "
         "benchmarks/learning_curve.py --heldout " + args.heldout + " " +
         " ".join(str(r) for r in args.runs) + " (rows of earlier calls are kept, with the "

@@ -229,6 +229,22 @@ def protocol_experiment(name: str, protocol: str = "paper", **overrides) -> Expe
     return cfg.replace(**overrides) if overrides else cfg
 
 
+#: The training objects of each multi-object experiment: the validation rounds of the seed
+#: discipline (``seeds.VALIDATION_SEED``) draw from them, never from the test objects.
+TRAINING_OBJECTS = {"pile-pile": ("vgn-pile-train",), "packed-packed": ("vgn-packed-train",)}
+
+
+def validation_experiment(name: str, protocol: str = "paper", **overrides) -> ExperimentConfig:
+    """``protocol_experiment(name)`` on the training objects (``TRAINING_OBJECTS``), named
+    ``<name>-val``: the experiment every choice is scored on (with ``seeds.VALIDATION_SEED``)."""
+    if name not in TRAINING_OBJECTS:
+        raise KeyError(f"no training objects for {name!r}; validation experiments: "
+                       f"{', '.join(TRAINING_OBJECTS)}")
+    cfg = protocol_experiment(name, protocol)
+    cfg = cfg.replace(name=cfg.name + "-val", objects=TRAINING_OBJECTS[name])
+    return cfg.replace(**overrides) if overrides else cfg
+
+
 def custom_experiment(scene: str, objects: str | Path, *, count: int = 5,
                       scale: str = "fixed", rounds: int = 100,
                       max_consecutive_failures: int | None = None,
