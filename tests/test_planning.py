@@ -83,3 +83,27 @@ def test_a_benchmark_run_records_its_detection_and_refuses_another_on_resume(tmp
     run_experiment(paper, exp, tmp_path, progress=False)  # the same planner resumes
     with pytest.raises(RunMismatchError, match="detection"):
         run_experiment(checked, exp, tmp_path, progress=False)
+
+
+def test_a_resumed_run_refuses_another_tsdf_backend_and_a_failed_start_leaves_no_run_json(
+        tmp_path):
+    import json
+
+    import pytest
+
+    from miscgrasp_drake.evaluation.clutter_removal import RunMismatchError, run_experiment
+    from miscgrasp_drake.evaluation.experiments import ExperimentConfig
+    from miscgrasp_drake.planning import TopDownPlanner
+
+    exp = ExperimentConfig(name="pile", objects=("procedural",), object_count=3, rounds=0)
+    run_experiment(TopDownPlanner(), exp, tmp_path / "a", progress=False)
+    assert json.loads((tmp_path / "a" / "run.json").read_text())["tsdf_backend"] == "open3d"
+    with pytest.raises(RunMismatchError, match="tsdf_backend 'open3d' → 'torch'"):
+        run_experiment(TopDownPlanner(), exp, tmp_path / "a", progress=False,
+                       tsdf_backend="torch")
+    with pytest.raises(RunMismatchError, match="resolution"):
+        run_experiment(TopDownPlanner(resolution=48), exp, tmp_path / "a", progress=False)
+    broken = exp.replace(objects=("no-such-object-set",), rounds=1)
+    with pytest.raises(Exception, match="no-such-object-set"):
+        run_experiment(TopDownPlanner(), broken, tmp_path / "b", progress=False)
+    assert not (tmp_path / "b" / "run.json").exists()

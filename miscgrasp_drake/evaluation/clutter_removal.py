@@ -393,14 +393,34 @@ def load_rounds(out_dir: str | Path) -> list[RoundLog]:
     return [RoundLog.load(f) for f in files]
 
 
-def _run_meta(planner, experiment: ExperimentConfig, seed: int) -> dict:
+def _run_meta(planner, experiment: ExperimentConfig, seed: int,
+              tsdf_backend: str = "open3d") -> dict:
     meta = {"experiment": experiment.to_dict(), "seed": int(seed),
             "planner": planner_name(planner), "resolution": planner_resolution(planner),
-            "truncation_voxels": planner_truncation(planner)}
+            "truncation_voxels": planner_truncation(planner), "tsdf_backend": tsdf_backend}
     config = getattr(planner, "config", None)
     if dc.is_dataclass(config):
         meta["planner_config"] = json.loads(json.dumps(dc.asdict(config), default=str))
+    checkpoint = getattr(planner, "checkpoint", None)
+    if checkpoint and Path(checkpoint).is_file():
+        meta["checkpoint_sha256"] = _sha256(Path(checkpoint))
     return meta
+
+
+def _sha256(path: Path) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+#: Settings a resumed run must share with the rounds already in its folder (besides the
+#: experiment, seed and planner), with the value a run that predates the key used.
+_RESUME_SETTINGS = {"resolution": None, "truncation_voxels": None, "tsdf_backend": "open3d",
+                    "checkpoint_sha256": None}
 
 
 class RunMismatchError(UserError, ValueError):
@@ -460,8 +480,9 @@ def run_experiment(planner, experiment: ExperimentConfig, out_dir: str | Path, *
     """
     out = Path(out_dir)
     n = experiment.rounds if rounds is None else int(rounds)
-    meta = _run_meta(planner, experiment, seed)
+    meta = _run_meta(planner, experiment, seed, tsdf_backend)
     meta_file = out / "run.json"
+    wrote_meta = False
     if meta_file.is_file():
         old = json.loads(meta_file.read_text())
         # Fields added to ExperimentConfig since the run began compare at their defaults.
@@ -472,6 +493,11 @@ def run_experiment(planner, experiment: ExperimentConfig, out_dir: str | Path, *
         keys = ["experiment", "seed", "planner"]
         if "planner_config" in old and "planner_config" in meta:
             keys.append("planner_config")
+        for key, before in _RESUME_SETTINGS.items():
+            if before is not None:
+                old.setdefault(key, before)
+            if key in old and key in meta:
+                keys.append(key)
         new = {k: json.loads(json.dumps(meta[k])) for k in keys}
         if {k: old.get(k) for k in keys} != new:
             raise RunMismatchError(f"{out} holds a run with another experiment, seed or "
@@ -479,6 +505,21 @@ def run_experiment(planner, experiment: ExperimentConfig, out_dir: str | Path, *
                                    f"output folder (--out or --name)")
     else:
         atomic_write_text(meta_file, json.dumps(meta, indent=1))
+        wrote_meta = True
+    try:
+        return _run_rounds(planner, experiment, out, n, seed, workers, backend, objects_root,
+                           tsdf_backend, progress, worker_rounds)
+    except BaseException:
+        # A run that fails before its first round leaves no run.json behind (a rerun into
+        # the folder would keep its stale settings).
+        if wrote_meta and not any((out / "rounds").glob("round_*.json")):
+            meta_file.unlink(missing_ok=True)
+        raise
+
+
+def _run_rounds(planner, experiment: ExperimentConfig, out: Path, n: int, seed: int,
+                workers: int, backend: str, objects_root, tsdf_backend: str, progress: bool,
+                worker_rounds: int) -> list[RoundLog]:
     todo = [i for i in range(n) if not round_path(out, i).is_file()]
     if len(todo) < n:
         logger.info("%s: resuming, %d of %d rounds already done", out, n - len(todo), n)
