@@ -3,7 +3,7 @@ the 50 ms host watchdog (``Ur5RtdeDriver.watchdog_timeout``).
 
     .venv/bin/python benchmarks/bench_tick_gaps.py [--views 6] [--realtime-priority 80] [--repeat 1]
 
-The round is the hardware-in-the-loop dry run (``hardware/hil_dry_run.py``): the hardware
+The round is the hardware-in-the-loop dry run (``hil_dry_run.py``): the hardware
 scenario's whole diagram, the real drivers, the stand-in devices, the released VGN
 checkpoint, a 2-object pile, a wrist scan and one grasp attempt, ``target_realtime_rate`` 1.
 Once with perception synchronous (``TsdfFusion`` and ``GraspInference`` inside the events),
@@ -32,7 +32,7 @@ from _results import write_table
 
 from miscgrasp_drake import DIAGRAMS_DIR
 from miscgrasp_drake.closed_loop import resolve_checkpoint
-from miscgrasp_drake.hardware.hil_dry_run import HilDryRun
+from miscgrasp_drake.hil_dry_run import HilDryRun
 from miscgrasp_drake.learning.checkpoint import load_network
 from miscgrasp_drake.objects.registry import load_object_set
 from miscgrasp_drake.realtime import policy_name

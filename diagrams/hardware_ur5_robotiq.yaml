@@ -74,7 +74,7 @@ workspace:
   size: 0.4
   resolution: 40
 # The drivers pace the loop (servoJ's waitPeriod on the robot); a dry run against stand-ins
-# (hardware/hil_dry_run.py) sets target_realtime_rate 1 instead.
+# (miscgrasp_drake/hil_dry_run.py) sets target_realtime_rate 1 instead.
 simulator_config:
   target_realtime_rate: 0.0
   publish_every_time_step: false

@@ -24,10 +24,10 @@ from pydrake.systems.framework import DiagramBuilder
 from miscgrasp_drake import MODELS_DIR
 from miscgrasp_drake import station_ports as ports
 from miscgrasp_drake.atomic import atomic_write_text
+from miscgrasp_drake.driver_configs import Ur5RtdeDriver
 from miscgrasp_drake.errors import check_device
 from miscgrasp_drake.geometry import Workspace
 from miscgrasp_drake.grasp_protocol import StopReason, is_physics_failure
-from miscgrasp_drake.hardware.config import Ur5RtdeDriver
 from miscgrasp_drake.robot_plant import driver_instance_names, make_parser, make_robot_plant
 from miscgrasp_drake.scenario import Scenario, ScenarioError
 from miscgrasp_drake.sim.scene import SceneDescription
@@ -100,7 +100,7 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
         planner: a ``planning.Planner`` (observation → ranked world-frame grasps, e.g.
             ``planning.TopDownPlanner``) used instead of a network.
         hardware_clients: for a hardware scenario, device clients by name (stand-ins:
-            ``hardware/hil_dry_run.py``); the scene is then only what they show.
+            ``hil_dry_run.py``); the scene is then only what they show.
 
     ``grasping.wrist_scan`` observes by a wrist-camera scan (``systems/wrist_scan.py``;
     unreachable views fail here), else the fixed ``grasping.cameras``;

@@ -1,5 +1,10 @@
 """Typed configuration of the hardware drivers (UR5 over ur_rtde, Robotiq 2F-85, RealSense D435).
 
+They live beside the scenario (``scenario.py`` holds them in its ``Driver`` union) rather than
+in ``hardware/``, so that the scenario, the stations and the closed loop read them without
+importing the hardware layer, and the drivers in ``hardware/`` import them downward
+(``hardware/config.py`` re-exports them for old imports).
+
 Plain dataclasses with defaults, loadable with ``pydrake.common.yaml.yaml_load_typed`` and
 selectable by tag in a scenario's ``model_drivers`` / ``cameras`` maps (``!Ur5RtdeDriver``,
 ``!RobotiqModbusDriver``, ``!RealSenseDriver``). Defaults are the conservative choice: slow

@@ -1,6 +1,10 @@
 """Hardware-in-the-loop dry run: the whole closed-loop diagram of a *hardware* scenario,
 against stand-ins at the device boundary only.
 
+An application module above ``station`` and ``closed_loop`` (it builds both, and a
+simulated station for its stand-in camera): the hardware layer (``hardware/``) holds the
+drivers and the stand-ins for the devices and imports nothing of the simulation.
+
 ::
 
     with HilDryRun(load_scenario("diagrams/hardware_ur5_robotiq.yaml"), scene, assets) as hil:
@@ -38,13 +42,19 @@ from pydrake.geometry import RenderEngineVtkParams
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.sensors import CameraConfig
 
-from miscgrasp_drake.hardware.config import RealSenseDriver, RobotiqModbusDriver, Ur5RtdeDriver
+from miscgrasp_drake.closed_loop import build_declutter_diagram, workspace_in_world
+from miscgrasp_drake.driver_configs import RealSenseDriver, RobotiqModbusDriver, Ur5RtdeDriver
+from miscgrasp_drake.grasp_protocol import StopReason
 from miscgrasp_drake.hardware.dry_run import dry_run_ur
 from miscgrasp_drake.hardware.realsense_driver import Intrinsics, RealSenseTimeoutError, RgbdFrame
 from miscgrasp_drake.hardware.robotiq_emulator import RobotiqEmulator
 from miscgrasp_drake.hardware.robotiq_modbus import RobotiqError, RobotiqModbusClient
 from miscgrasp_drake.hardware.ur_rtde_driver import UrRtdeFaultError
 from miscgrasp_drake.realtime import policy_name, realtime_scheduling
+from miscgrasp_drake.scenario import SimGripperDriver, SimUr5Driver
+from miscgrasp_drake.sim.world import add_scene_objects
+from miscgrasp_drake.station import make_station
+from miscgrasp_drake.systems.grasp_executive import Mode
 
 logger = logging.getLogger(__name__)
 
@@ -94,11 +104,6 @@ class RenderedWristCamera:
 
     def __init__(self, scenario, scene, assets, measured, *, fx: float = 386.0,
                  render_color: bool = False):
-        from miscgrasp_drake.closed_loop import workspace_in_world
-        from miscgrasp_drake.scenario import SimGripperDriver, SimUr5Driver
-        from miscgrasp_drake.sim.world import add_scene_objects
-        from miscgrasp_drake.station import make_station
-
         arm, gripper, camera = _device_names(scenario)
         driver: RealSenseDriver = scenario.model_drivers[camera]
         w, h = driver.width, driver.height
@@ -221,8 +226,6 @@ class HilDryRun:
 
     def __init__(self, scenario, scene, assets, *, net=None, planner=None,
                  object_opening: float | None = 0.04, q0=None, render_color: bool = False):
-        from miscgrasp_drake.closed_loop import build_declutter_diagram
-
         self.scenario = copy.deepcopy(scenario)
         arm, gripper, camera = _device_names(self.scenario)
         self._names = arm, gripper, camera
@@ -280,8 +283,6 @@ class HilDryRun:
         Args:
             on_step: called as ``on_step(self, t)`` between steps (tests inject faults).
         """
-        from miscgrasp_drake.systems.grasp_executive import StopReason
-
         executive = self.handles.executive
         context = self.simulator.get_mutable_context()
         exec_context = executive.GetMyContextFromRoot(context)
@@ -312,8 +313,6 @@ class HilDryRun:
 
     def _advance(self, max_sim_time: float, on_step, step: float) -> tuple[str | None, str]:
         """The simulator loop of ``run``: (device fault reason or None, its message)."""
-        from miscgrasp_drake.systems.grasp_executive import Mode
-
         executive = self.handles.executive
         exec_context = executive.GetMyContextFromRoot(self.simulator.get_context())
         reason, fault = None, ""

@@ -28,9 +28,9 @@ from pydrake.systems.analysis import SimulatorConfig
 from pydrake.systems.sensors import CameraConfig
 from pydrake.visualization import VisualizationConfig
 
+from miscgrasp_drake.driver_configs import RealSenseDriver, RobotiqModbusDriver, Ur5RtdeDriver
 from miscgrasp_drake.errors import InputValueError, UserError, check_grid, check_range
 from miscgrasp_drake.grasp_protocol import GraspProtocol
-from miscgrasp_drake.hardware.config import RealSenseDriver, RobotiqModbusDriver, Ur5RtdeDriver
 from miscgrasp_drake.learning.detection import DetectionOptions
 from miscgrasp_drake.realtime import check_priority
 

@@ -37,7 +37,7 @@ from pydrake.systems.sensors import CameraConfig, RgbdSensor
 from pydrake.visualization import ApplyVisualizationConfig
 
 from miscgrasp_drake import station_ports as ports
-from miscgrasp_drake.hardware.config import HARDWARE_DRIVERS
+from miscgrasp_drake.driver_configs import HARDWARE_DRIVERS
 from miscgrasp_drake.robot_plant import (
     GRIPPER_JOINTS,
     add_gripper_coupler,

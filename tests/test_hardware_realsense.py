@@ -9,7 +9,7 @@ from pydrake.geometry import RenderLabel
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.sensors import CameraInfo, ImageDepth32F, ImageLabel16I, ImageRgba8U
 
-from miscgrasp_drake.hardware.config import PoseConfig, RealSenseDriver
+from miscgrasp_drake.driver_configs import PoseConfig, RealSenseDriver
 from miscgrasp_drake.hardware.realsense_driver import (
     Intrinsics,
     RealSenseCamera,

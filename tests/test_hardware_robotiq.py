@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from miscgrasp_drake.hardware.config import RobotiqModbusDriver
+from miscgrasp_drake.driver_configs import RobotiqModbusDriver
 from miscgrasp_drake.hardware.robotiq_emulator import RobotiqEmulator
 from miscgrasp_drake.hardware.robotiq_modbus import (
     MAX_OPENING,

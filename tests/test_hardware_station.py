@@ -9,7 +9,7 @@ from pydrake.systems.analysis import Simulator
 from test_hardware_realsense import FakeFrameSource, H, W
 from test_hardware_ur import Q_HOME, make_fake_ur
 
-from miscgrasp_drake.hardware.config import (
+from miscgrasp_drake.driver_configs import (
     PoseConfig,
     RealSenseDriver,
     RobotiqModbusDriver,

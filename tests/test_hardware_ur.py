@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from miscgrasp_drake.hardware.config import Ur5RtdeDriver
+from miscgrasp_drake.driver_configs import Ur5RtdeDriver
 from miscgrasp_drake.hardware.safety import (
     ChangeMonitor,
     Fault,

@@ -8,7 +8,7 @@ import pytest
 from test_closed_loop import TOP_DOWN
 
 from miscgrasp_drake import DIAGRAMS_DIR
-from miscgrasp_drake.hardware.hil_dry_run import CAMERA_LOST, GRIPPER_FAULT, HilDryRun
+from miscgrasp_drake.hil_dry_run import CAMERA_LOST, GRIPPER_FAULT, HilDryRun
 from miscgrasp_drake.objects.registry import load_object_set
 from miscgrasp_drake.scenario import load_scenario
 from miscgrasp_drake.sim.scene_builders import SceneConfig, build_scene

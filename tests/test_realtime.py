@@ -11,7 +11,7 @@ import threading
 import pytest
 
 from miscgrasp_drake import DIAGRAMS_DIR
-from miscgrasp_drake.hardware.config import Ur5RtdeDriver
+from miscgrasp_drake.driver_configs import Ur5RtdeDriver
 from miscgrasp_drake.realtime import is_realtime, policy_name, realtime_scheduling
 from miscgrasp_drake.scenario import ScenarioError, load_scenario
 from miscgrasp_drake.systems.async_worker import AsyncWorker

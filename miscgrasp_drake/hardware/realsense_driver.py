@@ -20,8 +20,8 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import Context, LeafSystem
 from pydrake.systems.sensors import CameraInfo, ImageDepth32F, ImageLabel16I, ImageRgba8U
 
+from miscgrasp_drake.driver_configs import RealSenseDriver
 from miscgrasp_drake.errors import MissingDependencyError
-from miscgrasp_drake.hardware.config import RealSenseDriver
 
 _log = logging.getLogger(__name__)
 

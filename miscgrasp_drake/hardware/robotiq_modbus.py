@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import Context, LeafSystem
 
-from miscgrasp_drake.hardware.config import RobotiqModbusDriver
+from miscgrasp_drake.driver_configs import RobotiqModbusDriver
 from miscgrasp_drake.hardware.safety import Fault, GatedDriver, SafetyError, SafetyGate
 
 _log = logging.getLogger(__name__)

@@ -24,7 +24,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, LeafSystem, PortDataType
 from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I, ImageRgba8U
 
-from miscgrasp_drake.hardware.config import (
+from miscgrasp_drake.driver_configs import (
     HARDWARE_DRIVERS,
     RealSenseDriver,
     RobotiqModbusDriver,

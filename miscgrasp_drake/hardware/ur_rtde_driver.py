@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 from pydrake.systems.framework import Context, LeafSystem
 
+from miscgrasp_drake.driver_configs import Ur5RtdeDriver
 from miscgrasp_drake.errors import MissingDependencyError
-from miscgrasp_drake.hardware.config import Ur5RtdeDriver
 from miscgrasp_drake.hardware.safety import (
     ChangeMonitor,
     Fault,
