@@ -8,8 +8,32 @@ from __future__ import annotations
 
 import collections
 import concurrent.futures as cf
+import ctypes
 import multiprocessing as mp
+import os
+import signal
+import sys
 from collections.abc import Iterable, Iterator
+
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def die_with_parent(parent_pid: int) -> None:
+    """Ask the kernel to kill this process when its parent dies, however the parent dies
+    (``kill -9`` included): a killed benchmark or generator leaves no worker behind that
+    goes on writing rounds or scenes. Linux only (elsewhere: nothing)."""
+    if not sys.platform.startswith("linux"):
+        return
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    if os.getppid() != parent_pid:  # the parent died before the request took effect
+        os._exit(1)
+
+
+def _init_worker(parent_pid: int, initializer, initargs: tuple) -> None:
+    die_with_parent(parent_pid)
+    if initializer is not None:
+        initializer(*initargs)
 
 
 class RecyclingPool:
@@ -24,7 +48,8 @@ class RecyclingPool:
     (each scene is seeded alone). Not ``ProcessPoolExecutor(max_tasks_per_child=…)``: on
     Python 3.11 it hangs when the first worker retires (CPython gh-115634). Tasks wait here,
     not in the executor, so that a retiring set of processes can drain before the next one
-    starts (the machine never runs more than ``workers`` tasks).
+    starts (the machine never runs more than ``workers`` tasks). Workers die with the
+    process that started them (``die_with_parent``).
     """
 
     def __init__(self, fn, workers: int, worker_tasks: int, *, initializer=None,
@@ -61,7 +86,8 @@ class RecyclingPool:
                     self.executor.shutdown()
                 self.executor = cf.ProcessPoolExecutor(
                     self.workers, mp_context=mp.get_context("spawn"),
-                    initializer=self.initializer, initargs=self.initargs)
+                    initializer=_init_worker,
+                    initargs=(os.getpid(), self.initializer, self.initargs))
                 self.started = 0
             self.running.add(self.executor.submit(self.fn, *self.backlog.popleft()))
             self.started += 1

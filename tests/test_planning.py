@@ -107,3 +107,18 @@ def test_a_resumed_run_refuses_another_tsdf_backend_and_a_failed_start_leaves_no
     with pytest.raises(Exception, match="no-such-object-set"):
         run_experiment(TopDownPlanner(), broken, tmp_path / "b", progress=False)
     assert not (tmp_path / "b" / "run.json").exists()
+
+
+def test_evaluate_and_generate_data_refuse_a_folder_another_live_run_is_writing(tmp_path,
+                                                                               capsys):
+    from miscgrasp_drake.cli import main
+    from miscgrasp_drake.errors import RunLock
+
+    with RunLock(tmp_path / "pile-pile" / "top-down"):
+        code = main(["evaluate", "--experiment", "pile-pile", "--planner", "top-down",
+                     "--rounds", "1", "--out", str(tmp_path)])
+    assert code == 2 and "another live run" in capsys.readouterr().err
+    with RunLock(tmp_path / "data"):
+        code = main(["generate-data", str(tmp_path / "data"), "--scenes", "1",
+                     "--object-sets", "procedural", "--no-progress"])
+    assert code == 2 and "another live run" in capsys.readouterr().err

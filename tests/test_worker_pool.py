@@ -37,3 +37,53 @@ def test_one_worker_is_replaced_after_its_budget_and_zero_means_never():
     pids = [pid for _, pid, _ in _run(RecyclingPool(_task, 1, 2), 4)]
     assert len(set(pids)) == 2 and pids.count(pids[0]) == 2  # 4 tasks, 2 a process
     assert len({pid for _, pid, _ in _run(RecyclingPool(_task, 1, 0), 5)}) == 1
+
+
+_PARENT = """
+import sys, time
+sys.path.insert(0, {tests!r})
+from test_worker_pool import _sleep_and_report
+from miscgrasp_drake.worker_pool import RecyclingPool
+for _ in RecyclingPool(_sleep_and_report, 2, 0).map_unordered([({d!r},), ({d!r},)]):
+    pass
+"""
+
+
+def _sleep_and_report(folder: str) -> None:
+    import pathlib
+    import time
+
+    pathlib.Path(folder, str(os.getpid())).write_text("")
+    time.sleep(120)
+
+
+def test_workers_die_when_their_parent_is_killed(tmp_path):
+    """kill -9 of a run with --workers 2 leaves no worker alive (they would go on writing)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    code = _PARENT.format(tests=str(Path(__file__).parent), d=str(tmp_path))
+    parent = subprocess.Popen([sys.executable, "-c", code])
+    deadline = time.time() + 60
+    while len(list(tmp_path.iterdir())) < 2 and time.time() < deadline:
+        time.sleep(0.2)
+    workers = [int(p.name) for p in tmp_path.iterdir()]
+    assert len(workers) == 2, "the workers did not start"
+    parent.send_signal(signal.SIGKILL)
+    parent.wait()
+
+    def alive(pid):
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        with open(f"/proc/{pid}/stat") as f:  # a zombie waiting for its reaper is dead
+            return f.read().split()[2] != "Z"
+
+    deadline = time.time() + 10
+    while any(alive(p) for p in workers) and time.time() < deadline:
+        time.sleep(0.1)
+    assert not any(alive(p) for p in workers)

@@ -106,6 +106,9 @@ def run_generate(args: argparse.Namespace) -> int:
         where = "--object-sets" if args.object_sets is not None else f"--config {args.config}"
         raise InputValueError(f"{where}: {str(e).removeprefix('object_sets: ')}",
                               field=e.field) from e
-    summary = run(config, args.out)
+    from miscgrasp_drake.errors import RunLock
+
+    with RunLock(args.out, "OUT"):  # one generator per folder
+        summary = run(config, args.out)
     log.info("done: %s", summary.text())
     return 0

@@ -137,9 +137,12 @@ def _evaluate(args) -> int:
     planner, exp = _planner(args), _experiment(args)
     out = Path(args.out) / exp.name / (args.name or planner_name(planner))
     print(run_description(args, planner, exp, out), flush=True)
-    logs = run_experiment(planner, exp, out, seed=args.seed, rounds=args.rounds,
-                          workers=args.workers, backend=args.backend,
-                          objects_root=args.objects_root, tsdf_backend=args.tsdf_backend)
+    from miscgrasp_drake.errors import RunLock
+
+    with RunLock(out, "--out"):  # one writer per run folder
+        logs = run_experiment(planner, exp, out, seed=args.seed, rounds=args.rounds,
+                              workers=args.workers, backend=args.backend,
+                              objects_root=args.objects_root, tsdf_backend=args.tsdf_backend)
     m = summarize(logs)
     print(f"{exp.name} / {planner_name(planner)}: {m.rounds} rounds, {m.grasps} grasps, "
           f"SR {m.sr_interval.format()} %, DR {m.dr_interval.format()} % (95 % bootstrap "
