@@ -210,3 +210,23 @@ def test_accepts_drake_rigid_transform_and_image():
     f = make_tsdf_fuser("torch", WORKSPACE, device="cpu")
     f.integrate(img, INTRINSICS, RigidTransform(poses[0]))
     np.testing.assert_array_equal(f.grid(), ref.grid())
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_fuse_views_is_integrate_in_order_with_one_or_per_view_intrinsics(backend):
+    """``fuse_views`` (the package's one render-and-fuse) is ``integrate`` view by view."""
+    depths, poses = render_scene(sphere_scene(), n_views=3)
+    ref = make_tsdf_fuser(backend, WORKSPACE, device="cpu")
+    for depth, X in zip(depths, poses, strict=True):
+        ref.integrate(depth, INTRINSICS, X)
+    for K in (INTRINSICS, [INTRINSICS] * 3, iter([INTRINSICS] * 3)):
+        fused = fuse_views(iter(depths), K, poses, backend=backend, workspace=WORKSPACE,
+                           device="cpu")
+        assert fused.n_integrated == 3
+        np.testing.assert_array_equal(fused.grid(), ref.grid())
+    with pytest.raises(ValueError, match="2 intrinsics for 3 depth images"):
+        fuse_views(depths, [INTRINSICS] * 2, poses, backend=backend, workspace=WORKSPACE,
+                   device="cpu")
+    with pytest.raises(ValueError):
+        fuse_views(depths, INTRINSICS, poses[:2], backend=backend, workspace=WORKSPACE,
+                   device="cpu")

@@ -116,7 +116,7 @@ class PreparedScene:
 def prepare_scene(config: DataGenConfig, index: int) -> PreparedScene:
     """Everything up to the trials. Raises ``SceneError`` / ``RuntimeError`` on bad physics."""
     from miscgrasp_drake.perception.rigs import RandomRig
-    from miscgrasp_drake.perception.tsdf import make_tsdf_fuser
+    from miscgrasp_drake.perception.tsdf import fuse_views
     from miscgrasp_drake.sim.scene_builders import build_scene
     from miscgrasp_drake.sim.world import GraspWorld
 
@@ -137,12 +137,12 @@ def prepare_scene(config: DataGenConfig, index: int) -> PreparedScene:
                     r.target_height)
     poses = rig.poses(ws, rig_rng)
     depths = [world.render_depth(X, K) for X in poses]
-    fuser = make_tsdf_fuser(config.tsdf_backend, ws, truncation_voxels=config.truncation_voxels)
-    fuser_hi = make_tsdf_fuser(config.tsdf_backend, ws_hi,
-                               truncation_voxels=config.highres_truncation_voxels)
-    for d, X in zip(depths, poses, strict=True):
-        fuser.integrate(d, K, X)
-        fuser_hi.integrate(d, K, X)
+    # The training volume and the high-resolution one (surface points, pruning), fused as
+    # the rebuild fuses (datagen.compact): the two agree bit for bit.
+    fuser = fuse_views(depths, K, poses, backend=config.tsdf_backend, workspace=ws,
+                       truncation_voxels=config.truncation_voxels)
+    fuser_hi = fuse_views(depths, K, poses, backend=config.tsdf_backend, workspace=ws_hi,
+                          truncation_voxels=config.highres_truncation_voxels)
     grid = fuser.grid()
     pts, nrm = fuser_hi.point_cloud()
     m = config.surface_margin

@@ -260,15 +260,15 @@ class SimEnv:
     def fuse(self, resolution: int, truncation_voxels: float, views=None,
              intrinsics=None) -> Observation:
         """``views`` (default: the last observation's) fused at ``resolution``, no rendering."""
-        from miscgrasp_drake.perception.tsdf import make_tsdf_fuser
+        from miscgrasp_drake.perception.tsdf import fuse_views
 
         e = self.experiment
         ws = Workspace(size=e.world.workspace_size, resolution=resolution)
         trunc = e.truncation_voxels if e.truncation_voxels is not None else truncation_voxels
-        fuser = make_tsdf_fuser(self.tsdf_backend, ws, truncation_voxels=trunc)
-        K = e.intrinsics if intrinsics is None else intrinsics
-        for depth, X_WC in (self.views if views is None else views):
-            fuser.integrate(depth, K, X_WC)
+        views = self.views if views is None else views
+        fuser = fuse_views([depth for depth, _ in views], e.intrinsics if intrinsics is None
+                           else intrinsics, [X_WC for _, X_WC in views],
+                           backend=self.tsdf_backend, workspace=ws, truncation_voxels=trunc)
         points, normals = fuser.point_cloud()
         return Observation(fuser.grid(), points, normals, ws)
 

@@ -92,7 +92,7 @@ def object_difficulty(entry, index: int, config: EgadClassConfig) -> ObjectDiffi
     from miscgrasp_drake.objects.egad import shape_complexity
     from miscgrasp_drake.objects.registry import ObjectSet
     from miscgrasp_drake.perception.rigs import CameraIntrinsics, EvalRig
-    from miscgrasp_drake.perception.tsdf import make_tsdf_fuser
+    from miscgrasp_drake.perception.tsdf import fuse_views
     from miscgrasp_drake.sim.scene_builders import ScaleConfig, SceneConfig, build_scene
     from miscgrasp_drake.sim.trial import execute_grasp
     from miscgrasp_drake.sim.world import GraspWorld
@@ -106,9 +106,9 @@ def object_difficulty(entry, index: int, config: EgadClassConfig) -> ObjectDiffi
     world.set_object_poses(scene)
     ws = Workspace(size=world.config.workspace_size, resolution=config.resolution)
     K = CameraIntrinsics.d435()
-    fuser = make_tsdf_fuser("open3d", ws, truncation_voxels=4.0)
-    for X in EvalRig().poses(ws):
-        fuser.integrate(world.render_depth(X, K), K, X)
+    poses = EvalRig().poses(ws)
+    fuser = fuse_views([world.render_depth(X, K) for X in poses], K, poses, backend="open3d",
+                       workspace=ws, truncation_voxels=4.0)
     grid = fuser.grid()
     pts, nrm = fuser.point_cloud()
     keep = (nrm[:, 2] > config.normal_z_min) & (pts[:, 2] > 0.002)

@@ -474,12 +474,31 @@ def make_tsdf_fuser(backend: str = "open3d", workspace: Workspace | None = None,
     raise ValueError(f"unknown TSDF backend {backend!r}; expected 'open3d' or 'torch'")
 
 
-def fuse_views(depths, intrinsics: CameraIntrinsics, poses, *, backend: str = "open3d",
+def fuse_views(depths, intrinsics, poses, *, backend: str = "open3d",
                workspace: Workspace | None = None, truncation_voxels: float = 4.0,
                device=None) -> TsdfFuser:
-    """Convenience: a fresh fuser with every (depth, X_WC) pair integrated."""
+    """A fresh fuser (``make_tsdf_fuser``) with every (depth, X_WC) view integrated, in order.
+
+    The one render-and-fuse of the package: data generation and its rebuild, the benchmark's
+    observation, the EGAD classes and the asynchronous perception all fuse through it (the
+    generator and ``miscgrasp dataset rebuild`` agree bit for bit because they share it).
+
+    Args:
+        depths: depth images (H, W, metres), e.g. rendered (and noised) per camera.
+        intrinsics: one ``CameraIntrinsics`` for every view, or a sequence of them, one per
+            view (cameras of different models).
+        poses: camera poses X_WC (4×4), one per view.
+        backend, workspace, truncation_voxels, device: as ``make_tsdf_fuser``.
+    """
     fuser = make_tsdf_fuser(backend, workspace, truncation_voxels=truncation_voxels,
                             device=device)
-    for depth, X_WC in zip(depths, poses, strict=True):
-        fuser.integrate(depth, intrinsics, X_WC)
+    depths, poses = list(depths), list(poses)
+    if isinstance(intrinsics, CameraIntrinsics):
+        intrinsics = [intrinsics] * len(depths)
+    else:
+        intrinsics = list(intrinsics)
+        if len(intrinsics) != len(depths):
+            raise ValueError(f"{len(intrinsics)} intrinsics for {len(depths)} depth images")
+    for depth, K, X_WC in zip(depths, intrinsics, poses, strict=True):
+        fuser.integrate(depth, K, X_WC)
     return fuser

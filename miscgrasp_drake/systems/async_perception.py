@@ -23,7 +23,7 @@ from pydrake.systems.sensors import CameraInfo
 
 from miscgrasp_drake.geometry import Workspace
 from miscgrasp_drake.perception.rigs import CameraIntrinsics
-from miscgrasp_drake.perception.tsdf import make_tsdf_fuser, vgn_grid
+from miscgrasp_drake.perception.tsdf import fuse_views, vgn_grid
 from miscgrasp_drake.systems.async_worker import AsyncWorker
 from miscgrasp_drake.systems.grasp_inference import GraspDetections
 from miscgrasp_drake.systems.tsdf_fusion import (
@@ -116,10 +116,9 @@ def fuse_and_detect(frames, *, workspace: Workspace, backend: str, truncation_vo
                     ) -> PerceptionResult:
     """The job: a TSDF of ``frames``, its surface, and ``detect`` on it (pure)."""
     start = time.perf_counter()
-    fuser = make_tsdf_fuser(backend, workspace, truncation_voxels=truncation_voxels,
-                            device=device)
-    for f in frames:
-        fuser.integrate(f.depth, f.intrinsics, f.X_WC)
+    fuser = fuse_views([f.depth for f in frames], [f.intrinsics for f in frames],
+                       [f.X_WC for f in frames], backend=backend, workspace=workspace,
+                       truncation_voxels=truncation_voxels, device=device)
     tsdf = vgn_grid(fuser.state())
     points, normals = fuser.point_cloud_with_floor()
     fused = time.perf_counter()
