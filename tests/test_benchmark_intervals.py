@@ -190,3 +190,7 @@ def test_tables_print_intervals_pairs_seeds_oracle_and_anchors(tmp_path):
     assert float(row["look-ahead = execution %"]) == 100.0
     giga = (out / "benchmark_giga.md").read_text()
     assert "69.8" in giga and "87.9" in giga and "GIGA paper" in giga
+    # Why rounds end: every round of these runs ended at the failure limit but the oracle's.
+    assert "## Why rounds end" in md
+    assert "| miscgrasp | Pile-Pile | 100.0 | 0.0 |" in md  # two failures 100 %, no grasp 0 %
+    assert "| oracle | Pile-Pile | 0.0 | 100.0 |" in md

@@ -139,6 +139,12 @@ def grouped(runs_e: dict[str, list]) -> dict[str, dict[int | None, list]]:
     return out
 
 
+#: Why a round ended (``grasp_protocol.StopReason`` values) and the tables' words for it.
+END_REASONS = {"cleared": "cleared", "max_failures": "two failures",
+               "max_attempts": "attempt cap", "no_grasp": "no grasp",
+               "simulation_diverged": "diverged", "time_limit": "time limit"}
+
+
 def method_cell(by_seed: dict[int | None, list]) -> dict:
     """SR / DR intervals of one method on one experiment (over rounds, or over seeds)."""
     ms = {s: summarize(logs) for s, logs in by_seed.items()}
@@ -154,6 +160,9 @@ def method_cell(by_seed: dict[int | None, list]) -> dict:
             "plan_ms": 1000 * float(np.mean([m.planning_time_mean for m in ms.values()])),
             "round_s": float(np.mean([m.round_time_mean for m in ms.values()])),
             "no_grasp_share": float(np.mean([m.no_grasp_share for m in ms.values()])),
+            "end_shares": {reason: float(np.mean([100.0 * m.end_reasons.get(reason, 0)
+                                                  / max(1, m.rounds) for m in ms.values()]))
+                           for reason in END_REASONS},
             "metrics": first}
 
 
@@ -186,6 +195,9 @@ def multi_object_rows(runs: dict[str, dict[str, list]],
             row[f"{e} plan ms"] = cell["plan_ms"] if cell else float("nan")
             row[f"{e} s/round"] = cell["round_s"] if cell else float("nan")
             row[f"{e} no-grasp rounds %"] = cell["no_grasp_share"] if cell else float("nan")
+            for reason, word in END_REASONS.items():
+                row[f"{e} ended {word} %"] = (cell["end_shares"][reason] if cell
+                                              else float("nan"))
         rows.append(row)
     anchors = PAPER_MULTI if anchors is None else anchors
     for name, vals in anchors.items():
@@ -198,7 +210,8 @@ def multi_object_rows(runs: dict[str, dict[str, list]],
                         f"{e} rounds": 100 if e in vals and anchor_source == PAPER_SOURCE
                         else "", f"{e} seeds": "", f"{e} interval": "",
                         f"{e} first-grasp SR": nan, f"{e} plan ms": nan, f"{e} s/round": nan,
-                        f"{e} no-grasp rounds %": nan})
+                        f"{e} no-grasp rounds %": nan,
+                        **{f"{e} ended {word} %": nan for word in END_REASONS.values()}})
         rows.append(row)
     return rows
 
@@ -367,7 +380,19 @@ def _multi_markdown(title: str, rows, experiments, pairs, oracle, protocol_note:
                            "first-grasp SR", "plan ms", "s/round", "no-grasp rounds %"))
                            for e in experiments] for r in rows
                         if r["source"].startswith("ours")])
-    return "\n".join(lines + extra + [""])
+    words = [w for w in END_REASONS.values()
+             if any(r.get(f"{e} ended {w} %", 0) > 0 for r in rows for e in experiments
+                    if r["source"].startswith("ours"))]
+    ends = ["", "## Why rounds end", "",
+            "Share of rounds (%) that ended because the workspace was clear, after two failed "
+            "grasps in a row, at the attempt cap, because the planner found no grasp, or "
+            "because the simulation diverged (`grasp_protocol.StopReason`; reasons no round "
+            "met are left out):", ""]
+    ends += _md_table(["method", "experiment"] + words,
+                      [[r["method"], TITLES[e]] + [_f(r[f"{e} ended {w} %"]) for w in words]
+                       for r in rows if r["source"].startswith("ours") for e in experiments
+                       if r[f"{e} rounds"]])
+    return "\n".join(lines + extra + ends + [""])
 
 
 PROTOCOL_NOTES = {
