@@ -10,7 +10,8 @@ writes ``benchmarks/results/grasp_diagnosis.md``. The closing-direction concentr
 largest eigenvalue of the mean dyad ``y yᵀ`` of the closing axes (a closing axis and its
 opposite are the same grasp): 1 when every grasp closes along one world direction, 0.5 for
 closing directions spread evenly in the horizontal plane. A planner whose rotation head never
-learned closes along one direction whatever the object (third release's MISCGrasp: 0.97).
+learned closes along one direction whatever the object (``miscgrasp_40``: 0.96–0.98,
+``benchmarks/results/grasp_diagnosis.md``).
 """
 
 from __future__ import annotations

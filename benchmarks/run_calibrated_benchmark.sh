@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The release protocol of the ninth session, end to end, for any checkpoints: choose each
+# The release protocol, end to end, for any checkpoints: choose each
 # checkpoint's checked-detection threshold on tuning rounds of the *training* objects (seed
 # TUNE_SEED: 80 procedural singles, 30 ten-object vgn-pile-train piles) and record it in the
 # checkpoint's header (models/tools/record_checked_threshold.py); run every benchmark once at

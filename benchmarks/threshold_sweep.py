@@ -1,7 +1,7 @@
 """Success against declutter rate at every detection threshold, and the threshold each
 release chose on tuning scenes of its training objects.
 
-    .venv/bin/python benchmarks/threshold_sweep.py --bench out/s9/bench --tune out/s9/tune \
+    .venv/bin/python benchmarks/threshold_sweep.py --bench out/bench --tune out/tune \
         --methods miscgrasp-skip+checked-low,vgn-release+checked-low
 
 ``--bench`` and ``--tune`` are ``miscgrasp evaluate`` run roots (EXPERIMENT/METHOD/); the

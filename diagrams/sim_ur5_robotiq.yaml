@@ -110,15 +110,14 @@ workspace:
   size: 0.4
   resolution: 40
 grasping:
-  # MISCGrasp with the paper's skip-connection fusion (the fourth release): the learned
-  # planner that beats the heuristic and VGN on all four benchmark experiments, and in this
-  # arm's loop (compliant table, SAP; twelfth session) removed objects in 8 of 8 rounds on
-  # 3-object piles and 8 of 8 on the demo's own 5-object piles (seeds 0-7: 16 of 27;
-  # benchmarks/results/closed_loop_demo_scenes_*.md); the demo's seed-0 round removes 2 of 3.
-  # VGN is one line away: package://miscgrasp_models/checkpoints/vgn_40.safetensors. The
-  # same network trained with the InfoNCE contrast term (eleventh session) is ahead in 7 of 8
-  # paired benchmark cells, none resolved, and removed 15 of 27 on the demo piles:
-  # package://miscgrasp_models/checkpoints/miscgrasp_skip_infonce_40.safetensors
+  # The grasp network: a checkpoint file or package:// URI (models/checkpoints/MODEL_CARD.md
+  # lists them and says which to use). miscgrasp_skip_40 is the paper's skip-connection
+  # ablation at 40³; in this arm's loop it removed objects in 8 of 8 rounds on the demo's
+  # 5-object piles, seeds 0-7 (16 of 27; benchmarks/results/closed_loop_demo_scenes_*.md).
+  # Alternatives:
+  #   package://miscgrasp_models/checkpoints/miscgrasp_skip_infonce_40.safetensors (the same
+  #     network trained with an InfoNCE contrast term; 15 of 27 on those piles)
+  #   package://miscgrasp_models/checkpoints/vgn_40.safetensors (VGN)
   checkpoint: package://miscgrasp_models/checkpoints/miscgrasp_skip_40.safetensors
   device: cpu
   cameras: [scene_camera, left_camera, right_camera]
@@ -136,7 +135,7 @@ grasping:
   # to the nearest that passes the TSDF checks, the whole gripper swept from the pre-grasp
   # against the TSDF, grasps lifted clear of the table by 5 mm, the quality averaged over
   # four turns of the grid. With the wrist scan below and this checkpoint it removed objects
-  # in 8 of 8 rounds (seeds 0-7, 3-object piles, 13 of 20 objects;
+  # in 8 of 8 rounds (seeds 0-7, 3-object piles, 14 of 20 objects;
   # benchmarks/results/closed_loop_miscgrasp_skip_40_calibrated.md).
   detection:
     refine_yaw: true

@@ -123,8 +123,8 @@ class GripperSpec:
         housing behind the palm plane, at most ``spacing`` apart: an object surface that
         cuts the gripper's volume passes within ``spacing`` / 2 of a point. The five
         keypoints see one point of the 55 × 100 mm housing face and the pads' centre lines
-        only; measured on the third release's VGN, 40 % of its Pile grasps collided on the
-        approach.
+        only; with them, 40 % of ``vgn_40``'s Pile grasps collided on the approach
+        (``benchmarks/results/grasp_diagnosis_seed1.md``).
         """
         w = self.max_opening if opening is None else float(opening)
 

@@ -654,7 +654,7 @@ def _write_atomically(final: Path, write) -> None:
 def _ensure_visual_normals(visual: Path) -> None:
     """Adds vertex normals to a cached ``visual.obj`` written before they were exported.
 
-    Cache entries of the first release lack ``vn`` lines, which Drake's VTK renderer rejects;
+    Cache entries written without ``vn`` lines are rejected by Drake's VTK renderer;
     rewriting the one file (atomically) avoids recomputing the convex decomposition.
     """
     with open(visual) as f:

@@ -1,7 +1,9 @@
-# Fine-tuning configuration (fourth session): train_cpu_40.yaml with a gentler
-# one-cycle (peak 5e-4, 10 % warm-up), started from the third release's weights
-# (--init-weights) on the grown data set. The validation split is a per-scene hash draw, so
-# scenes added while a run trains never leak from validation into training.
+# Fine-tuning configuration: train_cpu_40.yaml with a gentler one-cycle (peak 5e-4, 10 %
+# warm-up), for a run started from a checkpoint's weights (--init-weights), e.g. vgn_40 or
+# miscgrasp_40 on more scenes (not shipped: such fine-tunes did not beat the checkpoint they
+# started from, benchmarks/results/heldout_validation.md). The validation split is a
+# per-scene hash draw, so scenes added while a run trains never leak from validation into
+# training.
 scenes_per_batch: 4
 # Every label of a scene in the one forward pass (antipodal scenes hold ~80), heads only at
 # the labelled voxels: 15x (VGN) / 8x (MISCGrasp) the label visits per second of the paper's

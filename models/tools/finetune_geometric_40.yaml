@@ -1,4 +1,4 @@
-# An experiment, not part of the release (MODEL_CARD.md, "Tried"): fine-tuning a checkpoint
+# An experiment, not used by any shipped checkpoint: fine-tuning a checkpoint
 # trained with train_cpu_40.yaml on the same batches plus geometric hard negatives (not in
 # the paper):
 #   miscgrasp train --model miscgrasp --data data/train_pile,data/train_packed \

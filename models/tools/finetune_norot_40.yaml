@@ -1,8 +1,9 @@
 # Ablation of finetune_cpu_40.yaml without the k·90° turns (measured worse: VGN fine-tuned
-# with it lost 4-9 SR points on Pile/Packed; benchmarks/results/). train_cpu_40.yaml with a gentler
-# one-cycle (peak 5e-4, 10 % warm-up), started from the third release's weights
-# (--init-weights) on the grown data set. The validation split is a per-scene hash draw, so
-# scenes added while a run trains never leak from validation into training.
+# with it lost 4-9 SR points on Pile/Packed; benchmarks/results/benchmark_multi_object.md,
+# vgn-ft-noturns). train_cpu_40.yaml with a gentler one-cycle (peak 5e-4, 10 % warm-up), for
+# a run started from a checkpoint's weights (--init-weights). The validation split is a
+# per-scene hash draw, so scenes added while a run trains never leak from validation into
+# training.
 scenes_per_batch: 4
 # Every label of a scene in the one forward pass (antipodal scenes hold ~80), heads only at
 # the labelled voxels: 15x (VGN) / 8x (MISCGrasp) the label visits per second of the paper's
@@ -24,9 +25,9 @@ checkpoint_every: 250
 keep_checkpoints: 2
 log_every: 25
 augment: true
-# No k·90° turns: the third release's MISCGrasp closed along world x in 97 % of its
-# benchmark grasps (rotation head at the constant-predictor loss, 0.12) and half of its
-# grasps slipped; without the turns the head learns the canonical frame directly.
+# No k·90° turns: miscgrasp_40 closes along one world axis in 96-98 % of its benchmark
+# grasps (rotation head at the constant-predictor loss, 0.12; half of its grasps slip);
+# without the turns the head learns the canonical frame directly.
 augment_rotation: false
 seed: 0
 device: cpu

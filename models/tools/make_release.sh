@@ -5,8 +5,8 @@
 #   models/tools/make_release.sh data     # pile and packed scenes (antipodal proposals), one process each
 #   models/tools/make_release.sh train    # MISCGrasp and VGN side by side, 1 thread each: same data, same wall time
 #   models/tools/make_release.sh release  # float16 safetensors + calibrated threshold into models/checkpoints/
-#   models/tools/make_release.sh skip     # miscgrasp_skip_40 (eighth session): 500 + 3,000 steps at 4e-4, ~75 min a core
-#   models/tools/make_release.sh skip-infonce  # miscgrasp_skip_infonce_40 (eleventh session): the same recipe, InfoNCE contrast
+#   models/tools/make_release.sh skip     # miscgrasp_skip_40: 500 + 3,000 steps at 4e-4, ~75 min a core
+#   models/tools/make_release.sh skip-infonce  # miscgrasp_skip_infonce_40: the same recipe, InfoNCE contrast
 #   models/tools/make_release.sh vgn-3500 # VGN on the same data, seed and 3,500 steps (train_cpu_40.yaml), ~25 min a core
 #
 # Environment: SCENES (scene indices per type, 2500), MISC_STEPS / VGN_STEPS (steps that fit
@@ -75,14 +75,14 @@ case "${1:-}" in
         "models/checkpoints/${m}_40.safetensors"
     done ;;
   skip|skip-infonce)
-    # The eighth session's miscgrasp_skip_40: the paper's skip-connection fusion, no contrast,
-    # the paper's 4e-4 peak (models/tools/train_paper_lr_40.yaml). As it was run: step 500 of
-    # a 750-step schedule (--stop-at 500; the eighth session ran all 750 and used step 500),
-    # then a fresh 3,000-step one-cycle schedule from those weights; threshold calibrated on
-    # held-out scenes of another generator seed (data/heldout_*, datasets/README.md).
-    # skip-infonce: the same with the InfoNCE contrast term (eleventh session).
-    # Data: the eighth session's 702 pile + 538 packed scenes (skip), the eleventh's 909 + 654
-    # (skip-infonce, vgn-3500), not everything on disk: a seed run is the same configuration.
+    # miscgrasp_skip_40: the paper's skip-connection ablation, no contrast, the paper's 4e-4
+    # peak (models/tools/train_paper_lr_40.yaml). Step 500 of a 750-step schedule
+    # (--stop-at 500), then a fresh 3,000-step one-cycle schedule from those weights;
+    # threshold calibrated on held-out scenes of another generator seed (data/heldout_*,
+    # datasets/README.md). skip-infonce: the same with the InfoNCE contrast term.
+    # Data: the first 702 pile + 538 packed scenes (skip), 909 + 654 (skip-infonce, vgn-3500;
+    # the view folder is named s11), not everything on disk: a seed run is the same
+    # configuration.
     case $1 in
       skip) model=miscgrasp-skip; name=release_skip; dst=miscgrasp_skip_40
             release_data skip 702 538 ;;

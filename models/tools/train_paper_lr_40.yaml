@@ -1,9 +1,8 @@
-# The release's training configuration (models/checkpoints/train_cpu_40.yaml) at the paper's
-# peak learning rate, 4e-4 (seventh session: MISCGrasp had not left the constant predictor
-# after 800 steps at 1e-3).
-# Training configuration of the released CPU checkpoints (MISCGrasp and VGN: same data, same
-# seed, same wall-clock budget). Flags on the command line (--model, --data, --out, --steps)
-# complete it; models/tools/make_release.sh gives the exact commands.
+# models/checkpoints/train_cpu_40.yaml at the paper's peak learning rate, 4e-4: the
+# configuration of miscgrasp_skip_40 and miscgrasp_skip_infonce_40 (at 1e-3 MISCGrasp's
+# quality head died on 1,237 scenes: models/checkpoints/cards/miscgrasp_40.md). Flags on the
+# command line (--model, --data, --out, --steps) complete it; models/tools/make_release.sh
+# gives the exact commands.
 scenes_per_batch: 4
 # Every label of a scene in the one forward pass (antipodal scenes hold ~80), heads only at
 # the labelled voxels: 15x (VGN) / 8x (MISCGrasp) the label visits per second of the paper's
@@ -11,8 +10,7 @@ scenes_per_batch: 4
 labels_per_scene: 128
 channels_last: false  # the release scripts turn it on for VGN only (it slows MISCGrasp)
 contrast_other_scenes: true
-# The paper's 4e-4 peak is for ~265k steps; a run of a few thousand learns quality faster
-# at 1e-3 (VGN pilot on 140 scenes: quality loss 0.64 at step 350 vs 0.80 at 4e-4).
+# One-cycle from lr_initial to lr_max (the paper's peak), warm-up pct_start of the steps.
 lr_initial: 4.0e-5
 lr_max: 4.0e-4
 grad_clip: 1.0

@@ -1,0 +1,148 @@
+"""The documentation describes the software as it is: no development diary in tracked files,
+a README short enough to be a manual, and commands and paths in it that exist."""
+
+from __future__ import annotations
+
+import glob
+import re
+import subprocess
+from pathlib import Path
+
+import pytest
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+README = REPO_ROOT / "README.md"
+README_MAX_LINES = 250
+TEXT_SUFFIXES = (".md", ".py", ".yaml", ".yml", ".sh", ".ipynb", ".toml")
+# History belongs in the changelog; this file spells the patterns out.
+NARRATION_ALLOWED = {"CHANGELOG.md", "tests/test_docs.py"}
+
+_ORDINAL = (r"first|second|third|fourth|fifth|sixth|seventh|eighth|ninth|tenth|eleventh|"
+            r"twelfth|thirteenth|fourteenth|fifteenth|sixteenth|seventeenth|eighteenth|"
+            r"nineteenth|twentieth|\d+(?:st|nd|rd|th)")
+#: Development narration: numbered work periods and releases, "this session", "was:" notes.
+NARRATION = [
+    re.compile(rf"\b(?:{_ORDINAL})[\s-]+(?:session|release|work period)s?\b", re.I),
+    re.compile(r"\bsession\s+\d+", re.I),
+    # release6 in prose; benchmarks/results/release6/ is a folder name and may stay as a path.
+    re.compile(r"(?<![/\w])release\d+\b(?!/)", re.I),
+    re.compile(r"\b(?:this|that|last|previous|next|earlier|later|the)\s+(?:session|work period)\b",
+               re.I),
+    re.compile(r"\b(?:previous|last|earlier)\s+release\b", re.I),
+    re.compile(r"\bwas:", re.I),
+    re.compile(r"\buntil we fixed\b", re.I),
+]
+
+#: Lines in files whose owners rewrite them separately: (path, text on the line). An entry
+#: whose line is gone is ignored; remove it then.
+PENDING = {
+    ("miscgrasp_drake/learning/calibration.py", "first releases peaked"),
+    ("miscgrasp_drake/learning/grasp_checks.py", "the third release's MISCGrasp"),
+    ("miscgrasp_drake/learning/grasp_checks.py", "Measured on the third release's VGN"),
+    ("tests/test_learning_train.py", "The first release stored no"),
+}
+
+
+def _tracked_text_files() -> list[str]:
+    try:
+        out = subprocess.run(["git", "ls-files"], cwd=REPO_ROOT, capture_output=True,
+                             text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        pytest.skip("not a git checkout")
+    return [f for f in out.splitlines() if f.endswith(TEXT_SUFFIXES)
+            and f not in NARRATION_ALLOWED and (REPO_ROOT / f).is_file()]
+
+
+def _narration(line: str) -> str | None:
+    for pattern in NARRATION:
+        m = pattern.search(line)
+        if m:
+            return m.group(0)
+    return None
+
+
+def test_narration_patterns():
+    for text in ("the eleventh session's table", "fourth release", "Until the 13th session",
+                 "model card, \"Seventh session\"", "measured in session 12",
+                 "the release6 tables", "(was: 7 of 27)", "did not fit this session"):
+        assert _narration(text), text
+    for text in ("benchmarks/results/release6/ holds the tables", "`release6/`",
+                 "@pytest.fixture(scope=\"session\")", "pytest_collection_modifyitems(session,",
+                 "a Meshcat session", "it was measured", "released checkpoints"):
+        assert _narration(text) is None, text
+
+
+def test_no_development_narration():
+    found = []
+    for name in _tracked_text_files():
+        try:
+            text = (REPO_ROOT / name).read_text(encoding="utf-8")
+        except UnicodeDecodeError:
+            continue
+        for number, line in enumerate(text.splitlines(), 1):
+            hit = _narration(line)
+            if hit and not any(p == name and s in line for p, s in PENDING):
+                found.append(f"{name}:{number}: {hit!r} in {line.strip()[:100]}")
+    assert not found, ("describe the software as it is (history goes to CHANGELOG.md):\n"
+                       + "\n".join(found))
+
+
+def test_readme_is_a_short_manual():
+    lines = README.read_text(encoding="utf-8").splitlines()
+    assert len(lines) <= README_MAX_LINES, f"README.md has {len(lines)} lines"
+
+
+def _code_spans(markdown: str) -> list[str]:
+    """Fenced blocks and inline code of a Markdown text."""
+    fenced = re.findall(r"^```[^\n]*\n(.*?)^```", markdown, flags=re.M | re.S)
+    rest = re.sub(r"^```[^\n]*\n.*?^```", "", markdown, flags=re.M | re.S)
+    return fenced + re.findall(r"`([^`\n]+)`", rest)
+
+
+def _subcommands(parser) -> dict:
+    import argparse
+
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return action.choices
+    return {}
+
+
+def test_readme_commands_are_registered():
+    from miscgrasp_drake.cli import build_parser
+
+    top = _subcommands(build_parser())
+    shown = []
+    for span in _code_spans(README.read_text(encoding="utf-8")):
+        for m in re.finditer(r"(?:^|[\s/(])miscgrasp[ \t]+([a-z][\w-]*)(?:[ \t]+([a-z][\w-]*))?",
+                             span, flags=re.M):
+            shown.append((m.group(1), m.group(2)))
+    assert shown, "README.md shows no miscgrasp command"
+    for command, word in shown:
+        assert command in top, f"README.md shows `miscgrasp {command}`, not a subcommand"
+        nested = _subcommands(top[command])
+        if nested:
+            assert word in nested, f"README.md shows `miscgrasp {command} {word}`"
+
+
+_TOP_LEVEL = ("miscgrasp_drake", "models", "diagrams", "datasets", "notebooks", "tests",
+              "benchmarks")
+
+
+@pytest.mark.parametrize("doc", ["README.md", "models/checkpoints/MODEL_CARD.md",
+                                 *sorted(str(p.relative_to(REPO_ROOT)) for p in
+                                         (REPO_ROOT / "models/checkpoints/cards").glob("*.md"))])
+def test_doc_paths_exist(doc):
+    """Repository paths in code spans and relative links of a document exist."""
+    path = REPO_ROOT / doc
+    text = path.read_text(encoding="utf-8")
+    missing = []
+    for span in _code_spans(text):
+        for token in re.findall(r"[\w./*-]+", span):
+            if token.split("/")[0] in _TOP_LEVEL and "/" in token:
+                if not glob.glob(str(REPO_ROOT / token.rstrip(".,;:"))):
+                    missing.append(token)
+    for link in re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", text):
+        if "://" not in link and not (path.parent / link).exists():
+            missing.append(link)
+    assert not missing, f"{doc} names paths that do not exist: {missing}"
