@@ -149,7 +149,7 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
             scene, assets, X_WT), hardware_clients=hardware_clients))
     inference = GraspInference(
         net, workspace=ws, threshold=threshold, device=g.device, planner=planner,
-        detection=g.detection, truncation_voxels=g.truncation_voxels)
+        detection=g.detection, truncation_voxels=g.truncation_voxels, protocol=g.protocol)
     inference.set_name("grasp_inference")
     perception = None
     if g.asynchronous.enabled:

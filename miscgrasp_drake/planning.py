@@ -24,6 +24,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from miscgrasp_drake.geometry import Grasp, GripperSpec, Workspace
+from miscgrasp_drake.grasp_protocol import GraspProtocol
 from miscgrasp_drake.learning.detection import DetectionOptions
 
 logger = logging.getLogger(__name__)
@@ -189,6 +190,10 @@ class NetworkPlanner:
             the paper's by default; ``DetectionOptions.checked()`` the project's checks).
         threads: PyTorch threads for the network (``inference.INFERENCE_THREADS``: rounds
             do not depend on what the process set before; None: the process's setting).
+        protocol: the grasp protocol the arm runs the grasps with: detection's collision
+            checks start at its pre-grasp (``pregrasp_distance``; the body check sweeps the
+            gripper from there). ``GraspInference`` passes the scenario's
+            ``grasping.protocol``; the default is the protocol's defaults.
     """
 
     checkpoint: str | None
@@ -198,6 +203,7 @@ class NetworkPlanner:
     name: str | None = None
     detection: DetectionOptions = dc.field(default_factory=DetectionOptions)
     threads: int | None = 1
+    protocol: GraspProtocol = dc.field(default_factory=GraspProtocol)
     _net: object = dc.field(default=None, repr=False, compare=False)
 
     @classmethod
@@ -241,6 +247,11 @@ class NetworkPlanner:
         return int(self.net_config.resolution)
 
     @property
+    def gripper(self) -> GripperSpec:
+        """The gripper detection checks: its pre-grasp is ``protocol``'s."""
+        return GripperSpec().with_pregrasp_of(self.protocol)
+
+    @property
     def config(self) -> NetworkPlannerRecord:
         """What decides this planner's grasps, for a benchmark run's ``run.json`` (a resumed
         run with other options is refused)."""
@@ -282,7 +293,7 @@ class NetworkPlanner:
         grasps = detect_gripper_grasps(q, rot, width, obs.tsdf, obs.workspace,
                                        threshold=self.threshold,
                                        truncation_voxels=self.truncation_voxels,
-                                       options=self.detection)
+                                       gripper=self.gripper, options=self.detection)
         return grasps, q
 
 

@@ -205,3 +205,50 @@ def test_an_untouched_pile_stays_where_it_settled_in_the_station():
                                 SceneConfig(scene_type="pile", fixed_count=5), seed=0)
     drift = rest_drift(load_scenario(SCENARIO), scene, assets, start=1.0, end=8.0)
     assert len(drift) == 3 and drift.max() < 0.004, drift
+
+
+@pytest.mark.parametrize("pregrasp", [None, 0.1])
+def test_detection_sweeps_the_body_from_the_scenarios_pregrasp(pregrasp, monkeypatch):
+    """One pre-grasp: ``grasping.protocol.pregrasp_distance`` moves the arm's pre-grasp and
+    the start of detection's swept-body check (not a copy in ``GripperSpec``)."""
+    import miscgrasp_drake.geometry.keypoints as keypoints
+    import miscgrasp_drake.learning.inference as inference
+    from miscgrasp_drake.grasp_protocol import GraspProtocol
+    from miscgrasp_drake.learning.networks import build_network
+
+    text = "grasping: {wrist_scan: null, quality_threshold: 0.0, detection: {body_check: true}"
+    text += "}" if pregrasp is None else f", protocol: {{pregrasp_distance: {pregrasp}}}}}"
+    s = load_scenario(SCENARIO, scenario_text=text)
+    expected = GraspProtocol().pregrasp_distance if pregrasp is None else pregrasp
+    assert s.grasping.protocol.pregrasp_distance == expected
+    scene, assets = build_scene(load_object_set("procedural"),
+                                SceneConfig(scene_type="single"), seed=0)
+    h = build_declutter_diagram(s, scene, assets, net=build_network("vgn", resolution=40))
+    swept = []
+    real = keypoints.swept_points_W
+
+    def spy(R, p, pts_G, back):
+        swept.append(float(np.max(back)))
+        return real(R, p, pts_G, back)
+
+    monkeypatch.setattr(keypoints, "swept_points_W", spy)
+    ws = h.workspace
+    c = (np.arange(ws.resolution) + 0.5) * ws.voxel_size
+    x, y, z = np.meshgrid(c, c, c, indexing="ij")
+    d = np.sqrt((x - 0.2) ** 2 + (y - 0.2) ** 2 + (z - 0.03) ** 2) - 0.03  # a ball
+    tsdf = np.clip(0.5 + 0.5 * d / (4 * ws.voxel_size), 0.0, 1.0).astype(np.float32)
+    tsdf[d > 4 * ws.voxel_size] = 0.0
+
+    def volumes(net, grid, **kwargs):  # an untrained network's widths are all too small
+        n = grid.shape[0]
+        rotation = np.zeros((n, n, n, 4), np.float32)
+        rotation[..., 0] = 1.0  # top-down: R_x(π)
+        return (np.where(np.abs(d) < ws.voxel_size, 0.95, 0.0).astype(np.float32), rotation,
+                np.full((n, n, n), 0.05, np.float32))
+
+    monkeypatch.setattr(inference, "predict_volumes", volumes)
+    h.inference.detect(tsdf)
+    # Every check that sweeps from a pre-grasp starts at the protocol's (the table check
+    # reads the fingers at the grasp alone: 0).
+    assert set(swept) - {0.0} == {expected}, "detection checked no grasp" if not swept else ""
+    assert h.inference.detector.planner.gripper.pregrasp_distance == expected

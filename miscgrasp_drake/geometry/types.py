@@ -16,7 +16,7 @@ Frames and conventions (used everywhere in the project):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -87,8 +87,12 @@ class GripperSpec:
         finger_depth: length of the pads along the approach axis, palm plane to tip (m).
         finger_width: pad extent along the grasp x axis (m).
         finger_thickness: finger extent along the closing axis, behind the pad (m).
-        pregrasp_distance: the pre-grasp stands this far back along the approach (m): the
-            grasp protocol's (``grasp_protocol.GraspProtocol``), which pruning checks.
+        pregrasp_distance: the pre-grasp stands this far back along the approach (m), where
+            the collision checks start (pruning's second pose, detection's swept body). It
+            is the grasp protocol's (``grasp_protocol.GraspProtocol.pregrasp_distance``):
+            the default is the protocol's default, and a check of grasps that an arm runs
+            with another protocol takes it from that protocol (``with_pregrasp_of``; the
+            network planner's detection does, from the scenario's ``grasping.protocol``).
         housing_size: the housing's collision box (x, y, z) behind the palm plane (m): the
             body the five keypoints reduce to one point (``body_points_G``).
     """
@@ -99,6 +103,10 @@ class GripperSpec:
     finger_thickness: float = 0.008
     pregrasp_distance: float = GraspProtocol.pregrasp_distance
     housing_size: tuple[float, float, float] = (0.055, 0.1, 0.09)
+
+    def with_pregrasp_of(self, protocol: GraspProtocol) -> GripperSpec:
+        """This gripper with the pre-grasp of ``protocol`` (the one source of the distance)."""
+        return replace(self, pregrasp_distance=float(protocol.pregrasp_distance))
 
     def keypoints_G(self, opening: float | None = None) -> np.ndarray:
         """The paper's five-keypoint gripper model in the grasp frame, shape (5, 3).

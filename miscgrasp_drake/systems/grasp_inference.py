@@ -11,6 +11,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from miscgrasp_drake.geometry import Workspace
+from miscgrasp_drake.grasp_protocol import GraspProtocol
 from miscgrasp_drake.learning.detection import DetectionOptions
 from miscgrasp_drake.learning.inference import INFERENCE_THREADS
 from miscgrasp_drake.planning import NetworkPlanner, observation_from_tsdf
@@ -95,11 +96,16 @@ class GraspInference(LeafSystem):
         planner: a ``planning.Planner`` (observation → ranked grasps) used instead of the
             network: baselines (``planning.TopDownPlanner``), tests. A planner with a
             ``detect(obs) -> (grasps, quality)`` method also fills ``quality``.
+        protocol: the grasp protocol the executive runs (the scenario's
+            ``grasping.protocol``): the network's detection checks from its pre-grasp
+            (``planning.NetworkPlanner.protocol``); None: the protocol's defaults. Ignored
+            with ``planner``.
     """
 
     def __init__(self, net, *, workspace: Workspace, threshold: float = 0.9,
                  device: str = "cpu", planner=None, detection: DetectionOptions | None = None,
-                 truncation_voxels: float = 4.0, threads: int | None = INFERENCE_THREADS):
+                 truncation_voxels: float = 4.0, threads: int | None = INFERENCE_THREADS,
+                 protocol: GraspProtocol | None = None):
         super().__init__()
         if planner is None:
             if net.config.resolution != workspace.resolution:
@@ -107,7 +113,8 @@ class GraspInference(LeafSystem):
                                  f"resolution {workspace.resolution}")
             planner = NetworkPlanner.from_network(
                 net, threshold=threshold, device=device, truncation_voxels=truncation_voxels,
-                detection=detection or DetectionOptions(max_grasps=32), threads=threads)
+                detection=detection or DetectionOptions(max_grasps=32), threads=threads,
+                protocol=protocol or GraspProtocol())
         self._detector = Detector(planner, workspace)
         n = workspace.resolution
         self.DeclareAbstractInputPort("tsdf", AbstractValue.Make(np.zeros((n, n, n), np.float32)))
