@@ -2,6 +2,7 @@
 
 import gzip
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -199,3 +200,14 @@ def test_recycled_worker_processes_give_the_same_scenes_and_volumes(small, tmp_p
     for sid in ("pile_000000", "pile_000001"):
         a, b = (np.load(d / "scenes" / f"{sid}.npz") for d in (out, tmp_path / "full"))
         assert np.mean(np.sign(a["tsdf"] - 0.5) == np.sign(b["tsdf"] - 0.5)) >= 0.999, sid
+
+
+def test_merging_a_shipped_shard_with_itself_keeps_its_counts(tmp_path):
+    from miscgrasp_drake.datagen.compact import merge
+    from miscgrasp_drake.dataset_format import read_metadata
+
+    shipped = Path(__file__).resolve().parents[1] / "datasets" / "train_pile"
+    counts = merge([shipped, shipped], tmp_path / "merged")
+    before = read_metadata(shipped)["counts"]
+    assert counts["pruned"] == before["pruned"] > 0
+    assert counts["scenes"] == before["scenes"] and counts["grasps"] == before["grasps"]

@@ -35,12 +35,7 @@ NARRATION = [
 
 #: Lines in files whose owners rewrite them separately: (path, text on the line). An entry
 #: whose line is gone is ignored; remove it then.
-PENDING = {
-    ("miscgrasp_drake/learning/calibration.py", "first releases peaked"),
-    ("miscgrasp_drake/learning/grasp_checks.py", "the third release's MISCGrasp"),
-    ("miscgrasp_drake/learning/grasp_checks.py", "Measured on the third release's VGN"),
-    ("tests/test_learning_train.py", "The first release stored no"),
-}
+PENDING: set[tuple[str, str]] = set()
 
 
 def _tracked_text_files() -> list[str]:

@@ -272,7 +272,8 @@ def test_train_config_yaml_and_cli(data, tmp_path):
 
 
 def test_checkpoint_from_before_up_kernel_loads_with_kernel_2(tmp_path):
-    """The first release stored no ``up_kernel``; its decoder used kernel-2 up-convs."""
+    """A checkpoint header without ``up_kernel`` (an older NetConfig) decodes with kernel-2
+    up-convs."""
     torch.manual_seed(0)
     old = build_network("miscgrasp", resolution=16, up_kernel=2, bank_size=64).eval()
     path = save_checkpoint(tmp_path / "run", old, step=1)

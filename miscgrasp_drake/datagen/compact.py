@@ -123,7 +123,9 @@ def _write_compact(out: Path, meta: dict, records: list[dict], rows: list[dict],
     counts = {"scenes": len(records), "grasps": len(rows),
               "positives": sum(int(r["label"]) for r in rows),
               "power": sum(r["grasp_type"] == "power" for r in rows),
-              "pruned": sum(int(r["pruned"] or 0) for r in rows if r.get("n_trials") == 0),
+              # Rows read back from a compact set hold strings: compare numbers, not text.
+              "pruned": sum(int(r["pruned"] or 0) for r in rows
+                            if int(float(r.get("n_trials") or 0)) == 0),
               "trials": sum(int(r["n_trials"] or 0) for r in rows)}
     counts["negatives"] = counts["grasps"] - counts["positives"]
     counts["pinch"] = counts["grasps"] - counts["power"]

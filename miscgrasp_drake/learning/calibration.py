@@ -1,7 +1,7 @@
 """Choosing a checkpoint's detection threshold on held-out scenes.
 
-The paper detects at quality 0.9. A network trained at CPU scale may never reach 0.9 (the
-first releases peaked at 0.87–0.90 on validation), and then detection finds nothing: the
+The paper detects at quality 0.9. A network trained at CPU scale may never reach 0.9 (networks
+trained for a few thousand steps peak at 0.87–0.90 on validation), and then detection finds nothing: the
 threshold belongs to the checkpoint, not to the method. ``calibrate_threshold`` scores the
 labelled grasps of validation scenes and picks, on a fixed grid, the threshold with the best
 F-beta (β = 0.5 by default: precision counts twice as much as recall, as a grasp executed on

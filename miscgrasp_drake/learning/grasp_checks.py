@@ -264,7 +264,7 @@ def deepen(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Workspace,
     which it neither closes on nothing nor collides; grasps with none are dropped.
 
     A smooth quality field peaks where only the fingertips reach the object (measured on
-    the third release's MISCGrasp: its top grasps sat 4 voxels from the object, at the edge
+    a 40³ MISCGrasp checkpoint trained at CPU scale: its top grasps sat 4 voxels from the object, at the edge
     of the pads' reach); moving in until the palm would collide gives the pads more of it.
     """
     if not grasps:
@@ -288,7 +288,7 @@ def below_table(grasps: Sequence[Grasp], table_z: float, clearance: float,
     ``table_z``.
 
     The TSDF holds no inside band for the table, so the collision check cannot see it.
-    Measured on the third release's VGN (Pile-Pile, 397 grasps): 78 put a fingertip below
+    Measured on a 40³ VGN checkpoint trained at CPU scale (Pile-Pile, 397 grasps): 78 put a fingertip below
     the table, and 74 % of those ended in an approach collision (14 % success); 0–5 mm
     above it 41 % collided, 5–10 mm 15 %.
     """
@@ -318,7 +318,7 @@ def lift_above_table(grasps: Sequence[Grasp], table_z: float, clearance: float,
     need more than ``max_lift`` (m) of travel, or whose approach descends less than
     ``min_descent`` (the approach's downward component) are dropped (order kept).
 
-    Measured on the third release's VGN (Pile-Pile, threshold 0.4): after non-maximum
+    Measured on a 40³ VGN checkpoint trained at CPU scale (Pile-Pile, threshold 0.4): after non-maximum
     suppression, the table check dropped 8 of 15 grasps on average and every grasp in
     some states with six objects left; the network's position sits a few millimetres low
     over flat objects. Lifting keeps the prediction and what the checks that follow
