@@ -64,8 +64,12 @@ def _imported_units(path: Path) -> set[str]:
 
 
 def _package_files():
-    return sorted(p for p in PACKAGE.rglob("*.py") if p.name != "__init__.py" or
-                  p.parent != PACKAGE)
+    """The package's modules (not data folders an installed wheel may hold, e.g. ``models``:
+    a subpackage has an ``__init__.py``), less the package's own ``__init__``."""
+    return sorted(p for p in PACKAGE.rglob("*.py")
+                  if p.parent == PACKAGE and p.name != "__init__.py"
+                  or p.parent != PACKAGE and (PACKAGE / p.relative_to(PACKAGE).parts[0]
+                                              / "__init__.py").is_file())
 
 
 def _in(prefixes: tuple[str, ...], name: str) -> bool:
@@ -136,3 +140,16 @@ def test_no_drake_below_the_scenario(unit):
     found = {f"{path.relative_to(PACKAGE)}: {name}" for path in paths
              for name in _imported_modules(path) if _in(("pydrake",), name)}
     assert not found, sorted(found)
+
+
+def test_architecture_md_shows_these_layers():
+    """ARCHITECTURE.md's layer table (Dependency rules) is ``LAYERS``, top layer first."""
+    import re
+
+    text = (PACKAGE.parent / "ARCHITECTURE.md").read_text()
+    section = text.split("## Dependency rules", 1)[1].split("\n- ", 1)[0]
+    rows = [line.split("|")[2] for line in section.splitlines()
+            if line.startswith("|") and "`" in line]
+    shown = [{name.removesuffix(".py").removesuffix("/")
+              for name in re.findall(r"`([^`]+)`", row)} for row in rows]
+    assert shown == list(reversed(LAYERS))
