@@ -84,16 +84,17 @@ def perception_fuse(backend: str = "torch", truncation_voxels: float = 4.0,
 
     def fuse(depth_imgs, intrinsic, X_TC, workspace):
         from miscgrasp_drake.perception.rigs import CameraIntrinsics  # lazy, optional
-        from miscgrasp_drake.perception.tsdf import make_tsdf_fuser
+        from miscgrasp_drake.perception.tsdf import fuse_views
 
         K = np.asarray(intrinsic["K"], dtype=float).reshape(3, 3)
         cam = CameraIntrinsics(width=int(intrinsic["width"]), height=int(intrinsic["height"]),
                                fx=K[0, 0], fy=K[1, 1], cx=K[0, 2], cy=K[1, 2])
-        fuser = make_tsdf_fuser(backend, workspace, truncation_voxels=truncation_voxels,
-                                device=device)
-        for depth, X in zip(depth_imgs, X_TC, strict=True):
-            fuser.integrate(np.asarray(depth, dtype=np.float32), cam, X)
-        return np.asarray(fuser.grid())
+        depths = [np.asarray(d, dtype=np.float32) for d in depth_imgs]
+        if len(depths) != len(X_TC):
+            raise DatasetError(f"{len(depths)} depth images but {len(X_TC)} camera poses")
+        return np.asarray(fuse_views(depths, cam, X_TC, backend=backend, workspace=workspace,
+                                     truncation_voxels=truncation_voxels,
+                                     device=device).grid())
 
     return fuse
 

@@ -480,7 +480,8 @@ def fuse_views(depths, intrinsics, poses, *, backend: str = "open3d",
     """A fresh fuser (``make_tsdf_fuser``) with every (depth, X_WC) view integrated, in order.
 
     The one render-and-fuse of the package: data generation and its rebuild, the benchmark's
-    observation, the EGAD classes and the asynchronous perception all fuse through it (the
+    observation, the EGAD classes, the asynchronous perception and the dataset reader of VGN's
+    raw layout (``learning.dataset.perception_fuse``) all fuse through it (the
     generator and ``miscgrasp dataset rebuild`` agree bit for bit because they share it).
 
     Args:
