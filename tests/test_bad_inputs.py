@@ -9,6 +9,7 @@ matrix and its counts are in ``benchmarks/results/bad_inputs.md``.
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -79,10 +80,15 @@ def f(tmp_path_factory) -> dict[str, str]:
     write("ycb/003_box/poisson/textured.obj", _cube_obj(0.04))
     for i in range(3):
         write(f"rejected/m{i}.obj", "no vertices here\n")
+    write("dup/cube.obj", _cube_obj(0.05))
+    write("dup/cube.stl", "solid cube\nendsolid cube\n")
+    write("junk/notes.txt", "someone else's folder\n")
     for name in ("some_data", "empty_runs"):
         (root / name).mkdir()
-    for name in ("adir", "empty_objects", "some_data", "empty_runs"):
+    for name in ("adir", "empty_objects", "some_data", "empty_runs", "junk", "dup"):
         p[name] = root / name
+    shutil.copytree(REPO / "datasets" / "train_pile", root / "train_pile")  # a compact set
+    p["compact"] = root / "train_pile"
     return {k: str(v) for k, v in p.items()}
 
 
@@ -233,6 +239,17 @@ CASES = [
      ["empty.yaml", "empty"]),
     ("traceback", "scenario-not-a-mapping", "demo --scenario {list_yaml}", 2,
      ["list.yaml", "mapping"]),
+    # -- folders never mixed (issue 36) ----------------------------------------------------
+    ("mixed", "rebuild-into-a-foreign-folder", "dataset rebuild {compact} {junk}", 2,
+     ["junk is not empty (notes.txt)", "same dataset"]),
+    ("mixed", "generate-into-a-foreign-folder", "generate-data {junk} --no-progress", 2,
+     ["junk is not empty (notes.txt)", "generate-data writes only"]),
+    ("mixed", "merge-into-a-foreign-folder", "dataset merge {junk} {compact}", 2,
+     ["junk is not empty (notes.txt)", "dataset merge writes only"]),
+    ("mixed", "generate-into-a-compact-set", "generate-data {compact} --no-progress", 2,
+     ["train_pile holds a compact dataset"]),
+    ("mixed", "objects-duplicate-name", "objects import {dup} --cache-dir {tmp}/cache", 2,
+     ["dup/cube.obj", "dup/cube.stl", "object named 'cube'"]),
     # -- silent changes to geometry (objects import reports each rejected file; exit 1) -----
     ("geometry", "mesh-nan-vertex", "objects import {tmp}/nan --cache-dir {tmp}/cache", 1,
      ["nan/cube.obj", "NaN/inf", "--accept-repairs"]),

@@ -211,3 +211,101 @@ def test_merging_a_shipped_shard_with_itself_keeps_its_counts(tmp_path):
     before = read_metadata(shipped)["counts"]
     assert counts["pruned"] == before["pruned"] > 0
     assert counts["scenes"] == before["scenes"] and counts["grasps"] == before["grasps"]
+
+
+def _compact_with(src: Path, dst: Path, *, seed_shift: int = 0, config: dict | None = None):
+    """A copy of the compact set ``src`` whose first scene's seed is shifted and whose
+    config has ``config``'s values."""
+    import yaml
+
+    meta, records, _ = read_compact(src)
+    dst.mkdir()
+    meta["config"] = {**meta["config"], **(config or {})}
+    (dst / "metadata.yaml").write_text(yaml.safe_dump(meta))
+    (dst / "grasps.csv.gz").write_bytes((src / "grasps.csv.gz").read_bytes())
+    records[0]["seed"] += seed_shift
+    (dst / "scenes.jsonl.gz").write_bytes(gzip.compress(
+        "".join(json.dumps(r) + "\n" for r in records).encode()))
+    return dst
+
+
+def test_no_folder_is_mixed(small, tmp_path):
+    """rebuild, generate-data, merge and export write only into an empty folder or one
+    holding the same dataset (issue 36): every other folder is one line naming it."""
+    import shutil
+
+    from miscgrasp_drake.datagen.storage import ConfigMismatchError
+
+    config, out = small
+    c = tmp_path / "c"
+    export_compact(out, c)
+    held = tmp_path / "held"  # a full dataset of the same config: scenes pile_000000, 1
+    shutil.copytree(out, held)
+    before = {p.name: p.stat().st_mtime_ns for p in (held / "scenes").iterdir()}
+    # Another dataset's scenes under the same ids (same config, one scene another seed).
+    other = _compact_with(c, tmp_path / "other", seed_shift=1)
+    with pytest.raises(ConfigMismatchError, match=r"another scene under the id pile_000000"):
+        rebuild(other, held, progress=False)
+    # Another config: its seed, or another resolution of the same set.
+    reseeded = _compact_with(c, tmp_path / "reseeded", config={"seed": 6})
+    with pytest.raises(ConfigMismatchError, match=r"another config \(seed 5 → 6"):
+        rebuild(reseeded, held, progress=False)
+    with pytest.raises(ConfigMismatchError, match=r"resolution 40 → 48"):
+        rebuild(c, held, progress=False, resolution=48)
+    assert {p.name: p.stat().st_mtime_ns for p in (held / "scenes").iterdir()} == before
+    # no label written over the volumes
+    assert (held / "grasps.csv").read_bytes() == (out / "grasps.csv").read_bytes()
+    # An unrelated non-empty folder, a bare scenes/ folder holding another scene.
+    junk = tmp_path / "junk"
+    junk.mkdir()
+    (junk / "notes.txt").write_text("mine\n")
+    with pytest.raises(ConfigMismatchError, match=r"junk is not empty \(notes.txt\)"):
+        rebuild(c, junk, progress=False)
+    bare = tmp_path / "bare"
+    (bare / "scenes").mkdir(parents=True)
+    for suffix in (".json", ".stats.json"):
+        shutil.copy(held / "scenes" / f"pile_000000{suffix}", bare / "scenes")
+    with pytest.raises(ConfigMismatchError, match="another scene under the id pile_000000"):
+        rebuild(other, bare, progress=False)
+    # generate-data: a foreign folder, a compact set, another config.
+    with pytest.raises(ConfigMismatchError, match="junk is not empty"):
+        DatasetWriter(junk, config)
+    with pytest.raises(ConfigMismatchError, match="holds a compact dataset"):
+        DatasetWriter(c, config)
+    with pytest.raises(ConfigMismatchError, match="another config"):
+        run(DataGenConfig(**{**config.to_dict(), "seed": 6}), held)
+    # merge / export: a generated folder, another config, scenes the input lacks.
+    with pytest.raises(ConfigMismatchError, match="holds a generated dataset"):
+        merge([c], held)
+    with pytest.raises(ConfigMismatchError, match="another config"):
+        merge([reseeded], c)
+    with pytest.raises(ConfigMismatchError, match="junk is not empty"):
+        export_compact(out, junk)
+    one = tmp_path / "one"
+    meta, records, rows = read_compact(c)
+    from miscgrasp_drake.datagen.compact import _write_compact
+
+    _write_compact(one, meta, records[:1], [r for r in rows if r["scene_id"] == "pile_000000"],
+                   [], "dataset merge")
+    with pytest.raises(ConfigMismatchError, match="holds 1 scenes that the dataset merge "
+                                                  "input lacks"):
+        merge([one], c)
+    with pytest.raises(ConfigMismatchError, match="another scene under the id pile_000000"):
+        merge([other], c)
+    # The same dataset is accepted: merging a set into itself, generating into its folder.
+    assert merge([c], c)["scenes"] == 2
+    DatasetWriter(held, config)
+    (tmp_path / "empty" / "scenes").mkdir(parents=True)
+    DatasetWriter(tmp_path / "empty", config)
+
+
+def test_a_truncated_scene_file_is_one_line_in_export(small, tmp_path):
+    import shutil
+
+    _, out = small
+    src = tmp_path / "src"
+    shutil.copytree(out, src)
+    npz = src / "scenes" / "pile_000001.npz"
+    npz.write_bytes(npz.read_bytes()[:200])
+    with pytest.raises(CompactDatasetError, match=r"pile_000001.npz: not a readable scene"):
+        export_compact(src, tmp_path / "c")

@@ -33,6 +33,7 @@ import dataclasses
 import gzip
 import json
 import logging
+import zipfile
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -64,11 +65,22 @@ class CompactDatasetError(UserError, ValueError):
 
 
 def _scene_record(root: Path, scene_id: str) -> dict:
-    with np.load(scene_path(root, scene_id, ".npz"), allow_pickle=False) as z:
-        X_TC = np.asarray(z["X_TC"], dtype=float)
-        intrinsics = [float(v) for v in z["intrinsics"]]
-    stats = json.loads(scene_path(root, scene_id, ".stats.json").read_text())
-    scene = json.loads(scene_path(root, scene_id, ".json").read_text())
+    path = scene_path(root, scene_id, ".npz")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            X_TC = np.asarray(z["X_TC"], dtype=float)
+            intrinsics = [float(v) for v in z["intrinsics"]]
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
+        raise CompactDatasetError(f"{path}: not a readable scene file ({e}); generate or "
+                                  f"rebuild that scene again") from None
+    if not (np.isfinite(X_TC).all() and np.isfinite(intrinsics).all()):
+        raise CompactDatasetError(f"{path}: X_TC or intrinsics hold non-finite values")
+    try:
+        stats = json.loads(scene_path(root, scene_id, ".stats.json").read_text())
+        scene = json.loads(scene_path(root, scene_id, ".json").read_text())
+    except (OSError, ValueError) as e:
+        raise CompactDatasetError(f"{root}: scene {scene_id}'s description is unreadable "
+                                  f"({e})") from None
     return {"scene_id": scene_id, "index": int(stats["index"]), "seed": int(stats["seed"]),
             "scene": scene, "X_TC": np.round(X_TC, 9).tolist(), "intrinsics": intrinsics,
             "stats": {k: v for k, v in stats.items() if k not in ("index", "seed")}}
@@ -82,6 +94,47 @@ def _write_description(out: Path, rec: dict) -> None:
         path = scene_path(out, rec["scene_id"], suffix)
         if not path.is_file():
             atomic_write(path, lambda f, v=value: f.write(json.dumps(v)))
+
+
+def _check_same_scenes(out: Path, records: list[dict], source: Path, *,
+                       grown_ok: bool) -> None:
+    """Every scene description in ``out`` (``scenes/<id>.json``, with the seed of its
+    ``.stats.json``) is the scene ``records`` holds under that id; a scene ``records`` lacks
+    is refused unless ``grown_ok`` (the folder's metadata says it is the same dataset, grown
+    by generation after an earlier rebuild)."""
+    from miscgrasp_drake.datagen.storage import ConfigMismatchError
+
+    by_id = {r["scene_id"]: r for r in records}
+    folder = out / SCENES_DIR
+    if not folder.is_dir():
+        return
+    for path in sorted(folder.glob("*.json")):
+        if path.name.endswith(".stats.json"):
+            continue
+        sid = path.name.removesuffix(".json")
+        rec = by_id.get(sid)
+        if rec is None:
+            if grown_ok:
+                continue
+            raise ConfigMismatchError(f"{out} holds scene {sid}, which {source} lacks: "
+                                      f"dataset rebuild writes only into an empty folder or one "
+                                      f"holding the same dataset: use another folder")
+        try:
+            scene = json.loads(path.read_text())
+            stats = scene_path(out, sid, ".stats.json")
+            seed = json.loads(stats.read_text()).get("seed") if stats.is_file() else None
+        except (OSError, ValueError) as e:
+            raise ConfigMismatchError(f"{path}: unreadable ({e}): use another folder") from None
+        if seed is not None and int(seed) != int(rec["seed"]):
+            what = f"seed {seed} → {rec['seed']}"
+        elif scene != rec["scene"]:
+            what = "other objects or poses"
+        else:
+            continue
+        raise ConfigMismatchError(
+            f"{out} holds another scene under the id {sid} than {source} ({what}): dataset "
+            f"rebuild writes only into an empty folder or one holding the same dataset: use "
+            f"another folder")
 
 
 def _write_gz(path: Path, text: str) -> None:
@@ -100,15 +153,42 @@ def export_compact(root: str | Path, out: str | Path) -> dict:
     records = [_scene_record(root, sid) for sid in ids]
     from miscgrasp_drake.datagen.storage import skipped_scenes
 
-    return _write_compact(out, meta, records, rows, skipped_scenes(root))
+    return _write_compact(out, meta, records, rows, skipped_scenes(root), "dataset export")
 
 
 #: A skipped scene's reason is kept to this many characters (Drake's messages run long).
 _REASON_CHARS = 200
 
 
+def _check_compact_out(out: Path, meta: dict, records: list[dict], what: str) -> None:
+    """``out`` is empty or a compact set of the same config whose every scene is among
+    ``records``, the same scene under the same id (writing it loses nothing and mixes
+    nothing); else a ``ConfigMismatchError`` naming ``out`` and what differs."""
+    from miscgrasp_drake.datagen.storage import ConfigMismatchError, check_dataset_folder
+
+    identity = DataGenConfig.from_dict(meta.get("config", {})).identity()
+    if check_dataset_folder(out, identity, what=what, compact=True) is None:
+        return
+    _, held, _ = read_compact(out)
+    by_id = {r["scene_id"]: r for r in records}
+    lost = [r["scene_id"] for r in held if r["scene_id"] not in by_id]
+    if lost:
+        raise ConfigMismatchError(
+            f"{out} holds {len(lost)} scenes that the {what} input lacks ({lost[0]}"
+            f"{', …' if len(lost) > 1 else ''}): writing would drop them"
+            f"{' (name it among the shards to keep them)' if what == 'dataset merge' else ''}"
+            f"; use another folder")
+    for r in held:
+        new = by_id[r["scene_id"]]
+        if (r["seed"], r["scene"]) != (new["seed"], new["scene"]):
+            raise ConfigMismatchError(f"{out} holds another scene under the id "
+                                      f"{r['scene_id']} than the {what} input: use another "
+                                      f"folder")
+
+
 def _write_compact(out: Path, meta: dict, records: list[dict], rows: list[dict],
-                   skipped: list[dict]) -> dict:
+                   skipped: list[dict], what: str) -> dict:
+    _check_compact_out(out, meta, records, what)
     out.mkdir(parents=True, exist_ok=True)
     labelled = {r["scene_id"] for r in records}
     skipped = sorted(({"index": int(s["index"]), "scene_id": s["scene_id"],
@@ -185,7 +265,7 @@ def merge(shards: Sequence[str | Path], out: str | Path) -> dict:
             rows_by_id[sid] = shard_rows.get(sid, [])
     rows = [r for sid in sorted(rows_by_id) for r in rows_by_id[sid]]
     return _write_compact(Path(out), base_meta, list(by_id.values()), rows,
-                          list(skipped.values()))
+                          list(skipped.values()), "dataset merge")
 
 
 def _world_for(scene, config: DataGenConfig, objects_root: str | None, renderer: bool):
@@ -231,7 +311,10 @@ def rebuild(compact: str | Path, out: str | Path, *, objects_root: str | None = 
             scenes: int | None = None) -> dict:
     """Rebuilds the training layout (``grasps.csv``, ``scenes/<id>.npz``) from a compact set.
 
-    Scenes already rebuilt in ``out`` are skipped (so an interrupted rebuild resumes).
+    ``out`` must be empty or hold the same dataset: the compact set's config (with
+    ``resolution``) and, under every scene id both have, the same scene (seed and
+    description); anything else is a ``ConfigMismatchError`` naming the folder and what
+    differs. Scenes already rebuilt in ``out`` are skipped (so an interrupted rebuild resumes).
     ``workers`` processes render in parallel; like data generation's, each is replaced after
     ``worker_scenes`` scenes (default ``DataGenConfig.worker_scenes``; see
     ``worker_pool.RecyclingPool``), and a short one-worker rebuild stays in this process.
@@ -243,24 +326,37 @@ def rebuild(compact: str | Path, out: str | Path, *, objects_root: str | None = 
     """
     from tqdm.auto import tqdm
 
-    from miscgrasp_drake.datagen.storage import mark_skipped, skipped_scenes
+    from miscgrasp_drake.datagen.storage import (
+        check_dataset_folder,
+        mark_skipped,
+        skipped_scenes,
+    )
     from miscgrasp_drake.worker_pool import RecyclingPool, runs_in_process
 
     meta, records, rows = read_compact(compact)
-    if scenes is not None:
-        records = records[:scenes]
-        kept = {r["scene_id"] for r in records}
-        rows = [r for r in rows if r["scene_id"] in kept]
     config = DataGenConfig.from_dict(meta["config"])
     if resolution is not None and resolution != config.resolution:
         config = dataclasses.replace(
             config, resolution=resolution,
             truncation_voxels=config.truncation_voxels * resolution / config.resolution)
         meta = {**meta, "resolution": resolution, "config": config.to_dict()}
+    out = Path(out)
+    # One dataset per folder: OUT empty, or the same config (resolution included) with the
+    # same scene under every id it shares with the compact set.
+    held = check_dataset_folder(out, config.identity(), what="dataset rebuild",
+                                bare_scenes=True)
+    _check_same_scenes(out, records, Path(compact), grown_ok=held is not None)
+    if scenes is not None:
+        records = records[:scenes]
+        kept = {r["scene_id"] for r in records}
+        rows = [r for r in rows if r["scene_id"] in kept]
     if worker_scenes is None:
         worker_scenes = DataGenConfig.worker_scenes
-    out = Path(out)
+    m = {k: v for k, v in meta.items() if k not in ("compact_format_version", "skipped")}
+    m["rebuilt_from"] = str(compact)
     (out / SCENES_DIR).mkdir(parents=True, exist_ok=True)
+    if held is None:  # first: an interrupted rebuild's folder says which dataset it holds
+        write_metadata(out, m)
     todo = []
     for rec in records:
         _write_description(out, rec)
@@ -293,8 +389,6 @@ def rebuild(compact: str | Path, out: str | Path, *, objects_root: str | None = 
     grown = [r for r in read_labels(out) if r["scene_id"] not in ids] \
         if (out / GRASPS_FILE).is_file() else []
     atomic_write(out / GRASPS_FILE, lambda f: f.write(rows_csv(rows + grown, header=True)))
-    m = {k: v for k, v in meta.items() if k not in ("compact_format_version", "skipped")}
-    m["rebuilt_from"] = str(compact)
     write_metadata(out, m)
     return {"scenes": len(records), "rebuilt": rebuilt, "skipped_existing": existing}
 

@@ -70,6 +70,70 @@ def package_versions() -> dict[str, str]:
     return out
 
 
+# -- one dataset per folder -------------------------------------------------------------------
+#: The layout's folders: a folder holding only these, empty, is still an empty folder.
+_LAYOUT_DIRS = (SCENES_DIR, "labels", "skipped")
+
+
+def _entries(folder: Path) -> list[str]:
+    """Names in ``folder`` except the run lock and temp files of a killed writer."""
+    return sorted(n for n in (p.name for p in folder.iterdir())
+                  if n != ".lock" and not (n.startswith(".") and n.endswith(".tmp")))
+
+
+def _differences(old: dict, new: dict, limit: int = 4) -> str:
+    keys = [k for k in sorted(set(old) | set(new)) if old.get(k) != new.get(k)]
+    text = ", ".join(f"{k} {old.get(k)!r} → {new.get(k)!r}" for k in keys[:limit])
+    return text + (f" and {len(keys) - limit} more" if len(keys) > limit else "")
+
+
+def check_dataset_folder(root: str | Path, identity: dict, *, what: str,
+                         compact: bool = False, bare_scenes: bool = False) -> dict | None:
+    """Refuses to write the dataset of config ``identity`` (``DataGenConfig.identity()``)
+    into ``root`` unless it is empty (missing, or only the layout's empty folders and a run
+    lock) or holds a dataset of the same identity; returns that dataset's metadata (None if
+    empty). ``compact``: the folder is to hold a compact set (``dataset merge | export``),
+    else the full layout (``generate-data``, ``dataset rebuild``); ``bare_scenes``: a
+    ``scenes/`` folder without metadata may stay (an interrupted rebuild: the caller checks
+    each scene in it).
+
+    Raises:
+        ConfigMismatchError: one line naming ``root`` and what differs.
+    """
+    root = Path(root)
+    if not root.is_dir():
+        return None
+    names = _entries(root)
+    kind = "a compact dataset" if compact else "a dataset"
+    refuse = (f"{what} writes only into an empty folder or one holding the same dataset: use "
+              f"another folder")
+    if METADATA_FILE not in names:
+        layout = () if compact else _LAYOUT_DIRS
+        foreign = [n for n in names if n not in layout]
+        filled = [n for n in names if n in layout and _entries(root / n)]
+        if bare_scenes and filled == [SCENES_DIR]:
+            filled = []
+        if foreign or filled:
+            shown = ", ".join((foreign + filled)[:3]) + (", …" if len(foreign + filled) > 3
+                                                         else "")
+            raise ConfigMismatchError(f"{root} is not empty ({shown}) and holds no "
+                                      f"{METADATA_FILE}: {refuse}")
+        return None
+    meta = read_metadata(root)
+    is_compact = "compact_format_version" in meta
+    if is_compact != compact:
+        held = "a compact dataset" if is_compact else "a generated dataset (full layout)"
+        raise ConfigMismatchError(f"{root} holds {held}, not {kind}: {refuse}")
+    if not isinstance(meta.get("config"), dict):
+        raise ConfigMismatchError(f"{root} holds a dataset without a data-generation config "
+                                  f"in its {METADATA_FILE}: {refuse}")
+    old = DataGenConfig.from_dict(meta["config"]).identity()
+    if old != identity:
+        raise ConfigMismatchError(f"{root} holds {kind} of another config ({_differences(old, identity)}"
+                                  f"; existing → requested): {refuse}")
+    return meta
+
+
 def skipped_scenes(root: str | Path) -> list[dict]:
     """The skip markers of ``root`` (index, scene_id, seed, reason), by scene id."""
     return [json.loads(p.read_text()) for p in sorted((Path(root) / "skipped").glob("*.json"))]
@@ -86,12 +150,14 @@ class DatasetWriter:
     """Writes scenes into ``root`` and knows which are done (see module doc).
 
     Raises ``ConfigMismatchError`` when ``root`` holds a dataset of another config
-    (``DataGenConfig.identity``; the execution fields may differ).
+    (``DataGenConfig.identity``; the execution fields may differ), a compact set, or files
+    of no dataset (``check_dataset_folder``).
     """
 
     def __init__(self, root: str | Path, config: DataGenConfig):
         self.root = Path(root)
         self.config = config
+        check_dataset_folder(self.root, config.identity(), what="generate-data")
         for sub in (SCENES_DIR, "labels", "skipped"):
             (self.root / sub).mkdir(parents=True, exist_ok=True)
         self._check_metadata()
@@ -138,20 +204,10 @@ class DatasetWriter:
 
     # -- metadata --------------------------------------------------------------------------
     def _check_metadata(self) -> None:
+        # check_dataset_folder (in __init__) refused another config, a foreign or bare folder.
         if (self.root / METADATA_FILE).is_file():
-            meta = read_metadata(self.root)
-            old = DataGenConfig.from_dict(meta.get("config", {})).identity()
-            new = self.config.identity()
-            if old != new:
-                diff = {k: (old.get(k), new.get(k)) for k in sorted(set(old) | set(new))
-                        if old.get(k) != new.get(k)}
-                raise ConfigMismatchError(
-                    f"{self.root} holds a dataset with another config; differing keys "
-                    f"(existing, requested): {diff}. Use another directory or the same config.")
-            self._created = meta.get("created")
+            self._created = read_metadata(self.root).get("created")
         else:
-            if any((self.root / "labels").iterdir()):
-                raise ConfigMismatchError(f"{self.root} has scenes but no {METADATA_FILE}")
             self._created = datetime.datetime.now().isoformat(timespec="seconds")
             self.write_metadata({})
 

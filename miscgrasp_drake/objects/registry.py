@@ -189,11 +189,18 @@ def _subfolder_object(sub: Path) -> Path | None:
 def _folder_entries(folder: Path, set_name: str, units: str = "auto") -> list[ObjectEntry]:
     """URDFs if the folder has any (VGN layout), else every bare mesh file; a folder with
     neither but with subfolders holds one object per subfolder (YCB, GraspNet-1Billion:
-    ``NAME/…/mesh.obj``), each named by its subfolder."""
+    ``NAME/…/mesh.obj``), each named by its subfolder. Two files of one name (``cube.obj``
+    and ``cube.stl``) are refused: an object's name is its file's stem."""
     if not folder.is_dir():
         raise ObjectImportError(folder, "object folder not found")
     files = _object_files(folder)
     if files:
+        by_name: dict[str, Path] = {}
+        for p in files:  # cube.obj and cube.stl would both be the object "cube"
+            if p.stem in by_name:
+                raise ObjectImportError(by_name[p.stem], f"and {p} both make an object named "
+                                                         f"{p.stem!r}: rename or remove one")
+            by_name[p.stem] = p
         return [ObjectEntry(p.stem, set_name, p, units=units) for p in files]
     subs = sorted(d for d in folder.iterdir() if d.is_dir() and not d.name.startswith("."))
     entries = [ObjectEntry(d.name, set_name, f, units=units)
