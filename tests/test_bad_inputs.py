@@ -146,6 +146,12 @@ CASES = [
     # -- hangs ------------------------------------------------------------------------------
     ("hang", "scenario-alias-bomb", "demo --scenario {bomb_yaml}", 2,
      ["bomb.yaml", "unknown field 'bogus'"]),
+    ("hang", "evaluate-count-999", "evaluate --scene pile --objects procedural --count 999 "
+     "--planner top-down --rounds 1 --workers 1 --out {tmp}/ev999", 2,
+     ["round 0: no valid scene", "999 objects fill", "a 0.4 m workspace holds", "ask for fewer"]),
+    ("hang", "evaluate-count-2000", "evaluate --scene pile --objects procedural --count 2000 "
+     "--planner top-down --rounds 1 --workers 1 --out {tmp}/ev2000", 2,
+     ["object set 'procedural': 2000 objects even of its smallest", "ask for fewer"]),
     ("hang", "generate-resolution-1000", "generate-data {tmp}/o --resolution 1000", 2,
      ["--resolution 1000 needs", "GiB"]),
     ("hang", "train-resolution-1000", "train --model vgn --data {some_data} --resolution 1000",
@@ -315,11 +321,29 @@ def test_ray_backends_without_ray(f, capsys):
     assert_one_line(rc, out, err, dt, needle=["'ray'", "not installed"])
 
 
-def test_evaluate_resumed_with_another_count(f, capsys):
+def test_evaluate_resumed_with_another_count(f, capsys, monkeypatch):
+    from miscgrasp_drake.evaluation import clutter_removal
+    from miscgrasp_drake.evaluation.experiments import custom_experiment
+    from miscgrasp_drake.planning import TopDownPlanner
+    from miscgrasp_drake.seeds import TEST_SEED
+
     base = (f"evaluate --scene pile --objects {f['empty_objects']} --planner top-down "
-            f"--rounds 1 --out {f['tmp']}/resume").split()
-    rc, out, err, dt = run_cli([*base, "--count", "1"], capsys)  # writes run.json, then fails
+            f"--rounds 1 --workers 1 --out {f['tmp']}/resume").split()
+    rc, out, err, dt = run_cli([*base, "--count", "1"], capsys)
     assert_one_line(rc, out, err, dt, needle=["empty_objects", "no .urdf or mesh"])
+    run = Path(f["tmp"]) / "resume" / "pile-empty_objects" / "top-down"
+    assert not (run / "run.json").exists()  # a run that fails before its first round
+    # A run of that folder with one round done (the round itself stubbed: it takes 10 s).
+    with monkeypatch.context() as m:
+        def one_round(planner, experiment, out, *args):
+            (out / "rounds").mkdir(parents=True, exist_ok=True)
+            (out / "rounds" / "round_00000.json").write_text("{}")
+            return []
+
+        m.setattr(clutter_removal, "_run_rounds", one_round)
+        exp = custom_experiment("pile", f["empty_objects"], count=1, rounds=1)
+        clutter_removal.run_experiment(TopDownPlanner(resolution=40), exp, run, seed=TEST_SEED,
+                                       rounds=1)
     rc, out, err, dt = run_cli([*base, "--count", "2"], capsys)
     assert_one_line(rc, out, err, dt, needle=["holds a run", "object_count 1 → 2"])
 

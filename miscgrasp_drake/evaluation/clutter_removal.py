@@ -50,7 +50,12 @@ from miscgrasp_drake.planning import (
 )
 from miscgrasp_drake.seeds import derive_seed
 from miscgrasp_drake.sim.scene import SceneDescription
-from miscgrasp_drake.sim.scene_builders import SceneError, build_scene_retrying
+from miscgrasp_drake.sim.scene_builders import (
+    UNCHECKED_COUNT,
+    SceneError,
+    build_scene_retrying,
+    check_object_count,
+)
 from miscgrasp_drake.sim.trial import TrialResult, execute_grasp
 from miscgrasp_drake.worker_pool import RecyclingPool, runs_in_process
 
@@ -332,8 +337,8 @@ def build_round_scene(experiment: ExperimentConfig, object_set: ObjectSet, scene
         return build_scene_retrying(object_set, config, scene_seed,
                                     retries=experiment.scene_retries,
                                     scene_id=f"{experiment.name}-{round_index:05d}")
-    except SceneError as e:
-        raise SceneError(f"round {round_index}: {e}") from None
+    except SceneError as e:  # the same class: a SceneCapacityError stays a user's error
+        raise type(e)(f"round {round_index}: {e}") from None
 
 
 def run_round(planner, scene_seed: int, experiment: ExperimentConfig, *, round_index: int = 0,
@@ -480,6 +485,9 @@ def run_experiment(planner, experiment: ExperimentConfig, out_dir: str | Path, *
     """
     out = Path(out_dir)
     n = experiment.rounds if rounds is None else int(rounds)
+    if experiment.object_count > UNCHECKED_COUNT:  # a count no scene holds: refused up front
+        check_object_count(resolve_object_set(experiment, objects_root),
+                           experiment.scene_config())
     meta = _run_meta(planner, experiment, seed, tsdf_backend)
     meta_file = out / "run.json"
     wrote_meta = False

@@ -18,6 +18,7 @@ import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from scipy.spatial.transform import Rotation
 
+from miscgrasp_drake.errors import UserError
 from miscgrasp_drake.geometry import GripperSpec
 from miscgrasp_drake.sim.scene import SceneDescription, SceneObject
 from miscgrasp_drake.sim.world import GraspWorld, WorldConfig
@@ -27,6 +28,20 @@ logger = logging.getLogger(__name__)
 
 class SceneError(RuntimeError):
     """A scene could not be built (physics misbehaved, nothing stayed in the workspace)."""
+
+
+class SceneCapacityError(UserError, SceneError):
+    """More objects than the workspace holds (``WORKSPACE_FILL``): refused before the world
+    is built (a pile of 999 objects would settle for hours)."""
+
+
+#: The share of the workspace cube that a scene's objects' bounding boxes may fill. The
+#: 5,026 scenes of the shipped datasets (``datasets/``, up to 12 objects) fill at most 15 %
+#: (median 3 %); the paper's 10-object piles about as much.
+WORKSPACE_FILL = 0.5
+#: Scenes of up to this many objects are not checked before the first round
+#: (``check_object_count``): no shipped set comes near the fill with so few.
+UNCHECKED_COUNT = 12
 
 
 @dc.dataclass
@@ -46,6 +61,16 @@ class ScaleConfig:
             target = rng.uniform(*self.paper_range) * gripper.max_opening
             return float(target / max(asset.extents))
         raise ValueError(f"unknown scale mode '{self.mode}' (paper, vgn-pile, vgn-packed, fixed)")
+
+    def smallest(self, asset, entry_scale: float, gripper: GripperSpec) -> float:
+        """The smallest scale :meth:`sample` can give ``asset``."""
+        if self.mode == "vgn-pile":
+            return float(entry_scale * 0.8)
+        if self.mode == "vgn-packed":
+            return float(entry_scale * 0.7)
+        if self.mode == "paper":
+            return float(self.paper_range[0] * gripper.max_opening / max(asset.extents))
+        return float(entry_scale)
 
 
 @dc.dataclass
@@ -80,6 +105,43 @@ def _quat_wxyz(R: RotationMatrix) -> tuple:
     return tuple(R.ToQuaternion().wxyz())
 
 
+def _box_volume(asset, scale: float) -> float:
+    return float(np.prod(np.asarray(asset.extents, dtype=float) * scale))
+
+
+def _capacity(config: SceneConfig) -> float:
+    return WORKSPACE_FILL * config.world.workspace_size ** 3
+
+
+def _too_many(n: int, filled: float, config: SceneConfig, fits: int, what: str) -> str:
+    size = config.world.workspace_size
+    return (f"{n} objects{what} fill {filled:.3g} m³ with their bounding boxes, more than the "
+            f"{_capacity(config):.3g} m³ a {size:g} m workspace holds ({WORKSPACE_FILL:.0%} of "
+            f"its volume): about {fits} objects of this set fit; ask for fewer")
+
+
+def check_object_count(object_set, config: SceneConfig) -> None:
+    """Refuses, before any scene is built, an object count that no scene of ``object_set``
+    can hold: even its smallest objects at their smallest scale fill more than
+    ``WORKSPACE_FILL`` of the workspace (``SceneCapacityError``, one line). Counts up to
+    ``UNCHECKED_COUNT`` pass without loading the objects."""
+    n = 1 if config.scene_type == "single" else (
+        config.fixed_count if config.fixed_count is not None else config.min_objects)
+    entries = list(object_set)
+    if n <= UNCHECKED_COUNT or not entries:
+        return
+    spec = config.world.gripper_spec
+    volumes = []
+    for e in entries:
+        a = e.load()
+        volumes.append(_box_volume(a, config.scale.smallest(a, e.default_scale, spec)))
+    smallest = min(volumes)
+    if n * smallest > _capacity(config):
+        fits = int(_capacity(config) / float(np.mean(volumes)))
+        raise SceneCapacityError(f"object set '{object_set.name}': " + _too_many(
+            n, n * smallest, config, fits, " even of its smallest at their smallest scale"))
+
+
 def build_scene(object_set, config: SceneConfig, seed: int, *, scene_id: str = "") -> tuple[
         SceneDescription, list]:
     """Samples and settles a scene; returns (description with settled poses, assets).
@@ -92,11 +154,18 @@ def build_scene(object_set, config: SceneConfig, seed: int, *, scene_id: str = "
     entries = list(object_set)
     if not entries:
         raise SceneError(f"object set '{object_set.name}' is empty")
-    picks = [entries[i] for i in rng.integers(len(entries), size=n)]
-    assets = [e.load() for e in picks]
+    indices = rng.integers(len(entries), size=n)
+    picks = [entries[i] for i in indices]
+    loaded = {int(i): entries[i].load() for i in sorted(set(indices.tolist()))}
+    assets = [loaded[int(i)] for i in indices]
     spec = config.world.gripper_spec
     scales = [config.scale.sample(a, e.default_scale, rng, spec) for a, e in zip(assets, picks,
                                                                                   strict=True)]
+    filled = sum(_box_volume(a, s) for a, s in zip(assets, scales, strict=True))
+    if filled > _capacity(config):  # before the world: n bodies would settle for hours
+        mean = filled / n
+        raise SceneCapacityError(f"scene seed {seed}: " + _too_many(
+            n, filled, config, int(_capacity(config) / mean), ""))
     size = config.world.workspace_size
     objects = [SceneObject(object_set.name, e.name, s, (size / 2, size / 2, 0.5 + 0.3 * i))
                for i, (e, s) in enumerate(zip(picks, scales, strict=True))]
@@ -132,16 +201,22 @@ def build_scene_retrying(object_set, config: SceneConfig, seed: int, *, retries:
     the demo share this rule."""
     from miscgrasp_drake.seeds import derive_seed
 
-    last = None
+    check_object_count(object_set, config)
+    last, errors = None, []
     for k in range(max(1, retries)):
         used = seed if k == 0 else derive_seed(seed, k)
         try:
             scene, assets = build_scene(object_set, config, used, scene_id=scene_id)
             return scene, assets, used
-        except SceneError as e:
-            logger.warning("%s; retrying with a derived seed", e)
+        except SceneError as e:  # too many objects is said once, at the end
+            logger.log(logging.DEBUG if isinstance(e, SceneCapacityError) else logging.WARNING,
+                       "%s; retrying with a derived seed", e)
             last = e
-    raise SceneError(f"no valid scene from seed {seed} in {retries} tries ({last})")
+            errors.append(e)
+    # Every try held too many objects: the user's count, one line (not a physics failure).
+    kind = SceneCapacityError if all(isinstance(e, SceneCapacityError) for e in errors) \
+        else SceneError
+    raise kind(f"no valid scene from seed {seed} in {retries} tries ({last})")
 
 
 def _half_height(asset, scale: float, R: RotationMatrix) -> float:
