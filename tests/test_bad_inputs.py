@@ -455,6 +455,33 @@ def test_meshcat_listens_on_loopback_only(monkeypatch):
     assert addresses <= loopback, addresses  # never 0.0.0.0 or ::
 
 
+def test_a_meshcat_host_that_does_not_resolve_is_one_line(monkeypatch):
+    """A name the resolver never answers blocked Drake's Meshcat with no port open; it is
+    refused after RESOLVE_TIMEOUT_S, a name it refuses at once (issue 36)."""
+    import socket
+
+    from miscgrasp_drake.viz import meshcat_systems as ms
+
+    def never(*args, **kwargs):
+        time.sleep(30)
+
+    monkeypatch.setattr(socket, "getaddrinfo", never)
+    monkeypatch.setattr(ms, "RESOLVE_TIMEOUT_S", 0.5)
+    monkeypatch.setenv(ms.MESHCAT_HOST_ENV, "meshcat.example")
+    t = time.perf_counter()
+    with pytest.raises(UserError, match=r"'meshcat.example' \(--meshcat-host.*did not resolve "
+                                        r"within 0.5 s"):
+        ms.make_meshcat()
+    assert time.perf_counter() - t < 2.0
+
+    def unknown(*args, **kwargs):
+        raise socket.gaierror(socket.EAI_NONAME, "Name or service not known")
+
+    monkeypatch.setattr(socket, "getaddrinfo", unknown)
+    with pytest.raises(UserError, match="not a host name this machine resolves"):
+        ms.make_meshcat()
+
+
 def test_a_folder_held_by_a_live_run_is_refused(f, capsys):
     run = Path(f["tmp"]) / "run"
     with RunLock(run):

@@ -239,3 +239,65 @@ def test_sdf_contact_properties_are_rigid_hydroelastic(objects_root, cache):
         friction = props.GetProperty("material", "coulomb_friction")
         assert friction.static_friction() == pytest.approx(0.8)
         assert friction.dynamic_friction() == pytest.approx(0.8)
+
+
+def test_a_mesh_over_the_vertex_limit_is_refused_before_parsing(tmp_path, monkeypatch):
+    """A 1,000,000-vertex scan is refused in well under a second (it ran for hours through
+    CoACD); the limit is raised by max_vertices (the flag, the environment variable)."""
+    big = tmp_path / "scan.obj"
+    big.write_bytes(b"v 0 0 0\n" * 1_000_000 + b"f 1 2 3\n")
+
+    def no_parse(*args, **kwargs):
+        raise AssertionError("parsed a mesh over the limit")
+
+    with monkeypatch.context() as m:
+        m.setattr(assets, "_read_inputs", no_parse)
+        t = time.perf_counter()
+        with pytest.raises(ObjectImportError, match=r"scan.obj: 1,000,000 vertices, more than "
+                                                    r"the limit of 200,000.*--max-vertices"):
+            import_object(big, cache_dir=tmp_path / "cache")
+        assert time.perf_counter() - t < 2.0
+        m.setenv(assets.MAX_VERTICES_ENV, "5")
+        src = tmp_path / "l_shape.obj"
+        _l_shape().export(src)
+        n = sum(line.startswith("v ") for line in src.read_text().splitlines())
+        with pytest.raises(ObjectImportError, match=f"{n:,} vertices, more than the limit of 5"):
+            import_object(src, cache_dir=tmp_path / "cache")
+    # STL and PLY declare their counts in their headers.
+    for suffix in (".stl", ".ply"):
+        other = tmp_path / f"l_shape{suffix}"
+        _l_shape().export(other)
+        with pytest.raises(ObjectImportError, match="more than the limit of 5"):
+            import_object(other, cache_dir=tmp_path / "cache", max_vertices=5)
+    assert import_object(src, cache_dir=tmp_path / "cache", max_vertices=n).volume > 0
+    assert not list((tmp_path / "cache").glob(".tmp-*"))
+
+
+def test_an_import_killed_mid_write_leaves_no_temp_folder(tmp_path, monkeypatch):
+    """A failing or interrupted import removes its temp folder (finally); one left by a
+    process killed with -9 is removed by the next import into the cache."""
+    import subprocess
+    import sys
+
+    src = tmp_path / "l_shape.obj"
+    _l_shape().export(src)
+    cache = tmp_path / "cache"
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    with monkeypatch.context() as m:
+        m.setattr(assets, "_coacd", interrupted)
+        with pytest.raises(KeyboardInterrupt):
+            import_object(src, cache_dir=cache)
+    assert list(cache.iterdir()) == []
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True)
+    pid = int(dead.stdout)
+    stale = cache / (assets._tmp_prefix("l_shape-0123456789abcdef", pid) + "k1ll3d")
+    stale.mkdir()
+    (stale / "visual.obj").write_text("half a file")
+    live = cache / (assets._tmp_prefix("other-0123456789abcdef") + "w0rking")
+    live.mkdir()  # this process's: a live writer
+    assert not import_object(src, cache_dir=cache).from_cache
+    assert not stale.exists() and live.exists()

@@ -26,7 +26,9 @@ import hashlib
 import json
 import logging
 import os
+import re
 import shutil
+import socket
 import tempfile
 import time
 import xml.etree.ElementTree as ET
@@ -59,6 +61,13 @@ _CONVEX_TOLERANCE = 0.05
 _MIN_VOLUME = 1e-9  # m³ (1 mm³): anything smaller is a degenerate mesh, not an object
 
 _MESH_SUFFIXES = {".obj", ".stl", ".ply", ".off", ".glb", ".gltf"}
+
+#: A mesh with more vertices is refused before it is parsed or decomposed (``max_vertices``;
+#: ``objects import --max-vertices N`` or ``$MISCGRASP_MAX_VERTICES`` raise it): CoACD and
+#: the repairs run for hours on a 1,000,000-vertex scan. The shipped sets' largest mesh has
+#: 8,428 vertices (EGAD), YCB's ``google_16k`` about 16,000.
+DEFAULT_MAX_VERTICES = 200_000
+MAX_VERTICES_ENV = "MISCGRASP_MAX_VERTICES"
 
 
 class ObjectImportError(UserError, RuntimeError):
@@ -505,6 +514,70 @@ def _coacd(mesh: trimesh.Trimesh, params: DecompositionParams, path: Path) -> li
     return pieces
 
 
+def _vertex_count(path: Path) -> int | None:
+    """The vertices a mesh file declares, read without parsing it (None: not known cheaply,
+    e.g. glTF): OBJ ``v`` lines, a PLY or OFF header, 3 per binary STL triangle, ASCII
+    STL ``vertex`` lines."""
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".obj":
+            data = path.read_bytes()
+            return data.count(b"\nv ") + data.startswith(b"v ")
+        if suffix == ".ply":
+            with open(path, "rb") as f:
+                for _ in range(64):
+                    line = f.readline()
+                    if line.startswith(b"element vertex"):
+                        return int(line.split()[2])
+                    if not line or line.startswith(b"end_header"):
+                        return None
+        if suffix == ".off":
+            with open(path, "rb") as f:
+                lines = [ln for ln in (f.readline() for _ in range(8)) if ln.strip()
+                         and not ln.startswith(b"#")]
+            head = lines[0].split()
+            counts = head[1:] if head[0].upper().endswith(b"OFF") and len(head) > 1 else \
+                lines[1].split()
+            return int(counts[0])
+        if suffix == ".stl":
+            data = path.read_bytes()
+            if data[:5].lower() == b"solid" and b"facet" in data[:1000]:
+                return data.count(b"vertex")
+            if len(data) >= 84:
+                return 3 * int.from_bytes(data[80:84], "little")
+    except (OSError, ValueError, IndexError):
+        return None  # the parser says what is wrong with the file
+    return None
+
+
+def max_vertices_default() -> int:
+    """``$MISCGRASP_MAX_VERTICES`` if set, else ``DEFAULT_MAX_VERTICES``."""
+    text = os.environ.get(MAX_VERTICES_ENV, "").strip()
+    if not text:
+        return DEFAULT_MAX_VERTICES
+    try:
+        value = int(text)
+    except ValueError:
+        raise UserError(f"${MAX_VERTICES_ENV}: expected an integer, got {text!r}") from None
+    if value < 1:
+        raise UserError(f"${MAX_VERTICES_ENV} must be ≥ 1, got {value}")
+    return value
+
+
+def _check_vertices(path: Path, files: list[Path], count: int | None, limit: int) -> None:
+    """Refuses an input of more than ``limit`` vertices (``count``: known after parsing;
+    else each mesh file's declared count)."""
+    counts = [(count, path)] if count is not None else \
+        [(_vertex_count(f), f) for f in files if f.suffix.lower() in _MESH_SUFFIXES]
+    total = sum(c for c, _ in counts if c is not None)
+    if total > limit:
+        big = max((c or 0, f) for c, f in counts)[1]
+        raise ObjectImportError(big, f"{total:,} vertices, more than the limit of {limit:,} "
+                                     f"(decomposing it would take hours): simplify the mesh, or "
+                                     f"raise the limit (`miscgrasp objects import --max-vertices "
+                                     f"N`, ${MAX_VERTICES_ENV}, import_object(max_vertices=N))")
+
+
 def _input_files(path: Path) -> list[Path]:
     """Every file whose bytes define the object, found without parsing any mesh (cheap)."""
     if not path.is_file():
@@ -634,10 +707,45 @@ def _build(path: Path, inputs: _Inputs, unit: float, params: DecompositionParams
     }
 
 
+def _tmp_prefix(name: str, pid: int | None = None) -> str:
+    """Temp folders name their host and process, so that a later import can tell the
+    leftovers of a killed one (``_remove_stale_tmp``) from a live writer's."""
+    return f".tmp-{name}.pid{os.getpid() if pid is None else pid}@{socket.gethostname()}."
+
+
+#: ``_tmp_prefix`` and mkdtemp's random letters (which hold no dot).
+_TMP_OWNER = re.compile(r"^\.tmp-.+\.pid(?P<pid>\d+)@(?P<host>.+)\.[a-z0-9_]+$")
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    return True
+
+
+def _remove_stale_tmp(cache: Path) -> None:
+    """Removes the temp folders of imports on this host whose process is gone (killed with
+    -9 or SIGTERM, which no ``finally`` outlives)."""
+    host = socket.gethostname()
+    for tmp in cache.glob(".tmp-*"):
+        m = _TMP_OWNER.match(tmp.name)
+        if m and m["host"] == host and int(m["pid"]) != os.getpid() \
+                and not _pid_alive(int(m["pid"])):
+            shutil.rmtree(tmp, ignore_errors=True)
+            log.info("removed %s, left by a killed import", tmp)
+
+
 def _write_atomically(final: Path, write) -> None:
-    """Call ``write(tmp_dir)`` then rename ``tmp_dir`` to ``final``; clean up on any failure."""
+    """Call ``write(tmp_dir)`` then rename ``tmp_dir`` to ``final``; the temp folder is
+    removed whatever happens (a failure, Ctrl-C); one left by a killed process is removed by
+    the next import into the cache."""
     final.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{final.name}-", dir=final.parent))
+    _remove_stale_tmp(final.parent)
+    tmp = Path(tempfile.mkdtemp(prefix=_tmp_prefix(final.name), dir=final.parent))
     try:
         write(tmp)
         try:
@@ -645,10 +753,8 @@ def _write_atomically(final: Path, write) -> None:
         except OSError:
             if not (final / "asset.json").is_file():  # not a concurrent writer's finished entry
                 raise
-            shutil.rmtree(tmp, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)  # gone after a rename; else the partial entry
 
 
 def _ensure_visual_normals(visual: Path) -> None:
@@ -675,6 +781,7 @@ def import_object(
     set_name: str = "",
     decomposition: DecompositionParams | None = None,
     accept_repairs: bool = False,
+    max_vertices: int | None = None,
 ) -> ObjectAsset:
     """Import a URDF (VGN layout or primitives) or a bare mesh, using the cache when possible.
 
@@ -689,6 +796,9 @@ def import_object(
         accept_repairs: drop vertices with NaN/inf coordinates (and their faces) instead of
             refusing the file; ``ObjectAsset.repairs`` says what was dropped. A cache entry
             made with it serves later imports of the same bytes.
+        max_vertices: refuse an input of more vertices, checked before it is parsed (default
+            ``$MISCGRASP_MAX_VERTICES`` or ``DEFAULT_MAX_VERTICES``); cached entries are
+            served whatever their size.
 
     Raises:
         ObjectImportError: unreadable/broken input, degenerate or zero-volume mesh.
@@ -699,17 +809,23 @@ def import_object(
     params = decomposition or DecompositionParams()
     if units not in ("auto", "m", "mm"):
         raise ValueError(f"units must be 'auto', 'm' or 'mm', got {units!r}")
-    key = _content_hash(_input_files(path), units, params)
+    files = _input_files(path)
+    key = _content_hash(files, units, params)
     root = Path(cache_dir).expanduser() if cache_dir is not None else default_cache_dir()
     entry = root / f"{path.stem}-{key[:16]}"
     meta_file = entry / "asset.json"
     from_cache = meta_file.is_file()
     if not from_cache:
+        limit = max_vertices_default() if max_vertices is None else int(max_vertices)
+        if limit < 1:
+            raise ValueError(f"max_vertices must be ≥ 1, got {limit}")
+        _check_vertices(path, files, None, limit)  # before parsing: declared counts
 
         def write(tmp: Path) -> None:
             t0 = time.perf_counter()
             repairs: list[str] | None = [] if accept_repairs else None
             inputs = _read_inputs(path, repairs)
+            _check_vertices(path, files, sum(len(m.vertices) for m in inputs.visual), limit)
             unit = _unit_factor(path, units, inputs)
             meta = _build(path, inputs, unit, params, tmp)
             meta["repairs"] = repairs or []

@@ -25,11 +25,66 @@ def meshcat_host() -> str:
     return os.environ.get(MESHCAT_HOST_ENV) or "localhost"
 
 
+#: Seconds a host name may take to resolve before ``make_meshcat`` gives up (a name that
+#: does not resolve blocked Drake's Meshcat for good).
+RESOLVE_TIMEOUT_S = 5.0
+
+
+def _where(host: str) -> str:
+    return f"Meshcat host {host!r} (--meshcat-host, ${MESHCAT_HOST_ENV})"
+
+
+def check_meshcat_host(host: str, timeout_s: float | None = None) -> None:
+    """Resolves ``host`` (a name, an address, ``*`` for every interface) within
+    ``timeout_s`` (default ``RESOLVE_TIMEOUT_S``), on a daemon thread so that a resolver
+    that never answers cannot block.
+
+    Raises:
+        UserError: one line naming the host and why it cannot be used.
+    """
+    import socket
+    import threading
+
+    from miscgrasp_drake.errors import UserError
+
+    if host in ("*", "", "localhost"):
+        return
+    timeout_s = RESOLVE_TIMEOUT_S if timeout_s is None else timeout_s
+    result: dict = {}
+
+    def resolve() -> None:
+        try:
+            result["ok"] = socket.getaddrinfo(host, None)
+        except (OSError, UnicodeError) as e:
+            result["error"] = e
+
+    thread = threading.Thread(target=resolve, name="meshcat-resolve", daemon=True)
+    thread.start()
+    thread.join(timeout_s)
+    if thread.is_alive():
+        raise UserError(f"{_where(host)}: did not resolve within {timeout_s:g} s; give an "
+                        f"address (e.g. 127.0.0.1) or a name this machine resolves")
+    if "error" in result:
+        e = result["error"]
+        reason = getattr(e, "strerror", None) or str(e)
+        raise UserError(f"{_where(host)}: not a host name this machine resolves ({reason})")
+
+
 def make_meshcat() -> Meshcat:
-    """A Meshcat server on :func:`meshcat_host`, on the first free port from 7000."""
+    """A Meshcat server on :func:`meshcat_host`, on the first free port from 7000; a host
+    that does not resolve (within ``RESOLVE_TIMEOUT_S``) or where no port opens is a
+    ``UserError``."""
     from pydrake.geometry import MeshcatParams
 
-    return Meshcat(MeshcatParams(host=meshcat_host(), port=None))
+    from miscgrasp_drake.errors import UserError
+
+    host = meshcat_host()
+    check_meshcat_host(host)
+    try:
+        return Meshcat(MeshcatParams(host=host, port=None))
+    except RuntimeError as e:
+        raise UserError(f"{_where(host)}: Meshcat could not listen there "
+                        f"({' '.join(str(e).split())[:200]})") from None
 
 
 #: Outcome colours of a chosen grasp (the demo's legend says the same).
