@@ -4,7 +4,9 @@ A file is written to a temp name next to its destination (``.<name>.<pid>-<token
 ``glob(".*.tmp")`` finds leftovers of a killed process), fsynced, and ``os.replace``d into
 place: readers, and a kill (even ``kill -9``), see the whole old file, the whole new one, or
 no file; never a partial one. The temp file is removed on any failure. Missing parent
-folders are created. Files get the usual permissions (``0o666`` less the umask).
+folders are created. Files get the usual permissions (``0o666`` less the umask). A write
+that fails (a full disk: ``ENOSPC``, or safetensors' ``SafetensorError`` for it) raises an
+``OSError`` that names the destination file.
 
 Standard library only: ``learning`` (Drake-free) and every other layer may import it.
 """
@@ -12,7 +14,9 @@ Standard library only: ``learning`` (Drake-free) and every other layer may impor
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
+import re
 import secrets
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -43,8 +47,50 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         # A writer that recreates the file (safetensors does) leaves its own mode, 0o600.
         os.chmod(tmp, usual)
         os.replace(tmp, path)
+    except Exception as e:
+        named = _naming(e, path, tmp)
+        if named is None:
+            raise
+        raise named from e
     finally:
         tmp.unlink(missing_ok=True)
+
+
+#: errno in the text of an error that a writer's own library raises for an I/O failure
+#: (safetensors: ``IoError(Os { code: 28, kind: StorageFull, … })``).
+_ERRNO_IN_TEXT = re.compile(r"\bcode: (\d+)\b")
+
+
+def _naming(error: Exception, path: Path, tmp: Path) -> OSError | None:
+    """The ``OSError`` that says which file could not be written (a full disk raises
+    ``ENOSPC`` with no file name, safetensors its own ``SafetensorError``); None where the
+    error is not a write failure of ``path`` (another file, or not I/O)."""
+    if isinstance(error, OSError):
+        if error.filename not in (None, str(tmp), tmp) or error.errno is None:
+            return None
+        return OSError(error.errno, error.strerror or os.strerror(error.errno), str(path))
+    if type(error).__name__ == "SafetensorError":  # not imported: this module is stdlib-only
+        m = _ERRNO_IN_TEXT.search(str(error))
+        if m:
+            code = int(m.group(1))
+            return OSError(code, os.strerror(code), str(path))
+        if "Error while serializing" in str(error) or "IoError" in str(error):
+            return _io_error(path, error)
+    if isinstance(error, RuntimeError) and "PytorchStreamWriter failed writing" in str(error):
+        return _io_error(path, error)  # torch.save on a full disk
+    return None
+
+
+def _io_error(path: Path, error: Exception) -> OSError:
+    """ENOSPC where the destination's file system is full, else EIO with the writer's text."""
+    try:
+        st = os.statvfs(path.parent)
+        full = st.f_bavail * st.f_frsize < 1 << 20
+    except OSError:
+        full = False
+    if full:
+        return OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+    return OSError(errno.EIO, f"cannot write ({' '.join(str(error).split())[:200]})", str(path))
 
 
 def atomic_write(path: str | Path, write: Callable[[IO[Any]], object], mode: str = "w") -> Path:

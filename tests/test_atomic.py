@@ -57,3 +57,56 @@ def test_callers_share_the_definition():
 
     assert storage.atomic_write is atomic.atomic_write
     assert checkpoint.atomic_write is atomic.atomic_write_path
+
+
+def test_a_full_disk_names_the_file(tmp_path, monkeypatch):
+    """A full disk raises ENOSPC without a file name (numpy, csv, text writers) or
+    safetensors' own SafetensorError (train's checkpoint): the error names the file (issue
+    36), and the CLI prints it as one line."""
+    import errno
+
+    import torch
+    from safetensors import SafetensorError
+
+    from miscgrasp_drake.cli import _one_line
+    from miscgrasp_drake.learning import checkpoint
+    from miscgrasp_drake.learning.config import NetConfig
+    from miscgrasp_drake.learning.networks import build_network
+
+    target = tmp_path / "rounds" / "round_00001.json"
+
+    def full(f):
+        f.write("{")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    with pytest.raises(OSError) as info:
+        atomic_write(target, full)
+    assert info.value.errno == errno.ENOSPC and info.value.filename == str(target)
+    assert _one_line(info.value) == f"{target}: No space left on device"
+    assert list(target.parent.iterdir()) == []  # no temp file left
+
+    def serializing(*args, **kwargs):
+        raise SafetensorError('Error while serializing: IoError(Os { code: 28, kind: '
+                              'StorageFull, message: "No space left on device" })')
+
+    monkeypatch.setattr(checkpoint, "save_file", serializing)
+    net = build_network(NetConfig(name="vgn", architecture="vgn"))
+    with pytest.raises(OSError) as info:
+        checkpoint.save_checkpoint(tmp_path / "run", net, step=1)
+    weights = tmp_path / "run" / "checkpoints" / "step_00000001.safetensors"
+    assert _one_line(info.value) == f"{weights}: No space left on device"
+
+    def torch_full(*args, **kwargs):
+        raise RuntimeError("[enforce fail at inline_container.cc:626] . PytorchStreamWriter "
+                           "failed writing file data/0: file write failed")
+
+    monkeypatch.setattr(torch, "save", torch_full)
+    with pytest.raises(OSError, match="cannot write") as info:
+        atomic_write_path(tmp_path / "state.pt", lambda p: torch.save({}, p))
+    assert info.value.filename == str(tmp_path / "state.pt")
+    # Errors about other files, or not about writing, pass unchanged.
+    with pytest.raises(FileNotFoundError) as info:
+        atomic_write(tmp_path / "x", lambda f: open(tmp_path / "missing"))
+    assert info.value.filename == str(tmp_path / "missing")
+    with pytest.raises(KeyError):
+        atomic_write(tmp_path / "x", lambda f: {}["k"])

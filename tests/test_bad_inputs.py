@@ -8,6 +8,7 @@ matrix and its counts are in ``benchmarks/results/bad_inputs.md``.
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import signal
@@ -88,6 +89,20 @@ def f(tmp_path_factory) -> dict[str, str]:
     for name in ("adir", "empty_objects", "some_data", "empty_runs", "junk", "dup"):
         p[name] = root / name
     shutil.copytree(REPO / "datasets" / "train_pile", root / "train_pile")  # a compact set
+    # Checkpoint headers no network runs on, and a checkpoint renamed .pt.
+    from safetensors import safe_open
+
+    from miscgrasp_drake.learning.checkpoint import write_header_entry
+
+    with safe_open(str(VGN_CHECKPOINT), framework="pt") as ck:
+        net_config = json.loads(ck.metadata()["net_config"])
+    for name, change in (("ck_res4000", {"resolution": 4000}),
+                         ("ck_negative_size", {"workspace_size": -0.4})):
+        shutil.copy(VGN_CHECKPOINT, root / f"{name}.safetensors")
+        write_header_entry(root / f"{name}.safetensors", "net_config", {**net_config, **change})
+        p[name] = root / f"{name}.safetensors"
+    shutil.copy(VGN_CHECKPOINT, root / "vgn_40.pt")
+    p["ck_pt"] = root / "vgn_40.pt"
     p["compact"] = root / "train_pile"
     return {k: str(v) for k, v in p.items()}
 
@@ -256,6 +271,15 @@ CASES = [
      ["train_pile holds a compact dataset"]),
     ("mixed", "objects-duplicate-name", "objects import {dup} --cache-dir {tmp}/cache", 2,
      ["dup/cube.obj", "dup/cube.stl", "object named 'cube'"]),
+    # -- tracebacks and silent results of issue 36 ------------------------------------------
+    ("traceback", "checkpoint-resolution-4000",
+     "evaluate --checkpoint {ck_res4000} --rounds 1 --out {tmp}/ev", 2,
+     ["ck_res4000.safetensors", "net_config.resolution 4000 needs", "GiB"]),
+    ("traceback", "checkpoint-negative-workspace",
+     "evaluate --checkpoint {ck_negative_size} --rounds 1 --out {tmp}/ev", 2,
+     ["ck_negative_size.safetensors", "net_config.workspace_size must be > 0"]),
+    ("silent", "checkpoint-renamed-pt", "evaluate --checkpoint {ck_pt} --rounds 1 --out {tmp}/ev",
+     2, ["vgn_40.pt", "a safetensors checkpoint named .pt", "name it *.safetensors"]),
     # -- silent changes to geometry (objects import reports each rejected file; exit 1) -----
     ("geometry", "mesh-nan-vertex", "objects import {tmp}/nan --cache-dir {tmp}/cache", 1,
      ["nan/cube.obj", "NaN/inf", "--accept-repairs"]),

@@ -167,10 +167,13 @@ def test_bad_checkpoints_are_refused(misc_run, tmp_path, capsys):
     torch.save({"format": FORMAT, "net_config": cfg.to_dict(),
                 "state_dict": result.net.state_dict()}, plain)
     assert load_network(plain).config == cfg
-    # A safetensors checkpoint under another name (a link, a copy) is read as one.
-    renamed = tmp_path / "release_copy"
-    renamed.write_bytes(src.read_bytes())
-    assert load_network(renamed).config == cfg
+    # A safetensors checkpoint under another name (a copy named .pt, no suffix) is refused:
+    # its calibrated detection threshold would silently fall back to 0.9 (issue 36).
+    for name in ("release_copy", "release_copy.pt"):
+        renamed = tmp_path / name
+        renamed.write_bytes(src.read_bytes())
+        with pytest.raises(CheckpointError, match="name it \\*.safetensors"):
+            load_network(renamed)
 
 
 def _resume_config(data, out):

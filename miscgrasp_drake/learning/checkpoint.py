@@ -28,7 +28,7 @@ from safetensors.torch import save_file
 
 # ``atomic_write`` here takes a path-writer (re-exported: learning.train and the release tool).
 from miscgrasp_drake.atomic import atomic_write_path as atomic_write
-from miscgrasp_drake.errors import UserError
+from miscgrasp_drake.errors import InputValueError, UserError, check_grid, check_range
 from miscgrasp_drake.learning.base import GraspNetwork
 from miscgrasp_drake.learning.config import NetConfig
 from miscgrasp_drake.learning.networks import build_network
@@ -126,9 +126,20 @@ def _looks_like_safetensors(path: Path) -> bool:
 
 def read_checkpoint(path: str | Path) -> tuple[NetConfig, dict[str, Any], int,
                                                dict[str, torch.Tensor]]:
-    """``(net_config, train_config, step, state_dict)`` of a checkpoint file or run dir."""
+    """``(net_config, train_config, step, state_dict)`` of a checkpoint file or run dir.
+
+    A safetensors file must be named ``*.safetensors`` (its calibrated detection threshold
+    is read only from such files); the header's grid must be one a network can run on: a
+    ``resolution`` that is a positive multiple of 8 whose grid fits in memory, a finite
+    positive ``workspace_size``.
+    """
     path = _resolve(path)
-    if path.suffix == ".safetensors" or _looks_like_safetensors(path):
+    if path.suffix != ".safetensors" and _looks_like_safetensors(path):
+        raise CheckpointError(
+            f"{path}: a safetensors checkpoint named {path.suffix or 'without a suffix'}: name "
+            f"it *.safetensors (under another name its calibrated detection threshold is not "
+            f"read and detection falls back to {PAPER_THRESHOLD})")
+    if path.suffix == ".safetensors":
         try:
             with safe_open(str(path), framework="pt", device="cpu") as f:
                 meta = f.metadata() or {}
@@ -161,6 +172,11 @@ def read_checkpoint(path: str | Path) -> tuple[NetConfig, dict[str, Any], int,
         config = NetConfig.from_dict(net_dict)
     except (TypeError, ValueError) as e:
         raise CheckpointError(f"{path}: invalid net_config: {e}") from e
+    try:  # before any grid is allocated: a 4000³ header would take the machine's memory
+        check_grid("net_config.resolution", config.resolution, multiple_of=8)
+        check_range("net_config.workspace_size", config.workspace_size, lo=0, lo_open=True)
+    except InputValueError as e:
+        raise CheckpointError(f"{path}: {e}") from None
     return config, train_config, step, tensors
 
 
