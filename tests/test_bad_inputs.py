@@ -103,6 +103,13 @@ def f(tmp_path_factory) -> dict[str, str]:
         p[name] = root / f"{name}.safetensors"
     shutil.copy(VGN_CHECKPOINT, root / "vgn_40.pt")
     p["ck_pt"] = root / "vgn_40.pt"
+    # A dataset whose first scene file was cut short (a full disk, a killed copy).
+    from miscgrasp_drake.learning.synthetic import write_box_dataset
+
+    cut = write_box_dataset(root / "cut_data", n_scenes=2, resolution=24)
+    first = sorted((Path(cut) / "scenes").glob("*.npz"))[0]
+    first.write_bytes(first.read_bytes()[:300])
+    p["cut_data"], p["cut_npz"] = Path(cut), first
     p["compact"] = root / "train_pile"
     return {k: str(v) for k, v in p.items()}
 
@@ -122,15 +129,15 @@ class _Hang(Exception):
     pass
 
 
-def run_cli(argv: list[str], capsys) -> tuple[int, str, str, float]:
-    """(exit code, stdout, stderr, seconds) of ``miscgrasp ARGV``; a run past 3 × LIMIT_S
+def run_cli(argv: list[str], capsys, limit_s: float = LIMIT_S) -> tuple[int, str, str, float]:
+    """(exit code, stdout, stderr, seconds) of ``miscgrasp ARGV``; a run past 3 × ``limit_s``
     is stopped by SIGALRM so that a hang fails instead of blocking the suite."""
 
     def alarm(*_):
-        raise _Hang(f"{argv} still running after {3 * LIMIT_S:.0f} s")
+        raise _Hang(f"{argv} still running after {3 * limit_s:.0f} s")
 
     old = signal.signal(signal.SIGALRM, alarm)
-    signal.alarm(int(3 * LIMIT_S))
+    signal.alarm(int(3 * limit_s))
     t = time.perf_counter()
     try:
         rc = cli.main(argv)
@@ -278,6 +285,8 @@ CASES = [
     ("traceback", "checkpoint-negative-workspace",
      "evaluate --checkpoint {ck_negative_size} --rounds 1 --out {tmp}/ev", 2,
      ["ck_negative_size.safetensors", "net_config.workspace_size must be > 0"]),
+    ("traceback", "export-truncated-scene", "dataset export {cut_data} {tmp}/cut_compact", 2,
+     ["{cut_npz}", "not a readable scene file"]),
     ("silent", "checkpoint-renamed-pt", "evaluate --checkpoint {ck_pt} --rounds 1 --out {tmp}/ev",
      2, ["vgn_40.pt", "a safetensors checkpoint named .pt", "name it *.safetensors"]),
     # -- silent changes to geometry (objects import reports each rejected file; exit 1) -----
@@ -300,7 +309,9 @@ def _argv(spec, f) -> list[str]:
                          [pytest.param(g, a, rc, n, id=f"{g}-{i}") for g, i, a, rc, n in CASES])
 def test_bad_input(group, argv, expect_rc, needle, f, capsys):
     rc, out, err, dt = run_cli(_argv(argv, f), capsys)
-    assert_one_line(rc, out, err, dt, expect_rc=expect_rc, needle=needle)
+    needles = [needle] if isinstance(needle, str) else needle
+    assert_one_line(rc, out, err, dt, expect_rc=expect_rc,
+                    needle=[n.format(**f) if "{" in n else n for n in needles])
 
 
 def test_device_cuda_without_cuda(f, capsys):
@@ -370,6 +381,16 @@ def test_evaluate_resumed_with_another_count(f, capsys, monkeypatch):
                                        rounds=1)
     rc, out, err, dt = run_cli([*base, "--count", "2"], capsys)
     assert_one_line(rc, out, err, dt, needle=["holds a run", "object_count 1 → 2"])
+
+
+def test_train_on_a_truncated_scene_file(f, capsys):
+    """BadZipFile was a traceback; it is one line naming the file (training builds its
+    network before it reads a scene: 15 s here, so a longer limit than the table's)."""
+    argv = (f"train --model vgn --data {f['cut_data']} --resolution 24 --steps 1 --out "
+            f"{f['tmp']}/cut_run").split()
+    rc, out, err, dt = run_cli(argv, capsys, limit_s=HANG_LIMIT_S)
+    assert dt < HANG_LIMIT_S
+    assert_one_line(rc, out, err, 0.0, needle=[f["cut_npz"], "not a readable scene file"])
 
 
 def test_debug_shows_the_traceback(f, monkeypatch):
