@@ -81,6 +81,28 @@ def heldout_ap(net, roots: str, boot: int = 1000) -> tuple[float, float, float]:
     return ap, lo, hi
 
 
+def crop_gap(net, roots: list[str], crop: int, scenes: int = 30) -> tuple[float, float]:
+    """Grasp loss of the same labels seen through a training crop and in the whole volume
+    (the run's validation scenes): what training on crops costs at test time."""
+    from miscgrasp_drake.learning.config import to_network_input
+    from miscgrasp_drake.learning.dataset import collate
+    from miscgrasp_drake.learning.losses import grasp_losses
+
+    val = GraspDataset(roots, split="val", val_fraction=0.05, seed=0)
+    cropped, whole = [], []
+    with torch.no_grad():
+        for i in range(min(scenes, len(val))):
+            c = collate([val.sample(i, np.random.default_rng(i), augment=False, labels=128,
+                                    crop=crop)])
+            w = collate([val.sample(i, np.random.default_rng(i), augment=False, labels=128)])
+            w["valid"], w["labels"] = c["valid"], c["labels"]  # the labels inside the crop
+            for batch, out in ((c, cropped), (w, whole)):
+                x = to_network_input(batch["tsdf"], net.config.input_convention)
+                out.append(float(grasp_losses(net.forward_at(x, batch["points"]),
+                                              batch)["loss_grasp"]))
+    return float(np.mean(cropped)), float(np.mean(whole))
+
+
 def row_of(run: Path) -> dict:
     meta = yaml.safe_load((run / "config.yaml").read_text())
     net_cfg, train_cfg = meta["net_config"], meta["train_config"]
@@ -95,6 +117,9 @@ def row_of(run: Path) -> dict:
     net = load_network(run).eval()
     ap, lo, hi = heldout_ap(net, HELDOUT[int(net_cfg["resolution"])])
     v = val_rows[-1] if val_rows else {}
+    crop = int(train_cfg.get("crop_size") or 0)
+    on_crop, on_whole = (crop_gap(net, train_cfg["data"], crop) if crop
+                         else (float("nan"), float("nan")))
     return {"run": run.name, "network": net_cfg["name"], "grid": f"{net_cfg['resolution']}³",
             "stage strides": "/".join(str(s) for s in net_cfg.get("stage_strides", [2, 2, 2])),
             "crop": f"{train_cfg.get('crop_size') or net_cfg['resolution']}³",
@@ -103,7 +128,8 @@ def row_of(run: Path) -> dict:
             "val loss": v.get("val_loss", ""), "val precision": v.get("val_precision", ""),
             "val recall": v.get("val_recall", ""),
             "val rotation error (deg)": v.get("val_rotation_error_deg", ""),
-            "held-out AP": round(ap, 3), "AP 95 % interval": f"[{lo:.3f}, {hi:.3f}]"}
+            "held-out AP": round(ap, 3), "AP 95 % interval": f"[{lo:.3f}, {hi:.3f}]",
+            "val loss, crop → whole": f"{on_crop:.3f} → {on_whole:.3f}"}
 
 
 def main() -> int:
@@ -120,6 +146,9 @@ def main() -> int:
                     "trainer's last validation on whole volumes (40 scenes of the split). "
                     "Held-out AP: 24 scenes of generator seed 7 (training objects), each "
                     "network on its own grid; interval: 95 % bootstrap over scenes. "
+                    "val loss, crop → whole: the grasp loss of the labels inside a training "
+                    "crop of 30 validation scenes, seen through the crop and in the whole "
+                    "volume (what training on crops costs at test time). "
                     "Reproduce: models/tools/train_paper_cells.sh probe; "
                     ".venv/bin/python benchmarks/paper_scales_probe.py " +
                     " ".join(str(r) for r in args.runs)))

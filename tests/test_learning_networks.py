@@ -41,10 +41,12 @@ SHAPE_CASES = [(name, 40) for name in PAPER_ROWS] + [
 
 
 def test_contrast_ablations_share_the_network():
+    contrast_fields = ("name", "contrast", "contrast_levels", "embed_dim", "bank_size",
+                       "infonce_temperature")
+
     def arch(name):
         d = net_config(name).to_dict()
-        return {k: v for k, v in d.items()
-                if k not in ("name", "contrast", "contrast_levels")}
+        return {k: v for k, v in d.items() if k not in contrast_fields}
 
     assert all(arch(name) == arch("miscgrasp") for name in CONTRAST_ONLY)
 
@@ -54,7 +56,9 @@ def test_skip_contrast_variants_train_the_released_skip_network():
     ``miscgrasp-skip`` (weights interchangeable), only the training loss differs."""
     def arch(name):
         d = net_config(name).to_dict()
-        return {k: v for k, v in d.items() if k not in ("name", "contrast")}
+        return {k: v for k, v in d.items() if k not in ("name", "contrast", "contrast_levels",
+                                                         "embed_dim", "bank_size",
+                                                         "infonce_temperature")}
 
     assert net_config("miscgrasp-skip-contrast").contrast == "nn"
     assert net_config("miscgrasp-skip-infonce").contrast == "infonce"
@@ -288,3 +292,21 @@ def test_stage_strides_are_checked():
         NetConfig(stage_strides=(1, 2, 2), resolution=42)
     assert NetConfig.from_dict(NetConfig(stage_strides=(1, 2, 2)).to_dict()).stage_strides \
         == (1, 2, 2)
+
+
+def test_a_net_config_holds_only_what_its_architecture_uses():
+    """The skip-connection ablation has no IT or ET, VGN no MISCGrasp fields: the checkpoint
+    header says what the weights are."""
+    skip = net_config("miscgrasp-skip-infonce")
+    assert not skip.use_it and not skip.use_et
+    assert "use_it" not in skip.to_dict() and "mos_mixtures" not in skip.to_dict()
+    assert net_config("miscgrasp-skip", use_it=True) == net_config("miscgrasp-skip")
+    paper = net_config("miscgrasp-paper-cells").to_dict()
+    assert paper["use_it"] and paper["use_et"] and paper["stage_strides"] == [1, 2, 2]
+    assert set(net_config("vgn").to_dict()) == {"name", "architecture", "resolution",
+                                                "workspace_size", "input_convention",
+                                                "contrast", "extras"}
+    assert "embed_dim" not in net_config("miscgrasp-no-contrast").to_dict()
+    for name in available_networks():  # a round trip gives the same config
+        c = net_config(name)
+        assert NetConfig.from_dict(c.to_dict()) == c

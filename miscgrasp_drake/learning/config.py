@@ -137,6 +137,16 @@ class NetConfig:
             raise ValueError("lateral_channels must be divisible by mos_mixtures")
         # JSON round trips turn tuples into lists; keep the dataclass hashable and comparable.
         object.__setattr__(self, "fpn_channels", tuple(int(c) for c in self.fpn_channels))
+        # Fields the architecture does not read take their defaults, so that two configs of
+        # the same weights compare equal (a skip-connection network has no IT or ET).
+        defaults = _defaults()
+        if self.architecture == "miscgrasp" and self.fusion != "transformer":
+            object.__setattr__(self, "use_it", False)
+            object.__setattr__(self, "use_et", False)
+        used = self.used_fields() | {"use_it", "use_et"}
+        for name, value in defaults.items():
+            if name not in used:
+                object.__setattr__(self, name, value)
 
     @property
     def top_stride(self) -> int:
@@ -150,11 +160,32 @@ class NetConfig:
     def replace(self, **changes) -> NetConfig:
         return dataclasses.replace(self, **changes)
 
+    def used_fields(self) -> set[str]:
+        """The fields this network's architecture and training read (``to_dict`` writes only
+        these: a checkpoint's ``net_config`` says what its weights are)."""
+        used = set(_COMMON_FIELDS)
+        if self.architecture == "miscgrasp":
+            used |= _MISCGRASP_FIELDS
+            if self.fusion == "transformer":
+                used |= {"use_it", "use_et"}
+                if self.use_et:
+                    used |= _ET_FIELDS
+        elif self.architecture == "giga":
+            used |= _GIGA_FIELDS
+        if self.contrast != "none":
+            used |= {"contrast_levels", "embed_dim"}
+            if self.contrast in ("nnclr", "nn", "infonce"):
+                used.add("bank_size")
+            if self.contrast in ("nnclr", "infonce"):
+                used.add("infonce_temperature")
+        return used
+
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["fpn_channels"] = list(self.fpn_channels)
         d["stage_strides"] = list(self.stage_strides)
-        return d
+        used = self.used_fields()
+        return {k: v for k, v in d.items() if k in used}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> NetConfig:
@@ -164,6 +195,19 @@ class NetConfig:
         if unknown:
             raise ValueError(f"unknown NetConfig keys: {sorted(unknown)}")
         return cls(**d)
+
+
+_COMMON_FIELDS = {"name", "architecture", "resolution", "workspace_size", "input_convention",
+                  "contrast", "extras"}
+_MISCGRASP_FIELDS = {"stem_channels", "fpn_channels", "stage_strides", "lateral_channels",
+                     "fpn_top_down", "up_kernel", "fusion", "norm_groups", "head_channels"}
+_ET_FIELDS = {"shared_qk", "mos_mixtures", "attn_dropout"}
+_GIGA_FIELDS = {"giga_channels", "giga_hidden", "giga_blocks", "giga_query_chunk"}
+
+
+def _defaults() -> dict[str, Any]:
+    return {f.name: f.default for f in dataclasses.fields(NetConfig)
+            if f.default is not dataclasses.MISSING}
 
 
 def to_network_input(tsdf: torch.Tensor, convention: InputConvention) -> torch.Tensor:

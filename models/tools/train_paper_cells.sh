@@ -7,6 +7,9 @@
 #   models/tools/train_paper_cells.sh probe    # 80³ (48³ crops) against 40³ paper cells (24³ crops):
 #                                              # the same 1,000 scenes, schedule and seed, 500 steps each
 #   models/tools/train_paper_cells.sh skip     # the skip ablation on the same data and schedule
+#   models/tools/train_paper_cells.sh snapshot # the release run's latest checkpoint, training state
+#                                              # and log into models/training/ (git), so that
+#                                              # `train` continues it on another machine
 #
 # Environment: DATA (data), RUNS (runs), STEPS (6000: the schedule's length), PROBE_STEPS
 # (500), PROBE_SCENES (500 of each type), TRAIN_SEED (0), MISCGRASP_OBJECTS_ROOT
@@ -27,9 +30,17 @@ CONFIG=models/checkpoints/train_paper_cells_40.yaml
 
 cli() { "$PY" -m miscgrasp_drake.cli "$@"; }
 
+SNAPSHOTS=models/training
+
 train() {  # $1 = model, $2 = data, $3 = run name, $4... extra flags
   m=$1; d=$2; n=$3; shift 3
   mkdir -p "$RUNS"
+  # A run this machine has not seen continues from its committed snapshot (exact resume:
+  # weights, optimiser, schedule, memory bank and random state).
+  if [ ! -f "$RUNS/$n/checkpoints/latest.json" ] && [ -f "$SNAPSHOTS/$n/checkpoints/latest.json" ]; then
+    mkdir -p "$RUNS/$n"
+    cp -r "$SNAPSHOTS/$n/." "$RUNS/$n/"
+  fi
   cli train --model "$m" --data "$d" --out "$RUNS/$n" --config "$CONFIG" --steps "$STEPS" \
     --seed "$TRAIN_SEED" --split-seed 0 --num-threads 1 --no-progress "$@" >> "$RUNS/$n.log" 2>&1
 }
@@ -56,6 +67,16 @@ case "${1:-}" in
     # (miscgrasp-skip-infonce, 40³ levels 20³/10³/5³) is the one its curve extends.
     CONFIG=models/tools/train_paper_lr_40.yaml
     train miscgrasp-skip-infonce "$DATA/ap_pile,$DATA/ap_packed" "skip_infonce_all_$STEPS$SUFFIX" ;;
+  snapshot)
+    n=paper_cells_40$SUFFIX
+    latest=$("$PY" -c "import json,sys; print(json.load(open(sys.argv[1]))['step'])" \
+      "$RUNS/$n/checkpoints/latest.json")
+    stem=$(printf 'step_%08d' "$latest")
+    rm -rf "$SNAPSHOTS/$n.tmp"; mkdir -p "$SNAPSHOTS/$n.tmp/checkpoints"
+    cp "$RUNS/$n/config.yaml" "$RUNS/$n/log.csv" "$RUNS/$n/training.png" "$SNAPSHOTS/$n.tmp/"
+    cp "$RUNS/$n/checkpoints/latest.json" "$RUNS/$n/checkpoints/$stem".* "$SNAPSHOTS/$n.tmp/checkpoints/"
+    rm -rf "$SNAPSHOTS/$n"; mv "$SNAPSHOTS/$n.tmp" "$SNAPSHOTS/$n"
+    echo "snapshot of $RUNS/$n at step $latest in $SNAPSHOTS/$n" ;;
   probe)
     # The same first scenes of each set at both grids (folder names kept: the split hashes
     # them), the same 6,000-step schedule stopped at PROBE_STEPS, the same seed.
@@ -78,6 +99,6 @@ case "${1:-}" in
     train miscgrasp-paper-cells "$DATA/probe40/ap_pile,$DATA/probe40/ap_packed" \
       "probe_40_paper_cells_crop24" --stop-at "$PROBE_STEPS" ;;
   *)
-    sed -n '2,14p' "$0"
+    sed -n '2,17p' "$0"
     exit 2 ;;
 esac
