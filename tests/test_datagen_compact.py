@@ -309,3 +309,36 @@ def test_a_truncated_scene_file_is_one_line_in_export(small, tmp_path):
     npz.write_bytes(npz.read_bytes()[:200])
     with pytest.raises(CompactDatasetError, match=r"pile_000001.npz: not a readable scene"):
         export_compact(src, tmp_path / "c")
+
+
+def test_export_and_merge_refuse_rows_training_would_refuse(small, tmp_path):
+    """dataset export copied NaN rows into the compact set (issue 36): non-finite values,
+    labels outside {0, 1} and duplicate rows are one line naming file and line."""
+    import shutil
+
+    from miscgrasp_drake.dataset_format import DatasetError
+
+    _, out = small
+    for name, edit, match in (
+            ("nan", lambda rows: rows[1].__setitem__(5, "nan"), r"grasps.csv:2: x is nan"),
+            ("label", lambda rows: rows[2].__setitem__(9, "2"), r"grasps.csv:3: label is 2"),
+            ("dup", lambda rows: rows.insert(2, list(rows[1])), r"grasps.csv:3: duplicate of row 2")):
+        src = tmp_path / name
+        shutil.copytree(out, src)
+        lines = [ln.split(",") for ln in (src / "grasps.csv").read_text().splitlines()]
+        assert lines[0][5] == "x" and lines[0][9] == "label"
+        edit(lines)
+        (src / "grasps.csv").write_text("\n".join(",".join(r) for r in lines) + "\n")
+        with pytest.raises((DatasetError, CompactDatasetError), match=match):
+            export_compact(src, tmp_path / f"{name}_compact")
+        assert not (tmp_path / f"{name}_compact").exists()
+    c = tmp_path / "c"
+    export_compact(out, c)
+    bad = _compact_with(c, tmp_path / "bad_shard")
+    text = gzip.decompress((bad / "grasps.csv.gz").read_bytes()).decode().splitlines()
+    fields = text[1].split(",")
+    fields[1] = "inf"
+    text[1] = ",".join(fields)
+    (bad / "grasps.csv.gz").write_bytes(gzip.compress(("\n".join(text) + "\n").encode()))
+    with pytest.raises(DatasetError, match=r"grasps.csv.gz:2: qx is inf"):
+        merge([c, bad], tmp_path / "m")

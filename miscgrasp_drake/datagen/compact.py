@@ -70,7 +70,10 @@ def _scene_record(root: Path, scene_id: str) -> dict:
         with np.load(path, allow_pickle=False) as z:
             X_TC = np.asarray(z["X_TC"], dtype=float)
             intrinsics = [float(v) for v in z["intrinsics"]]
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
+    except KeyError as e:
+        raise CompactDatasetError(f"{path}: no {e.args[0].split()[0]} array (not a scene of "
+                                  f"generate-data or dataset rebuild)") from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
         raise CompactDatasetError(f"{path}: not a readable scene file ({e}); generate or "
                                   f"rebuild that scene again") from None
     if not (np.isfinite(X_TC).all() and np.isfinite(intrinsics).all()):
@@ -142,6 +145,26 @@ def _write_gz(path: Path, text: str) -> None:
     atomic_write(path, lambda f: f.write(gzip.compress(text.encode(), 9, mtime=0)), mode="wb")
 
 
+def _check_rows(rows: list[dict], where: Path) -> None:
+    """Refuses label rows training would refuse (``dataset_format``'s checks of
+    ``grasps.csv``: finite values, labels 0 or 1, a non-zero quaternion, a width ≥ 0) and
+    duplicates, naming ``where`` and the line, so a compact set never carries them."""
+    from miscgrasp_drake.dataset_format import CSV_COLUMNS, _check_label_row
+
+    seen: dict[tuple, int] = {}
+    for line, r in enumerate(rows, 2):  # line 1 is the header
+        try:
+            values = [float(r[c]) for c in CSV_COLUMNS[1:10]]
+        except (KeyError, TypeError, ValueError):
+            raise CompactDatasetError(f"{where}:{line}: malformed row") from None
+        _check_label_row(values, where, line)
+        key = (r["scene_id"], *values)
+        if key in seen:
+            raise CompactDatasetError(f"{where}:{line}: duplicate of row {seen[key]} (scene "
+                                      f"{r['scene_id']})")
+        seen[key] = line
+
+
 def export_compact(root: str | Path, out: str | Path) -> dict:
     """Writes the compact form of the generated dataset ``root`` into ``out``; returns counts."""
     root, out = Path(root), Path(out)
@@ -149,6 +172,7 @@ def export_compact(root: str | Path, out: str | Path) -> dict:
         raise CompactDatasetError(f"{root}: no {METADATA_FILE} (not a generated dataset)")
     meta = read_metadata(root)
     rows = read_labels(root)
+    _check_rows(rows, root / GRASPS_FILE)
     ids = sorted({r["scene_id"] for r in rows})
     records = [_scene_record(root, sid) for sid in ids]
     from miscgrasp_drake.datagen.storage import skipped_scenes
@@ -243,6 +267,7 @@ def merge(shards: Sequence[str | Path], out: str | Path) -> dict:
     base_meta, by_id, rows_by_id, skipped = None, {}, {}, {}
     for shard in shards:
         meta, records, rows = read_compact(shard)
+        _check_rows(rows, Path(shard) / COMPACT_GRASPS_FILE)
         identity = DataGenConfig.from_dict(meta.get("config", {})).identity()
         if base_meta is None:
             base_meta, base_identity = meta, identity
