@@ -53,7 +53,12 @@ def resolve_checkpoint(url: str) -> Path:
     if url.startswith("package://"):
         from pydrake.multibody.plant import MultibodyPlant
 
-        path = Path(make_parser(MultibodyPlant(0.0)).package_map().ResolveUrl(url))
+        try:  # Drake raises for an unknown package and for a file that is not there
+            path = Path(make_parser(MultibodyPlant(0.0)).package_map().ResolveUrl(url))
+        except RuntimeError as e:
+            raise ScenarioError(f"grasping.checkpoint: checkpoint file not found: '{url}' "
+                                f"({' '.join(str(e).split())}; released checkpoints live in "
+                                f"{MODELS_DIR / 'checkpoints'})") from e
     else:
         path = Path(os.path.expanduser(url))
     if not path.is_file():

@@ -9,6 +9,7 @@ hardware station's body poses (there is no simulated world on hardware).
 
 from __future__ import annotations
 
+import errno
 import os
 
 from pydrake.multibody.parsing import (
@@ -39,8 +40,13 @@ GRASP_FRAME = "grasp_frame"
 
 def make_parser(plant: MultibodyPlant) -> Parser:
     """A parser that resolves ``package://miscgrasp_models/...`` offline."""
+    package_xml = MODELS_DIR / "package.xml"
+    if not package_xml.is_file():  # else Drake's PackageMap raises a bare RuntimeError
+        raise FileNotFoundError(errno.ENOENT, "the robot models of package://miscgrasp_models "
+                                "are missing (a broken install: reinstall miscgrasp_drake)",
+                                str(package_xml))
     parser = Parser(plant)
-    parser.package_map().AddPackageXml(str(MODELS_DIR / "package.xml"))
+    parser.package_map().AddPackageXml(str(package_xml))
     return parser
 
 

@@ -28,6 +28,7 @@ from pydrake.systems.analysis import SimulatorConfig
 from pydrake.systems.sensors import CameraConfig
 from pydrake.visualization import VisualizationConfig
 
+from miscgrasp_drake import DIAGRAMS_DIR, shipped_scenario
 from miscgrasp_drake.driver_configs import RealSenseDriver, RobotiqModbusDriver, Ur5RtdeDriver
 from miscgrasp_drake.errors import InputValueError, UserError, check_grid, check_range
 from miscgrasp_drake.grasp_protocol import GraspProtocol
@@ -338,7 +339,12 @@ def load_scenario(
         if path.is_dir():
             raise ScenarioError(f"scenario {path}: is a directory, not a file")
         if not path.is_file():
-            raise ScenarioError(f"scenario file not found: {path}")
+            shipped = shipped_scenario(path)
+            if shipped is None:
+                names = ", ".join(sorted(p.stem for p in DIAGRAMS_DIR.glob("*.yaml")))
+                raise ScenarioError(f"scenario file not found: {path} (the shipped "
+                                    f"scenarios, by name: {names})")
+            path = shipped
         try:
             sources.append((path.read_text(), str(path)))
         except (OSError, UnicodeDecodeError) as e:
