@@ -3,7 +3,6 @@
 # (miscgrasp_drake.station.make_station dispatches on the driver tags).
 # Edit the addresses, the serial port and the hand-eye calibration (X_PC) for your cell.
 # Nothing moves before the drivers' explicit enable() (see miscgrasp_drake/hardware/).
-random_seed: 0
 directives:
 - add_model:
     name: table

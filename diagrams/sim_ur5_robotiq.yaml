@@ -1,7 +1,6 @@
 # The simulated UR5 + Robotiq 2F-85 station (miscgrasp_drake.station.make_station).
 # Swap the !Sim... drivers for the hardware ones (hardware_ur5_robotiq.yaml) to run the same
 # diagram on the real robot; the station's port names do not change.
-random_seed: 0
 simulation_duration: 5.0
 plant_config:
   time_step: 0.005

@@ -180,8 +180,6 @@ class GraspingConfig:
 class Scenario:
     """Everything needed to build a station diagram."""
 
-    # Seed for every random choice made while building or running the diagram.
-    random_seed: int = 0
     # Default length of `miscgrasp sim` runs (s).
     simulation_duration: float = 5.0
     simulator_config: SimulatorConfig = dc.field(default_factory=_default_simulator_config)
@@ -203,7 +201,7 @@ def _compose(text: str):
     """The YAML node graph of ``text`` (tags kept as node tags, aliases as shared nodes), or
     None if it does not parse. Composing never expands aliases, so its size is the text's."""
     try:
-        return yaml.compose(text, Loader=yaml.SafeLoader)
+        return yaml.compose(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
     except yaml.YAMLError:
         return None
 
@@ -263,6 +261,38 @@ def _defined(path: str, texts: list[tuple[str, str]]) -> list[str]:
     return found[-1:] or [source for _, source in texts]
 
 
+#: A scenario file or text larger than this is refused before it is parsed (the shipped
+#: ones are 5–7 KB; PyYAML composed a 12 MB file for minutes before naming its unknown key).
+MAX_SCENARIO_BYTES = 1 << 20
+#: Top-level keys refused with a reason of their own.
+_REFUSED_KEYS = {
+    "random_seed": "nothing reads it (the demo's scene seed is `miscgrasp demo --seed N`); "
+                   "remove it",
+}
+
+
+def _check_size(size: int, source: str) -> None:
+    if size > MAX_SCENARIO_BYTES:
+        raise ScenarioError(f"{source}: {size / 2**20:.1f} MiB, more than the "
+                            f"{MAX_SCENARIO_BYTES / 2**20:g} MiB a scenario may hold (a scenario "
+                            f"is a few KB of YAML: see diagrams/sim_ur5_robotiq.yaml)")
+
+
+def _check_top_level(root, source: str) -> None:
+    """Refuses an unknown top-level key before the typed load (which reads the whole text
+    first): the common typo, named at once whatever the file's size."""
+    if not isinstance(root, yaml.MappingNode):
+        return
+    fields = {f.name for f in dc.fields(Scenario)}
+    for k, _ in root.value:
+        key = k.value if isinstance(k, yaml.ScalarNode) else None
+        if key in _REFUSED_KEYS:
+            raise ScenarioError(f"{source}: {key}: {_REFUSED_KEYS[key]}")
+        if key is not None and key not in fields:
+            raise ScenarioError(f"{source}: unknown field {key!r} at {key} (a scenario's "
+                                f"fields: {', '.join(sorted(fields))})")
+
+
 def validate_scenario(scenario: "Scenario") -> None:
     """Refuses values no station can use; the message names the dotted field.
 
@@ -293,6 +323,16 @@ def validate_scenario(scenario: "Scenario") -> None:
             raise InputValueError(f"{name} must have {n} values, got {len(values)}", field=name)
         for i, v in enumerate(values):
             rng(f"{name}[{i}]", v)
+    known = set(scenario.cameras) | set(scenario.model_drivers)
+    unknown = [c for c in g.cameras if c not in known]
+    if unknown:  # refused even while the wrist scan, not these cameras, observes
+        raise InputValueError(f"grasping.cameras: unknown camera(s) {unknown} (the "
+                              f"scenario's cameras: {sorted(scenario.cameras)})",
+                              field="grasping.cameras")
+    if g.wrist_scan is not None and g.wrist_scan.camera not in known:
+        raise InputValueError(f"grasping.wrist_scan.camera: unknown camera "
+                              f"{g.wrist_scan.camera!r} (the scenario's cameras: "
+                              f"{sorted(scenario.cameras)})", field="grasping.wrist_scan.camera")
     if g.wrist_scan is not None:
         w = g.wrist_scan
         rng("grasping.wrist_scan.views", w.views, lo=1, integer=True)
@@ -346,6 +386,7 @@ def load_scenario(
                                     f"scenarios, by name: {names})")
             path = shipped
         try:
+            _check_size(path.stat().st_size, f"scenario {path}")
             sources.append((path.read_text(), str(path)))
         except (OSError, UnicodeDecodeError) as e:
             raise ScenarioError(f"scenario {path}: cannot read it ({e})") from e
@@ -353,12 +394,14 @@ def load_scenario(
             raise ScenarioError(f"scenario {path}: the file is empty (a scenario is a YAML "
                                 f"mapping: see diagrams/sim_ur5_robotiq.yaml)")
     if scenario_text.strip():
+        _check_size(len(scenario_text.encode()), "scenario_text")
         sources.append((scenario_text, "scenario_text"))
     for text, source in sources:
         root = _compose(text)
         if root is not None and not isinstance(root, yaml.MappingNode):
             raise ScenarioError(f"{source}: a scenario is a YAML mapping (key: value lines), "
                                 f"got a {root.id}")
+        _check_top_level(root, source)
         try:
             scenario = yaml_load_typed(schema=Scenario, data=text, defaults=scenario)
         except Exception as e:  # yaml_load_typed raises RuntimeError/ValueError/TypeError

@@ -81,6 +81,8 @@ def f(tmp_path_factory) -> dict[str, str]:
     write("ycb/003_box/poisson/textured.obj", _cube_obj(0.04))
     for i in range(3):
         write(f"rejected/m{i}.obj", "no vertices here\n")
+    write("huge.yaml", "bogus: 1\n" + ("#" * 99 + "\n") * 125_000)  # 12.5 MB
+    write("long_unknown.yaml", "".join(f"k{i}: [1, 2, 3, 4, 5, 6, 7, 8]\n" for i in range(3000)))
     write("dup/cube.obj", _cube_obj(0.05))
     write("dup/cube.stl", "solid cube\nendsolid cube\n")
     write("junk/notes.txt", "someone else's folder\n")
@@ -174,6 +176,10 @@ CASES = [
     ("hang", "evaluate-count-2000", "evaluate --scene pile --objects procedural --count 2000 "
      "--planner top-down --rounds 1 --workers 1 --out {tmp}/ev2000", 2,
      ["object set 'procedural': 2000 objects even of its smallest", "ask for fewer"]),
+    ("hang", "scenario-12-mb", "demo --scenario {huge_yaml}", 2,
+     ["huge.yaml", "11.9 MiB, more than the 1 MiB a scenario may hold"]),
+    ("hang", "scenario-unknown-key-100-kb", "demo --scenario {long_unknown_yaml}", 2,
+     ["long_unknown.yaml", "unknown field 'k0' at k0"]),
     ("hang", "generate-resolution-1000", "generate-data {tmp}/o --resolution 1000", 2,
      ["--resolution 1000 needs", "GiB"]),
     ("hang", "train-resolution-1000", "train --model vgn --data {some_data} --resolution 1000",
@@ -287,6 +293,14 @@ CASES = [
      ["ck_negative_size.safetensors", "net_config.workspace_size must be > 0"]),
     ("traceback", "export-truncated-scene", "dataset export {cut_data} {tmp}/cut_compact", 2,
      ["{cut_npz}", "not a readable scene file"]),
+    ("silent", "scenario-random-seed", ["demo", "--scenario-text", "random_seed: 3"], 2,
+     ["scenario_text: random_seed: nothing reads it", "--seed"]),
+    ("silent", "scenario-unknown-camera-under-wrist-scan",
+     ["demo", "--scenario-text", "grasping: {{cameras: [scene_camera, nope]}}"], 2,
+     ["grasping.cameras: unknown camera(s) ['nope']"]),
+    ("silent", "scenario-unknown-wrist-camera",
+     ["demo", "--scenario-text", "grasping: {{wrist_scan: {{camera: nope}}}}"], 2,
+     ["grasping.wrist_scan.camera: unknown camera 'nope'"]),
     ("silent", "checkpoint-renamed-pt", "evaluate --checkpoint {ck_pt} --rounds 1 --out {tmp}/ev",
      2, ["vgn_40.pt", "a safetensors checkpoint named .pt", "name it *.safetensors"]),
     # -- silent changes to geometry (objects import reports each rejected file; exit 1) -----

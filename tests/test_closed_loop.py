@@ -44,8 +44,16 @@ def test_missing_checkpoint_fails_at_build_time():
 
 
 def test_unknown_fusion_camera_is_named():
-    s = load_scenario(SCENARIO, scenario_text="grasping: {wrist_scan: null, "
-                                              "cameras: [scene_camera, ceiling]}")
+    # The scenario refuses it, with the wrist scan on or off (issue 36: it was ignored while
+    # the wrist scan observed) ...
+    for scan in ("null", "{}"):
+        with pytest.raises(ScenarioError, match=r"grasping.cameras: unknown camera\(s\) "
+                                                r"\['ceiling'\]"):
+            load_scenario(SCENARIO, scenario_text=f"grasping: {{wrist_scan: {scan}, "
+                                                  f"cameras: [scene_camera, ceiling]}}")
+    # ... and so does the diagram, for a scenario changed after loading.
+    s = load_scenario(SCENARIO, scenario_text="grasping: {wrist_scan: null}")
+    s.grasping.cameras.append("ceiling")
     scene, assets = build_scene(load_object_set("procedural"),
                                 SceneConfig(scene_type="single"), seed=0)
     with pytest.raises(ScenarioError, match="ceiling"):

@@ -137,7 +137,7 @@ def test_typo_in_field_is_named(tmp_path):
 
 def test_wrong_type_is_named(tmp_path):
     with pytest.raises(ScenarioError, match="scenario_text"):
-        load_scenario(SCENARIO, scenario_text="random_seed: not_a_number")
+        load_scenario(SCENARIO, scenario_text="simulation_duration: not_a_number")
 
 
 def test_missing_model_file_is_named(tmp_path):
