@@ -116,8 +116,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _meshcat_host(args) -> None:
     if getattr(args, "meshcat_host", None):
-        from miscgrasp_drake.viz.meshcat_systems import MESHCAT_HOST_ENV
+        from miscgrasp_drake.viz.meshcat_systems import MESHCAT_HOST_ENV, check_meshcat_host
 
+        check_meshcat_host(args.meshcat_host)  # before any work: a name that never resolves
         os.environ[MESHCAT_HOST_ENV] = args.meshcat_host
 
 

@@ -84,6 +84,7 @@ def f(tmp_path_factory) -> dict[str, str]:
     write("huge.yaml", "bogus: 1\n" + ("#" * 99 + "\n") * 125_000)  # 12.5 MB
     write("long_unknown.yaml", "".join(f"k{i}: [1, 2, 3, 4, 5, 6, 7, 8]\n" for i in range(3000)))
     write("dup/cube.obj", _cube_obj(0.05))
+    write("many/cube.obj", _cube_obj(0.05))
     write("dup/cube.stl", "solid cube\nendsolid cube\n")
     write("junk/notes.txt", "someone else's folder\n")
     for name in ("some_data", "empty_runs"):
@@ -180,6 +181,12 @@ CASES = [
      ["huge.yaml", "11.9 MiB, more than the 1 MiB a scenario may hold"]),
     ("hang", "scenario-unknown-key-100-kb", "demo --scenario {long_unknown_yaml}", 2,
      ["long_unknown.yaml", "unknown field 'k0' at k0"]),
+    ("hang", "demo-meshcat-host-unresolvable",
+     "demo --meshcat-host no-such-host.invalid --objects 1 --out {tmp}/dm", 2,
+     ["Meshcat host 'no-such-host.invalid' (--meshcat-host", "resolve"]),
+    ("hang", "objects-import-vertex-limit",
+     "objects import {tmp}/many --max-vertices 4 --cache-dir {tmp}/cache", 1,
+     ["many/cube.obj", "8 vertices, more than the limit of 4", "--max-vertices"]),
     ("hang", "generate-resolution-1000", "generate-data {tmp}/o --resolution 1000", 2,
      ["--resolution 1000 needs", "GiB"]),
     ("hang", "train-resolution-1000", "train --model vgn --data {some_data} --resolution 1000",
@@ -195,6 +202,12 @@ CASES = [
      2, ["min_objects.yaml", "min_objects"]),
     ("range", "evaluate-rounds-0", "evaluate --planner top-down --rounds 0", 2, "--rounds"),
     ("range", "evaluate-rounds-neg", "evaluate --planner top-down --rounds -2", 2, "--rounds"),
+    ("range", "evaluate-resolution-1",
+     "evaluate --scene pile --objects procedural --planner top-down --resolution 1 --out "
+     "{tmp}/evres", 2, ["--resolution", "multiple of 8", "got 1 (try 8)"]),
+    ("range", "evaluate-resolution-7",
+     "evaluate --scene pile --objects procedural --planner top-down --resolution 7 --out "
+     "{tmp}/evres", 2, ["--resolution", "multiple of 8", "got 7 (try 8)"]),
     ("range", "evaluate-threshold-high", "evaluate --planner top-down --threshold 1.5", 2,
      "--threshold"),
     ("range", "evaluate-threshold-neg", "evaluate --planner top-down --threshold -0.5", 2,
@@ -405,6 +418,13 @@ def test_train_on_a_truncated_scene_file(f, capsys):
     rc, out, err, dt = run_cli(argv, capsys, limit_s=HANG_LIMIT_S)
     assert dt < HANG_LIMIT_S
     assert_one_line(rc, out, err, 0.0, needle=[f["cut_npz"], "not a readable scene file"])
+
+
+def test_a_refused_evaluate_leaves_no_run_json(f, capsys):
+    """evaluate --resolution 1 was a traceback that left a run.json (issue 36)."""
+    run_cli(f"evaluate --scene pile --objects procedural --planner top-down --resolution 1 "
+            f"--out {f['tmp']}/evres1".split(), capsys)
+    assert not list(Path(f["tmp"]).glob("evres1/**/run.json"))
 
 
 def test_debug_shows_the_traceback(f, monkeypatch):

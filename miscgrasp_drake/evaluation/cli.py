@@ -273,8 +273,8 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
                    dest="oracle_views",
                    help="oracle: sample from six noise-free views (the scenes' ceiling) or "
                         "from the protocol's own cameras and noise")
-    p.add_argument("--resolution", type=grid_resolution(), default=40,
-                   help="TSDF resolution (heuristic)")
+    p.add_argument("--resolution", type=grid_resolution(multiple_of=8), default=40,
+                   help="TSDF resolution (heuristic), a multiple of 8 as for train")
     p.add_argument("--truncation-voxels", type=float_between(0, lo_open=True),
                    dest="truncation_voxels",
                    help="TSDF truncation (default: the checkpoint's, else 4)")

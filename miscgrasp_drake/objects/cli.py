@@ -12,6 +12,8 @@ import sys
 import time
 from pathlib import Path
 
+from miscgrasp_drake.errors import int_at_least
+
 from .procedural import SHAPES
 from .registry import ENV_ROOT, PROCEDURAL, list_object_sets, load_object_set
 
@@ -34,6 +36,9 @@ def register_cli(subparsers) -> None:
     imp.add_argument("--accept-repairs", action="store_true", dest="accept_repairs",
                      help="drop vertices with NaN/inf coordinates (and their faces) instead "
                           "of refusing the mesh; the report names what was dropped")
+    imp.add_argument("--max-vertices", type=int_at_least(1), dest="max_vertices", default=None,
+                     help="refuse meshes of more vertices, before parsing them (default: "
+                          "$MISCGRASP_MAX_VERTICES or 200000)")
     imp.set_defaults(func=_cmd_import)
 
     ls = sub.add_parser("list", help="list the known object sets")
@@ -45,7 +50,8 @@ def _cmd_import(args: argparse.Namespace) -> int:
     objects = load_object_set(args.target, root=args.root, cache_dir=args.cache_dir,
                               units=args.units)
     t = time.perf_counter()
-    assets, rejected = objects.import_all(progress=True, accept_repairs=args.accept_repairs)
+    assets, rejected = objects.import_all(progress=True, accept_repairs=args.accept_repairs,
+                                          max_vertices=args.max_vertices)
     dt = time.perf_counter() - t
     sys.stdout.write(
         f"{objects.name}: {len(assets)} imported, {len(rejected)} rejected in {dt:.1f} s\n"
