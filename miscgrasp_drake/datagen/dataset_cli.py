@@ -55,16 +55,18 @@ def register_cli(subparsers: argparse._SubParsersAction) -> argparse.ArgumentPar
     p = subparsers.add_parser("dataset", help="compact datasets: export, rebuild, merge; views: head",
                               description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = p.add_subparsers(dest="dataset_command", required=True)
+    sub = p.add_subparsers(dest="dataset_command", required=True,
+                           metavar="{export,rebuild,merge,head}", help="what to do")
     e = sub.add_parser("export", help="write the compact form of a generated dataset")
-    e.add_argument("dataset")
-    e.add_argument("out")
+    e.add_argument("dataset", help="a generated dataset (grasps.csv + scenes/)")
+    e.add_argument("out", help="folder of its compact form")
     e.set_defaults(func=_export)
     r = sub.add_parser("rebuild", help="render and fuse a compact dataset's volumes again")
-    r.add_argument("compact")
-    r.add_argument("out")
-    r.add_argument("--objects-root", dest="objects_root")
-    r.add_argument("--no-progress", action="store_true")
+    r.add_argument("compact", help="a compact dataset (e.g. datasets/ap_pile)")
+    r.add_argument("out", help="folder of the rebuilt dataset (grasps.csv + scenes/)")
+    r.add_argument("--objects-root", dest="objects_root",
+                   help="root of the object sets (default: $MISCGRASP_OBJECTS_ROOT)")
+    r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.add_argument("--workers", type=int_at_least(1), default=1,
                    help="processes rendering in parallel (one a core)")
     r.add_argument("--worker-scenes", dest="worker_scenes", type=int_at_least(0),
@@ -78,13 +80,14 @@ def register_cli(subparsers: argparse._SubParsersAction) -> argparse.ArgumentPar
                    help="rebuild only the first N scenes (default: all)")
     r.set_defaults(func=_rebuild)
     m = sub.add_parser("merge", help="join compact shards of one config")
-    m.add_argument("out")
-    m.add_argument("shards", nargs="+")
+    m.add_argument("out", help="folder of the merged compact dataset")
+    m.add_argument("shards", nargs="+", help="compact shards of one data-generation config")
     m.set_defaults(func=_merge)
     h = sub.add_parser("head", help="a view of a generated dataset's first N scenes")
-    h.add_argument("dataset")
-    h.add_argument("out")
-    h.add_argument("--scenes", type=int, required=True)
+    h.add_argument("dataset", help="a generated dataset")
+    h.add_argument("out", help="folder of the view (links into the dataset)")
+    h.add_argument("--scenes", type=int_at_least(1), required=True,
+                   help="scenes in the view, the first N")
     h.add_argument("--exact", action="store_true",
                    help="fail if the dataset has fewer scenes than --scenes")
     h.set_defaults(func=_head)

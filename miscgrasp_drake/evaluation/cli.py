@@ -1,4 +1,5 @@
-"""``miscgrasp evaluate | egad-classes | benchmark-tables`` (wired in by the top-level CLI).
+"""``miscgrasp evaluate | egad-classes | benchmark-tables | threshold-sweep``: the
+clutter-removal benchmark, its EGAD classes, tables and detection thresholds.
 
 Examples::
 
@@ -142,7 +143,8 @@ def _evaluate(args) -> int:
     with RunLock(out, "--out"):  # one writer per run folder
         logs = run_experiment(planner, exp, out, seed=args.seed, rounds=args.rounds,
                               workers=args.workers, backend=args.backend,
-                              objects_root=args.objects_root, tsdf_backend=args.tsdf_backend)
+                              objects_root=args.objects_root, tsdf_backend=args.tsdf_backend,
+                              progress=args.progress)
     m = summarize(logs)
     print(f"{exp.name} / {planner_name(planner)}: {m.rounds} rounds, {m.grasps} grasps, "
           f"SR {m.sr_interval.format()} %, DR {m.dr_interval.format()} % (95 % bootstrap "
@@ -175,7 +177,8 @@ def _egad_classes(args) -> int:
     config = EgadClassConfig(points_per_object=args.points, resolution=args.resolution,
                              seed=args.seed, workers=args.workers)
     rows = run_egad_classes(config, args.out, work_dir=args.work_dir,
-                            objects_root=args.objects_root, limit=args.limit)
+                            objects_root=args.objects_root, limit=args.limit,
+                            progress=args.progress)
     print(f"wrote {Path(args.out) / 'egad_classes.md'} ({len(rows)} objects)")
     return 0
 
@@ -320,7 +323,8 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
                         "first (the benchmark executes the best one, so 1 gives the same "
                         "rounds as all at a fraction of the checks' time at low thresholds)")
     p.add_argument("--name", help="method label in outputs (default: network name)")
-    p.add_argument("--device", default="cpu")
+    p.add_argument("--device", default="cpu",
+                   help="where the network runs: cpu, cuda, cuda:1, ...")
     p.add_argument("--rounds", type=int_at_least(1),
                    help="default: the experiment's (147 or 100)")
     p.add_argument("--seed", type=int_at_least(0), default=TEST_SEED,
@@ -332,22 +336,31 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--backend", choices=("local", "ray"), default="local",
                    help="worker processes here, or a Ray cluster (default: %(default)s)")
     p.add_argument("--tsdf-backend", choices=("open3d", "torch"), default="open3d",
-                   dest="tsdf_backend")
-    p.add_argument("--objects-root", dest="objects_root", help="default $MISCGRASP_OBJECTS_ROOT")
+                   dest="tsdf_backend", help="TSDF fusion of the rounds' depth images")
+    p.add_argument("--objects-root", dest="objects_root",
+                   help="root of the object sets (default: $MISCGRASP_OBJECTS_ROOT)")
     p.add_argument("--out", default="out/benchmark", help="run root")
+    p.add_argument("--no-progress", action="store_false", dest="progress",
+                   help="no progress bar")
     p.set_defaults(func=_evaluate)
 
     p = subparsers.add_parser("egad-classes", help="compute the EGAD-Single class table")
     p.add_argument("--points", type=int_at_least(1), default=8, help="surface points per object")
     p.add_argument("--resolution", type=grid_resolution(), default=80,
                    help="sampling TSDF resolution")
-    p.add_argument("--seed", type=int_at_least(0), default=0)
-    p.add_argument("--workers", type=int_at_least(1), default=1)
+    p.add_argument("--seed", type=int_at_least(0), default=0,
+                   help="seed of the surface points and the trials")
+    p.add_argument("--workers", type=int_at_least(1), default=1,
+                   help="parallel worker processes")
     p.add_argument("--limit", type=int_at_least(1), help="first N objects only (a quick check)")
-    p.add_argument("--objects-root", dest="objects_root")
+    p.add_argument("--objects-root", dest="objects_root",
+                   help="root of the object sets (default: $MISCGRASP_OBJECTS_ROOT)")
     p.add_argument("--work-dir", dest="work_dir", default="out/egad_trials",
                    help="per-object results (resume)")
-    p.add_argument("--out", default=str(DEFAULT_OUT))
+    p.add_argument("--out", default=str(DEFAULT_OUT),
+                   help="folder of egad_classes.md and egad_classes.csv")
+    p.add_argument("--no-progress", action="store_false", dest="progress",
+                   help="no progress bar")
     p.set_defaults(func=_egad_classes)
 
     p = subparsers.add_parser("benchmark-tables", help="result tables from benchmark runs")
@@ -355,7 +368,8 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--pairs", default="miscgrasp:vgn",
                    help="paired comparisons A:B[,C:D] (method names of the run folders)")
     p.add_argument("--classes", help="egad_classes.csv (default: in --out)")
-    p.add_argument("--out", default=str(DEFAULT_OUT))
+    p.add_argument("--out", default=str(DEFAULT_OUT),
+                   help="folder of the tables (Markdown, CSV) and the plot")
     p.set_defaults(func=_tables)
 
     p = subparsers.add_parser(

@@ -67,11 +67,14 @@ class Interval:
         return dc.replace(self, estimate=k * self.estimate, low=k * self.low, high=k * self.high)
 
     def format(self, digits: int = 1) -> str:
-        """``12.5 [8.1, 17.0]`` (``–`` when undefined)."""
+        """``12.5 [8.1, 17.0]`` (``–`` when undefined; ``33.3 (1 round: no interval)`` for a
+        bootstrap over one round, whose resamples are all that round)."""
         if not np.isfinite(self.estimate):
             return "–"
         if not (np.isfinite(self.low) and np.isfinite(self.high)):
             return f"{self.estimate:.{digits}f}"
+        if self.n == 1 and "over rounds" in self.method:
+            return f"{self.estimate:.{digits}f} (1 round: no interval)"
         return f"{self.estimate:.{digits}f} [{self.low:.{digits}f}, {self.high:.{digits}f}]"
 
     def to_dict(self) -> dict:

@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from miscgrasp_drake.errors import UserError
 from miscgrasp_drake.evaluation.clutter_removal import load_rounds
 from miscgrasp_drake.evaluation.metrics import (
     BOOTSTRAP_METHOD,
@@ -428,6 +429,23 @@ def _paired_markdown(pairs: list[dict]) -> list[str]:
         for p in pairs]) + [""]
 
 
+class NothingToTabulateError(UserError, ValueError):
+    """The runs hold none of the experiments the tables are made of."""
+
+
+def _nothing_to_tabulate(run_root, runs: dict, classes_csv) -> str:
+    tabled = ("egad-single",) + MULTI + GIGA_MULTI
+    if not runs:
+        return f"{run_root}: no run holds a completed round"
+    if "egad-single" in runs and not any(e in runs for e in MULTI + GIGA_MULTI):
+        return (f"{run_root}: EGAD-Single runs need the class table {classes_csv}: run "
+                f"`miscgrasp egad-classes` first (or give --classes)")
+    return (f"{run_root}: no table covers its experiments ({', '.join(sorted(runs))}): the "
+            f"tables are of the paper's experiments ({', '.join(tabled)}); a custom "
+            f"experiment's figures are the last line `miscgrasp evaluate` printed, its rounds "
+            f"in EXPERIMENT/NAME/rounds.csv and grasps.csv")
+
+
 def write_tables(run_root: str | Path, out_dir: str | Path = DEFAULT_OUT, *,
                  classes_csv: str | Path | None = None, plot: bool = True,
                  pairs=DEFAULT_PAIRS) -> list[Path]:
@@ -481,6 +499,8 @@ def write_tables(run_root: str | Path, out_dir: str | Path = DEFAULT_OUT, *,
             (out / "benchmark_egad_single.md").write_text(md)
             _write_csv(out / "benchmark_egad_single.csv", rows)
             written += [out / "benchmark_egad_single.md", out / "benchmark_egad_single.csv"]
+    if not written:
+        raise NothingToTabulateError(_nothing_to_tabulate(run_root, runs, classes_csv))
     if plot and any(e in runs for e in MULTI + GIGA_MULTI):
         written.append(plot_results(runs, out / "benchmark_results.png"))
     (out / "benchmark_runs.json").write_text(json.dumps(

@@ -1,7 +1,4 @@
-"""``miscgrasp objects …`` subcommands: thin wrappers over :mod:`.registry`.
-
-The top-level CLI calls :func:`register_cli` with its ``add_subparsers()`` object.
-"""
+"""``miscgrasp objects import | list``: thin wrappers over :mod:`.registry`."""
 
 from __future__ import annotations
 
@@ -23,7 +20,8 @@ log = logging.getLogger(__name__)
 def register_cli(subparsers) -> None:
     """Add ``objects import`` and ``objects list`` to an argparse subparsers object."""
     p = subparsers.add_parser("objects", help="import and list object sets")
-    sub = p.add_subparsers(dest="objects_command", required=True)
+    sub = p.add_subparsers(dest="objects_command", required=True, metavar="{import,list}",
+                           help="import: import (and cache) a set; list: the known sets")
 
     imp = sub.add_parser("import", help="import (and cache) an object set or folder")
     imp.add_argument("target", metavar="PATH|SET", help="set name or folder")
@@ -39,6 +37,8 @@ def register_cli(subparsers) -> None:
     imp.add_argument("--max-vertices", type=int_at_least(1), dest="max_vertices", default=None,
                      help="refuse meshes of more vertices, before parsing them (default: "
                           "$MISCGRASP_MAX_VERTICES or 200000)")
+    imp.add_argument("--no-progress", action="store_false", dest="progress",
+                     help="no progress bar")
     imp.set_defaults(func=_cmd_import)
 
     ls = sub.add_parser("list", help="list the known object sets")
@@ -50,7 +50,7 @@ def _cmd_import(args: argparse.Namespace) -> int:
     objects = load_object_set(args.target, root=args.root, cache_dir=args.cache_dir,
                               units=args.units)
     t = time.perf_counter()
-    assets, rejected = objects.import_all(progress=True, accept_repairs=args.accept_repairs,
+    assets, rejected = objects.import_all(progress=args.progress, accept_repairs=args.accept_repairs,
                                           max_vertices=args.max_vertices)
     dt = time.perf_counter() - t
     sys.stdout.write(
