@@ -106,6 +106,7 @@ def f(tmp_path_factory) -> dict[str, str]:
         p[name] = root / f"{name}.safetensors"
     shutil.copy(VGN_CHECKPOINT, root / "vgn_40.pt")
     p["ck_pt"] = root / "vgn_40.pt"
+    p["vgn"] = VGN_CHECKPOINT
     # A dataset whose first scene file was cut short (a full disk, a killed copy).
     from miscgrasp_drake.learning.synthetic import write_box_dataset
 
@@ -226,7 +227,8 @@ CASES = [
      "train --model vgn --data {some_data} --steps 5 --stop-at 6", 2, ["--stop-at", "past"]),
     ("range", "scenario-force-limit", ["demo", "--scenario-text", "grasping: {{protocol: {{force_limit: 1.0e5}}}}"],
      2, ["scenario_text", "grasping.protocol.force_limit", "clamp"]),
-    ("range", "evaluate-table-lift-alone", "evaluate --checkpoint {tmp}/nock --table-lift", 2,
+    ("range", "evaluate-table-lift-alone",
+     "evaluate --checkpoint {vgn} --detection paper --table-lift --out {tmp}/tl", 2,
      ["--table-lift", "table_clearance"]),
     ("range", "scenario-detection-turns", ["demo", "--scenario-text",
                                            "grasping: {{detection: {{turns: 3}}}}"],
