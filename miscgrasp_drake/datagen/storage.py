@@ -104,7 +104,7 @@ def check_dataset_folder(root: str | Path, identity: dict, *, what: str,
     if not root.is_dir():
         return None
     names = _entries(root)
-    kind = "a compact dataset" if compact else "a dataset"
+    kind = "a compact dataset" if compact else "a generated dataset"
     refuse = (f"{what} writes only into an empty folder or one holding the same dataset: use "
               f"another folder")
     if METADATA_FILE not in names:
@@ -122,7 +122,7 @@ def check_dataset_folder(root: str | Path, identity: dict, *, what: str,
     meta = read_metadata(root)
     is_compact = "compact_format_version" in meta
     if is_compact != compact:
-        held = "a compact dataset" if is_compact else "a generated dataset (full layout)"
+        held = "a compact dataset" if is_compact else "a generated dataset"
         raise ConfigMismatchError(f"{root} holds {held}, not {kind}: {refuse}")
     if not isinstance(meta.get("config"), dict):
         raise ConfigMismatchError(f"{root} holds a dataset without a data-generation config "
