@@ -78,7 +78,10 @@ simulator_config:
   target_realtime_rate: 0.0
   publish_every_time_step: false
 grasping:
-  checkpoint: package://miscgrasp_models/checkpoints/vgn_40.safetensors
+  # The grasp network and how its volumes become grasps: the same release and the same
+  # checked detection as the simulated station (diagrams/sim_ur5_robotiq.yaml describes both;
+  # models/checkpoints/MODEL_CARD.md lists the releases).
+  checkpoint: package://miscgrasp_models/checkpoints/miscgrasp_skip_40.safetensors
   device: cpu
   # The real cell has the wrist camera only: scan with it (same defaults as in simulation:
   # six views on a circle 0.45 m from the table centre, 25 degrees from vertical).
@@ -98,7 +101,15 @@ grasping:
     worker: process
   tsdf_backend: open3d
   truncation_voxels: 4
+  # null: the threshold the checkpoint carries for this detection.
   quality_threshold: null
+  detection:
+    refine_yaw: true
+    body_check: true
+    table_clearance: 0.005
+    table_lift: true
+    turns: 4
+    max_grasps: 32
   # The grasp protocol of data generation and the benchmark (grasp_protocol.GraspProtocol,
   # VGN's values): the arm's executive runs the same pre-grasp, approach, close, lift and
   # verdicts, and the same consecutive-failure stop rule.

@@ -3,6 +3,7 @@
     miscgrasp demo                       the main job (see README)
     miscgrasp station-demo               scripted pick in the simulated station
     miscgrasp diagram SCENARIO --out F   render a scenario's diagram (SVG/PNG/DOT)
+    miscgrasp run --scenario S [--dry-run]   the declutter loop on the real cell
     miscgrasp objects | train | ...      registered by the subpackages
 
 Every subcommand takes ``-v``/``-q`` (before or after its name) and shows its options'
@@ -32,6 +33,7 @@ _SUBCOMMAND_MODULES = (
     "miscgrasp_drake.datagen.cli",
     "miscgrasp_drake.datagen.dataset_cli",
     "miscgrasp_drake.evaluation.cli",
+    "miscgrasp_drake.real_cell",
 )
 
 #: Help of ``train``'s options that ``learning/cli.py`` registers without one (filled only

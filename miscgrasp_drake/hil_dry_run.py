@@ -215,6 +215,9 @@ class HilResult:
 class HilDryRun:
     """Builds the closed loop of a hardware scenario against the stand-ins (see module doc).
 
+    ``real_cell.RealCellRound`` runs the same round (``run``, the fault stops, ``close``) on
+    the real devices.
+
     Args:
         scenario: a hardware scenario (``diagrams/hardware_ur5_robotiq.yaml``); not modified.
         scene, assets: what the rendered camera shows.
@@ -223,6 +226,9 @@ class HilDryRun:
         q0: the stand-in robot's joints at the start.
         render_color: the stand-in camera renders colour too (``RenderedWristCamera``).
     """
+
+    #: How log lines name the round.
+    label = "dry run"
 
     def __init__(self, scenario, scene, assets, *, net=None, planner=None,
                  object_opening: float | None = 0.04, q0=None, render_color: bool = False):
@@ -272,7 +278,7 @@ class HilDryRun:
             try:
                 driver.disable()  # servoStop if the arm was streaming; no more gripper writes
             except Exception as e:  # a stop must not raise over the fault it reacts to
-                logger.error("dry run: stopping %s: %s", type(driver).__name__, e)
+                logger.error("%s: stopping %s: %s", self.label, type(driver).__name__, e)
 
     def run(self, *, max_sim_time: float = 60.0, on_step=None, step: float = 0.1) -> HilResult:
         """Enables the drivers (the gripper activates) and runs the round until the executive
@@ -298,7 +304,7 @@ class HilDryRun:
             reason, fault = self._advance(max_sim_time, on_step, step)
         wall = time.perf_counter() - start
         if reason is not None:
-            logger.error("dry run: %s (%s); arm stopped", reason, fault)
+            logger.error("%s: %s (%s); arm stopped", self.label, reason, fault)
         state = executive.state(exec_context)
         if reason is None:
             policy = state.policy.stop_reason

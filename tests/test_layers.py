@@ -28,9 +28,12 @@ LAYERS = (
     {"datagen", "systems"},
     {"evaluation", "station", "viz"},
     {"closed_loop", "station_demo", "diagram_render"},
-    # applications: nothing of the package imports them
-    {"hil_dry_run", "cli"},
+    # applications: nothing of the package imports them (but an application above them:
+    # the real cell's round is the HIL dry run's)
+    {"hil_dry_run"},
+    {"real_cell", "cli"},
 )
+APPLICATIONS = ("hil_dry_run", "real_cell", "cli")
 RANK = {unit: rank for rank, units in enumerate(LAYERS) for unit in units}
 
 
@@ -125,9 +128,9 @@ def test_scenario_and_closed_loop_import_no_hardware(module):
 
 def test_applications_are_imported_by_nothing():
     found = {f"{path.relative_to(PACKAGE)}: {name}"
-             for path in _package_files() if _unit(path) not in ("hil_dry_run", "cli")
+             for path in _package_files() if _unit(path) not in APPLICATIONS
              for name in _imported_modules(path)
-             if _in(("miscgrasp_drake.hil_dry_run", "miscgrasp_drake.cli"), name)}
+             if _in(tuple(f"miscgrasp_drake.{a}" for a in APPLICATIONS), name)}
     assert not found, sorted(found)
 
 
