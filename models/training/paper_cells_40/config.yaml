@@ -1,0 +1,83 @@
+train_config:
+  model: miscgrasp-paper-cells
+  data:
+  - data/ap_pile
+  - data/ap_packed
+  out: runs/paper_cells_40
+  net: {}
+  steps: 6000
+  epochs: null
+  stop_at: null
+  scenes_per_batch: 4
+  positives_per_scene: 8
+  negatives_per_scene: 16
+  occupancy_points: 2048
+  lr_initial: 4.0e-05
+  lr_max: 0.0004
+  pct_start: 0.2
+  contrast_weight: 0.5
+  geometric_queries_per_scene: 0
+  geometric_hardest_per_scene: 0
+  geometric_weight: 1.0
+  val_fraction: 0.05
+  val_every: 500
+  val_max_scenes: 40
+  checkpoint_every: 250
+  keep_checkpoints: 2
+  keep_weights_every: 1000
+  log_every: 25
+  augment: true
+  seed: 0
+  split_seed: 0
+  device: cpu
+  amp: true
+  num_threads: 1
+  resume: true
+  init_weights: null
+  progress: false
+  grad_clip: 1.0
+  labels_per_scene: 128
+  channels_last: false
+  contrast_other_scenes: true
+  rotation_weight: 1.0
+  augment_rotation: true
+  crop_size: 24
+net_config:
+  name: miscgrasp-paper-cells
+  architecture: miscgrasp
+  resolution: 40
+  workspace_size: 0.4
+  input_convention: unit
+  stem_channels: 16
+  fpn_channels:
+  - 32
+  - 64
+  - 128
+  stage_strides:
+  - 1
+  - 2
+  - 2
+  lateral_channels: 128
+  fpn_top_down: true
+  up_kernel: 4
+  use_it: true
+  use_et: true
+  fusion: transformer
+  shared_qk: true
+  mos_mixtures: 2
+  attn_dropout: 0.1
+  norm_groups: 8
+  head_channels: 16
+  contrast: nnclr
+  contrast_levels: all
+  embed_dim: 128
+  bank_size: 32768
+  infonce_temperature: 0.1
+  giga_channels: 32
+  giga_hidden: 32
+  giga_blocks: 5
+  giga_query_chunk: 65536
+  extras: {}
+steps: 6000
+train_scenes: 4725
+val_scenes: 275
