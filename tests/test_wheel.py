@@ -72,13 +72,17 @@ def test_the_wheel_ships_models_diagrams_and_checkpoints(installed):
     data = {n for n in names if not n.endswith(".py") and ".dist-info/" not in n}
     for path in (REPO / "models").rglob("*"):
         rel = path.relative_to(REPO / "models")
-        wanted = path.is_file() and rel.parts[0] != "tools" and "seeds" not in rel.parts \
+        # Not run-time files: release tools, the seed study's extra checkpoints and the
+        # resume points of unfinished training runs (models/training/).
+        wanted = path.is_file() and rel.parts[0] not in ("tools", "training") \
+            and "seeds" not in rel.parts \
             and path.suffix in (".sdf", ".xml", ".safetensors", ".yaml")
         if wanted:
             assert f"miscgrasp_drake/models/{rel.as_posix()}" in data, rel
     for path in (REPO / "diagrams").glob("*.yaml"):
         assert f"miscgrasp_drake/diagrams/{path.name}" in data
     assert not [n for n in names if "/tools/" in n or "__pycache__" in n or "/seeds/" in n
+                or "/models/training/" in n
                 or n.endswith((".pyc", ".svg", ".sh"))]
     code = {n for n in names if n.endswith(".py")}
     assert code == {f"miscgrasp_drake/{p.relative_to(REPO / 'miscgrasp_drake').as_posix()}"
