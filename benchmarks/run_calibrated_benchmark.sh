@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # The release protocol, end to end, for any checkpoints: choose each
-# checkpoint's checked-detection threshold on tuning rounds of the *training* objects (seed
-# TUNE_SEED: 80 procedural singles, 30 ten-object vgn-pile-train piles) and record it in the
+# checkpoint's checked-detection threshold on validation rounds of the *training* objects
+# (TUNE_SEED, the validation seed 11: 80 procedural singles and 30 rounds of pile-pile-val,
+# the paper's piles of vgn-pile-train) and record it in the
 # checkpoint's header (models/tools/record_checked_threshold.py); run every benchmark once at
-# threshold 0.05 with --max-grasps 1 (seed SEED, the same scenes for every row); read each run
+# threshold 0.05 with --max-grasps 1 (SEED, the test seed 23: the same scenes for every row,
+# no choice made on them); read each run
 # at its checkpoint's threshold (`miscgrasp threshold-sweep --derive`: a round at T is the
 # first part of the same round at any lower threshold); tables with the top-down heuristic
 # and the paired differences. Every stage resumes after a kill: rerun the same command.
@@ -15,7 +17,7 @@
 # Runs are named NAME+checked-low (at 0.05) and NAME+checked (derived). A checkpoint whose
 # header already holds a checked-detection threshold keeps it and skips the tuning rounds
 # (RECORD=again runs them and chooses anew, rewriting the header).
-# Environment: SEED (1), TUNE_SEED (0), RUNS (out/calibrated), OUT
+# Environment: SEED (23), TUNE_SEED (11), RUNS (out/calibrated), OUT
 # (benchmarks/results/calibrated), WORKERS (2), ROUNDS_MULTI (100: Pile-Pile, Packed-Packed),
 # ROUNDS_ADV (100: EGAD+Adv-Pile), TUNE_SINGLE (80), TUNE_PILE (30), EXPERIMENTS (all four),
 # PY, MISCGRASP_OBJECTS_ROOT.
@@ -24,8 +26,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
-SEED=${SEED:-1}
-TUNE_SEED=${TUNE_SEED:-0}
+SEED=${SEED:-23}
+TUNE_SEED=${TUNE_SEED:-11}
 RUNS=${RUNS:-out/calibrated}
 OUT=${OUT:-benchmarks/results/calibrated}
 WORKERS=${WORKERS:-2}
@@ -63,8 +65,7 @@ print(int(detection_calibration(sys.argv[1], checks=True) is not None))" "$ckpt"
       --seed "$TUNE_SEED" --out "$RUNS/tune" --scene single --objects procedural --scale paper \
       --rounds "${TUNE_SINGLE:-80}"
     miscgrasp evaluate --checkpoint "$ckpt" --name "$name+checked-low" "${LOW[@]}" \
-      --seed "$TUNE_SEED" --out "$RUNS/tune" --scene pile --objects vgn-pile-train --count 10 \
-      --scale vgn-pile --rounds "${TUNE_PILE:-30}"
+      --seed "$TUNE_SEED" --out "$RUNS/tune" --experiment pile-pile-val --rounds "${TUNE_PILE:-30}"
     "$PY" models/tools/record_checked_threshold.py "$ckpt" "$RUNS"/tune/*/"$name+checked-low"
   fi
   threshold=$("$PY" -c "import sys

@@ -40,14 +40,24 @@ def test_evaluate_defaults_to_the_test_seed_and_all_cores():
     import argparse
     import os
 
-    from miscgrasp_drake.evaluation.cli import register_cli
-    from miscgrasp_drake.seeds import TEST_SEED
+    from miscgrasp_drake.evaluation.cli import _experiment, register_cli, run_seed
+    from miscgrasp_drake.seeds import TEST_SEED, VALIDATION_SEED
 
     parser = argparse.ArgumentParser()
     register_cli(parser.add_subparsers())
     args = parser.parse_args(["evaluate", "--experiment", "pile-pile"])
-    assert args.seed == TEST_SEED and args.workers == (os.cpu_count() or 1)
+    assert run_seed(args) == TEST_SEED and args.workers == (os.cpu_count() or 1)
     assert args.detection is None and args.approach_contact == "allow"
+    assert _experiment(args).objects == ("vgn-pile-test",)
+    # The validation twin: training objects on the validation seed, unless --seed says else.
+    val = parser.parse_args(["evaluate", "--experiment", "packed-packed-val"])
+    assert run_seed(val) == VALIDATION_SEED
+    exp = _experiment(val)
+    assert exp.name == "packed-packed-val" and exp.objects == ("vgn-packed-train",)
+    assert exp.object_count == _experiment(parser.parse_args(
+        ["evaluate", "--experiment", "packed-packed"])).object_count
+    assert run_seed(parser.parse_args(["evaluate", "--experiment", "pile-pile-val",
+                                       "--seed", "3"])) == 3
 
 
 def test_evaluate_uses_the_detection_a_checkpoint_was_released_for():

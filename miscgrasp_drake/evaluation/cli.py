@@ -42,6 +42,9 @@ logger = logging.getLogger(__name__)
 # benchmarks/results of the repository (tables.DEFAULT_OUT; not imported: it pulls in Drake).
 DEFAULT_OUT = Path(__file__).resolve().parents[2] / "benchmarks" / "results"
 _EXPERIMENTS = ("egad-single", "pile-pile", "packed-packed", "egad-adv-pile")
+#: The validation experiments of the seed discipline: the paper's multi-object experiments on
+#: the training objects (``experiments.validation_experiment``), where every choice is made.
+_VALIDATION_EXPERIMENTS = ("pile-pile-val", "packed-packed-val")
 _PROTOCOLS = ("paper", "giga")  # experiments.PROTOCOLS (not imported: it pulls in Drake)
 
 
@@ -106,6 +109,7 @@ def _experiment(args):
         PROTOCOLS,
         custom_experiment,
         protocol_experiment,
+        validation_experiment,
     )
 
     if args.scene:
@@ -118,6 +122,10 @@ def _experiment(args):
             p = PROTOCOLS[args.protocol]
             exp = exp.replace(name=exp.name + p.suffix, rig=p.rig, intrinsics=p.intrinsics,
                               depth_noise=p.depth_noise, protocol=p.name)
+    elif (args.experiment or "").endswith("-val"):
+        exp = validation_experiment(args.experiment.removesuffix("-val"), args.protocol)
+        if args.max_failures:
+            exp = exp.replace(max_consecutive_failures=args.max_failures)
     else:
         try:
             exp = protocol_experiment(args.experiment or "pile-pile", args.protocol)
@@ -135,6 +143,7 @@ def _evaluate(args) -> int:
     from miscgrasp_drake.evaluation.metrics import summarize
     from miscgrasp_drake.planning import planner_name
 
+    args.seed = run_seed(args)
     planner, exp = _planner(args), _experiment(args)
     out = Path(args.out) / exp.name / (args.name or planner_name(planner))
     print(run_description(args, planner, exp, out), flush=True)
@@ -152,6 +161,14 @@ def _evaluate(args) -> int:
           f"{1000 * m.planning_time_mean:.0f} ms/grasp, {m.round_time_mean:.1f} s/round, "
           f"ended with no grasp {m.no_grasp_share:.0f} % → {out}")
     return 0
+
+
+def run_seed(args) -> int:
+    """``--seed``, else the seed discipline's: the validation seed for the ``-val``
+    experiments, the test seed for everything else."""
+    if args.seed is not None:
+        return args.seed
+    return VALIDATION_SEED if (args.experiment or "").endswith("-val") else TEST_SEED
 
 
 def run_description(args, planner, exp, out) -> str:
@@ -246,7 +263,9 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("evaluate", help="clutter-removal benchmark of a planner",
                               description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--experiment", choices=_EXPERIMENTS, help="a paper experiment")
+    p.add_argument("--experiment", choices=_EXPERIMENTS + _VALIDATION_EXPERIMENTS,
+                   help="a paper experiment, or its validation twin on the training objects "
+                        "(pile-pile-val, packed-packed-val: where choices are made)")
     p.add_argument("--scene", choices=("single", "pile", "packed"), help="custom experiment")
     p.add_argument("--objects", help="custom: object set name or folder")
     p.add_argument("--count", type=int_at_least(1), default=5, help="custom: objects per scene")
@@ -327,10 +346,10 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
                    help="where the network runs: cpu, cuda, cuda:1, ...")
     p.add_argument("--rounds", type=int_at_least(1),
                    help="default: the experiment's (147 or 100)")
-    p.add_argument("--seed", type=int_at_least(0), default=TEST_SEED,
-                   help=f"run seed: the same scenes for every model (default: %(default)s, the "
-                        f"test seed of the published tables; make choices on "
-                        f"{VALIDATION_SEED}, the validation seed, with training objects)")
+    p.add_argument("--seed", type=int_at_least(0), default=None,
+                   help=f"run seed: the same scenes for every model (default: {TEST_SEED}, the "
+                        f"test seed of the published tables; {VALIDATION_SEED}, the validation "
+                        f"seed, for the -val experiments, where choices are made)")
     p.add_argument("--workers", type=int_at_least(1), default=os.cpu_count() or 1,
                    help="parallel rounds (default: the cores here, %(default)s)")
     p.add_argument("--backend", choices=("local", "ray"), default="local",
