@@ -14,39 +14,18 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import sys
-import time
 from pathlib import Path
 
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _results import write_table  # noqa: E402
+from _timing import median_seconds, trainer_step  # noqa: E402
 
-from miscgrasp_drake.learning.contrastive import ContrastiveModule  # noqa: E402
 from miscgrasp_drake.learning.networks import build_network  # noqa: E402
-from miscgrasp_drake.learning.train import TrainModule  # noqa: E402
 
 MODELS = ("miscgrasp", "vgn", "giga")
-
-
-def _sync(device):
-    if device.type == "cuda":
-        torch.cuda.synchronize(device)
-
-
-def _timed(fn, repeats, device) -> float:
-    """Median seconds of ``repeats`` calls after one warm-up call."""
-    fn()
-    times = []
-    for _ in range(repeats):
-        _sync(device)
-        t = time.perf_counter()
-        fn()
-        _sync(device)
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
 
 
 def _batch(n, device, g):
@@ -75,25 +54,13 @@ def bench(model: str, n: int, device: torch.device, repeats: int) -> dict:
         with torch.no_grad():
             net(x)
 
-    t_fwd = _timed(forward, repeats, device)
+    t_fwd = median_seconds(forward, repeats, device)
     net.train()
-    contrast = (ContrastiveModule(net.config, net.feature_channels).to(device)
-                if net.config.contrast != "none" else None)
-    module = TrainModule(net, contrast, 0.5)
-    opt = torch.optim.Adam(module.parameters(), lr=1e-4)
+    step = trainer_step(net)
     batch = {k: v.to(device) for k, v in _batch(n, device, g).items()}
     if model != "giga":
         batch.pop("occupancy_points")
-
-    def step():
-        losses, z = module(batch)
-        opt.zero_grad(set_to_none=True)
-        losses["loss"].backward()
-        opt.step()
-        if contrast is not None:
-            contrast.update(z)
-
-    t_step = _timed(step, max(1, repeats // 2), device)
+    t_step = median_seconds(lambda: step(batch), max(1, repeats // 2), device)
     return {"model": model, "resolution": n, "params": params, "forward_ms": 1e3 * t_fwd,
             "train_step_ms": 1e3 * t_step}
 

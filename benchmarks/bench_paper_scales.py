@@ -18,9 +18,7 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -28,11 +26,10 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _results import write_table  # noqa: E402
+from _timing import median_seconds, trainer_step  # noqa: E402
 
-from miscgrasp_drake.learning.contrastive import ContrastiveModule  # noqa: E402
 from miscgrasp_drake.learning.inference import predict_volumes  # noqa: E402
 from miscgrasp_drake.learning.networks import build_network  # noqa: E402
-from miscgrasp_drake.learning.train import TrainModule  # noqa: E402
 
 #: (row label, registry name, grid, training crop or None)
 CANDIDATES = (
@@ -48,16 +45,6 @@ LABELS = 128
 BATCH = 4
 
 
-def _median_time(fn, repeats: int) -> float:
-    fn()  # warm-up
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
-
-
 def _levels(net, n: int) -> str:
     if not hasattr(net, "trunk"):
         return "—"
@@ -68,12 +55,7 @@ def _levels(net, n: int) -> str:
 
 def train_step_seconds(name: str, n: int, crop: int | None, repeats: int) -> float:
     torch.manual_seed(0)
-    net = build_network(name, resolution=n)
-    cfg = net.config
-    contrast = (ContrastiveModule(cfg, net.feature_channels, other_scenes_only=True)
-                if cfg.contrast != "none" else None)
-    module = TrainModule(net, contrast, 0.5)
-    opt = torch.optim.Adam(module.parameters(), lr=1e-4)
+    step = trainer_step(build_network(name, resolution=n), other_scenes_only=True)
     c = crop or n
     g = torch.Generator().manual_seed(0)
     batch = {"tsdf": torch.rand(BATCH, 1, c, c, c, generator=g),
@@ -83,16 +65,7 @@ def train_step_seconds(name: str, n: int, crop: int | None, repeats: int) -> flo
              "widths": torch.rand(BATCH, LABELS, generator=g) * 8,
              "labels": (torch.rand(BATCH, LABELS, generator=g) < 0.3).float(),
              "valid": torch.ones(BATCH, LABELS), "scene": torch.arange(BATCH)}
-
-    def step():
-        losses, z = module(batch)
-        opt.zero_grad(set_to_none=True)
-        losses["loss"].backward()
-        opt.step()
-        if contrast is not None:
-            contrast.update(z, contrast.last_scene)
-
-    return _median_time(step, repeats)
+    return median_seconds(lambda: step(batch), repeats)
 
 
 def detect_seconds(name: str, n: int, turns: int, threads: int, repeats: int) -> float:
@@ -100,7 +73,7 @@ def detect_seconds(name: str, n: int, turns: int, threads: int, repeats: int) ->
     net = build_network(name, resolution=n).eval()
     grid = np.random.default_rng(0).random((n, n, n)).astype(np.float32)
     try:
-        return _median_time(lambda: predict_volumes(net, grid, turns=turns), repeats)
+        return median_seconds(lambda: predict_volumes(net, grid, turns=turns), repeats)
     finally:
         torch.set_num_threads(1)
 

@@ -25,11 +25,10 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _results import write_table  # noqa: E402
+from _timing import trainer_step  # noqa: E402
 
-from miscgrasp_drake.learning.contrastive import ContrastiveModule  # noqa: E402
 from miscgrasp_drake.learning.dataset import GraspDataset, collate  # noqa: E402
 from miscgrasp_drake.learning.networks import build_network, net_config  # noqa: E402
-from miscgrasp_drake.learning.train import TrainModule  # noqa: E402
 
 
 def _step_time(model: str, data: GraspDataset, *, labels: int, channels_last: bool,
@@ -39,12 +38,8 @@ def _step_time(model: str, data: GraspDataset, *, labels: int, channels_last: bo
     cfg = net_config(model, resolution=data.resolution, workspace_size=data.workspace.size)
     net = build_network(cfg)
     net.sparse_heads = sparse
-    contrast = (ContrastiveModule(cfg, net.feature_channels, seed, other_scenes_only=True)
-                if cfg.contrast != "none" else None)
-    module = TrainModule(net, contrast, 0.5, channels_last=channels_last)
-    if channels_last:
-        module = module.to(memory_format=torch.channels_last_3d)
-    opt = torch.optim.Adam(module.parameters(), lr=1e-4)
+    train_step = trainer_step(net, seed=seed, other_scenes_only=True,
+                              channels_last=channels_last)
     times, counts = [], []
     for step in range(steps + 1):  # step 0 warms up
         rng = np.random.default_rng([seed, step])
@@ -52,12 +47,7 @@ def _step_time(model: str, data: GraspDataset, *, labels: int, channels_last: bo
         batch = collate([data.sample(int(i), rng, labels=labels) for i in scenes])
         batch["scene"] = torch.from_numpy(scenes.astype(np.int64))
         t = time.perf_counter()
-        losses, z_pos = module(batch)
-        opt.zero_grad(set_to_none=True)
-        losses["loss"].backward()
-        opt.step()
-        if contrast is not None and z_pos is not None:
-            contrast.update(z_pos, contrast.last_scene)
+        train_step(batch)
         if step:
             times.append(time.perf_counter() - t)
             counts.append(float(batch["valid"].sum()))
