@@ -14,8 +14,11 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 README = REPO_ROOT / "README.md"
 README_MAX_LINES = 250
 TEXT_SUFFIXES = (".md", ".py", ".yaml", ".yml", ".sh", ".ipynb", ".toml")
-# History belongs in the changelog; this file spells the patterns out.
-NARRATION_ALLOWED = {"CHANGELOG.md", "tests/test_docs.py"}
+#: Where history belongs.
+HISTORY_FILES = {"CHANGELOG.md"}
+#: The files that define the narration patterns below, and so spell them out: this one.
+PATTERN_FILES = {Path(__file__).resolve().relative_to(REPO_ROOT).as_posix()}
+NARRATION_ALLOWED = HISTORY_FILES | PATTERN_FILES
 
 _ORDINAL = (r"first|second|third|fourth|fifth|sixth|seventh|eighth|ninth|tenth|eleventh|"
             r"twelfth|thirteenth|fourteenth|fifteenth|sixteenth|seventeenth|eighteenth|"
@@ -38,13 +41,17 @@ NARRATION = [
 PENDING: set[tuple[str, str]] = set()
 
 
-def _tracked_text_files() -> list[str]:
+def _tracked_files() -> list[str]:
     try:
         out = subprocess.run(["git", "ls-files"], cwd=REPO_ROOT, capture_output=True,
                              text=True, check=True).stdout
     except (OSError, subprocess.CalledProcessError):
         pytest.skip("not a git checkout")
-    return [f for f in out.splitlines() if f.endswith(TEXT_SUFFIXES)
+    return out.splitlines()
+
+
+def _tracked_text_files() -> list[str]:
+    return [f for f in _tracked_files() if f.endswith(TEXT_SUFFIXES)
             and f not in NARRATION_ALLOWED and (REPO_ROOT / f).is_file()]
 
 
@@ -65,6 +72,15 @@ def test_narration_patterns():
                  "@pytest.fixture(scope=\"session\")", "pytest_collection_modifyitems(session,",
                  "a Meshcat session", "it was measured", "released checkpoints"):
         assert _narration(text) is None, text
+
+
+def test_the_pattern_files_are_excluded_because_they_match():
+    """Each file in ``PATTERN_FILES`` is tracked and would report its own patterns."""
+    tracked = set(_tracked_files())
+    for name in PATTERN_FILES:
+        assert name in tracked, f"{name} is not a tracked file"
+        lines = (REPO_ROOT / name).read_text(encoding="utf-8").splitlines()
+        assert any(_narration(line) for line in lines), f"{name} no longer needs excluding"
 
 
 def test_no_development_narration():
