@@ -4,6 +4,7 @@ import argparse
 import csv
 import dataclasses
 import json
+import logging
 
 import numpy as np
 import pytest
@@ -399,3 +400,14 @@ def test_a_checkpoint_with_non_finite_weights_is_refused(misc_run, tmp_path):
     save_file(tensors, weights, metadata=header)
     with pytest.raises(CheckpointError, match="non-finite"):
         load_network(weights)
+
+
+def test_a_training_warning_is_logged_once(caplog):
+    from miscgrasp_drake.learning.train import _warn_once
+
+    warned: set[str] = set()
+    with caplog.at_level(logging.WARNING, logger="miscgrasp_drake.learning.train"):
+        for step in (100, 105):
+            _warn_once(warned, "dead quality head", "step %d: dead", step)
+            _warn_once(warned, "collapsed contrast", "step %d: collapsed", step)
+    assert [r.getMessage() for r in caplog.records] == ["step 100: dead", "step 100: collapsed"]

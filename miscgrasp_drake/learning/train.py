@@ -417,6 +417,14 @@ def plot_log(log_path: Path, png_path: Path) -> None:
     plt.close(fig)
 
 
+def _warn_once(warned: set[str], key: str, message: str, *args: Any) -> None:
+    """``log.warning(message, *args)`` the first time ``key`` comes; ``warned`` keeps the
+    keys already warned about."""
+    if key not in warned:
+        warned.add(key)
+        log.warning(message, *args)
+
+
 def _gather_positives(z: torch.Tensor | None, dim: int, max_rows: int,
                       device: torch.device) -> torch.Tensor:
     """All ranks' positive embeddings (fixed-size all_gather with a count)."""
@@ -556,7 +564,7 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
 
     t0 = time.time()
     acc: dict[str, list[float]] = {}
-    warned_dead = warned_collapse = False
+    warned: set[str] = set()
     metrics: dict[str, float] = {}
     last: dict[str, float] = {}
     ckpt_path: Path | None = latest["weights"] if latest else None
@@ -616,19 +624,19 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
                 _append_log(run_dir / "log.csv", {**row, "step": step, "lr": f"{lr:.6g}",
                                                   "elapsed_s": f"{time.time() - t0:.1f}"})
                 active = float(row.get("quality_head_active", "nan"))
-                if active < DEAD_HEAD_FRACTION and step >= 100 and not warned_dead:
-                    warned_dead = True
-                    log.warning("step %d: the quality head's hidden layer is nearly dead "
-                                "(%.4f of its units active on labelled voxels): the quality "
-                                "output is a constant and will not recover; lower lr_max",
-                                step, active)
+                if active < DEAD_HEAD_FRACTION and step >= 100:
+                    _warn_once(warned, "dead quality head",
+                               "step %d: the quality head's hidden layer is nearly dead "
+                               "(%.4f of its units active on labelled voxels): the quality "
+                               "output is a constant and will not recover; lower lr_max",
+                               step, active)
                 spread = float(row.get("contrast_spread", "nan"))
-                if spread < COLLAPSED_SPREAD and step >= 100 and not warned_collapse:
-                    warned_collapse = True
-                    log.warning("step %d: the contrastive embeddings have collapsed (spread "
-                                "%.5f < %.3f: every positive maps to nearly one direction); "
-                                "the contrast term teaches nothing — use contrast 'nnclr'",
-                                step, spread, COLLAPSED_SPREAD)
+                if spread < COLLAPSED_SPREAD and step >= 100:
+                    _warn_once(warned, "collapsed contrast",
+                               "step %d: the contrastive embeddings have collapsed (spread "
+                               "%.5f < %.3f: every positive maps to nearly one direction); "
+                               "the contrast term teaches nothing — use contrast 'nnclr'",
+                               step, spread, COLLAPSED_SPREAD)
                 acc = {}
             if step % cfg.val_every == 0 or step == end:
                 if is_main and len(val_data):
