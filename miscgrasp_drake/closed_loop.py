@@ -112,11 +112,7 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
     ``grasping.asynchronous`` puts fusion and inference on a worker thread
     (``AsyncPerception``) instead of ``TsdfFusion`` → ``GraspInference`` in the events.
     """
-    from miscgrasp_drake.learning.checkpoint import (
-        PAPER_THRESHOLD,
-        checkpoint_threshold,
-        load_network,
-    )
+    from miscgrasp_drake.learning.checkpoint import load_network
 
     g = scenario.grasping
     cameras = [g.wrist_scan.camera] if g.wrist_scan is not None else list(g.cameras)
@@ -134,12 +130,6 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
     if net is None and planner is None:
         net = load_network(resolve_checkpoint(g.checkpoint),
                            device=check_device("grasping.device", g.device))
-    threshold = g.quality_threshold
-    if threshold is None:
-        threshold, source = (checkpoint_threshold(net, checks=g.detection.any_check)
-                             if net is not None
-                             else (PAPER_THRESHOLD, "paper default"))
-        logger.info("detection threshold %.2f: %s", threshold, source)
     X_WT, ws = workspace_in_world(scenario)
     if net is not None and net.config.resolution != ws.resolution:
         raise ScenarioError(f"workspace.resolution {ws.resolution} ≠ the checkpoint's "
@@ -153,7 +143,7 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
         "station", make_station(scenario, meshcat, extra_models=add_scene_objects(
             scene, assets, X_WT), hardware_clients=hardware_clients))
     inference = GraspInference(
-        net, workspace=ws, threshold=threshold, device=g.device, planner=planner,
+        net, workspace=ws, threshold=g.quality_threshold, device=g.device, planner=planner,
         detection=g.detection, truncation_voxels=g.truncation_voxels, protocol=g.protocol)
     inference.set_name("grasp_inference")
     perception = None

@@ -181,7 +181,7 @@ class NetworkPlanner:
         checkpoint: a checkpoint file or run directory (``learning.checkpoint``).
         device: torch device for inference.
         threshold: detection quality threshold; None: the checkpoint's calibrated one
-            (``checkpoint.checkpoint_threshold``; with checks in ``detection``, the one
+            (``checkpoint.detection_threshold``; with checks in ``detection``, the one
             calibrated on simulated rounds where the checkpoint has it), else the paper's 0.9.
         truncation_voxels: TSDF truncation for the observation (VGN 4, authors' code 8);
             None reads ``truncation_voxels`` from the checkpoint's training config, else 4.
@@ -209,38 +209,33 @@ class NetworkPlanner:
     @classmethod
     def from_network(cls, net, *, threshold: float | None = None,
                      truncation_voxels: float | None = None, **kwargs) -> NetworkPlanner:
-        """The planner of a network in memory (``threshold`` None: the paper's 0.9)."""
-        from miscgrasp_drake.learning.checkpoint import PAPER_THRESHOLD
-
-        return cls(None, threshold=PAPER_THRESHOLD if threshold is None else threshold,
+        """The planner of a network in memory (``threshold`` None: the calibration the
+        network carries from ``load_network``, by ``checkpoint.detection_threshold``, else
+        the paper's 0.9)."""
+        return cls(None, threshold=threshold,
                    truncation_voxels=(DEFAULT_TRUNCATION_VOXELS if truncation_voxels is None
                                       else truncation_voxels), _net=net, **kwargs)
 
     def __post_init__(self):
-        from miscgrasp_drake.learning.checkpoint import read_checkpoint
+        from miscgrasp_drake.learning.checkpoint import detection_threshold, read_checkpoint
 
         if self.checkpoint is None:
             if self._net is None:
                 raise ValueError("NetworkPlanner needs a checkpoint or a network")
             self.net_config = self._net.config
-            if self.name is None:
-                self.name = self.net_config.name
-            return
-        self.checkpoint = str(self.checkpoint)
-        config, train_config, _, _ = read_checkpoint(self.checkpoint)
-        self.net_config = config
-        if self.threshold is None:
-            from miscgrasp_drake.learning.checkpoint import checkpoint_threshold
-
-            self.threshold, source = checkpoint_threshold(self.checkpoint,
-                                                          checks=self.detection.any_check)
-            logger.info("%s: detection threshold %.2f, %s", self.checkpoint, self.threshold,
-                        source)
-        if self.truncation_voxels is None:
-            self.truncation_voxels = float(_find_key(train_config, "truncation_voxels")
-                                           or DEFAULT_TRUNCATION_VOXELS)
+        else:
+            self.checkpoint = str(self.checkpoint)
+            self.net_config, train_config, _, _ = read_checkpoint(self.checkpoint)
+            if self.truncation_voxels is None:
+                self.truncation_voxels = float(_find_key(train_config, "truncation_voxels")
+                                               or DEFAULT_TRUNCATION_VOXELS)
         if self.name is None:
-            self.name = config.name
+            self.name = self.net_config.name
+        self.threshold, source = detection_threshold(
+            self._net if self.checkpoint is None else self.checkpoint, self.detection,
+            self.threshold)
+        logger.info("%s: detection threshold %.2f, %s", self.checkpoint or self.name,
+                    self.threshold, source)
 
     @property
     def resolution(self) -> int:

@@ -153,7 +153,7 @@ class GraspingConfig:
     tsdf_backend: str = "open3d"
     truncation_voxels: float = 4.0
     # Detection threshold; None: the checkpoint's calibrated one (learning.checkpoint
-    # .checkpoint_threshold: with checks in ``detection``, the one calibrated on simulated
+    # .detection_threshold: with checks in ``detection``, the one calibrated on simulated
     # rounds where the checkpoint carries it), else the paper's 0.9.
     quality_threshold: float | None = None
     # How the network's volumes become grasps (learning.detection.DetectionOptions: the

@@ -174,14 +174,13 @@ def test_released_checkpoint_removes_objects_in_the_closed_loop():
     """The main job with the released MISCGrasp checkpoint (whatever the scenario names:
     ``grasping.checkpoint``) on six 3-object piles: objects removed by successful grasps in
     at least RELEASE_MIN_ROUNDS rounds, by the protocol's rules."""
-    from miscgrasp_drake.learning.checkpoint import checkpoint_threshold, load_network
+    from miscgrasp_drake.learning.checkpoint import detection_threshold, load_network
 
     scenario = load_scenario(SCENARIO)
     net = load_network(resolve_checkpoint(scenario.grasping.checkpoint),
                        device=scenario.grasping.device)
     g = scenario.grasping
-    threshold = (g.quality_threshold if g.quality_threshold is not None
-                 else checkpoint_threshold(net, checks=g.detection.any_check)[0])
+    threshold, _ = detection_threshold(net, g.detection, g.quality_threshold)
     results = []
     for seed in RELEASE_SEEDS:
         scene, assets = build_scene(load_object_set("procedural"),

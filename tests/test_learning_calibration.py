@@ -81,3 +81,66 @@ def test_checked_detection_uses_its_own_round_calibrated_threshold(tmp_path):
     assert all(torch.equal(loaded[k], v) for k, v in tensors.items())
     assert network_planner(path).threshold == 0.6
     assert network_planner(path, detection=DetectionOptions.checked()).threshold == 0.25
+
+
+@pytest.mark.parametrize("preset, threshold", [("paper", None), ("checked", None),
+                                               ("checked", 0.42)])
+def test_every_caller_detects_a_release_at_the_same_threshold(preset, threshold, tmp_path,
+                                                              monkeypatch):
+    """The closed loop, ``GraspInference``, both ``NetworkPlanner``s and ``miscgrasp
+    evaluate`` resolve one threshold for a released checkpoint (``detection_threshold``):
+    the explicit one, else the header's calibration for the detection. (A network in memory
+    was once detected at the paper's 0.9 whatever its header held.)"""
+    from miscgrasp_drake import DIAGRAMS_DIR, MODELS_DIR, cli
+    from miscgrasp_drake.closed_loop import build_declutter_diagram
+    from miscgrasp_drake.errors import UserError
+    from miscgrasp_drake.evaluation import clutter_removal
+    from miscgrasp_drake.geometry import Workspace
+    from miscgrasp_drake.learning.checkpoint import (
+        detection_calibration,
+        detection_threshold,
+        load_network,
+    )
+    from miscgrasp_drake.learning.detection import DetectionOptions
+    from miscgrasp_drake.objects.registry import load_object_set
+    from miscgrasp_drake.planning import NetworkPlanner, network_planner
+    from miscgrasp_drake.scenario import load_scenario
+    from miscgrasp_drake.sim.scene_builders import SceneConfig, build_scene
+    from miscgrasp_drake.systems.grasp_inference import GraspInference
+
+    release = MODELS_DIR / "checkpoints" / "miscgrasp_skip_40.safetensors"
+    detection = DetectionOptions.checked() if preset == "checked" else DetectionOptions()
+    expected = threshold if threshold is not None else detection_calibration(
+        release, checks=preset == "checked")["threshold"]
+    assert detection_threshold(release, detection, threshold)[0] == expected
+    net = load_network(release)
+    ws = Workspace(origin=(0.0, 0.0, 0.0), size=net.config.workspace_size,
+                   resolution=net.config.resolution)
+    found = {
+        "NetworkPlanner": network_planner(release, detection=detection,
+                                          threshold=threshold).threshold,
+        "from_network": NetworkPlanner.from_network(net, detection=detection,
+                                                    threshold=threshold).threshold,
+        "GraspInference": GraspInference(net, workspace=ws, detection=detection,
+                                         threshold=threshold).detector.planner.threshold,
+    }
+    scenario = load_scenario(DIAGRAMS_DIR / "sim_ur5_robotiq.yaml",
+                             scenario_text="grasping: {wrist_scan: null}")
+    scenario.grasping.detection, scenario.grasping.quality_threshold = detection, threshold
+    scene, assets = build_scene(load_object_set("procedural"),
+                                SceneConfig(scene_type="single"), seed=0)
+    handles = build_declutter_diagram(scenario, scene, assets, net=net)
+    found["closed loop"] = handles.inference.detector.planner.threshold
+    seen = {}
+
+    def run_experiment(planner, exp, out, **kwargs):
+        seen["planner"] = planner
+        raise UserError("stop here")
+
+    monkeypatch.setattr(clutter_removal, "run_experiment", run_experiment)
+    args = ["evaluate", "--checkpoint", str(release), "--detection", preset, "--scene", "pile",
+            "--objects", "procedural", "--rounds", "1", "--workers", "1",
+            "--out", str(tmp_path)]
+    assert cli.main(args + ([] if threshold is None else ["--threshold", str(threshold)])) == 2
+    found["evaluate"] = seen["planner"].threshold
+    assert found == dict.fromkeys(found, expected)

@@ -301,8 +301,9 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
                    dest="truncation_voxels",
                    help="TSDF truncation (default: the checkpoint's, else 4)")
     p.add_argument("--threshold", type=float_between(0, 1), default=None,
-                   help="detection quality threshold (default: the checkpoint's calibrated "
-                        "threshold, else the paper's 0.9)")
+                   help="detection quality threshold (default: the one the checkpoint was "
+                        "calibrated at for this detection, the checked one with checks, else "
+                        "the paper's 0.9)")
     p.add_argument("--band-dilation", type=int_at_least(0), dest="band_dilation",
                    help="valid-band dilation in voxels (default: up to one finger depth from "
                         "the surface; VGN's rule at 40³ is 2)")

@@ -20,7 +20,7 @@ from __future__ import annotations
 import json
 import logging
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
 from safetensors import SafetensorError, safe_open
@@ -32,6 +32,9 @@ from miscgrasp_drake.errors import InputValueError, UserError, check_grid, check
 from miscgrasp_drake.learning.base import GraspNetwork
 from miscgrasp_drake.learning.config import NetConfig
 from miscgrasp_drake.learning.networks import build_network
+
+if TYPE_CHECKING:
+    from miscgrasp_drake.learning.detection import DetectionOptions
 
 log = logging.getLogger(__name__)
 
@@ -252,6 +255,27 @@ def checkpoint_threshold(path_or_net, checks: bool = False) -> tuple[float, str]
     if cal is None:
         return PAPER_THRESHOLD, "paper default (the checkpoint carries no calibration)"
     return cal["threshold"], f"calibrated ({cal.get('method', 'unknown method')})"
+
+
+def detection_threshold(checkpoint, detection: DetectionOptions | None = None,
+                        threshold: float | None = None) -> tuple[float, str]:
+    """(threshold, where it came from) of detection with ``detection`` on ``checkpoint``: the
+    one rule of the closed loop, ``GraspInference``, ``NetworkPlanner`` and ``miscgrasp
+    evaluate``, so the diagram and the benchmark detect at the same threshold.
+
+    ``threshold`` given: it (the scenario's ``grasping.quality_threshold``, ``--threshold``).
+    Else the calibration ``checkpoint`` (a path, or a network from ``load_network``) carries
+    for this detection (:func:`checkpoint_threshold`: the round-calibrated one where
+    ``detection`` has checks and the header holds one, else the label-calibrated one), else
+    the paper's 0.9 (also for a network built in memory, which carries none, and for
+    ``checkpoint`` None: a planner without a network).
+    """
+    if threshold is not None:
+        return float(threshold), "given"
+    if checkpoint is None:
+        return PAPER_THRESHOLD, "paper default (no checkpoint)"
+    return checkpoint_threshold(checkpoint,
+                                checks=detection is not None and detection.any_check)
 
 
 def load_state_checked(net: torch.nn.Module, tensors: dict[str, torch.Tensor],

@@ -86,7 +86,9 @@ class GraspInference(LeafSystem):
         net: a grasp network (``learning.checkpoint.load_network``); ignored with
             ``planner``.
         workspace: the TSDF's placement in the world (origin = lower corner).
-        threshold: detection threshold on quality (VGN: 0.9).
+        threshold: detection threshold on quality; None: the calibration ``net`` carries
+            for ``detection`` (``learning.checkpoint.detection_threshold``, the rule of the
+            benchmark's ``NetworkPlanner``), else the paper's 0.9.
         device: torch device for the network.
         detection: how the volumes become grasps (``learning.detection.DetectionOptions``);
             None: the paper's detection, at most 32 grasps.
@@ -102,7 +104,7 @@ class GraspInference(LeafSystem):
             with ``planner``.
     """
 
-    def __init__(self, net, *, workspace: Workspace, threshold: float = 0.9,
+    def __init__(self, net, *, workspace: Workspace, threshold: float | None = None,
                  device: str = "cpu", planner=None, detection: DetectionOptions | None = None,
                  truncation_voxels: float = 4.0, threads: int | None = INFERENCE_THREADS,
                  protocol: GraspProtocol | None = None):
