@@ -7,8 +7,9 @@ import pytest
 
 from miscgrasp_drake.evaluation.clutter_removal import SimEnv, build_round_scene
 from miscgrasp_drake.evaluation.experiments import (
+    EVALUATION_PROTOCOLS,
     GIGA_SIDE_VIEW,
-    PROTOCOLS,
+    EvaluationProtocol,
     ExperimentConfig,
     custom_experiment,
     paper_experiment,
@@ -55,7 +56,8 @@ def test_giga_protocol_builds_its_rig_camera_noise_and_scaling():
         protocol_experiment("pile-pile", "edge")
     with pytest.raises(ValueError, match="unknown depth-noise"):
         ExperimentConfig("x", ("procedural",), depth_noise="kinect")
-    assert set(PROTOCOLS) == {"paper", "giga"}
+    assert set(EVALUATION_PROTOCOLS) == {"paper", "giga"}
+    assert all(isinstance(p, EvaluationProtocol) for p in EVALUATION_PROTOCOLS.values())
 
 
 def test_giga_dex_noise_field_on_half_the_images_bilinear():

@@ -45,7 +45,8 @@ _EXPERIMENTS = ("egad-single", "pile-pile", "packed-packed", "egad-adv-pile")
 #: The validation experiments of the seed discipline: the paper's multi-object experiments on
 #: the training objects (``experiments.validation_experiment``), where every choice is made.
 _VALIDATION_EXPERIMENTS = ("pile-pile-val", "packed-packed-val")
-_PROTOCOLS = ("paper", "giga")  # experiments.PROTOCOLS (not imported: it pulls in Drake)
+#: ``experiments.EVALUATION_PROTOCOLS`` (not imported: it pulls in Drake).
+_EVALUATION_PROTOCOLS = ("paper", "giga")
 
 
 def _planner(args):
@@ -106,7 +107,7 @@ def detection_options(args):
 
 def _experiment(args):
     from miscgrasp_drake.evaluation.experiments import (
-        PROTOCOLS,
+        EVALUATION_PROTOCOLS,
         custom_experiment,
         protocol_experiment,
         validation_experiment,
@@ -119,7 +120,7 @@ def _experiment(args):
                                 rounds=args.rounds or 100,
                                 max_consecutive_failures=args.max_failures)
         if args.protocol != "paper":  # the protocol's cameras and noise, the custom scenes
-            p = PROTOCOLS[args.protocol]
+            p = EVALUATION_PROTOCOLS[args.protocol]
             exp = exp.replace(name=exp.name + p.suffix, rig=p.rig, intrinsics=p.intrinsics,
                               depth_noise=p.depth_noise, protocol=p.name)
     elif (args.experiment or "").endswith("-val"):
@@ -274,7 +275,7 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--max-failures", type=int_at_least(1), dest="max_failures",
                    help="consecutive failures that end a round (default 1 single, 2 else)")
     p.add_argument("--checkpoint", help="checkpoint file or training run folder")
-    p.add_argument("--protocol", choices=_PROTOCOLS, default="paper",
+    p.add_argument("--protocol", choices=_EVALUATION_PROTOCOLS, default="paper",
                    help="evaluation protocol: paper (10 objects, six views, no noise) or giga "
                         "(5 objects, one side view, dex noise; pile-pile and packed-packed)")
     p.add_argument("--approach-contact", choices=("allow", "fail"), default="allow",

@@ -20,8 +20,10 @@ Choices where the paper is silent:
 * ``per scene`` is the number of objects *dropped*; objects that roll out of the workspace
   while settling are removed and not counted in the declutter rate (VGN does the same).
 
-Protocols (``PROTOCOLS``, ``protocol_experiment``): the same experiment under another paper's
-evaluation settings.
+Evaluation protocols (``EvaluationProtocol``, ``EVALUATION_PROTOCOLS``,
+``protocol_experiment``): the same experiment under another paper's evaluation settings (the
+cameras, noise and object count; how a grasp is executed is the grasp protocol,
+``ExperimentConfig.trial``).
 
 * ``paper`` (the default): MISCGrasp's — 10 objects, six noise-free views on a circle
   (polar π/4, D435-like 386 px camera), the table above.
@@ -88,7 +90,8 @@ class ExperimentConfig:
         trial: the grasp protocol (``grasp_protocol.GraspProtocol``: trial and stop rule);
             by default ``benchmark_grasp_protocol()``, VGN's clutter-removal rule.
         depth_noise: ``perception.depth_noise.make_depth_noise`` name (None: noise-free).
-        protocol: the evaluation protocol this config was built under (``PROTOCOLS``).
+        protocol: the name of the evaluation protocol this config was built under
+            (``EVALUATION_PROTOCOLS``).
     """
 
     name: str
@@ -164,11 +167,12 @@ def paper_experiment(name: str, **overrides) -> ExperimentConfig:
 
 
 @dc.dataclass(frozen=True)
-class Protocol:
-    """An evaluation protocol: how many objects, which cameras, which depth noise.
+class EvaluationProtocol:
+    """An evaluation protocol: how many objects, which cameras, which depth noise (the
+    grasp protocol, how each grasp is executed, is ``ExperimentConfig.trial``).
 
     Args:
-        name: ``paper`` or ``giga`` (``PROTOCOLS``).
+        name: ``paper`` or ``giga`` (``EVALUATION_PROTOCOLS``).
         object_count: objects dropped per multi-object scene.
         rig: the evaluation camera rig.
         intrinsics: its depth camera.
@@ -206,22 +210,26 @@ class Protocol:
 GIGA_SIDE_VIEW = EvalRig(n_views=1, polar=math.pi / 3, radius_factor=2.0,
                          azimuth_offset=-math.pi / 2, target_height=1.0 / 3.0)
 
-PROTOCOLS: dict[str, Protocol] = {
-    "paper": Protocol("paper", 10, EvalRig(), CameraIntrinsics.d435(), None,
-                      source="MISCGrasp §IV: 10 objects, six views on a circle, no noise"),
-    "giga": Protocol("giga", 5, GIGA_SIDE_VIEW, CameraIntrinsics.vgn(), "dex-giga",
-                     scale=(("pile", "vgn-pile"), ("packed", "vgn-packed")),
-                     experiments=("pile-pile", "packed-packed"), suffix="-giga",
-                     source="GIGA (Jiang et al., RSS 2021) clutter removal: 5 objects, one "
-                            "side view, dex depth noise, VGN scaling"),
+EVALUATION_PROTOCOLS: dict[str, EvaluationProtocol] = {
+    "paper": EvaluationProtocol(
+        "paper", 10, EvalRig(), CameraIntrinsics.d435(), None,
+        source="MISCGrasp §IV: 10 objects, six views on a circle, no noise"),
+    "giga": EvaluationProtocol(
+        "giga", 5, GIGA_SIDE_VIEW, CameraIntrinsics.vgn(), "dex-giga",
+        scale=(("pile", "vgn-pile"), ("packed", "vgn-packed")),
+        experiments=("pile-pile", "packed-packed"), suffix="-giga",
+        source="GIGA (Jiang et al., RSS 2021) clutter removal: 5 objects, one side view, dex "
+               "depth noise, VGN scaling"),
 }
 
 
 def protocol_experiment(name: str, protocol: str = "paper", **overrides) -> ExperimentConfig:
-    """Paper experiment ``name`` under ``protocol`` (``PROTOCOLS``), then ``overrides``."""
-    if protocol not in PROTOCOLS:
-        raise KeyError(f"unknown protocol {protocol!r}; protocols: {', '.join(PROTOCOLS)}")
-    p = PROTOCOLS[protocol]
+    """Paper experiment ``name`` under evaluation protocol ``protocol``
+    (``EVALUATION_PROTOCOLS``), then ``overrides``."""
+    if protocol not in EVALUATION_PROTOCOLS:
+        raise KeyError(f"unknown protocol {protocol!r}; protocols: "
+                       f"{', '.join(EVALUATION_PROTOCOLS)}")
+    p = EVALUATION_PROTOCOLS[protocol]
     if name not in p.experiments:
         raise KeyError(f"protocol {protocol!r} defines {', '.join(p.experiments)}, "
                        f"not {name!r}")
