@@ -310,3 +310,37 @@ def test_a_net_config_holds_only_what_its_architecture_uses():
     for name in available_networks():  # a round trip gives the same config
         c = net_config(name)
         assert NetConfig.from_dict(c.to_dict()) == c
+
+
+@pytest.mark.parametrize("name, n", [("miscgrasp-paper-cells", 16), ("miscgrasp-paper-cells", 24),
+                                     ("miscgrasp", 16)])
+def test_detection_reads_the_finest_lateral_without_building_it(name, n):
+    """In eval mode IT(p4, p2) reads p2 = lat2(f2) + up(p3) through composed kernels
+    (``MISCGraspNet._insight_on_p2``): the same outputs as building p2, borders included."""
+    torch.manual_seed(1)
+    net = build_network(name, resolution=n).eval()
+    with torch.no_grad():
+        for p in net.parameters():  # biases far from zero, so the border terms matter
+            p.add_(0.05 * torch.randn_like(p))
+        x = torch.rand(1, 1, n, n, n) * 2 - 1
+        folded = net(x)
+        net.fold_finest_lateral = False
+        dense = net(x)
+    for key in ("quality", "rotation", "width"):
+        assert torch.allclose(folded[key], dense[key], atol=2e-5, rtol=1e-4), key
+
+
+def test_one_volume_convolution_matches_pytorchs():
+    from miscgrasp_drake.learning.base import conv3d_one_volume
+
+    torch.manual_seed(0)
+    for c, n, k, stride in ((128, 10, 3, 1), (32, 16, 3, 2), (8, 12, 1, 1), (4, 9, 4, 2)):
+        x, w, b = torch.randn(1, c, n, n, n), torch.randn(16, c, k, k, k), torch.randn(16)
+        with torch.no_grad():
+            got = conv3d_one_volume(x, w, b, stride=stride, padding=k // 2)
+        ref = torch.nn.functional.conv3d(x, w, b, stride=stride, padding=k // 2)
+        assert torch.allclose(got, ref, atol=1e-3, rtol=1e-4)
+    # With gradients (training) it is PyTorch's own path.
+    w.requires_grad_(True)
+    conv3d_one_volume(x, w, b, stride=2, padding=2).sum().backward()
+    assert w.grad is not None

@@ -123,8 +123,39 @@ class GraspNetwork(nn.Module):
         }
 
 
+def conv3d_one_volume(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None,
+                      stride: int | tuple[int, ...] = 1, padding: int | tuple[int, ...] = 0
+                      ) -> torch.Tensor:
+    """``F.conv3d`` (zero padding), with oneDNN's convolution for one CPU volume without
+    gradients.
+
+    PyTorch sends a batch of one small volume (``N·C·D·H ≤ 20480``, e.g. 128 channels at 10³)
+    and some strided ones to its unfold-and-GEMM ``slow_conv3d``; oneDNN computes the same
+    convolution up to 2–3× faster there, and detection runs one volume at a time. Training
+    batches already take oneDNN; 1×1 kernels keep PyTorch's choice (its own kernel is the
+    faster one for them on one thread).
+    """
+    def three(v: int | tuple[int, ...]) -> tuple[int, ...]:
+        return (v,) * 3 if isinstance(v, int) else tuple(v)
+
+    if (x.shape[0] == 1 and x.device.type == "cpu" and x.dtype == torch.float32
+            and tuple(weight.shape[2:]) != (1, 1, 1) and not torch.is_grad_enabled()):
+        return torch.mkldnn_convolution(x.contiguous(), weight, bias, three(padding),
+                                        three(stride), (1, 1, 1), 1)
+    return F.conv3d(x, weight, bias, stride=stride, padding=padding)
+
+
+class Conv3d(nn.Conv3d):
+    """``nn.Conv3d`` (the same parameters and state dict) through :func:`conv3d_one_volume`:
+    zero padding, no groups or dilation."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return conv3d_one_volume(x, self.weight, self.bias, self.stride, self.padding)
+
+
 def conv3d(cin: int, cout: int, k: int = 3, stride: int = 1) -> nn.Conv3d:
-    return nn.Conv3d(cin, cout, k, stride=stride, padding=k // 2)
+    """A k³ conv with ``k // 2`` zero padding (``Conv3d``)."""
+    return Conv3d(cin, cout, k, stride=stride, padding=k // 2)
 
 
 def norm(channels: int, groups: int) -> nn.GroupNorm:

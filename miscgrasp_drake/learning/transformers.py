@@ -45,8 +45,18 @@ class InsightTransformer(nn.Module):
         self.refine = ConvNormAct(channels, channels, 3, groups=groups)
 
     def forward(self, q: torch.Tensor, kv: torch.Tensor) -> torch.Tensor:
-        a_c = torch.sigmoid(self.mlp(F.adaptive_avg_pool3d(kv, 1)))  # (B, C, 1, 1, 1)
-        return self.refine(self.modulated(a_c * self.smooth(q)) + self.down(kv))
+        return self.combine(q, F.adaptive_avg_pool3d(kv, 1), self.down[0][0](kv))
+
+    def combine(self, q: torch.Tensor, kv_mean: torch.Tensor, kv_conv: torch.Tensor
+                ) -> torch.Tensor:
+        """The output from the two things IT reads of K = V: its spatial mean (B, C_low, 1,
+        1, 1) and its first stride-2 conv before that conv's norm. ``forward`` computes both
+        from V; ``MISCGraspNet`` computes them without building V where V is a lateral conv
+        plus an upsampled coarser level."""
+        a_c = torch.sigmoid(self.mlp(kv_mean))  # (B, C, 1, 1, 1)
+        _, first_norm, first_act = self.down[0]
+        v = self.down[1:](first_act(first_norm(kv_conv)))
+        return self.refine(self.modulated(a_c * self.smooth(q)) + v)
 
 
 class EmpowerTransformer(nn.Module):
