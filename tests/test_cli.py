@@ -109,6 +109,42 @@ def test_evaluate_passes_no_progress_to_the_benchmark(monkeypatch, tmp_path):
     assert cli.main(base) == 2 and seen["progress"] is True
 
 
+def test_evaluate_detects_from_the_pre_grasp_of_the_experiments_grasp_protocol(monkeypatch,
+                                                                              tmp_path):
+    """The network planner of a run checks grasps from the pre-grasp its experiment's trial
+    (``ExperimentConfig.trial``) runs them with, not from the protocol's defaults."""
+    import dataclasses as dc
+
+    from miscgrasp_drake import MODELS_DIR
+    from miscgrasp_drake.errors import UserError
+    from miscgrasp_drake.evaluation import cli as evaluation_cli
+    from miscgrasp_drake.evaluation import clutter_removal
+    from miscgrasp_drake.grasp_protocol import GraspProtocol
+
+    experiment = evaluation_cli._experiment
+    pregrasp = GraspProtocol().pregrasp_distance + 0.03
+
+    def longer_pregrasp(args):
+        exp = experiment(args)
+        return exp.replace(trial=dc.replace(exp.trial, pregrasp_distance=pregrasp))
+
+    monkeypatch.setattr(evaluation_cli, "_experiment", longer_pregrasp)
+    seen = {}
+
+    def run_experiment(planner, exp, out, **kwargs):
+        seen.update(planner=planner, exp=exp)
+        raise UserError("stop here")
+
+    monkeypatch.setattr(clutter_removal, "run_experiment", run_experiment)
+    checkpoint = MODELS_DIR / "checkpoints" / "vgn_40.safetensors"
+    assert cli.main(["evaluate", "--checkpoint", str(checkpoint), "--scene", "pile",
+                     "--objects", "procedural", "--approach-contact", "fail", "--rounds", "1",
+                     "--workers", "1", "--out", str(tmp_path)]) == 2
+    assert seen["planner"].protocol == seen["exp"].trial
+    assert not seen["exp"].trial.allow_approach_contact
+    assert seen["planner"].gripper.pregrasp_distance == pregrasp
+
+
 def _custom_run(root):
     import json
 

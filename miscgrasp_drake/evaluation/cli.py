@@ -26,6 +26,7 @@ import dataclasses as dc
 import logging
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from miscgrasp_drake.errors import (
     UserError,
@@ -36,6 +37,9 @@ from miscgrasp_drake.errors import (
     int_at_least,
 )
 from miscgrasp_drake.seeds import TEST_SEED, VALIDATION_SEED
+
+if TYPE_CHECKING:
+    from miscgrasp_drake.grasp_protocol import GraspProtocol
 
 logger = logging.getLogger(__name__)
 
@@ -49,7 +53,10 @@ _VALIDATION_EXPERIMENTS = ("pile-pile-val", "packed-packed-val")
 _EVALUATION_PROTOCOLS = ("paper", "giga")
 
 
-def _planner(args):
+def _planner(args, trial: GraspProtocol):
+    """The run's planner; a network's detection checks from the pre-grasp of ``trial``, the
+    grasp protocol of the experiment being run (``ExperimentConfig.trial``), as the arm's
+    checks do from the scenario's."""
     from miscgrasp_drake.planning import TopDownPlanner, network_planner
 
     if args.checkpoint and args.planner:
@@ -66,7 +73,8 @@ def _planner(args):
         check_device("--device", args.device)
         return network_planner(args.checkpoint, args.device, name=args.name,
                                truncation_voxels=args.truncation_voxels,
-                               threshold=args.threshold, detection=detection_options(args))
+                               threshold=args.threshold, detection=detection_options(args),
+                               protocol=trial)
     if args.planner == "top-down":
         return TopDownPlanner(resolution=args.resolution)
     raise UserError("give --checkpoint PATH or --planner top-down|oracle")
@@ -145,7 +153,8 @@ def _evaluate(args) -> int:
     from miscgrasp_drake.planning import planner_name
 
     args.seed = run_seed(args)
-    planner, exp = _planner(args), _experiment(args)
+    exp = _experiment(args)
+    planner = _planner(args, exp.trial)
     out = Path(args.out) / exp.name / (args.name or planner_name(planner))
     print(run_description(args, planner, exp, out), flush=True)
     from miscgrasp_drake.errors import RunLock
