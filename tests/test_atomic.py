@@ -110,3 +110,37 @@ def test_a_full_disk_names_the_file(tmp_path, monkeypatch):
     assert info.value.filename == str(tmp_path / "missing")
     with pytest.raises(KeyError):
         atomic_write(tmp_path / "x", lambda f: {}["k"])
+
+
+def test_evaluation_results_are_written_whole(tmp_path):
+    """The tables and the EGAD classes write through ``atomic``: a writer that fails half
+    way keeps the old file, and nothing is left beside the results."""
+    import json
+
+    from miscgrasp_drake.evaluation import tables
+    from miscgrasp_drake.evaluation.clutter_removal import AttemptLog, RoundLog, round_path
+    from miscgrasp_drake.evaluation.egad_classes import EgadClassConfig, write_class_table
+
+    out = tmp_path / "results"
+    rows = [{"name": "a", "x": 1}, {"name": "b", "x": 2, "y": 3}]  # y: not a column
+    for path, write in ((out / "egad_classes.csv",
+                         lambda: write_class_table(rows, out, EgadClassConfig(), 1.0)),
+                        (out / "table.csv", lambda: tables._write_csv(out / "table.csv", rows))):
+        atomic_write_text(path, "old")
+        with pytest.raises(ValueError, match="fields not in fieldnames"):
+            write()
+        assert path.read_text() == "old"
+    # A whole table run: every file in place (the plot a PNG although written under a
+    # temporary name), no temporary file left.
+    run = tmp_path / "runs" / "pile-pile" / "top-down"
+    run.mkdir(parents=True)
+    (run / "run.json").write_text(json.dumps({"planner": "top-down"}))
+    attempts = [AttemptLog(k, [0.0] * 3, [0, 0, 0, 1.0], 0.05, 1.0,
+                           "success" if ok else "slipped", ok, None, None, 1, 0.1, 0.2, 3)
+                for k, ok in enumerate((True, False, True))]
+    RoundLog("pile-pile", "top-down", 0, 0, 3, attempts, "max_failures", {"objects": []},
+             wall_time=2.0).save(round_path(run, 0))
+    written = tables.write_tables(tmp_path / "runs", out)
+    assert (out / "benchmark_results.png").read_bytes()[:4] == b"\x89PNG"
+    assert {p.name for p in out.iterdir()} == {p.name for p in written} | {
+        "egad_classes.csv", "table.csv", "benchmark_runs.json"}

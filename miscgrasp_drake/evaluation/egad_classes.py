@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from miscgrasp_drake.atomic import atomic_write_text
+from miscgrasp_drake.atomic import atomic_write, atomic_write_text
 
 logger = logging.getLogger(__name__)
 
@@ -274,10 +274,12 @@ def write_class_table(rows: list[dict], out_dir: str | Path, config: EgadClassCo
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     cols = list(rows[0])
-    with open(out / "egad_classes.csv", "w", newline="") as f:
+
+    def write_csv(f):
         w = csv.DictWriter(f, fieldnames=cols)
         w.writeheader()
         w.writerows(rows)
+    atomic_write(out / "egad_classes.csv", write_csv)
     rho = grid_code_correlation(rows)
     lines = [
         "# EGAD-Single classes (MISCGrasp authors' recipe)", "",
@@ -320,6 +322,6 @@ def write_class_table(rows: list[dict], out_dir: str | Path, config: EgadClassCo
                      f"{r['complexity']:.3f} | {r['difficulty']:.3f} | {r.get('trials', '')} | "
                      f"{r.get('successes', '')} | {r.get('pruned', '')} | {r['score']:+.3f} |")
     path = out / "egad_classes.md"
-    path.write_text("\n".join(lines) + "\n")
+    atomic_write_text(path, "\n".join(lines) + "\n")
     logger.info("wrote %s and egad_classes.csv", path)
     return path

@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from miscgrasp_drake.atomic import atomic_write, atomic_write_path, atomic_write_text
 from miscgrasp_drake.errors import UserError
 from miscgrasp_drake.evaluation.clutter_removal import load_rounds
 from miscgrasp_drake.evaluation.metrics import (
@@ -322,10 +323,11 @@ def egad_single_rows(logs_by_method: dict[str, list], classes) -> list[dict]:
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
-    with open(path, "w", newline="") as f:
+    def write(f):
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
+    atomic_write(path, write)
 
 
 def _md_table(header: list[str], body: list[list[str]]) -> list[str]:
@@ -464,7 +466,7 @@ def write_tables(run_root: str | Path, out_dir: str | Path = DEFAULT_OUT, *,
         rows = multi_object_rows(runs, exps, anchors, source)
         md = _multi_markdown(title, rows, exps, paired_rows(runs, exps, pairs),
                              oracle_rows(runs, exps), PROTOCOL_NOTES[protocol])
-        (out / f"{stem}.md").write_text(md)
+        atomic_write_text(out / f"{stem}.md", md)
         _write_csv(out / f"{stem}.csv", rows)
         written += [out / f"{stem}.md", out / f"{stem}.csv"]
         prs = paired_rows(runs, exps, pairs)
@@ -496,14 +498,14 @@ def write_tables(run_root: str | Path, out_dir: str | Path = DEFAULT_OUT, *,
                 "100 per class); the score's interval resamples each class's objects and "
                 "renormalises their weights, the overall one sums the classes' resamples.",
                 ""] + _paired_markdown(paired_rows(runs, ("egad-single",), pairs)))
-            (out / "benchmark_egad_single.md").write_text(md)
+            atomic_write_text(out / "benchmark_egad_single.md", md)
             _write_csv(out / "benchmark_egad_single.csv", rows)
             written += [out / "benchmark_egad_single.md", out / "benchmark_egad_single.csv"]
     if not written:
         raise NothingToTabulateError(_nothing_to_tabulate(run_root, runs, classes_csv))
     if plot and any(e in runs for e in MULTI + GIGA_MULTI):
         written.append(plot_results(runs, out / "benchmark_results.png"))
-    (out / "benchmark_runs.json").write_text(json.dumps(
+    atomic_write_text(out / "benchmark_runs.json", json.dumps(
         {e: sorted(ms) for e, ms in runs.items()}, indent=1))
     for p in written:
         logger.info("wrote %s", p)
@@ -547,6 +549,8 @@ def plot_results(runs: dict[str, dict[str, list]], path: str | Path) -> Path:
     fig.suptitle("Clutter removal: ours (Drake, 95 % bootstrap intervals) and published "
                  "numbers (hatched)")
     fig.tight_layout(rect=(0, 0.06 + 0.035 * math.ceil(len(labels) / 5), 1, 1))
-    fig.savefig(path, dpi=120)
+    # The temp file's name ends in .tmp: the format comes from the destination's suffix.
+    atomic_write_path(path, lambda tmp: fig.savefig(
+        tmp, format=Path(path).suffix.lstrip(".") or "png", dpi=120))
     plt.close(fig)
     return Path(path)
