@@ -145,6 +145,19 @@ def test_evaluate_detects_from_the_pre_grasp_of_the_experiments_grasp_protocol(m
     assert seen["planner"].gripper.pregrasp_distance == pregrasp
 
 
+@pytest.mark.parametrize("command", ["egad-classes", "benchmark-tables"])
+def test_result_folders_default_to_the_current_directory(command):
+    """An installed package lives in site-packages: results go to ``benchmarks/results`` of
+    the current directory, not beside the package."""
+    from miscgrasp_drake.evaluation import cli as evaluation_cli
+    from miscgrasp_drake.evaluation import tables
+
+    parser = dict(_parsers())[(command,)]
+    out = parser._option_string_actions["--out"].default
+    assert Path(out) == Path("benchmarks", "results") == tables.DEFAULT_OUT
+    assert evaluation_cli.DEFAULT_OUT == tables.DEFAULT_OUT
+
+
 def _custom_run(root):
     import json
 

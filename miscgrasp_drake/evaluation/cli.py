@@ -43,8 +43,9 @@ if TYPE_CHECKING:
 
 logger = logging.getLogger(__name__)
 
-# benchmarks/results of the repository (tables.DEFAULT_OUT; not imported: it pulls in Drake).
-DEFAULT_OUT = Path(__file__).resolve().parents[2] / "benchmarks" / "results"
+#: ``benchmarks/results`` of the current directory (``tables.DEFAULT_OUT``; not imported:
+#: it pulls in Drake), not of the package, which installed lives in site-packages.
+DEFAULT_OUT = Path("benchmarks") / "results"
 _EXPERIMENTS = ("egad-single", "pile-pile", "packed-packed", "egad-adv-pile")
 #: The validation experiments of the seed discipline: the paper's multi-object experiments on
 #: the training objects (``experiments.validation_experiment``), where every choice is made.
@@ -388,7 +389,8 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--work-dir", dest="work_dir", default="out/egad_trials",
                    help="per-object results (resume)")
     p.add_argument("--out", default=str(DEFAULT_OUT),
-                   help="folder of egad_classes.md and egad_classes.csv")
+                   help="folder of egad_classes.md and egad_classes.csv, relative to "
+                        "the current directory")
     p.add_argument("--no-progress", action="store_false", dest="progress",
                    help="no progress bar")
     p.set_defaults(func=_egad_classes)
@@ -399,7 +401,8 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
                    help="paired comparisons A:B[,C:D] (method names of the run folders)")
     p.add_argument("--classes", help="egad_classes.csv (default: in --out)")
     p.add_argument("--out", default=str(DEFAULT_OUT),
-                   help="folder of the tables (Markdown, CSV) and the plot")
+                   help="folder of the tables (Markdown, CSV) and the plot, relative "
+                        "to the current directory")
     p.set_defaults(func=_tables)
 
     p = subparsers.add_parser(

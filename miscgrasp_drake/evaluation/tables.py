@@ -1,7 +1,8 @@
 """Result tables in the paper's layout (Tables I–II), with intervals and anchor rows.
 
 Runs are read from ``RUN_ROOT/<experiment>/<method>/`` (``clutter_removal.run_experiment``
-output folders). Written to ``out_dir`` (default ``benchmarks/results/``):
+output folders). Written to ``out_dir`` (default ``benchmarks/results/`` of the current
+directory):
 
 * ``benchmark_multi_object.md`` / ``.csv``: the paper protocol's SR / DR per method for
   EGAD+Adv-Pile, Pile-Pile, Packed-Packed (Table II), each with its 95 % bootstrap interval
@@ -48,7 +49,9 @@ from miscgrasp_drake.evaluation.metrics import (
 
 logger = logging.getLogger(__name__)
 
-DEFAULT_OUT = Path(__file__).resolve().parents[2] / "benchmarks" / "results"
+#: Relative to the current directory: the repository's results folder when run from its
+#: root; an installed package lives in site-packages, where results do not belong.
+DEFAULT_OUT = Path("benchmarks") / "results"
 MULTI = ("egad-adv-pile", "pile-pile", "packed-packed")
 GIGA_MULTI = ("pile-pile-giga", "packed-packed-giga")
 TITLES = {"egad-adv-pile": "EGAD+Adv-Pile", "pile-pile": "Pile-Pile",
