@@ -205,6 +205,9 @@ class NetworkPlanner:
     threads: int | None = 1
     protocol: GraspProtocol = dc.field(default_factory=GraspProtocol)
     _net: object = dc.field(default=None, repr=False, compare=False)
+    #: The detection funnel of the last call (``inference.detect_gripper_grasps``' ``funnel``);
+    #: the benchmark logs it per call (``RoundLog.planner_stats``).
+    last_stats: dict | None = dc.field(default=None, repr=False, compare=False)
 
     @classmethod
     def from_network(cls, net, *, threshold: float | None = None,
@@ -285,10 +288,13 @@ class NetworkPlanner:
         with torch_threads(self.threads):
             q, rot, width = predict_volumes(self._network(), obs.tsdf, device=self.device,
                                             turns=self.detection.turns)
+        funnel: dict = {}
         grasps = detect_gripper_grasps(q, rot, width, obs.tsdf, obs.workspace,
                                        threshold=self.threshold,
                                        truncation_voxels=self.truncation_voxels,
-                                       gripper=self.gripper, options=self.detection)
+                                       gripper=self.gripper, options=self.detection,
+                                       funnel=funnel)
+        self.last_stats = funnel
         return grasps, q
 
 

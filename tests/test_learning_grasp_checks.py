@@ -236,3 +236,29 @@ def test_checking_best_first_in_chunks_keeps_what_checking_all_keeps(grid, keep)
         np.testing.assert_array_equal(a.position, b.position)
         np.testing.assert_array_equal(a.rotation, b.rotation)
         assert a.quality == b.quality
+
+
+def test_the_detection_funnel_accounts_for_every_candidate(grid):
+    """What a no-grasp state was shown: every proposed grasp is checked when too few pass,
+    and each one is kept or rejected by exactly one check."""
+    from miscgrasp_drake.learning.detection import DetectionOptions
+    from miscgrasp_drake.learning.inference import detect_gripper_grasps
+
+    rng = np.random.default_rng(1)
+    n = grid.shape[0]
+    quality = rng.uniform(0.0, 1.0, (n, n, n))
+    yaw = rng.uniform(0.0, np.pi, n ** 3)
+    quats = (Rotation.from_euler("z", yaw[:, None]) * Rotation.from_euler("x", np.pi)).as_quat()
+    args = (quality, quats.reshape(n, n, n, 4), np.full((n, n, n), 0.08), grid, WORKSPACE)
+    funnel: dict = {}
+    kept = detect_gripper_grasps(*args, threshold=0.05, truncation_voxels=4,
+                                 options=DetectionOptions.checked(turns=1), funnel=funnel)
+    assert funnel["kept"] == len(kept) and funnel["checked"] == funnel["proposed"] > len(kept)
+    assert funnel["checked"] == (funnel["kept"] + funnel["rejected_table"]
+                                 + funnel["rejected_gripper"] + funnel["rejected_table_after"])
+    assert funnel["rejected_gripper"] > 0 and 0.05 <= funnel["best_quality"] <= 1.0
+    # Above every quality nothing is proposed; the best quality is still reported.
+    none: dict = {}
+    assert detect_gripper_grasps(*args, threshold=0.999999, truncation_voxels=4,
+                                 options=DetectionOptions.checked(turns=1), funnel=none) == []
+    assert none["proposed"] == none["kept"] == 0 and none["best_quality"] > 0.5

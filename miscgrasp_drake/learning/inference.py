@@ -18,7 +18,6 @@ from miscgrasp_drake.learning.base import GraspNetwork
 from miscgrasp_drake.learning.config import InputConvention, to_network_input
 from miscgrasp_drake.learning.detection import (
     DetectionOptions,
-    detect_grasps,
     gripper_band_dilation,
 )
 
@@ -119,10 +118,21 @@ def predict_volumes(net: GraspNetwork, tsdf_grid: np.ndarray | torch.Tensor, *,
 def detect_gripper_grasps(quality: np.ndarray, rotation: np.ndarray, width: np.ndarray,
                           tsdf: np.ndarray, workspace: Workspace, *, threshold: float,
                           truncation_voxels: float, gripper: GripperSpec | None = None,
-                          options: DetectionOptions | None = None) -> list[Grasp]:
+                          options: DetectionOptions | None = None,
+                          funnel: dict | None = None) -> list[Grasp]:
     """VGN's detection on ``predict_volumes``' output, sized for the gripper, with the
-    checks of ``options`` (``DetectionOptions``; default: none of them)."""
+    checks of ``options`` (``DetectionOptions``; default: none of them).
+
+    ``funnel``, when given, receives what happened to the candidates: ``best_quality`` (the
+    highest smoothed, masked quality, above the threshold or not), ``proposed`` (grasps at or
+    above the threshold after non-maximum suppression), ``checked`` (those the checks saw:
+    all of them when fewer than ``max_grasps`` pass), the rejections of each check
+    (``rejected_table``, ``rejected_gripper``: refine-yaw / body / geometric / deepen,
+    ``rejected_table_after``) and ``kept``. It is what a round that ends with no grasp was
+    shown (``benchmarks/no_grasp_analysis.py``).
+    """
     from miscgrasp_drake.learning import grasp_checks
+    from miscgrasp_drake.learning.detection import process, select
 
     o = options or DetectionOptions()
     o.validate()
@@ -131,25 +141,30 @@ def detect_gripper_grasps(quality: np.ndarray, rotation: np.ndarray, width: np.n
     if band_dilation is None:
         band_dilation = gripper_band_dilation(workspace.voxel_size, truncation_voxels,
                                               gripper.finger_depth)
-    grasps = detect_grasps(quality, np.moveaxis(rotation, -1, 0), width, workspace=workspace,
-                           tsdf=tsdf, threshold=threshold,
-                           max_width=gripper.max_opening if o.max_width is None else o.max_width,
-                           band_dilation=band_dilation,
-                           max_grasps=None if o.any_check else o.max_grasps)
+    q, r, w = process(quality, np.moveaxis(rotation, -1, 0), width, tsdf=tsdf,
+                      max_width=gripper.max_opening if o.max_width is None else o.max_width,
+                      band_dilation=band_dilation)
+    grasps = select(q, r, w, workspace=workspace, threshold=threshold,
+                    max_grasps=None if o.any_check else o.max_grasps)
     table_z = float(workspace.origin[2])  # the workspace's floor is the table top
+    counts = {"best_quality": float(q.max()), "proposed": len(grasps), "checked": 0,
+              "rejected_table": 0, "rejected_gripper": 0, "rejected_table_after": 0}
 
-    def above_table(grasps: list[Grasp]) -> list[Grasp]:
+    def above_table(grasps: list[Grasp], key: str) -> list[Grasp]:
         if o.table_clearance is None:
             return grasps
         low = grasp_checks.below_table(grasps, table_z, o.table_clearance, gripper)
+        counts[key] += int(np.sum(low))
         return [g for g, b in zip(grasps, low, strict=True) if not b]
 
     def passing(grasps: list[Grasp]) -> list[Grasp]:
         """The grasps that pass every check of ``o``, in their order (each grasp's fate is its
         own: the checks never compare grasps)."""
+        counts["checked"] += len(grasps)
         if o.table_lift:
             grasps = grasp_checks.lift_above_table(grasps, table_z, o.table_clearance, gripper)
-        grasps = above_table(grasps)
+        grasps = above_table(grasps, "rejected_table")
+        before = len(grasps)
         if o.deepen:
             grasps = grasp_checks.deepen(grasps, tsdf, workspace, gripper, body=o.body_check)
         if o.refine_yaw:
@@ -158,8 +173,18 @@ def detect_gripper_grasps(quality: np.ndarray, rotation: np.ndarray, width: np.n
         elif o.geometric_check or o.body_check:
             grasps = grasp_checks.drop_failing_grasps(grasps, tsdf, workspace, gripper,
                                                       body=o.body_check)
-        return above_table(grasps)
+        counts["rejected_gripper"] += before - len(grasps)
+        return above_table(grasps, "rejected_table_after")
 
+    kept = _passing_best_first(grasps, passing, o)
+    counts["kept"] = len(kept)
+    if funnel is not None:
+        funnel.update(counts)
+    return kept
+
+
+def _passing_best_first(grasps: list[Grasp], passing, o: DetectionOptions) -> list[Grasp]:
+    """The first ``o.max_grasps`` of ``grasps`` (best first) that ``passing`` keeps."""
     if not o.max_grasps or not o.any_check:
         return passing(grasps)[:o.max_grasps]
     # The yaw and depth searches are the expensive checks: check best-first in chunks of 4×
