@@ -106,3 +106,24 @@ def test_truncated_low_threshold_rounds_are_the_rounds_run_at_the_higher_thresho
         assert c.end_reason == h.end_reason and c.cleared == h.cleared
         assert [(a.quality, a.success, a.position) for a in c.attempts] == \
             [(a.quality, a.success, a.position) for a in h.attempts]
+
+
+def test_no_grasp_states_say_whether_the_network_or_the_checks_found_nothing():
+    from miscgrasp_drake.evaluation.no_grasp import no_grasp_state, summarize_no_grasp
+
+    r = _round([0.9, 0.7, 0.3, 0.8], [True, True, False, True])
+    r.planner_stats = [{"best_quality": q, "proposed": 3} for q in (0.95, 0.8, 0.6, 0.85)] \
+        + [{"best_quality": 0.02, "proposed": 0}]
+    # At 0.5 the third call found nothing: its best quality 0.6 was ≥ 0.5, so the checks
+    # rejected every candidate; the grasp the low run took there (0.3) failed.
+    s = no_grasp_state(r, 0.5)
+    assert (s.cause, s.best_quality, s.objects_left, s.next_grasp_success) == \
+        ("checks rejected", 0.6, 5, False)
+    # At 0.65 the network itself proposed nothing.
+    assert no_grasp_state(r, 0.65).cause == "below threshold"
+    assert no_grasp_state(r, 0.2) is None  # the round read there ends by two failures
+    unlogged = _round([0.9, 0.3], [True, True])
+    assert no_grasp_state(unlogged, 0.5).cause == "not logged"
+    row = summarize_no_grasp([r, unlogged], 0.5)
+    assert row["no-grasp ends"] == 2 and row["checks rejected %"] == 50.0
+    assert row["next grasp below T"] == 2 and row["its success %"] == 50.0
