@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses as dc
 import logging
-import os
 import time
 from pathlib import Path
 
@@ -28,7 +27,7 @@ from miscgrasp_drake.driver_configs import Ur5RtdeDriver
 from miscgrasp_drake.errors import check_device
 from miscgrasp_drake.geometry import Workspace
 from miscgrasp_drake.grasp_protocol import StopReason, is_physics_failure
-from miscgrasp_drake.robot_plant import driver_instance_names, make_parser, make_robot_plant
+from miscgrasp_drake.robot_plant import driver_instance_names, make_robot_plant
 from miscgrasp_drake.scenario import Scenario, ScenarioError
 from miscgrasp_drake.sim.scene import SceneDescription
 from miscgrasp_drake.sim.world import add_scene_objects, object_model_name
@@ -49,18 +48,17 @@ logger = logging.getLogger(__name__)
 
 
 def resolve_checkpoint(url: str) -> Path:
-    """A checkpoint path from ``package://miscgrasp_models/...``, absolute or relative."""
-    if url.startswith("package://"):
-        from pydrake.multibody.plant import MultibodyPlant
+    """The checkpoint file of ``grasping.checkpoint``: ``package://miscgrasp_models/...``,
+    absolute or relative (``learning.checkpoint.checkpoint_path``, the one resolver, which
+    ``load_network`` applies too), checked to be a file."""
+    from miscgrasp_drake.learning.checkpoint import CheckpointError, checkpoint_path
 
-        try:  # Drake raises for an unknown package and for a file that is not there
-            path = Path(make_parser(MultibodyPlant(0.0)).package_map().ResolveUrl(url))
-        except RuntimeError as e:
-            raise ScenarioError(f"grasping.checkpoint: checkpoint file not found: '{url}' "
-                                f"({' '.join(str(e).split())}; released checkpoints live in "
-                                f"{MODELS_DIR / 'checkpoints'})") from e
-    else:
-        path = Path(os.path.expanduser(url))
+    try:
+        path = checkpoint_path(url)
+    except CheckpointError as e:
+        raise ScenarioError(f"grasping.checkpoint: checkpoint file not found: '{url}' ({e}; "
+                            f"released checkpoints live in {MODELS_DIR / 'checkpoints'})"
+                            ) from None
     if not path.is_file():
         raise ScenarioError(f"grasping.checkpoint: checkpoint file not found: '{url}' "
                             f"(resolved to {path}; released checkpoints live in "

@@ -1,5 +1,6 @@
 """The closed loop: the declutter policy, the executive system, and the full UR5 diagram."""
 
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -41,6 +42,34 @@ def test_missing_checkpoint_fails_at_build_time():
                                 SceneConfig(scene_type="single"), seed=0)
     with pytest.raises(ScenarioError, match="checkpoint file not found"):
         build_declutter_diagram(s, scene, assets)
+
+
+def test_checkpoint_uris_resolve_in_one_place_as_drake_resolves_them():
+    """``load_network`` takes the scenario's ``package://`` URIs itself, through the one
+    resolver ``resolve_checkpoint`` uses (``checkpoint.checkpoint_path``, Drake-free), which
+    agrees with Drake's package map of the models."""
+    import torch
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from miscgrasp_drake.learning.checkpoint import (
+        CheckpointError,
+        checkpoint_path,
+        load_network,
+    )
+    from miscgrasp_drake.robot_plant import make_parser
+
+    url = "package://miscgrasp_models/checkpoints/vgn_40.safetensors"
+    drake = Path(make_parser(MultibodyPlant(0.0)).package_map().ResolveUrl(url))
+    path = resolve_checkpoint(url)
+    assert path == checkpoint_path(url) and path.resolve() == drake.resolve()
+    net, same = load_network(url), load_network(path)
+    assert net.detection_calibrations == same.detection_calibrations
+    assert all(torch.equal(v, same.state_dict()[k]) for k, v in net.state_dict().items())
+    with pytest.raises(CheckpointError, match="package://miscgrasp_models/.*not in "
+                                              "package://other"):
+        load_network("package://other/model.safetensors")
+    with pytest.raises(ScenarioError, match="checkpoint file not found.*package://other"):
+        resolve_checkpoint("package://other/model.safetensors")
 
 
 def test_unknown_fusion_camera_is_named():

@@ -19,12 +19,15 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import torch
 from safetensors import SafetensorError, safe_open
 from safetensors.torch import save_file
+
+from miscgrasp_drake import MODELS_DIR
 
 # ``atomic_write`` here takes a path-writer (re-exported: learning.train and the release tool).
 from miscgrasp_drake.atomic import atomic_write_path as atomic_write
@@ -104,8 +107,30 @@ def latest_checkpoint(run_dir: str | Path) -> dict[str, Any] | None:
     return out
 
 
+#: The package of the released checkpoints' URIs, ``package://miscgrasp_models/checkpoints/…``
+#: (``models/package.xml``, whose folder is ``MODELS_DIR``).
+MODELS_PACKAGE = "miscgrasp_models"
+
+
+def checkpoint_path(url: str | Path) -> Path:
+    """The file or run folder a checkpoint reference names (it need not exist):
+    ``package://miscgrasp_models/...`` under ``MODELS_DIR``, as Drake's package map resolves
+    the models' ``package.xml`` (here without Drake: training and the benchmark run without
+    it), else the path with ``~`` expanded. The one resolver of checkpoint references: the
+    scenario's ``grasping.checkpoint`` (``closed_loop.resolve_checkpoint``) and everything
+    that reads a checkpoint here."""
+    text = os.fspath(url)
+    if not text.startswith("package://"):
+        return Path(os.path.expanduser(text))
+    package, _, rest = text.removeprefix("package://").partition("/")
+    if package != MODELS_PACKAGE or not rest:
+        raise CheckpointError(f"{text}: checkpoints resolve in package://{MODELS_PACKAGE}/... "
+                              f"({MODELS_DIR}), not in package://{package}")
+    return MODELS_DIR / rest
+
+
 def _resolve(path: str | Path) -> Path:
-    path = Path(path)
+    path = checkpoint_path(path)
     if path.is_dir():
         entry = latest_checkpoint(path)
         if entry is None:
@@ -294,7 +319,8 @@ def load_state_checked(net: torch.nn.Module, tensors: dict[str, torch.Tensor],
 
 
 def load_network(path: str | Path, device: str | torch.device = "cpu") -> GraspNetwork:
-    """Rebuild a network from a checkpoint (file or run dir) alone, in eval mode."""
+    """Rebuild a network from a checkpoint (file, run dir or ``package://`` URI:
+    :func:`checkpoint_path`) alone, in eval mode."""
     config, _, _, tensors = read_checkpoint(path)
     bad = [k for k, v in tensors.items() if v.is_floating_point() and not torch.isfinite(v).all()]
     if bad:
