@@ -122,7 +122,7 @@ grasping:
   cameras: [scene_camera, left_camera, right_camera]
   tsdf_backend: open3d
   truncation_voxels: 4
-  # null: the threshold the checkpoint carries (learning.checkpoint.checkpoint_threshold).
+  # null: the threshold the checkpoint carries (learning.checkpoint.detection_threshold).
   # With the checked detection below that is its checked_detection_calibration, chosen on
   # simulated rounds of the training objects (MISCGrasp-skip 0.15, VGN 0.55;
   # models/tools/record_checked_threshold.py, benchmarks/results/threshold_sweep.md); with
