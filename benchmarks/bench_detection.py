@@ -1,0 +1,101 @@
+"""Time to detect one grasp, as the benchmark detects it: each checkpoint side by side on
+the same settled piles, 1, 2 and 4 test-time turns, 1 and 2 threads.
+
+    .venv/bin/python benchmarks/bench_detection.py models/checkpoints/vgn_40.safetensors \
+        models/checkpoints/miscgrasp_skip_40.safetensors \
+        models/checkpoints/miscgrasp_paper_cells_40.safetensors [--scenes 4]
+
+One call is what a benchmark attempt costs the planner: the network on the six-view 40³ TSDF
+(``inference.predict_volumes`` with the turns) and the checked detection down to the best
+passing grasp (``detect_gripper_grasps`` with ``DetectionOptions.checked`` and
+``max_grasps=1``, at the checkpoint's threshold for it). The scenes are settled 5-object
+procedural piles (shipped objects: the script needs nothing from ``../shared``); every
+configuration runs on every scene after one warm-up call, and the table gives the median.
+Writes ``benchmarks/results/detection_time.{md,csv}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _results import write_table  # noqa: E402
+
+from miscgrasp_drake.evaluation.clutter_removal import SimEnv  # noqa: E402
+from miscgrasp_drake.evaluation.experiments import ExperimentConfig  # noqa: E402
+from miscgrasp_drake.learning.detection import DetectionOptions  # noqa: E402
+from miscgrasp_drake.objects.registry import load_object_set  # noqa: E402
+from miscgrasp_drake.planning import NetworkPlanner  # noqa: E402
+from miscgrasp_drake.sim.scene_builders import SceneConfig, SceneError, build_scene  # noqa: E402
+from miscgrasp_drake.sim.world import GraspWorld  # noqa: E402
+
+TURNS = (1, 2, 4)
+THREADS = (1, 2)
+
+
+def observations(count: int):
+    """Six-view TSDFs of ``count`` settled procedural piles (seeds 0, 1, …; a pile that
+    does not settle is skipped)."""
+    exp = ExperimentConfig(name="detection-time", objects=("procedural",), object_count=5)
+    objects = load_object_set("procedural")
+    out, seed = [], 0
+    while len(out) < count:
+        try:
+            scene, assets = build_scene(objects, SceneConfig(scene_type="pile", fixed_count=5),
+                                        seed=seed)
+        except SceneError:
+            seed += 1
+            continue
+        world = GraspWorld(scene, assets, exp.world, renderer=True)
+        world.set_object_poses(scene)
+        out.append(SimEnv(world, scene, exp).observe(40, 4.0))
+        seed += 1
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("checkpoints", nargs="+", type=Path)
+    ap.add_argument("--scenes", type=int, default=4)
+    args = ap.parse_args()
+    for c in args.checkpoints:
+        if not c.is_file():
+            raise SystemExit(f"no checkpoint {c}")
+    obs = observations(args.scenes)
+    load = os.getloadavg()[0]
+    rows = []
+    for path in args.checkpoints:
+        row: dict = {"checkpoint": path.stem}
+        for threads in THREADS:
+            for turns in TURNS:
+                # The benchmark's planner (the checkpoint's threshold for checked detection).
+                planner = NetworkPlanner(str(path), threads=threads, detection=DetectionOptions
+                                         .checked(turns=turns, max_grasps=1))
+                planner.detect(obs[0])  # warm-up (and the network's loading)
+                times = []
+                for o in obs:
+                    t = time.perf_counter()
+                    planner.detect(o)
+                    times.append(time.perf_counter() - t)
+                row.setdefault("architecture", planner.net_config.architecture)
+                row.setdefault("threshold", planner.threshold)
+                row[f"{turns} turn{'s' * (turns > 1)}, {threads} thr (s)"] = \
+                    statistics.median(times)
+        rows.append(row)
+    notes = (f"One call: predict_volumes with the turns, then the checked detection down to "
+             f"the best passing grasp at the checkpoint's threshold, on {len(obs)} settled "
+             f"5-object procedural piles (six-view 40³ TSDF); median over the scenes after a "
+             f"warm-up. Load average when the run started: {load:.1f} on {os.cpu_count()} "
+             f"cores (a loaded machine slows every row; compare rows of one run). "
+             f"Reproduce: .venv/bin/python benchmarks/bench_detection.py CHECKPOINT ...")
+    write_table("detection_time", "Time to detect one grasp", rows, notes)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
