@@ -56,6 +56,7 @@ from miscgrasp_drake.systems.sim_drivers import (
     FixedOffsetPose,
     GravityCompensation,
     SimGripperController,
+    StationInput,
 )
 
 logger = logging.getLogger(__name__)
@@ -141,6 +142,14 @@ def _add_camera(builder, plant, scene_graph, name: str, config: CameraConfig) ->
         builder.ExportOutput(port, ports.camera_port(pattern, name))
 
 
+def _export_input(builder, port, name: str) -> None:
+    """Exports ``port`` as the station input ``name`` through its ``StationInput``, so a
+    port left unconnected fails naming ``name``, not the internal system behind it."""
+    way_in = builder.AddNamedSystem(f"{name}.input", StationInput(name))
+    builder.Connect(way_in.get_output_port(), port)
+    builder.ExportInput(way_in.get_input_port(), name)
+
+
 def _add_sim_arm(builder, plant, scenario, arm, driver: SimUr5Driver) -> None:
     from pydrake.systems.primitives import StateInterpolatorWithDiscreteDerivative
 
@@ -157,7 +166,7 @@ def _add_sim_arm(builder, plant, scenario, arm, driver: SimUr5Driver) -> None:
     builder.Connect(interp.get_output_port(), plant.get_desired_state_input_port(arm))
     builder.Connect(plant.get_state_output_port(arm), comp.get_input_port())
     builder.Connect(comp.get_output_port(), plant.get_actuation_input_port(arm))
-    builder.ExportInput(interp.get_input_port(), ports.UR5_POSITION)
+    _export_input(builder, interp.get_input_port(), ports.UR5_POSITION)
     demux = builder.AddNamedSystem("ur5.state_demux", Demultiplexer([n, n]))
     builder.Connect(plant.get_state_output_port(arm), demux.get_input_port())
     builder.ExportOutput(demux.get_output_port(0), ports.UR5_POSITION_MEASURED)
@@ -172,8 +181,8 @@ def _add_sim_gripper(builder, plant, gripper, driver: SimGripperDriver) -> None:
     builder.Connect(plant.get_state_output_port(gripper), controller.GetInputPort("finger_state"))
     builder.Connect(controller.GetOutputPort("desired_state"),
                     plant.get_desired_state_input_port(gripper))
-    builder.ExportInput(controller.GetInputPort("position"), ports.GRIPPER_POSITION)
-    builder.ExportInput(controller.GetInputPort("force_limit"), ports.GRIPPER_FORCE_LIMIT)
+    _export_input(builder, controller.GetInputPort("position"), ports.GRIPPER_POSITION)
+    _export_input(builder, controller.GetInputPort("force_limit"), ports.GRIPPER_FORCE_LIMIT)
     builder.ExportOutput(controller.GetOutputPort("opening"), ports.GRIPPER_POSITION_MEASURED)
     builder.ExportOutput(controller.GetOutputPort("object_detected"),
                          ports.GRIPPER_OBJECT_DETECTED)

@@ -68,6 +68,40 @@ def test_station_exports_the_contract_ports(station):
     assert station.GetOutputPort("ur5.state_estimated").size() == 12
 
 
+def test_station_inputs_left_open_or_of_the_wrong_size_name_the_station_port(scenario,
+                                                                             station):
+    """A diagram that leaves a station input unconnected fails naming the station's port
+    (Drake named ``u0`` of the arm controller's internal Multiplexer); a wrong size is
+    refused at the station's port, naming it and both sizes."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from miscgrasp_drake.station_ports import STATION_INPUT_PORTS
+    from miscgrasp_drake.systems.sim_drivers import StationInputError
+
+    builder = DiagramBuilder()
+    wired = builder.AddNamedSystem("station", make_station(scenario))
+    seven = builder.AddSystem(ConstantVectorSource(np.zeros(7)))
+    with pytest.raises(RuntimeError, match=r"ur5\.position of System station \(size 6\)"):
+        builder.Connect(seven.get_output_port(), wired.GetInputPort("ur5.position"))
+    for name, value in (("gripper.position", 0.085), ("gripper.force_limit", 40.0)):
+        source = builder.AddSystem(ConstantVectorSource([value]))
+        builder.Connect(source.get_output_port(), wired.GetInputPort(name))
+    with pytest.raises(StationInputError, match=r'^station input "ur5\.position": not '
+                                                r"connected \(expected 6 values"):
+        Simulator(builder.Build()).AdvanceTo(0.01)
+    # Every input names itself; a fixed value of the wrong size is refused at the port.
+    context = station.CreateDefaultContext()
+    for spec in STATION_INPUT_PORTS:
+        way_in = station.GetSubsystemByName(f"{spec.name}.input")
+        with pytest.raises(StationInputError, match=f'^station input "{spec.name}": not '
+                                                    f"connected \\(expected {spec.shape} "):
+            way_in.get_output_port().Eval(way_in.GetMyContextFromRoot(context))
+    with pytest.raises(RuntimeError, match=r"size=6 for input port 'ur5\.position'.*size=7"):
+        station.GetInputPort("ur5.position").FixValue(context, np.zeros(7))
+
+
 def test_depth_camera_sees_box_at_true_distance(scenario):
     """A camera looking straight down at a box top reports its true distance (±2 mm)."""
     text = """

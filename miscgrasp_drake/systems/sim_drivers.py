@@ -1,4 +1,5 @@
-"""Small systems behind the simulated station's ports: gripper controller (defined in
+"""Small systems behind the simulated station's ports: the way in of each input port (it
+names the station's port when nothing drives it), gripper controller (defined in
 ``sim.gripper_control``, re-exported here), gravity compensation of the arm, a fixed-offset
 pose (camera body → optical frame) and the ground truth of a grasp (which object the pads
 hold)."""
@@ -11,9 +12,56 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from miscgrasp_drake.errors import UserError
 from miscgrasp_drake.sim.gripper_control import SimGripperController
+from miscgrasp_drake.station_ports import STATION_INPUT_PORTS
 
-__all__ = ["FixedOffsetPose", "GravityCompensation", "HeldObjectTruth", "SimGripperController"]
+__all__ = ["FixedOffsetPose", "GravityCompensation", "HeldObjectTruth", "SimGripperController",
+           "StationInput", "StationInputError"]
+
+
+class StationInputError(UserError, RuntimeError):
+    """A station input port that nothing drives, named by the station's port."""
+
+
+class StationInput(LeafSystem):
+    """The way in of one station input port (``station_ports.STATION_INPUT_PORTS``): passes
+    the command through unchanged, and fails in one line naming the station's port when the
+    port is neither connected nor fixed. Without it Drake names the internal system that
+    reads the value (``u0`` of the arm controller's ``Multiplexer``), which a user who wired
+    the station never saw. A wrong size never gets this far: Drake refuses it at the
+    exported port (``Connect``, ``FixValue``), naming the station's port and both sizes.
+
+    .. pydrake_system::
+
+        name: StationInput
+        input_ports:
+        - <port name>
+        output_ports:
+        - <port name>
+    """
+
+    def __init__(self, name: str):
+        super().__init__()
+        specs = {spec.name: spec for spec in STATION_INPUT_PORTS}
+        if name not in specs:
+            raise ValueError(f"{name!r} is not a station input ({', '.join(specs)})")
+        self._spec = specs[name]
+        self._input = self.DeclareVectorInputPort(name, self._spec.shape)
+        self.DeclareVectorOutputPort(name, self._spec.shape, self._calc)
+
+    def _calc(self, context, output):
+        try:
+            value = self._input.Eval(context)
+        except RuntimeError:
+            if self._input.HasValue(context):
+                raise
+            spec = self._spec
+            raise StationInputError(
+                f'station input "{spec.name}": not connected (expected {spec.shape} '
+                f'value{"s" if spec.shape != 1 else ""}, {spec.doc}): connect it or fix its '
+                f"value") from None
+        output.SetFromVector(value)
 
 
 class GravityCompensation(LeafSystem):
