@@ -87,6 +87,30 @@ def test_loop_ends_on_no_detection_and_attempt_cap_and_picks_best():
     assert (len(logs), end) == (3, END_MAX_ATTEMPTS)
 
 
+class RescanEnv(ScriptedEnv):
+    rescans = 0
+
+    def rescan(self, resolution, truncation_voxels):
+        self.rescans += 1
+        return self.observe(resolution, truncation_voxels)
+
+
+def test_rescan_detects_once_more_before_a_round_ends_with_no_grasp():
+    stats = []
+    planner = _planner([2, 0, 1, 0, 0])
+    planner.last_stats = {"proposed": 0}
+    env = RescanEnv(5, "SSSS")
+    logs, end = clutter_loop(planner, env, max_consecutive_failures=2, max_attempts=50,
+                             planner_stats=stats, rescan=True)
+    # Call 2 found nothing, its rescan (call 3) one grasp; calls 4 and 5 end the round.
+    assert (len(logs), end, env.rescans) == (2, END_NO_GRASP, 2)
+    assert [a.rescanned for a in logs] == [False, True]
+    assert [bool(s.get("rescan")) for s in stats] == [False, False, True, False, True]
+    env = RescanEnv(5, "SSSS")  # off by default: no rescan
+    logs, end = clutter_loop(_planner([2, 0]), env, max_consecutive_failures=2, max_attempts=50)
+    assert (len(logs), end, env.rescans) == (1, END_NO_GRASP, 0)
+
+
 def _attempt(i, ok):
     return AttemptLog(i, [0.0] * 3, [0, 0, 0, 1.0], 0.05, 0.95, "success" if ok else "slipped",
                       ok, 0 if ok else None, "o", 1, 0.1 * (i + 1), 0.5, 1)

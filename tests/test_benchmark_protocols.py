@@ -104,3 +104,24 @@ def test_giga_environment_renders_one_noisy_side_view(objects_root):
     np.testing.assert_array_equal(again.views[0][0], depth)
     quiet = SimEnv(world, scene, custom_experiment("pile", "vgn-pile-test"), seed=seed)
     assert quiet.noise is None
+
+
+def test_rescan_fuses_the_turned_rig_with_the_first_views(objects_root):
+    from miscgrasp_drake.sim.world import GraspWorld
+
+    exp = protocol_experiment("pile-pile", "paper", object_count=2, settle_time=0.3)
+    scene, assets, seed = build_round_scene(exp, resolve_object_set(exp, objects_root), 3)
+    world = GraspWorld(scene, assets, exp.world, renderer=True)
+    world.set_object_poses(scene)
+    env = SimEnv(world, scene, exp, seed=seed)
+    first = env.observe(40, 4.0)
+    poses = [X for _, X in env.views]
+    again = env.rescan(40, 4.0)
+    n = exp.rig.n_views
+    assert len(env.views) == 2 * n
+    assert all(np.array_equal(a, X) for a, (_, X) in zip(poses, env.views[:n], strict=True))
+    # The new cameras sit between the old ones on the same circle: none repeats a view.
+    centres = np.array([X[:3, 3] for _, X in env.views])
+    gaps = np.linalg.norm(centres[n:, None] - centres[None, :n], axis=-1)
+    assert gaps.min() > 0.1
+    assert again.tsdf.shape == first.tsdf.shape and not np.array_equal(again.tsdf, first.tsdf)

@@ -78,6 +78,11 @@ def test_a_run_cannot_be_read_below_its_own_threshold(tmp_path):
     out = derive_run(run, 0.5, tmp_path / "runs" / "pile-pile" / "net@0.50", name="net@0.50")
     (r,) = load_rounds(out)
     assert r.planner == "net@0.50" and len(r.attempts) == 1 and r.end_reason == "no_grasp"
+    # A run that rescanned on no grasp is not the first part of a run at a higher threshold.
+    (run / "run.json").write_text('{"planner": "net", "planner_config": {"threshold": 0.3}, '
+                                  '"experiment": {"rescan": true}}')
+    with pytest.raises(UserError, match="rescan"):
+        derive_run(run, 0.5, tmp_path / "y")
 
 
 def test_truncated_low_threshold_rounds_are_the_rounds_run_at_the_higher_threshold(tmp_path):

@@ -145,6 +145,8 @@ def _experiment(args):
             exp = exp.replace(max_consecutive_failures=args.max_failures)
     if args.approach_contact == "fail":
         exp = exp.replace(trial=dc.replace(exp.trial, allow_approach_contact=False))
+    if args.rescan:
+        exp = exp.replace(rescan=True)
     return exp
 
 
@@ -192,7 +194,8 @@ def run_description(args, planner, exp, out) -> str:
         parts.append(f"detection {detection_preset(args)} at threshold {config.threshold:g}")
     rounds = exp.rounds if args.rounds is None else args.rounds
     contact = "closes" if exp.trial.allow_approach_contact else "fails"
-    parts += [f"protocol {exp.protocol} (a touched approach {contact})",
+    parts += [f"protocol {exp.protocol} (a touched approach {contact}"
+              + (", a rescan before a round ends with no grasp)" if exp.rescan else ")"),
               f"seed {args.seed}" + (" (test)" if args.seed == TEST_SEED else
                                      " (validation)" if args.seed == VALIDATION_SEED else ""),
               f"{rounds} rounds", f"{args.workers} workers", f"→ {out}"]
@@ -293,6 +296,11 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
                    help="an approach stopped by contact: close there and judge the lift (VGN's "
                         "clutter-removal benchmark, as the paper ran it), or fail the grasp "
                         "(the stricter rule of data generation) (default: %(default)s)")
+    p.add_argument("--rescan", action="store_true",
+                   help="when detection finds nothing, observe again from the rig turned by "
+                        "half its camera spacing (both rigs' views fused) and detect once more "
+                        "before the round ends (not the paper's protocol; such a run cannot "
+                        "be read at other thresholds) (default: off)")
     p.add_argument("--planner", choices=("top-down", "oracle"),
                    help="instead of a checkpoint: the top-down heuristic, or the oracle "
                         "(data generation's candidates tried with physics look-ahead)")

@@ -28,6 +28,7 @@ import csv
 import dataclasses as dc
 import json
 import logging
+import math
 import os
 import time
 from pathlib import Path
@@ -95,6 +96,7 @@ class AttemptLog:
     objects_before: int  # objects in the workspace before this grasp
     scene_before: dict | None = None  # SceneDescription (JSON dict) before the grasp
     lookahead: str | None = None  # the look-ahead trial's outcome (oracle planners)
+    rescanned: bool = False  # found by the rescan after a call that detected nothing
 
 
 @dc.dataclass
@@ -157,15 +159,19 @@ class GraspEnv(Protocol):
 
     def snapshot(self) -> dict | None: ...
 
+    def rescan(self, resolution: int, truncation_voxels: float) -> Observation: ...
+
 
 def clutter_loop(planner, env: GraspEnv, *, max_consecutive_failures: int,
-                 max_attempts: int, planner_stats: list | None = None
-                 ) -> tuple[list[AttemptLog], str]:
+                 max_attempts: int, planner_stats: list | None = None,
+                 rescan: bool = False) -> tuple[list[AttemptLog], str]:
     """Runs the protocol on ``env`` until it ends; returns (attempts, end reason: a
     ``StopReason`` value). The stop rule is the protocol's ``RoundPolicy``, as in the arm's
     executive; ``max_consecutive_failures`` is ``GraspProtocol.max_consecutive_failures``.
 
-    ``planner_stats``, when given, receives the planner's ``last_stats`` after each call.
+    ``planner_stats``, when given, receives the planner's ``last_stats`` after each call
+    (a rescan's call marked ``"rescan": True``). With ``rescan``, a call that detects
+    nothing is followed by one call on ``env.rescan``'s observation before the round ends.
     """
     res, trunc = planner_resolution(planner), planner_truncation(planner)
     bind = getattr(planner, "bind_env", None)
@@ -183,9 +189,14 @@ def clutter_loop(planner, env: GraspEnv, *, max_consecutive_failures: int,
         t1 = time.perf_counter()
         grasps = list(planner(obs))
         t2 = time.perf_counter()
-        stats = getattr(planner, "last_stats", None)
-        if planner_stats is not None and stats is not None:
-            planner_stats.append(dict(stats))
+        _log_stats(planner, planner_stats)
+        rescanned = False
+        if not grasps and rescan:
+            obs = env.rescan(res, trunc)
+            t1 = time.perf_counter()
+            grasps, rescanned = list(planner(obs)), True
+            t2 = time.perf_counter()
+            _log_stats(planner, planner_stats, rescan=True)
         if not policy.check_grasps(bool(grasps)):
             return attempts, policy.stop_reason.value
         # The planner ranks; take the maximum anyway (first among equals) to be safe.
@@ -204,8 +215,15 @@ def clutter_loop(planner, env: GraspEnv, *, max_consecutive_failures: int,
             outcome=result.outcome.value, success=bool(result.success),
             object_index=result.object_index, object_name=name, n_candidates=len(grasps),
             planning_time=t2 - t1, integration_time=t1 - t0, objects_before=remaining,
-            scene_before=snapshot, lookahead=grasp.extras.get("lookahead")))
+            scene_before=snapshot, lookahead=grasp.extras.get("lookahead"),
+            rescanned=rescanned))
         policy.record(result.outcome)
+
+
+def _log_stats(planner, planner_stats: list | None, **marks) -> None:
+    stats = getattr(planner, "last_stats", None)
+    if planner_stats is not None and stats is not None:
+        planner_stats.append({**stats, **marks})
 
 
 class SimEnv:
@@ -261,6 +279,15 @@ class SimEnv:
                 depth = apply_depth_noise(depth, self.noise, noise_rng, focal_px=intrinsics.fx)
             views.append((depth, X_WC))
         return views
+
+    def rescan(self, resolution: int, truncation_voxels: float) -> Observation:
+        """The rig turned by half its camera spacing, rendered and fused together with the
+        last observation's views (twice the views, none of them repeated)."""
+        e = self.experiment
+        turned = dc.replace(e.rig, azimuth_offset=e.rig.azimuth_offset + math.pi / e.rig.n_views)
+        rng = np.random.default_rng(np.random.SeedSequence([self.seed, 3, self.observations]))
+        self.views = self.views + self.render(turned, e.intrinsics, noise_rng=rng)
+        return self.fuse(resolution, truncation_voxels)
 
     def fuse(self, resolution: int, truncation_voxels: float, views=None,
              intrinsics=None) -> Observation:
@@ -360,7 +387,8 @@ def run_round(planner, scene_seed: int, experiment: ExperimentConfig, *, round_i
     stats: list[dict] = []
     attempts, reason = clutter_loop(planner, env,
                                     max_consecutive_failures=experiment.trial.max_consecutive_failures,
-                                    max_attempts=experiment.attempt_cap, planner_stats=stats)
+                                    max_attempts=experiment.attempt_cap, planner_stats=stats,
+                                    rescan=experiment.rescan)
     log = RoundLog(experiment.name, planner_name(planner), round_index, seed, object_count,
                    attempts, reason, json.loads(scene.to_json()), time.perf_counter() - t0,
                    planner_stats=stats)

@@ -92,6 +92,9 @@ class ExperimentConfig:
         depth_noise: ``perception.depth_noise.make_depth_noise`` name (None: noise-free).
         protocol: the name of the evaluation protocol this config was built under
             (``EVALUATION_PROTOCOLS``).
+        rescan: when detection finds nothing, observe again with the rig turned by half its
+            camera spacing, fuse both rigs' views and detect once more before the round
+            ends with no grasp (not in the paper's protocol; off by default).
     """
 
     name: str
@@ -112,6 +115,7 @@ class ExperimentConfig:
     trial: GraspProtocol = dc.field(default_factory=benchmark_grasp_protocol)
     depth_noise: str | None = None
     protocol: str = "paper"
+    rescan: bool = False
 
     def __post_init__(self, max_consecutive_failures):
         if max_consecutive_failures is not None:

@@ -69,6 +69,9 @@ def run_threshold(run_dir: str | Path) -> float:
     if not meta_file.is_file():
         raise UserError(f"{run_dir}: no run.json (not a `miscgrasp evaluate` run folder)")
     meta = json.loads(meta_file.read_text())
+    if meta.get("experiment", {}).get("rescan"):
+        raise UserError(f"{run_dir}: a run with --rescan cannot be read at another threshold "
+                        f"(where it rescanned depends on the threshold it ran at)")
     t = (meta.get("planner_config") or {}).get("threshold")
     if t is None:
         raise UserError(f"{run_dir}: the run records no detection threshold (a heuristic "
