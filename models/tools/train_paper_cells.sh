@@ -10,6 +10,9 @@
 #   models/tools/train_paper_cells.sh snapshot # the release run's latest checkpoint, training state
 #                                              # and log into models/training/ (git), so that
 #                                              # `train` continues it on another machine
+#   models/tools/train_paper_cells.sh release  # the finished run as models/checkpoints/
+#                                              # miscgrasp_paper_cells_40.safetensors (float16,
+#                                              # threshold calibrated on the held-out scenes)
 #
 # Environment: DATA (data), RUNS (runs), STEPS (6000: the schedule's length), PROBE_STEPS
 # (500), PROBE_SCENES (500 of each type), TRAIN_SEED (0), MISCGRASP_OBJECTS_ROOT
@@ -77,6 +80,14 @@ case "${1:-}" in
     cp "$RUNS/$n/checkpoints/latest.json" "$RUNS/$n/checkpoints/$stem".* "$SNAPSHOTS/$n.tmp/checkpoints/"
     rm -rf "$SNAPSHOTS/$n"; mv "$SNAPSHOTS/$n.tmp" "$SNAPSHOTS/$n"
     echo "snapshot of $RUNS/$n at step $latest in $SNAPSHOTS/$n" ;;
+  release)
+    n=paper_cells_40$SUFFIX
+    latest=$("$PY" -c "import json,sys; print(json.load(open(sys.argv[1]))['step'])" \
+      "$RUNS/$n/checkpoints/latest.json")
+    [ "$latest" = "$STEPS" ] || { echo "$RUNS/$n is at step $latest of $STEPS: not finished" >&2; exit 2; }
+    "$PY" models/tools/release_checkpoint.py "$RUNS/$n" \
+      "models/checkpoints/miscgrasp_paper_cells_40$SUFFIX.safetensors" \
+      --calibrate-on "$DATA/heldout_pile,$DATA/heldout_packed" ;;
   probe)
     # The same first scenes of each set at both grids (folder names kept: the split hashes
     # them), the same 6,000-step schedule stopped at PROBE_STEPS, the same seed.
@@ -99,6 +110,6 @@ case "${1:-}" in
     train miscgrasp-paper-cells "$DATA/probe40/ap_pile,$DATA/probe40/ap_packed" \
       "probe_40_paper_cells_crop24" --stop-at "$PROBE_STEPS" ;;
   *)
-    sed -n '2,17p' "$0"
+    sed -n '2,20p' "$0"
     exit 2 ;;
 esac
