@@ -78,3 +78,38 @@ def test_evaluate_uses_the_detection_a_checkpoint_was_released_for():
     assert preset("--checkpoint", str(ckpts / "miscgrasp_40.safetensors")) == "paper"
     assert preset("--checkpoint", str(ckpts / "miscgrasp_40.safetensors"),
                   "--detection", "checked") == "checked"
+
+
+def test_a_run_states_its_configuration_in_its_first_line():
+    import argparse
+    from pathlib import Path
+
+    from miscgrasp_drake import MODELS_DIR
+    from miscgrasp_drake.evaluation.cli import (
+        _experiment,
+        _planner,
+        register_cli,
+        run_description,
+        run_seed,
+    )
+
+    parser = argparse.ArgumentParser()
+    register_cli(parser.add_subparsers())
+    ckpt = MODELS_DIR / "checkpoints" / "miscgrasp_skip_40.safetensors"
+    args = parser.parse_args(["evaluate", "--experiment", "packed-packed", "--checkpoint",
+                              str(ckpt), "--workers", "1", "--rescan"])
+    args.seed = run_seed(args)
+    exp = _experiment(args)
+    line = run_description(args, _planner(args, exp.trial), exp, Path("out/x"))
+    # The checkpoint's own detection and threshold, VGN's contact rule, the test seed.
+    for part in ("packed-packed", "detection checked at threshold 0.25", "protocol paper",
+                 "a touched approach closes", "a rescan", "seed 23 (test)", "100 rounds",
+                 "1 worker,", "→ out/x"):
+        assert part in line, (part, line)
+    args = parser.parse_args(["evaluate", "--experiment", "pile-pile-val", "--planner",
+                              "top-down", "--approach-contact", "fail", "--workers", "2"])
+    args.seed = run_seed(args)
+    exp = _experiment(args)
+    line = run_description(args, _planner(args, exp.trial), exp, Path("o"))
+    assert "a touched approach fails)" in line and "seed 11 (validation)" in line
+    assert "2 workers" in line and "threshold" not in line

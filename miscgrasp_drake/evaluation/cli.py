@@ -198,7 +198,8 @@ def run_description(args, planner, exp, out) -> str:
               + (", a rescan before a round ends with no grasp)" if exp.rescan else ")"),
               f"seed {args.seed}" + (" (test)" if args.seed == TEST_SEED else
                                      " (validation)" if args.seed == VALIDATION_SEED else ""),
-              f"{rounds} rounds", f"{args.workers} workers", f"→ {out}"]
+              f"{rounds} rounds",
+              f"{args.workers} worker" + ("s" if args.workers != 1 else ""), f"→ {out}"]
     return "evaluate " + ", ".join(parts)
 
 
