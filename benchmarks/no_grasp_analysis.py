@@ -52,9 +52,12 @@ def main() -> int:
                          "threshold": t, **summarize_no_grasp(logs, t)})
     notes = ("A no-grasp ending read at threshold T: *below threshold* — the network's best "
              "smoothed quality in the valid band was < T; *checks rejected* — candidates ≥ T "
-             "existed and the table / gripper / yaw checks rejected all of them; *not logged* "
-             "— a run from before the detection funnel was logged. *next grasp below T*: the "
-             "low run's executed grasp in that state (quality < T) and its success. "
+             "existed and the table / gripper / yaw checks rejected all of them (they can lie where "
+             "no camera looked: VGN's valid band reaches two voxels into unobserved space, and "
+             "at the workspace's lower corners the network scores that boundary like a "
+             "surface); *not logged* — a run from before the detection funnel was logged. "
+             "*next grasp below T*: the low run's executed grasp in that state, the best "
+             "passing grasp there (quality < T): how many, their success and median quality. "
              "Reproduce: .venv/bin/python benchmarks/no_grasp_analysis.py RUN ...")
     write_table(args.name, "Why rounds end with no grasp", rows, notes)
     return 0

@@ -257,6 +257,20 @@ def test_the_detection_funnel_accounts_for_every_candidate(grid):
     assert funnel["checked"] == (funnel["kept"] + funnel["rejected_table"]
                                  + funnel["rejected_gripper"] + funnel["rejected_table_after"])
     assert funnel["rejected_gripper"] > 0 and 0.05 <= funnel["best_quality"] <= 1.0
+    # A horizontal approach closing vertically low at the box: its lower finger passes under
+    # the clearance and the lift cannot raise it (the approach does not descend): the table
+    # check's rejection.
+    band = np.argwhere((grid > 0.5) & (grid < 0.95))
+    x, y, z = band[np.argmin(band[:, 2])]
+    block = np.zeros_like(quality)
+    block[max(x - 1, 0):x + 2, max(y - 1, 0):y + 2, max(z - 1, 0):z + 2] = 1.0
+    sideways = np.broadcast_to(Rotation.from_euler("x", np.pi / 2).as_quat(), (n, n, n, 4))
+    funnel = {}
+    assert detect_gripper_grasps(block, sideways, np.full((n, n, n), 0.08), grid, WORKSPACE,
+                                 threshold=0.5, truncation_voxels=4, funnel=funnel,
+                                 options=DetectionOptions.checked(turns=1, table_clearance=0.1)
+                                 ) == []
+    assert funnel["proposed"] == funnel["checked"] == funnel["rejected_table"] == 1
     # Above every quality nothing is proposed; the best quality is still reported.
     none: dict = {}
     assert detect_gripper_grasps(*args, threshold=0.999999, truncation_voxels=4,

@@ -132,3 +132,4 @@ def test_no_grasp_states_say_whether_the_network_or_the_checks_found_nothing():
     row = summarize_no_grasp([r, unlogged], 0.5)
     assert row["no-grasp ends"] == 2 and row["checks rejected %"] == 50.0
     assert row["next grasp below T"] == 2 and row["its success %"] == 50.0
+    assert s.next_grasp_quality == 0.3 and row["its quality (median)"] == 0.3

@@ -8,10 +8,13 @@ passing grasp has quality < T. That call's detection funnel (``RoundLog.planner_
 * ``below threshold``: the network's best smoothed quality in the valid band is < T: it
   proposed nothing at T;
 * ``checks rejected``: candidates at or above T existed, and the checks (table, gripper
-  sweep, yaw) rejected every one of them.
+  sweep, yaw) rejected every one of them. Such candidates can lie where no camera looked: the
+  valid band (VGN's) reaches two voxels into unobserved space, and at the workspace's lower
+  corners the network scores that boundary like a surface.
 
-The low run also shows what the state held: how many objects were left and whether the best
-grasp below T that detection would have executed succeeded. Runs from before the funnel was
+The low run also shows what the state held: how many objects were left, and the best grasp
+below T that passed the checks (the one the low run executed there), its quality and whether
+it succeeded. Runs from before the funnel was
 logged carry no ``planner_stats`` and are reported as such.
 """
 
@@ -39,6 +42,7 @@ class NoGraspState:
     proposed: int | None  # candidates at the low run's threshold after NMS
     objects_left: int
     next_grasp_success: bool | None  # the low run's grasp below the threshold (None: none)
+    next_grasp_quality: float | None = None  # its quality: the best passing grasp there
 
 
 def no_grasp_state(log: RoundLog, threshold: float) -> NoGraspState | None:
@@ -58,7 +62,8 @@ def no_grasp_state(log: RoundLog, threshold: float) -> NoGraspState | None:
         best, proposed = float(stats["best_quality"]), int(stats["proposed"])
         cause = "below threshold" if best < threshold else "checks rejected"
     return NoGraspState(log.round_index, cause, best, proposed, objects_left,
-                        None if following is None else bool(following.success))
+                        None if following is None else bool(following.success),
+                        None if following is None else float(following.quality))
 
 
 def summarize_no_grasp(logs: Iterable[RoundLog], threshold: float) -> dict:
@@ -76,4 +81,6 @@ def summarize_no_grasp(logs: Iterable[RoundLog], threshold: float) -> dict:
     nxt = [s.next_grasp_success for s in states if s.next_grasp_success is not None]
     row["next grasp below T"] = len(nxt)
     row["its success %"] = 100.0 * sum(nxt) / len(nxt) if nxt else float("nan")
+    qualities = [s.next_grasp_quality for s in states if s.next_grasp_quality is not None]
+    row["its quality (median)"] = float(np.median(qualities)) if qualities else float("nan")
     return row

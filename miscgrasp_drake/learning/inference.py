@@ -127,8 +127,9 @@ def detect_gripper_grasps(quality: np.ndarray, rotation: np.ndarray, width: np.n
     highest smoothed, masked quality, above the threshold or not), ``proposed`` (grasps at or
     above the threshold after non-maximum suppression), ``checked`` (those the checks saw:
     all of them when fewer than ``max_grasps`` pass), the rejections of each check
-    (``rejected_table``, ``rejected_gripper``: refine-yaw / body / geometric / deepen,
-    ``rejected_table_after``) and ``kept``. It is what a round that ends with no grasp was
+    (``rejected_table``: below the table or not liftable clear of it; ``rejected_gripper``:
+    refine-yaw / body / geometric / deepen; ``rejected_table_after``) and ``kept``; the
+    rejections and ``kept`` add up to ``checked``. It is what a round that ends with no grasp was
     shown (``benchmarks/no_grasp_analysis.py``).
     """
     from miscgrasp_drake.learning import grasp_checks
@@ -161,8 +162,10 @@ def detect_gripper_grasps(quality: np.ndarray, rotation: np.ndarray, width: np.n
         """The grasps that pass every check of ``o``, in their order (each grasp's fate is its
         own: the checks never compare grasps)."""
         counts["checked"] += len(grasps)
-        if o.table_lift:
+        if o.table_lift:  # the lift drops what it cannot raise: the table check's rejections
+            n = len(grasps)
             grasps = grasp_checks.lift_above_table(grasps, table_z, o.table_clearance, gripper)
+            counts["rejected_table"] += n - len(grasps)
         grasps = above_table(grasps, "rejected_table")
         before = len(grasps)
         if o.deepen:
