@@ -167,6 +167,8 @@ def test_tables_print_intervals_pairs_seeds_oracle_and_anchors(tmp_path):
             x.lookahead = "success"
     _save_run(runs, "pile-pile", "oracle", oracle)
     _save_run(runs, "pile-pile-giga", "vgn", b)
+    _save_run(runs, "pile-pile-val", "miscgrasp", a)
+    _save_run(runs, "pile-pile-val", "vgn", b)
     for s, script in enumerate(("SS", "SSF", "SSS")):  # three seeds of a second method
         _save_run(runs, "packed-packed", f"mg@s{s}+checked", [_round(0, script, 4)])
     out = tmp_path / "results"
@@ -190,6 +192,10 @@ def test_tables_print_intervals_pairs_seeds_oracle_and_anchors(tmp_path):
     assert float(row["look-ahead = execution %"]) == 100.0
     giga = (out / "benchmark_giga.md").read_text()
     assert "69.8" in giga and "87.9" in giga and "GIGA paper" in giga
+    # The validation twins get a table of their own, paired, with no paper rows.
+    val = (out / "benchmark_validation.md").read_text()
+    assert "Pile-Pile (validation)" in val and "84.8" not in val and "pile-pile-val" not in md
+    assert "| Pile-Pile (validation) | miscgrasp − vgn | 2 | 1/1 | 20.0 [0.0, 50.0]" in val
     # Why rounds end: every round of these runs ended at the failure limit but the oracle's.
     assert "## Why rounds end" in md
     assert "| miscgrasp | Pile-Pile | 100.0 | 0.0 |" in md  # two failures 100 %, no grasp 0 %

@@ -54,9 +54,14 @@ logger = logging.getLogger(__name__)
 DEFAULT_OUT = Path("benchmarks") / "results"
 MULTI = ("egad-adv-pile", "pile-pile", "packed-packed")
 GIGA_MULTI = ("pile-pile-giga", "packed-packed-giga")
+#: The validation twins (``experiments.validation_experiment``: training objects, the
+#: validation seed): every choice is made on these; the paper has no row for them.
+VALIDATION_MULTI = ("pile-pile-val", "packed-packed-val")
 TITLES = {"egad-adv-pile": "EGAD+Adv-Pile", "pile-pile": "Pile-Pile",
           "packed-packed": "Packed-Packed", "egad-single": "EGAD-Single",
-          "pile-pile-giga": "Pile (giga)", "packed-packed-giga": "Packed (giga)"}
+          "pile-pile-giga": "Pile (giga)", "packed-packed-giga": "Packed (giga)",
+          "pile-pile-val": "Pile-Pile (validation)",
+          "packed-packed-val": "Packed-Packed (validation)"}
 #: Methods that are not learned planners, and how the tables describe them.
 REFERENCE_METHODS = {"top-down": "heuristic (top-down, no learning)",
                      "oracle": "ceiling (physics look-ahead oracle)"}
@@ -439,10 +444,11 @@ class NothingToTabulateError(UserError, ValueError):
 
 
 def _nothing_to_tabulate(run_root, runs: dict, classes_csv) -> str:
-    tabled = ("egad-single",) + MULTI + GIGA_MULTI
+    tabled = ("egad-single",) + MULTI + GIGA_MULTI + VALIDATION_MULTI
     if not runs:
         return f"{run_root}: no run holds a completed round"
-    if "egad-single" in runs and not any(e in runs for e in MULTI + GIGA_MULTI):
+    if "egad-single" in runs and not any(e in runs for e in MULTI + GIGA_MULTI
+                                         + VALIDATION_MULTI):
         return (f"{run_root}: EGAD-Single runs need the class table {classes_csv}: run "
                 f"`miscgrasp egad-classes` first (or give --classes)")
     return (f"{run_root}: no table covers its experiments ({', '.join(sorted(runs))}): the "
@@ -463,7 +469,9 @@ def write_tables(run_root: str | Path, out_dir: str | Path = DEFAULT_OUT, *,
             ("benchmark_multi_object", MULTI, PAPER_MULTI, PAPER_SOURCE,
              "Multi-object experiments (paper Table II layout)", "paper"),
             ("benchmark_giga", GIGA_MULTI, GIGA_MULTI_ANCHORS, GIGA_SOURCE,
-             "Pile and Packed under GIGA's protocol", "giga")):
+             "Pile and Packed under GIGA's protocol", "giga"),
+            ("benchmark_validation", VALIDATION_MULTI, {}, "",
+             "Validation experiments (training objects, where choices are made)", "paper")):
         if not any(e in runs for e in exps):
             continue
         rows = multi_object_rows(runs, exps, anchors, source)
