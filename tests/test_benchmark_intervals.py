@@ -181,6 +181,8 @@ def test_tables_print_intervals_pairs_seeds_oracle_and_anchors(tmp_path):
     assert "percentile bootstrap over rounds" in md
     assert "miscgrasp − vgn" in md and "20.0 [0.0, 50.0]" in md  # the paired difference
     assert "84.8" in md and "MISCGrasp paper, Table II" in md  # the anchors and their source
+    # The paper's ablation rows our networks match, beside them.
+    assert "| paper ablation: skip connection |" in md and "| 84.7 | 61.3 |" in md
     assert "1×3" in md  # vgn on Packed-Packed: 1 round × 3 training seeds
     assert "| vgn+checked |" in md and md.count("1×3") >= 2  # and so is vgn+checked
     # Seed means: mg 88.9 (100, 66.7, 100) against vgn 83.3 (100, 50, 100), Welch across seeds.

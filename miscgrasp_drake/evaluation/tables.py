@@ -83,6 +83,19 @@ PAPER_MULTI: dict[str, dict[str, tuple[float, float]]] = {
     "GIGA (same data)": {"egad-adv-pile": (14.8, 4.6), "pile-pile": (22.8, 6.4),
                          "packed-packed": (20.1, 5.4)},
 }
+#: Paper Table II's ablation rows (SR, DR) that our networks match: the skip-connection
+#: network (U-Net additions, no IT / ET, no contrast), the InfoNCE contrast, no contrast.
+#: In the tables, not the plot; each of our rows is read against its match.
+PAPER_ABLATIONS: dict[str, dict[str, tuple[float, float]]] = {
+    "paper ablation: skip connection": {"egad-adv-pile": (76.9, 62.5),
+                                        "pile-pile": (84.7, 61.3),
+                                        "packed-packed": (89.6, 80.5)},
+    "paper ablation: InfoNCE (w/ negatives)": {"egad-adv-pile": (74.6, 62.1),
+                                               "pile-pile": (84.4, 64.6),
+                                               "packed-packed": (91.9, 85.2)},
+    "paper ablation: no contrast": {"egad-adv-pile": (73.1, 57.7), "pile-pile": (81.5, 68.0),
+                                    "packed-packed": (89.6, 84.6)},
+}
 #: GIGA's published clutter removal (its Table I), SR / DR, under the giga protocol.
 GIGA_MULTI_ANCHORS: dict[str, dict[str, tuple[float, float]]] = {
     "GIGA": {"pile-pile-giga": (69.8, 51.1), "packed-packed-giga": (87.9, 86.0)},
@@ -466,7 +479,7 @@ def write_tables(run_root: str | Path, out_dir: str | Path = DEFAULT_OUT, *,
     runs = collect_runs(run_root)
     written = []
     for stem, exps, anchors, source, title, protocol in (
-            ("benchmark_multi_object", MULTI, PAPER_MULTI, PAPER_SOURCE,
+            ("benchmark_multi_object", MULTI, {**PAPER_MULTI, **PAPER_ABLATIONS}, PAPER_SOURCE,
              "Multi-object experiments (paper Table II layout)", "paper"),
             ("benchmark_giga", GIGA_MULTI, GIGA_MULTI_ANCHORS, GIGA_SOURCE,
              "Pile and Packed under GIGA's protocol", "giga"),
