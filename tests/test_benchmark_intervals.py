@@ -202,3 +202,11 @@ def test_tables_print_intervals_pairs_seeds_oracle_and_anchors(tmp_path):
     assert "## Why rounds end" in md
     assert "| miscgrasp | Pile-Pile | 100.0 | 0.0 |" in md  # two failures 100 %, no grasp 0 %
     assert "| oracle | Pile-Pile | 0.0 | 100.0 |" in md
+
+
+def test_reference_planners_keep_their_kind_under_variant_names():
+    from miscgrasp_drake.evaluation.tables import _reference
+
+    assert _reference("top-down+strict") == _reference("top-down@s1") == "top-down"
+    assert _reference("oracle-protocol") == "oracle"
+    assert _reference("top-downish") is None and _reference("miscgrasp+checked") is None

@@ -138,9 +138,11 @@ def _f(x) -> str:
 
 
 def _reference(method: str) -> str | None:
-    """``top-down`` or ``oracle`` for the reference planners (``oracle-protocol`` included)."""
+    """``top-down`` or ``oracle`` for the reference planners (their variants ``oracle-protocol``
+    and ``top-down+strict`` included)."""
     base = split_seed(method)[0]
-    return next((r for r in REFERENCE_METHODS if base == r or base.startswith(r + "-")), None)
+    return next((r for r in REFERENCE_METHODS
+                 if base == r or base.startswith((r + "-", r + "+"))), None)
 
 
 def _method_order(m: str) -> tuple:
