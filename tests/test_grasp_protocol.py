@@ -121,7 +121,7 @@ def test_the_benchmark_allows_approach_contact_and_data_generation_does_not():
 
     class Args:
         scene = None; experiment = "pile-pile"; protocol = "paper"  # noqa: E702
-        max_failures = None; approach_contact = "fail"  # noqa: E702
+        max_failures = None; approach_contact = "fail"; rescan = False  # noqa: E702
 
     assert not _experiment(Args()).trial.allow_approach_contact
     Args.approach_contact = "allow"
