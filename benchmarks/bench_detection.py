@@ -62,7 +62,11 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("checkpoints", nargs="+", type=Path)
     ap.add_argument("--scenes", type=int, default=4)
+    ap.add_argument("--threads", default=",".join(map(str, THREADS)),
+                    help="comma-separated thread counts (default: %(default)s; 1 alone when "
+                         "another job holds a core)")
     args = ap.parse_args()
+    threads_list = [int(t) for t in args.threads.split(",") if t]
     for c in args.checkpoints:
         if not c.is_file():
             raise SystemExit(f"no checkpoint {c}")
@@ -71,7 +75,7 @@ def main() -> int:
     rows = []
     for path in args.checkpoints:
         row: dict = {"checkpoint": path.stem}
-        for threads in THREADS:
+        for threads in threads_list:
             for turns in TURNS:
                 # The benchmark's planner (the checkpoint's threshold for checked detection).
                 planner = NetworkPlanner(str(path), threads=threads, detection=DetectionOptions
