@@ -82,14 +82,19 @@ def test_giga_dex_noise_field_on_half_the_images_bilinear():
             break
 
 
-def test_giga_environment_renders_one_noisy_side_view(objects_root):
+def _two_object_pile(protocol: str, objects_root):
+    """(experiment, world, scene, seed, SimEnv) of a settled 2-object Pile-Pile scene."""
     from miscgrasp_drake.sim.world import GraspWorld
 
-    exp = protocol_experiment("pile-pile", "giga", object_count=2, settle_time=0.3)
+    exp = protocol_experiment("pile-pile", protocol, object_count=2, settle_time=0.3)
     scene, assets, seed = build_round_scene(exp, resolve_object_set(exp, objects_root), 3)
     world = GraspWorld(scene, assets, exp.world, renderer=True)
     world.set_object_poses(scene)
-    env = SimEnv(world, scene, exp, seed=seed)
+    return exp, world, scene, seed, SimEnv(world, scene, exp, seed=seed)
+
+
+def test_giga_environment_renders_one_noisy_side_view(objects_root):
+    exp, world, scene, seed, env = _two_object_pile("giga", objects_root)
     assert env.noise == DexNoise.giga()
     obs = env.observe(40, 4.0)
     assert len(env.views) == 1 and obs.tsdf.shape == (40, 40, 40)
@@ -107,13 +112,7 @@ def test_giga_environment_renders_one_noisy_side_view(objects_root):
 
 
 def test_rescan_fuses_the_turned_rig_with_the_first_views(objects_root):
-    from miscgrasp_drake.sim.world import GraspWorld
-
-    exp = protocol_experiment("pile-pile", "paper", object_count=2, settle_time=0.3)
-    scene, assets, seed = build_round_scene(exp, resolve_object_set(exp, objects_root), 3)
-    world = GraspWorld(scene, assets, exp.world, renderer=True)
-    world.set_object_poses(scene)
-    env = SimEnv(world, scene, exp, seed=seed)
+    exp, _, _, _, env = _two_object_pile("paper", objects_root)
     first = env.observe(40, 4.0)
     poses = [X for _, X in env.views]
     again = env.rescan(40, 4.0)
