@@ -41,6 +41,7 @@ import numpy as np
 
 from miscgrasp_drake.atomic import atomic_write
 from miscgrasp_drake.datagen.config import DataGenConfig
+from miscgrasp_drake.datagen.observation import RIG, protocol_views
 from miscgrasp_drake.dataset_format import (
     COMPACT_FORMAT_VERSION,
     COMPACT_GRASPS_FILE,
@@ -307,7 +308,12 @@ def _rebuild_scene(config: DataGenConfig, rec: dict, objects_root: str | None,
                    target: Path) -> None:
     """Renders, fuses and samples one scene of a compact set into ``target`` (``.npz``)."""
     from miscgrasp_drake.datagen.occupancy import sample_occupancy
-    from miscgrasp_drake.datagen.pipeline import _intrinsics, _vgn_extrinsics, scene_streams
+    from miscgrasp_drake.datagen.pipeline import (
+        _camera_arrays,
+        _intrinsics,
+        _vgn_extrinsics,
+        scene_streams,
+    )
     from miscgrasp_drake.geometry import Workspace
     from miscgrasp_drake.perception.tsdf import fuse_views
     from miscgrasp_drake.sim.scene import SceneDescription
@@ -316,13 +322,17 @@ def _rebuild_scene(config: DataGenConfig, rec: dict, objects_root: str | None,
     ws = Workspace(size=config.workspace_size, resolution=config.resolution)
     scene = SceneDescription.from_json(json.dumps(rec["scene"]))
     world, assets = _world_for(scene, config, objects_root, renderer=True)
-    X_TC = np.asarray(rec["X_TC"], dtype=float)
-    fuser = fuse_views([world.render_depth(X, K) for X in X_TC], K, X_TC,
-                       backend=config.tsdf_backend, workspace=ws,
+    if config.observation == RIG:  # the generator's views, stored with the scene
+        X_TC = np.asarray(rec["X_TC"], dtype=float)
+        depths = [world.render_depth(X, K) for X in X_TC]
+        cameras = {"X_TC": X_TC, "extrinsics": _vgn_extrinsics(X_TC),
+                   "intrinsics": np.asarray(rec["intrinsics"], dtype=np.float64), "K": K.K}
+    else:  # a protocol's cameras and noise, drawn from the scene's seed
+        depths, X_TC, K = protocol_views(config.observation, world, ws, rec["seed"])
+        cameras = _camera_arrays(X_TC, K)
+    fuser = fuse_views(depths, K, X_TC, backend=config.tsdf_backend, workspace=ws,
                        truncation_voxels=config.truncation_voxels)
-    arrays = {"tsdf": fuser.grid().astype(np.float32), "X_TC": X_TC,
-              "extrinsics": _vgn_extrinsics(X_TC),
-              "intrinsics": np.asarray(rec["intrinsics"], dtype=np.float64), "K": K.K}
+    arrays = {"tsdf": fuser.grid().astype(np.float32), **cameras}
     if config.occupancy_points > 0:
         occ_rng = scene_streams(rec["seed"])[3]  # the generator's occupancy stream
         arrays["occupancy_points"], arrays["occupancy"] = sample_occupancy(
@@ -333,7 +343,7 @@ def _rebuild_scene(config: DataGenConfig, rec: dict, objects_root: str | None,
 def rebuild(compact: str | Path, out: str | Path, *, objects_root: str | None = None,
             progress: bool = True, workers: int = 1,
             worker_scenes: int | None = None, resolution: int | None = None,
-            scenes: int | None = None) -> dict:
+            scenes: int | None = None, observation: str | None = None) -> dict:
     """Rebuilds the training layout (``grasps.csv``, ``scenes/<id>.npz``) from a compact set.
 
     ``out`` must be empty or hold the same dataset: the compact set's config (with
@@ -347,6 +357,9 @@ def rebuild(compact: str | Path, out: str | Path, *, objects_root: str | None = 
     paper's 5 mm voxels over 0.4 m) with the same physical truncation distance; the labels
     are in metres and do not change. ``scenes`` rebuilds only the first that many scenes
     (the set's index order) with their labels: a smaller view of the same data.
+    ``observation`` fuses the volumes from other views than the generator's
+    (``datagen.observation``: ``giga``, GIGA's one side view with dex noise); the labels
+    stay, as in GIGA's own dataset construction.
     Returns ``{"scenes": n, "rebuilt": k, "skipped_existing": s}``.
     """
     from tqdm.auto import tqdm
@@ -365,6 +378,13 @@ def rebuild(compact: str | Path, out: str | Path, *, objects_root: str | None = 
             config, resolution=resolution,
             truncation_voxels=config.truncation_voxels * resolution / config.resolution)
         meta = {**meta, "resolution": resolution, "config": config.to_dict()}
+    if observation is not None and observation != config.observation:
+        if config.observation != RIG:
+            raise CompactDatasetError(
+                f"{compact} stores the views of observation {config.observation!r}, not the "
+                f"rig's: it rebuilds only as {config.observation!r}")
+        config = dataclasses.replace(config, observation=observation)  # validates the name
+        meta = {**meta, "config": config.to_dict()}
     out = Path(out)
     # One dataset per folder: OUT empty, or the same config (resolution included) with the
     # same scene under every id it shares with the compact set.

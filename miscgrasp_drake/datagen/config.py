@@ -15,6 +15,7 @@ import math
 import os
 from typing import Any
 
+from miscgrasp_drake.datagen.observation import OBSERVATIONS
 from miscgrasp_drake.errors import (
     TSDF_BYTES_PER_VOXEL,
     InputValueError,
@@ -72,6 +73,10 @@ class DataGenConfig:
     highres_truncation_voxels: float = 4.0
     tsdf_backend: str = "open3d"
     rig: RigConfig = dc.field(default_factory=RigConfig)
+    # The views of the stored training volume: "rig" (the rig's, which also sample and label
+    # the grasps) or an evaluation protocol's cameras and noise ("giga": GIGA's one noisy
+    # side view); datagen.observation.
+    observation: str = "rig"
     # -- grasp candidates ----------------------------------------------------------------
     grasp_points: int = 120  # at most this many surface points per scene (VGN: 120)
     yaws: int = 6  # evenly spaced on [0, π), endpoint excluded (π ≡ 0 for a parallel jaw)
@@ -132,6 +137,7 @@ class DataGenConfig:
         check_choice("prune_grid", self.prune_grid, ("train", "highres"), field="prune_grid")
         check_choice("rig.intrinsics", self.rig.intrinsics, ("d435", "vgn"),
                      field="rig.intrinsics")
+        check_choice("observation", self.observation, OBSERVATIONS, field="observation")
         at_least = {"num_scenes": 1, "workers": 1, "worker_scenes": 0, "seed": 0,
                     "min_objects": 1, "yaws": 1,
                     "grasp_points": 0, "antipodal_grasps": 0, "prune_finger_samples": 1,

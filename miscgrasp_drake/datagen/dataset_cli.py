@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import logging
 
+from miscgrasp_drake.datagen.observation import OBSERVATIONS
 from miscgrasp_drake.errors import grid_resolution, int_at_least
 
 log = logging.getLogger(__name__)
@@ -30,7 +31,7 @@ def _rebuild(args) -> int:
     result = rebuild(args.compact, args.out, objects_root=args.objects_root,
                      progress=not args.no_progress, workers=args.workers,
                      worker_scenes=args.worker_scenes, resolution=args.resolution,
-                     scenes=args.scenes)
+                     scenes=args.scenes, observation=args.observation)
     print(f"rebuilt {args.out}: {result}")
     return 0
 
@@ -78,6 +79,9 @@ def register_cli(subparsers: argparse._SubParsersAction) -> argparse.ArgumentPar
                         "80 gives the paper's 5 mm voxels, same truncation in metres)")
     r.add_argument("--scenes", type=int_at_least(1), default=None,
                    help="rebuild only the first N scenes (default: all)")
+    r.add_argument("--observation", choices=OBSERVATIONS, default=None,
+                   help="views the volumes are fused from (default: the generator's; giga: "
+                        "GIGA's one side view with dex depth noise, the labels unchanged)")
     r.set_defaults(func=_rebuild)
     m = sub.add_parser("merge", help="join compact shards of one config")
     m.add_argument("out", help="folder of the merged compact dataset")

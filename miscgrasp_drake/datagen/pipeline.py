@@ -26,6 +26,7 @@ from scipy.spatial.transform import Rotation
 
 from miscgrasp_drake.datagen import candidates as cand
 from miscgrasp_drake.datagen.config import DataGenConfig
+from miscgrasp_drake.datagen.observation import RIG, protocol_views
 from miscgrasp_drake.datagen.occupancy import sample_occupancy
 from miscgrasp_drake.dataset_format import OUTCOME_CODES
 from miscgrasp_drake.geometry import Grasp, GripperSpec, Workspace
@@ -177,11 +178,11 @@ def prepare_scene(config: DataGenConfig, index: int) -> PreparedScene:
     if config.prune and len(ap_pos):
         ap_pruned = collides(ap_rot, ap_pos)
 
-    arrays = {"tsdf": grid.astype(np.float32), "X_TC": np.stack(poses).astype(np.float64),
-              "extrinsics": _vgn_extrinsics(np.stack(poses)),
-              "intrinsics": np.array([K.width, K.height, K.fx, K.fy, K.cx, K.cy, K.depth_min,
-                                      K.depth_max], dtype=np.float64),
-              "K": K.K}
+    if config.observation != RIG:  # the stored volume: the protocol's views, not the rig's
+        depths, poses, K = protocol_views(config.observation, world, ws, seed)
+        grid = fuse_views(depths, K, poses, backend=config.tsdf_backend, workspace=ws,
+                          truncation_voxels=config.truncation_voxels).grid()
+    arrays = {"tsdf": grid.astype(np.float32), **_camera_arrays(poses, K)}
     if config.save_depth:
         arrays["depth_images"] = np.stack([np.where(np.isfinite(d), d, 0.0) for d in depths]
                                           ).astype(np.float32)
@@ -190,6 +191,15 @@ def prepare_scene(config: DataGenConfig, index: int) -> PreparedScene:
             scene, assets, config.occupancy_points, ws.size, occ_rng)
     return PreparedScene(scene, assets, world, arrays, pts, positions, depth, rotations,
                          pruned, grasp_rng, ap_pos, ap_rot, ap_depth, ap_pruned)
+
+
+def _camera_arrays(poses, K) -> dict[str, np.ndarray]:
+    """The stored cameras of a volume: poses, VGN's extrinsics and the intrinsics."""
+    X_TC = np.stack(poses).astype(np.float64)
+    return {"X_TC": X_TC, "extrinsics": _vgn_extrinsics(X_TC),
+            "intrinsics": np.array([K.width, K.height, K.fx, K.fy, K.cx, K.cy, K.depth_min,
+                                    K.depth_max], dtype=np.float64),
+            "K": K.K}
 
 
 def _vgn_extrinsics(X_TC: np.ndarray) -> np.ndarray:

@@ -1,0 +1,39 @@
+"""The shell drivers of releases and benchmarks parse, and the staged ones explain
+themselves instead of starting work when called without a stage."""
+
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPTS = sorted([*ROOT.glob("models/tools/*.sh"), *ROOT.glob("benchmarks/*.sh")])
+STAGED = ("make_release.sh", "train_paper_cells.sh", "train_giga_protocol.sh")
+
+
+def _shell(path: Path) -> str:
+    return "bash" if "bash" in path.read_text().splitlines()[0] else "sh"
+
+
+@pytest.mark.parametrize("script", SCRIPTS, ids=lambda p: p.name)
+def test_every_driver_parses(script):
+    shell = _shell(script)
+    if shutil.which(shell) is None:
+        pytest.skip(f"no {shell} here")
+    done = subprocess.run([shell, "-n", str(script)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+
+
+@pytest.mark.parametrize("name", STAGED)
+def test_a_staged_driver_without_a_stage_prints_its_stages_and_exits_2(name):
+    script = ROOT / "models" / "tools" / name
+    done = subprocess.run(["sh", str(script)], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2
+    # The usage is the script's own header: every stage it documents is a case it runs.
+    stages = [line.split(name, 1)[1].split()[0] for line in done.stdout.splitlines()
+              if f"models/tools/{name} " in line]
+    assert stages, done.stdout
+    body = script.read_text()
+    for stage in stages:
+        assert f"  {stage})" in body or f"|{stage})" in body or f"  {stage}|" in body, stage
