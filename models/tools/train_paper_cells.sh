@@ -7,9 +7,13 @@
 #   models/tools/train_paper_cells.sh probe    # 80³ (48³ crops) against 40³ paper cells (24³ crops):
 #                                              # the same 1,000 scenes, schedule and seed, 500 steps each
 #   models/tools/train_paper_cells.sh skip     # the skip ablation on the same data and schedule
-#   models/tools/train_paper_cells.sh snapshot # the release run's latest checkpoint, training state
-#                                              # and log into models/training/ (git), so that
-#                                              # `train` continues it on another machine
+#   models/tools/train_paper_cells.sh skip-release  # the finished skip run as RUNS/
+#                                              # miscgrasp_skip_infonce_all_40.safetensors
+#                                              # (float16, held-out threshold), for the benchmark
+#   models/tools/train_paper_cells.sh snapshot # a run's latest checkpoint, training state and log
+#                                              # into models/training/ (git), so that `train` or
+#                                              # `skip` continues it on another machine (RUN: the
+#                                              # run's name, default the release run's)
 #   models/tools/train_paper_cells.sh release  # the finished run as models/checkpoints/
 #                                              # miscgrasp_paper_cells_40.safetensors (float16,
 #                                              # threshold calibrated on the held-out scenes)
@@ -70,8 +74,16 @@ case "${1:-}" in
     # (miscgrasp-skip-infonce, 40³ levels 20³/10³/5³) is the one its curve extends.
     CONFIG=models/tools/train_paper_lr_40.yaml
     train miscgrasp-skip-infonce "$DATA/ap_pile,$DATA/ap_packed" "skip_infonce_all_$STEPS$SUFFIX" ;;
+  skip-release)
+    n=skip_infonce_all_$STEPS$SUFFIX
+    latest=$("$PY" -c "import json,sys; print(json.load(open(sys.argv[1]))['step'])" \
+      "$RUNS/$n/checkpoints/latest.json")
+    [ "$latest" = "$STEPS" ] || { echo "$RUNS/$n is at step $latest of $STEPS: not finished" >&2; exit 2; }
+    "$PY" models/tools/release_checkpoint.py "$RUNS/$n" \
+      "$RUNS/miscgrasp_skip_infonce_all_40$SUFFIX.safetensors" \
+      --calibrate-on "$DATA/heldout_pile,$DATA/heldout_packed" ;;
   snapshot)
-    n=paper_cells_40$SUFFIX
+    n=${RUN:-paper_cells_40$SUFFIX}
     latest=$("$PY" -c "import json,sys; print(json.load(open(sys.argv[1]))['step'])" \
       "$RUNS/$n/checkpoints/latest.json")
     stem=$(printf 'step_%08d' "$latest")
@@ -110,6 +122,6 @@ case "${1:-}" in
     train miscgrasp-paper-cells "$DATA/probe40/ap_pile,$DATA/probe40/ap_packed" \
       "probe_40_paper_cells_crop24" --stop-at "$PROBE_STEPS" ;;
   *)
-    sed -n '2,20p' "$0"
+    sed -n '2,23p' "$0"
     exit 2 ;;
 esac
