@@ -21,6 +21,9 @@ val_every: 500
 val_max_scenes: 40
 checkpoint_every: 250
 keep_checkpoints: 2
+# The weights of every 1,000th step stay beside the rolling checkpoints (learning curves);
+# the training itself is the same without it.
+keep_weights_every: 1000
 log_every: 25
 augment: true
 seed: 0
