@@ -80,6 +80,61 @@ def picks(planner: NetworkPlanner, roots: list[Path], objects_root: str | None,
     return rows
 
 
+def _run_experiment(run_dir: Path):
+    """The experiment a benchmark run ran (its ``run.json``), contact rule included."""
+    import dataclasses as dc
+
+    from miscgrasp_drake.evaluation.experiments import protocol_experiment, validation_experiment
+
+    meta = json.loads((run_dir / "run.json").read_text())
+    e = meta["experiment"]
+    name = e["name"]
+    exp = (validation_experiment(name.removesuffix("-val"), e["protocol"])
+           if name.endswith("-val") else protocol_experiment(name.removesuffix("-giga"),
+                                                             e["protocol"]))
+    allow = bool(e["trial"]["allow_approach_contact"])
+    return exp.replace(trial=dc.replace(exp.trial, allow_approach_contact=allow)), meta
+
+
+def picks_on_states(planner: NetworkPlanner, run_dirs: list[Path], objects_root: str | None,
+                    rounds: int | None, every: int) -> list[dict]:
+    """One row per replayed state: the states before every ``every``-th attempt of the first
+    ``rounds`` rounds of benchmark runs, observed by the run's cameras as the round saw them;
+    the planner's kept grasps executed from each state (the state restored after each)."""
+    from miscgrasp_drake.datagen.pipeline import _object_set
+    from miscgrasp_drake.evaluation.clutter_removal import SimEnv, load_rounds
+    from miscgrasp_drake.sim.scene import SceneDescription
+    from miscgrasp_drake.sim.world import GraspWorld
+
+    rows = []
+    for run_dir in run_dirs:
+        exp, meta = _run_experiment(run_dir)
+        for log in load_rounds(run_dir)[:rounds]:
+            world = env = None
+            for a in log.attempts[::every]:
+                scene = SceneDescription.from_json(json.dumps(a.scene_before))
+                if world is None:  # one world a round: the same objects in every state
+                    assets = [_object_set(o.set_name, objects_root)[o.name].load()
+                              for o in scene.objects]
+                    world = GraspWorld(scene, assets, exp.world, renderer=True)
+                    env = SimEnv(world, scene, exp, meta["tsdf_backend"], seed=log.scene_seed)
+                world.set_object_poses(scene)
+                env.observations = a.index  # the round's noise draw for this observation
+                obs = env.observe(planner.resolution, planner.truncation_voxels)
+                t0 = time.perf_counter()
+                grasps, _ = planner.detect(obs)
+                seconds = time.perf_counter() - t0
+                outcomes = [env.lookahead(g).success for g in grasps]
+                rows.append({"dataset": f"{run_dir.parent.name}/{run_dir.name}",
+                             "scene": f"round {log.round_index} attempt {a.index}",
+                             "objects": a.objects_before, "grasps": len(grasps),
+                             "successes": int(sum(outcomes)),
+                             "first": (int(outcomes[0]) if outcomes else None),
+                             "first_quality": (float(grasps[0].quality) if grasps else None),
+                             "seconds": seconds})
+    return rows
+
+
 def summary(name: str, rows: list[dict]) -> dict:
     picked = [r for r in rows if r["grasps"]]
     first = bootstrap_interval([r["first"] for r in picked]).scaled(100)
@@ -98,8 +153,16 @@ def summary(name: str, rows: list[dict]) -> dict:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("checkpoints", nargs="+", help="checkpoint files or run directories")
-    ap.add_argument("--data", required=True,
-                    help="held-out dataset folders (generated or rebuilt), comma-separated")
+    source = ap.add_mutually_exclusive_group(required=True)
+    source.add_argument("--data",
+                        help="held-out dataset folders (generated or rebuilt), comma-separated")
+    source.add_argument("--states",
+                        help="benchmark run folders (`miscgrasp evaluate --out`), "
+                             "comma-separated: replay the states their rounds met")
+    ap.add_argument("--rounds", type=int, default=None,
+                    help="with --states: the first N rounds of each run (default: all)")
+    ap.add_argument("--every", type=int, default=1,
+                    help="with --states: the state before every K-th attempt (default 1)")
     ap.add_argument("--max-grasps", type=int, default=3,
                     help="grasps kept and executed per scene, best first (default %(default)s)")
     ap.add_argument("--threshold", type=float, default=None,
@@ -112,25 +175,34 @@ def main() -> int:
     ap.add_argument("--name", default="detection_precision",
                     help="result file name under benchmarks/results/ (default %(default)s)")
     args = ap.parse_args()
-    roots = [Path(d) for d in args.data.split(",")]
-    missing = [str(r) for r in roots if not (r / "scenes").is_dir()]
-    if missing:
-        ap.error(f"not a dataset folder (no scenes/): {', '.join(missing)}")
+    roots = [Path(d) for d in (args.data or args.states).split(",")]
+    if args.data:
+        missing = [str(r) for r in roots if not (r / "scenes").is_dir()]
+        if missing:
+            ap.error(f"not a dataset folder (no scenes/): {', '.join(missing)}")
+    else:
+        missing = [str(r) for r in roots if not (r / "run.json").is_file()]
+        if missing:
+            ap.error(f"not a benchmark run folder (no run.json): {', '.join(missing)}")
     detection = DetectionOptions.checked(max_grasps=args.max_grasps)
     per_checkpoint = {}
     for ckpt in args.checkpoints:
         planner = NetworkPlanner(ckpt, detection=detection, threshold=args.threshold)
-        rows = picks(planner, roots, args.objects_root, args.scenes)
+        rows = (picks(planner, roots, args.objects_root, args.scenes) if args.data else
+                picks_on_states(planner, roots, args.objects_root, args.rounds, args.every))
         per_checkpoint[Path(ckpt).stem] = (planner.threshold, rows)
         print(json.dumps(summary(Path(ckpt).stem, rows)), flush=True)
     table = []
     for name, (threshold, rows) in per_checkpoint.items():
         table.append({**summary(name, rows), "threshold": round(float(threshold), 2)})
     names = list(per_checkpoint)
-    notes = [f"Scenes: {args.data} (first state of each, every object present); the "
-             f"checked detection keeping at most {args.max_grasps} grasps; each executed from "
-             "the settled scene under the benchmark's grasp protocol. In brackets: 95 % "
-             "percentile bootstrap over scenes."]
+    where = (f"Scenes: {args.data} (first state of each, every object present)" if args.data
+             else f"States: those before every {args.every}. attempt of "
+                  f"{'all' if args.rounds is None else f'the first {args.rounds}'} rounds of "
+                  f"{args.states}, observed by the run's cameras")
+    notes = [f"{where}; the checked detection keeping at most {args.max_grasps} grasps; each "
+             "executed from the state under the benchmark's grasp protocol. In brackets: 95 % "
+             "percentile bootstrap over scenes (states)."]
     if len(names) >= 2:
         a, b = (per_checkpoint[n][1] for n in names[:2])
         both = [(x["first"], y["first"]) for x, y in zip(a, b, strict=True)
@@ -139,7 +211,10 @@ def main() -> int:
             d = paired_difference([x for x, _ in both], None, [y for _, y in both], None)
             notes.append(f"Paired first-grasp precision {names[0]} − {names[1]} over the "
                          f"{len(both)} scenes both picked in: {d.scaled(100).format(1)} points.")
-    notes.append("Reproduce: benchmarks/detection_precision.py --data " + args.data
+    notes.append("Reproduce: benchmarks/detection_precision.py "
+                 + (f"--data {args.data}" if args.data else
+                    f"--states {args.states} --every {args.every}"
+                    + ("" if args.rounds is None else f" --rounds {args.rounds}"))
                  + f" --max-grasps {args.max_grasps}"
                  + ("" if args.threshold is None else f" --threshold {args.threshold}")
                  + ("" if args.scenes is None else f" --scenes {args.scenes}")

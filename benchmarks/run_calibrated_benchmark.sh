@@ -17,7 +17,8 @@
 # Runs are named NAME+checked-low (at 0.05) and NAME+checked (derived). A checkpoint whose
 # header already holds a checked-detection threshold keeps it and skips the tuning rounds
 # (RECORD=again runs them and chooses anew, rewriting the header).
-# Environment: SEED (23), TUNE_SEED (11), RUNS (out/calibrated), OUT
+# Environment: PROTOCOL (paper; giga: GIGA's side view and noise, Pile and Packed only, run
+# folders EXPERIMENT-giga), SEED (23), TUNE_SEED (11), RUNS (out/calibrated), OUT
 # (benchmarks/results/calibrated), WORKERS (2), ROUNDS_MULTI (100: Pile-Pile, Packed-Packed),
 # ROUNDS_ADV (100: EGAD+Adv-Pile), TUNE_SINGLE (80), TUNE_PILE (30), EXPERIMENTS (all four),
 # PY, MISCGRASP_OBJECTS_ROOT.
@@ -31,10 +32,17 @@ TUNE_SEED=${TUNE_SEED:-11}
 RUNS=${RUNS:-out/calibrated}
 OUT=${OUT:-benchmarks/results/calibrated}
 WORKERS=${WORKERS:-2}
-EXPERIMENTS=${EXPERIMENTS:-"pile-pile packed-packed egad-adv-pile egad-single"}
+PROTOCOL=${PROTOCOL:-paper}
+SUFFIX=; [ "$PROTOCOL" = paper ] || SUFFIX=-$PROTOCOL
+if [ "$PROTOCOL" = paper ]; then
+  EXPERIMENTS=${EXPERIMENTS:-"pile-pile packed-packed egad-adv-pile egad-single"}
+else
+  EXPERIMENTS=${EXPERIMENTS:-"pile-pile packed-packed"}
+fi
 export MISCGRASP_OBJECTS_ROOT=${MISCGRASP_OBJECTS_ROOT:-../shared/objects}
 [ $# -ge 1 ] || { sed -n '2,23p' "$0"; exit 2; }
-LOW=(--detection checked --threshold 0.05 --max-grasps 1 --workers "$WORKERS")
+LOW=(--detection checked --threshold 0.05 --max-grasps 1 --workers "$WORKERS"
+     --protocol "$PROTOCOL")
 miscgrasp() { "$PY" -m miscgrasp_drake.cli "$@"; }
 rounds_of() {
   case $1 in
@@ -48,7 +56,7 @@ for exp in $EXPERIMENTS; do
   echo "== $exp / top-down"
   # shellcheck disable=SC2046
   miscgrasp evaluate --experiment "$exp" --planner top-down --name top-down --seed "$SEED" \
-    --workers "$WORKERS" --out "$RUNS/bench" $(rounds_of "$exp")
+    --workers "$WORKERS" --protocol "$PROTOCOL" --out "$RUNS/bench" $(rounds_of "$exp")
 done
 
 pairs=()
@@ -78,15 +86,15 @@ print('%.2f' % checkpoint_threshold(sys.argv[1], checks=True)[0])" "$ckpt")
       "${LOW[@]}" --seed "$SEED" --out "$RUNS/bench" $(rounds_of "$exp")
   done
   for exp in $EXPERIMENTS; do
-    miscgrasp threshold-sweep "$RUNS/bench/$exp/$name+checked-low" --thresholds "$threshold" \
+    miscgrasp threshold-sweep "$RUNS/bench/$exp$SUFFIX/$name+checked-low" --thresholds "$threshold" \
       --derive "$threshold" --derive-into "$RUNS/derived" --name "$name+checked" > /dev/null
   done
   pairs+=("$name+checked:top-down")
 done
 for exp in $EXPERIMENTS; do
-  mkdir -p "$RUNS/derived/$exp"
-  rm -rf "$RUNS/derived/$exp/top-down"
-  cp -r "$RUNS/bench/$exp/top-down" "$RUNS/derived/$exp/"
+  mkdir -p "$RUNS/derived/$exp$SUFFIX"
+  rm -rf "$RUNS/derived/$exp$SUFFIX/top-down"
+  cp -r "$RUNS/bench/$exp$SUFFIX/top-down" "$RUNS/derived/$exp$SUFFIX/"
 done
 # Every pair of checkpoints too, in the order given (first minus second). Training seeds
 # (NAME@sK): seed K of one method against seed K of another (the same rounds), never two seeds
