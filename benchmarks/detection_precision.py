@@ -81,19 +81,41 @@ def picks(planner: NetworkPlanner, roots: list[Path], objects_root: str | None,
 
 
 def _run_experiment(run_dir: Path):
-    """The experiment a benchmark run ran (its ``run.json``), contact rule included."""
+    """The experiment a benchmark run ran (its ``run.json``), rebuilt and checked field by
+    field against the record."""
     import dataclasses as dc
 
-    from miscgrasp_drake.evaluation.experiments import protocol_experiment, validation_experiment
+    from miscgrasp_drake.evaluation.experiments import (
+        EVALUATION_PROTOCOLS,
+        PAPER_EXPERIMENTS,
+        custom_experiment,
+        protocol_experiment,
+        validation_experiment,
+    )
 
     meta = json.loads((run_dir / "run.json").read_text())
     e = meta["experiment"]
-    name = e["name"]
-    exp = (validation_experiment(name.removesuffix("-val"), e["protocol"])
-           if name.endswith("-val") else protocol_experiment(name.removesuffix("-giga"),
-                                                             e["protocol"]))
-    allow = bool(e["trial"]["allow_approach_contact"])
-    return exp.replace(trial=dc.replace(exp.trial, allow_approach_contact=allow)), meta
+    protocol = EVALUATION_PROTOCOLS[e["protocol"]]
+    base = e["name"].removesuffix(protocol.suffix) if protocol.suffix else e["name"]
+    if base.endswith("-val"):
+        exp = validation_experiment(base.removesuffix("-val"), e["protocol"])
+    elif base in PAPER_EXPERIMENTS:
+        exp = protocol_experiment(base, e["protocol"])
+    else:  # `evaluate --scene --objects`
+        exp = custom_experiment(e["scene_type"], e["objects"][0], count=e["object_count"],
+                                scale=e["scale"]["mode"], rounds=e["rounds"], name=e["name"],
+                                max_consecutive_failures=e["trial"]["max_consecutive_failures"])
+        exp = exp.replace(rig=protocol.rig, intrinsics=protocol.intrinsics,
+                          depth_noise=protocol.depth_noise, protocol=protocol.name)
+    exp = exp.replace(trial=dc.replace(
+        exp.trial, allow_approach_contact=bool(e["trial"]["allow_approach_contact"])),
+        rescan=bool(e.get("rescan", False)))
+    rebuilt = json.loads(json.dumps(exp.to_dict()))
+    for field in set(rebuilt) - set(e):  # fields newer than the run, at their defaults
+        rebuilt.pop(field)
+    if rebuilt != e:
+        raise SystemExit(f"{run_dir}: its experiment could not be rebuilt from run.json")
+    return exp, meta
 
 
 def picks_on_states(planner: NetworkPlanner, run_dirs: list[Path], objects_root: str | None,
