@@ -10,6 +10,10 @@
 #   models/tools/train_paper_cells.sh skip-release  # the finished skip run as RUNS/
 #                                              # miscgrasp_skip_infonce_all_40.safetensors
 #                                              # (float16, held-out threshold), for the benchmark
+#   models/tools/train_paper_cells.sh views    # the shipped and held-out scenes seen by the
+#                                              # benchmark's six cameras (--observation paper)
+#   models/tools/train_paper_cells.sh finetune-views  # the release fine-tuned VIEW_STEPS
+#                                              # steps on both views of every scene
 #   models/tools/train_paper_cells.sh snapshot # a run's latest checkpoint, training state and log
 #                                              # into models/training/ (git), so that `train` or
 #                                              # `skip` continues it on another machine (RUN: the
@@ -19,7 +23,7 @@
 #                                              # threshold calibrated on the held-out scenes)
 #
 # Environment: DATA (data), RUNS (runs), STEPS (6000: the schedule's length), PROBE_STEPS
-# (500), PROBE_SCENES (500 of each type), TRAIN_SEED (0), MISCGRASP_OBJECTS_ROOT
+# (500), PROBE_SCENES (500 of each type), VIEW_STEPS (1500), TRAIN_SEED (0), MISCGRASP_OBJECTS_ROOT
 # (../shared/objects: the VGN training meshes of the shipped scenes).
 set -eu
 cd "$(dirname "$0")/../.."
@@ -74,6 +78,29 @@ case "${1:-}" in
     # (miscgrasp-skip-infonce, 40³ levels 20³/10³/5³) is the one its curve extends.
     CONFIG=models/tools/train_paper_lr_40.yaml
     train miscgrasp-skip-infonce "$DATA/ap_pile,$DATA/ap_packed" "skip_infonce_all_$STEPS$SUFFIX" ;;
+  views)
+    # The generator fused six views at random poses; the benchmark fuses six on a circle at
+    # polar π/4. The same scenes and labels, volumes from the benchmark's cameras.
+    for t in pile packed; do
+      cli dataset rebuild "datasets/ap_$t" "$DATA/paper_view/ap_$t" --observation paper \
+        --no-progress &
+    done
+    wait
+    for t in pile packed; do
+      heldout "$t"
+      [ -f "$DATA/heldout_compact/heldout_$t/scenes.jsonl.gz" ] ||
+        cli dataset export "$DATA/heldout_$t" "$DATA/heldout_compact/heldout_$t"
+      cli dataset rebuild "$DATA/heldout_compact/heldout_$t" "$DATA/paper_view/heldout_$t" \
+        --observation paper --no-progress
+    done ;;
+  finetune-views)
+    # Both views of every scene (the folders keep their names, so the split is the same),
+    # from the released weights, a fresh one-cycle schedule of VIEW_STEPS steps.
+    STEPS=${VIEW_STEPS:-1500}
+    train miscgrasp-paper-cells \
+      "$DATA/ap_pile,$DATA/ap_packed,$DATA/paper_view/ap_pile,$DATA/paper_view/ap_packed" \
+      "paper_cells_40_views$SUFFIX" \
+      --init-weights models/checkpoints/miscgrasp_paper_cells_40.safetensors ;;
   skip-release)
     n=skip_infonce_all_$STEPS$SUFFIX
     latest=$("$PY" -c "import json,sys; print(json.load(open(sys.argv[1]))['step'])" \
@@ -122,6 +149,6 @@ case "${1:-}" in
     train miscgrasp-paper-cells "$DATA/probe40/ap_pile,$DATA/probe40/ap_packed" \
       "probe_40_paper_cells_crop24" --stop-at "$PROBE_STEPS" ;;
   *)
-    sed -n '2,23p' "$0"
+    sed -n '2,27p' "$0"
     exit 2 ;;
 esac
