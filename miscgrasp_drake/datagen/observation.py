@@ -2,7 +2,8 @@
 
 ``rig`` (the default): the generator's randomised rig (``RigConfig``), noise-free; the same
 views sample, prune and label the grasps. An evaluation protocol's name
-(``evaluation.experiments.EVALUATION_PROTOCOLS``: ``giga``, ``paper``): that protocol's
+(``perception.rigs.PROTOCOL_CAMERAS``, the evaluation protocols' cameras: ``giga``,
+``paper``): that protocol's
 cameras, intrinsics and depth noise, so that a network trains on the volumes it is tested
 on. GIGA does this: its generator samples and labels grasps on six random views but stores
 one side view, which its dataset construction fuses with dex noise
@@ -15,13 +16,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from miscgrasp_drake.perception.rigs import PROTOCOL_CAMERAS
+
 #: The generator's own randomised rig.
 RIG = "rig"
 
-#: The protocols whose cameras a volume can be fused from (``EVALUATION_PROTOCOLS``'s
-#: keys; kept here so that validating a config needs no Drake import, and checked
-#: against them by the tests).
-PROTOCOL_OBSERVATIONS = ("paper", "giga")
+#: The protocols whose cameras a volume can be fused from (``perception.rigs.
+#: PROTOCOL_CAMERAS``, which the evaluation protocols use too).
+PROTOCOL_OBSERVATIONS = tuple(PROTOCOL_CAMERAS)
 
 OBSERVATIONS = (RIG, *PROTOCOL_OBSERVATIONS)
 
@@ -35,17 +37,16 @@ def noise_stream(seed: int) -> np.random.Generator:
 def protocol_views(name: str, world, workspace, seed: int):
     """The views of protocol ``name`` of a scene: ``(depths, poses X_TC, intrinsics)``, the
     depths with the protocol's noise drawn from ``noise_stream(seed)``."""
-    from miscgrasp_drake.evaluation.experiments import EVALUATION_PROTOCOLS
     from miscgrasp_drake.perception.depth_noise import apply_depth_noise, make_depth_noise
 
     if name not in PROTOCOL_OBSERVATIONS:
         raise ValueError(f"unknown observation {name!r}; expected one of "
                          f"{', '.join(OBSERVATIONS)}")
-    protocol = EVALUATION_PROTOCOLS[name]
-    K = protocol.intrinsics
-    noise = make_depth_noise(protocol.depth_noise)
+    cameras = PROTOCOL_CAMERAS[name]
+    K = cameras.intrinsics
+    noise = make_depth_noise(cameras.depth_noise)
     rng = noise_stream(seed)
-    poses = protocol.rig.poses(workspace)
+    poses = cameras.rig.poses(workspace)
     depths = [apply_depth_noise(world.render_depth(X, K), noise, rng, focal_px=K.fx)
               for X in poses]
     return depths, poses, K

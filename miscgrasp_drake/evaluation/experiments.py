@@ -41,12 +41,16 @@ from __future__ import annotations
 
 import dataclasses as dc
 import logging
-import math
 from pathlib import Path
 
 from miscgrasp_drake.grasp_protocol import GraspProtocol
 from miscgrasp_drake.objects.registry import ObjectSet, load_object_set
-from miscgrasp_drake.perception.rigs import CameraIntrinsics, EvalRig
+from miscgrasp_drake.perception.rigs import (  # noqa: F401  (GIGA_SIDE_VIEW: re-exported)
+    GIGA_SIDE_VIEW,
+    PROTOCOL_CAMERAS,
+    CameraIntrinsics,
+    EvalRig,
+)
 from miscgrasp_drake.sim.scene_builders import ScaleConfig, SceneConfig
 from miscgrasp_drake.sim.world import WorldConfig
 
@@ -209,17 +213,14 @@ class EvaluationProtocol:
             scale=ScaleConfig(mode=scale) if scale else experiment.scale)
 
 
-#: GIGA's single side view (``vgn.simulation.ClutterRemovalSim.acquire_tsdf`` with
-#: ``sideview``): polar π/3, azimuth −π/2, radius 2 × size, looking at (s/2, s/2, s/3).
-GIGA_SIDE_VIEW = EvalRig(n_views=1, polar=math.pi / 3, radius_factor=2.0,
-                         azimuth_offset=-math.pi / 2, target_height=1.0 / 3.0)
+_PAPER, _GIGA = PROTOCOL_CAMERAS["paper"], PROTOCOL_CAMERAS["giga"]
 
 EVALUATION_PROTOCOLS: dict[str, EvaluationProtocol] = {
     "paper": EvaluationProtocol(
-        "paper", 10, EvalRig(), CameraIntrinsics.d435(), None,
+        "paper", 10, _PAPER.rig, _PAPER.intrinsics, _PAPER.depth_noise,
         source="MISCGrasp §IV: 10 objects, six views on a circle, no noise"),
     "giga": EvaluationProtocol(
-        "giga", 5, GIGA_SIDE_VIEW, CameraIntrinsics.vgn(), "dex-giga",
+        "giga", 5, _GIGA.rig, _GIGA.intrinsics, _GIGA.depth_noise,
         scale=(("pile", "vgn-pile"), ("packed", "vgn-packed")),
         experiments=("pile-pile", "packed-packed"), suffix="-giga",
         source="GIGA (Jiang et al., RSS 2021) clutter removal: 5 objects, one side view, dex "

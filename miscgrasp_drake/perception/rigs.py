@@ -188,6 +188,32 @@ class RandomRig:
         return poses
 
 
+#: GIGA's single side view (``vgn.simulation.ClutterRemovalSim.acquire_tsdf`` with
+#: ``sideview``): polar π/3, azimuth −π/2, radius 2 × size, looking at (s/2, s/2, s/3).
+GIGA_SIDE_VIEW = EvalRig(n_views=1, polar=math.pi / 3, radius_factor=2.0,
+                         azimuth_offset=-math.pi / 2, target_height=1.0 / 3.0)
+
+
+@dataclass(frozen=True)
+class ProtocolCameras:
+    """What an evaluation protocol's cameras see: the rig, its depth camera and the name of
+    its depth-noise model (``perception.depth_noise.make_depth_noise``; None: noise-free).
+    The evaluation protocols (``evaluation.experiments.EVALUATION_PROTOCOLS``) and the
+    training volumes fused as a protocol sees them (``datagen.observation``) read these."""
+
+    rig: EvalRig
+    intrinsics: CameraIntrinsics
+    depth_noise: str | None
+
+
+PROTOCOL_CAMERAS: dict[str, ProtocolCameras] = {
+    # MISCGrasp §IV: six noise-free views on a circle (polar π/4), a D435-like camera.
+    "paper": ProtocolCameras(EvalRig(), CameraIntrinsics.d435(), None),
+    # GIGA's clutter removal: one side view with its dex depth noise, VGN's 540 px camera.
+    "giga": ProtocolCameras(GIGA_SIDE_VIEW, CameraIntrinsics.vgn(), "dex-giga"),
+}
+
+
 def eval_rig_poses(workspace: Workspace, **kwargs) -> list[np.ndarray]:
     """Shorthand for ``EvalRig(**kwargs).poses(workspace)``."""
     return EvalRig(**kwargs).poses(workspace)
