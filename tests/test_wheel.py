@@ -15,7 +15,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 #: The most the wheel may weigh (bytes): the released checkpoints are most of it (two 16 MB
-#: MISCGrasp files, the skip and VGN ones; 41 MB in all), well below PyPI's 100 MB.
+#: MISCGrasp files, the skip and VGN ones; 47 MB in all), well below PyPI's 100 MB.
 MAX_WHEEL_BYTES = 60_000_000
 
 
