@@ -37,3 +37,25 @@ def test_a_staged_driver_without_a_stage_prints_its_stages_and_exits_2(name):
     body = script.read_text()
     for stage in stages:
         assert f"  {stage})" in body or f"|{stage})" in body or f"  {stage}|" in body, stage
+
+
+@pytest.mark.parametrize("stage", ["release", "skip-release", "vgn-release", "snapshot"])
+def test_a_release_of_a_missing_run_is_one_line_and_exit_2(stage, tmp_path):
+    script = ROOT / "models" / "tools" / "train_paper_cells.sh"
+    done = subprocess.run(["sh", str(script), stage], capture_output=True, text=True, timeout=60,
+                          env={"PATH": "/usr/bin:/bin", "RUNS": str(tmp_path)})
+    assert done.returncode == 2
+    assert done.stderr.strip().count("\n") == 0 and "holds no checkpoint" in done.stderr
+
+
+def test_a_release_of_an_unfinished_run_names_its_step(tmp_path):
+    script = ROOT / "models" / "tools" / "train_paper_cells.sh"
+    checkpoints = tmp_path / "vgn_all_6000" / "checkpoints"
+    checkpoints.mkdir(parents=True)
+    (checkpoints / "latest.json").write_text('{"step": 2500}')
+    python = shutil.which("python3") or shutil.which("python")
+    done = subprocess.run(["sh", str(script), "vgn-release"], capture_output=True, text=True,
+                          timeout=60, env={"PATH": "/usr/bin:/bin", "RUNS": str(tmp_path),
+                                           "PY": python})
+    assert done.returncode == 2
+    assert "is at step 2500 of 6000: not finished" in done.stderr

@@ -10,6 +10,10 @@
 #   models/tools/train_paper_cells.sh skip-release  # the finished skip run as RUNS/
 #                                              # miscgrasp_skip_infonce_all_40.safetensors
 #                                              # (float16, held-out threshold), for the benchmark
+#   models/tools/train_paper_cells.sh vgn      # VGN on the same data and steps (its own recipe,
+#                                              # train_cpu_40.yaml with channels-last)
+#   models/tools/train_paper_cells.sh vgn-release   # the finished VGN run as RUNS/
+#                                              # vgn_all_40.safetensors
 #   models/tools/train_paper_cells.sh views    # the shipped and held-out scenes seen by the
 #                                              # benchmark's six cameras (--observation paper)
 #   models/tools/train_paper_cells.sh finetune-views  # the release fine-tuned VIEW_STEPS
@@ -42,6 +46,23 @@ CONFIG=models/checkpoints/train_paper_cells_40.yaml
 cli() { "$PY" -m miscgrasp_drake.cli "$@"; }
 
 SNAPSHOTS=models/training
+
+latest_step() {  # $1 = run name: the step of its latest checkpoint
+  [ -f "$RUNS/$1/checkpoints/latest.json" ] || { echo "$RUNS/$1 holds no checkpoint" >&2; exit 2; }
+  "$PY" -c "import json,sys; print(json.load(open(sys.argv[1]))['step'])" \
+    "$RUNS/$1/checkpoints/latest.json"
+}
+
+finished_run() {  # $1 = run name: refuse a run that has not reached STEPS
+  latest=$(latest_step "$1")
+  [ "$latest" = "$STEPS" ] || { echo "$RUNS/$1 is at step $latest of $STEPS: not finished" >&2; exit 2; }
+}
+
+release() {  # $1 = run name, $2 = file: the finished run's weights (float16, held-out threshold)
+  finished_run "$1"
+  "$PY" models/tools/release_checkpoint.py "$RUNS/$1" "$2" \
+    --calibrate-on "$DATA/heldout_pile,$DATA/heldout_packed"
+}
 
 train() {  # $1 = model, $2 = data, $3 = run name, $4... extra flags
   m=$1; d=$2; n=$3; shift 3
@@ -101,18 +122,16 @@ case "${1:-}" in
       "$DATA/ap_pile,$DATA/ap_packed,$DATA/paper_view/ap_pile,$DATA/paper_view/ap_packed" \
       "paper_cells_40_views$SUFFIX" \
       --init-weights models/checkpoints/miscgrasp_paper_cells_40.safetensors ;;
+  vgn)
+    CONFIG=models/checkpoints/train_cpu_40.yaml
+    train vgn "$DATA/ap_pile,$DATA/ap_packed" "vgn_all_$STEPS$SUFFIX" --channels-last ;;
   skip-release)
-    n=skip_infonce_all_$STEPS$SUFFIX
-    latest=$("$PY" -c "import json,sys; print(json.load(open(sys.argv[1]))['step'])" \
-      "$RUNS/$n/checkpoints/latest.json")
-    [ "$latest" = "$STEPS" ] || { echo "$RUNS/$n is at step $latest of $STEPS: not finished" >&2; exit 2; }
-    "$PY" models/tools/release_checkpoint.py "$RUNS/$n" \
-      "$RUNS/miscgrasp_skip_infonce_all_40$SUFFIX.safetensors" \
-      --calibrate-on "$DATA/heldout_pile,$DATA/heldout_packed" ;;
+    release "skip_infonce_all_$STEPS$SUFFIX" "$RUNS/miscgrasp_skip_infonce_all_40$SUFFIX.safetensors" ;;
+  vgn-release)
+    release "vgn_all_$STEPS$SUFFIX" "$RUNS/vgn_all_40$SUFFIX.safetensors" ;;
   snapshot)
     n=${RUN:-paper_cells_40$SUFFIX}
-    latest=$("$PY" -c "import json,sys; print(json.load(open(sys.argv[1]))['step'])" \
-      "$RUNS/$n/checkpoints/latest.json")
+    latest=$(latest_step "$n")
     stem=$(printf 'step_%08d' "$latest")
     rm -rf "$SNAPSHOTS/$n.tmp"; mkdir -p "$SNAPSHOTS/$n.tmp/checkpoints"
     cp "$RUNS/$n/config.yaml" "$RUNS/$n/log.csv" "$RUNS/$n/training.png" "$SNAPSHOTS/$n.tmp/"
@@ -120,13 +139,7 @@ case "${1:-}" in
     rm -rf "$SNAPSHOTS/$n"; mv "$SNAPSHOTS/$n.tmp" "$SNAPSHOTS/$n"
     echo "snapshot of $RUNS/$n at step $latest in $SNAPSHOTS/$n" ;;
   release)
-    n=paper_cells_40$SUFFIX
-    latest=$("$PY" -c "import json,sys; print(json.load(open(sys.argv[1]))['step'])" \
-      "$RUNS/$n/checkpoints/latest.json")
-    [ "$latest" = "$STEPS" ] || { echo "$RUNS/$n is at step $latest of $STEPS: not finished" >&2; exit 2; }
-    "$PY" models/tools/release_checkpoint.py "$RUNS/$n" \
-      "models/checkpoints/miscgrasp_paper_cells_40$SUFFIX.safetensors" \
-      --calibrate-on "$DATA/heldout_pile,$DATA/heldout_packed" ;;
+    release "paper_cells_40$SUFFIX" "models/checkpoints/miscgrasp_paper_cells_40$SUFFIX.safetensors" ;;
   probe)
     # The same first scenes of each set at both grids (folder names kept: the split hashes
     # them), the same 6,000-step schedule stopped at PROBE_STEPS, the same seed.
@@ -149,6 +162,6 @@ case "${1:-}" in
     train miscgrasp-paper-cells "$DATA/probe40/ap_pile,$DATA/probe40/ap_packed" \
       "probe_40_paper_cells_crop24" --stop-at "$PROBE_STEPS" ;;
   *)
-    sed -n '2,27p' "$0"
+    sed -n '2,31p' "$0"
     exit 2 ;;
 esac
