@@ -18,6 +18,8 @@
 #                                              # benchmark's six cameras (--observation paper)
 #   models/tools/train_paper_cells.sh finetune-views  # the release fine-tuned VIEW_STEPS
 #                                              # steps on both views of every scene
+#   models/tools/train_paper_cells.sh views-release   # the finished fine-tune as RUNS/
+#                                              # miscgrasp_paper_cells_views_40.safetensors
 #   models/tools/train_paper_cells.sh snapshot # a run's latest checkpoint, training state and log
 #                                              # into models/training/ (git), so that `train` or
 #                                              # `skip` continues it on another machine (RUN: the
@@ -125,6 +127,9 @@ case "${1:-}" in
   vgn)
     CONFIG=models/checkpoints/train_cpu_40.yaml
     train vgn "$DATA/ap_pile,$DATA/ap_packed" "vgn_all_$STEPS$SUFFIX" --channels-last ;;
+  views-release)
+    STEPS=${VIEW_STEPS:-1500}
+    release "paper_cells_40_views$SUFFIX" "$RUNS/miscgrasp_paper_cells_views_40$SUFFIX.safetensors" ;;
   skip-release)
     release "skip_infonce_all_$STEPS$SUFFIX" "$RUNS/miscgrasp_skip_infonce_all_40$SUFFIX.safetensors" ;;
   vgn-release)
@@ -162,6 +167,6 @@ case "${1:-}" in
     train miscgrasp-paper-cells "$DATA/probe40/ap_pile,$DATA/probe40/ap_packed" \
       "probe_40_paper_cells_crop24" --stop-at "$PROBE_STEPS" ;;
   *)
-    sed -n '2,31p' "$0"
+    sed -n '2,33p' "$0"
     exit 2 ;;
 esac
