@@ -20,6 +20,10 @@
 #                                              # steps on both views of every scene
 #   models/tools/train_paper_cells.sh views-release   # the finished fine-tune as RUNS/
 #                                              # miscgrasp_paper_cells_views_40.safetensors
+#   models/tools/train_paper_cells.sh finetune-views-skip  # the same fine-tune of the skip
+#                                              # ablation miscgrasp_skip_infonce_all_40
+#   models/tools/train_paper_cells.sh views-skip-release   # it as RUNS/
+#                                              # miscgrasp_skip_infonce_all_views_40.safetensors
 #   models/tools/train_paper_cells.sh snapshot # a run's latest checkpoint, training state and log
 #                                              # into models/training/ (git), so that `train` or
 #                                              # `skip` continues it on another machine (RUN: the
@@ -127,6 +131,16 @@ case "${1:-}" in
   vgn)
     CONFIG=models/checkpoints/train_cpu_40.yaml
     train vgn "$DATA/ap_pile,$DATA/ap_packed" "vgn_all_$STEPS$SUFFIX" --channels-last ;;
+  finetune-views-skip)
+    STEPS=${VIEW_STEPS:-1500}
+    CONFIG=models/tools/train_paper_lr_40.yaml
+    train miscgrasp-skip-infonce \
+      "$DATA/ap_pile,$DATA/ap_packed,$DATA/paper_view/ap_pile,$DATA/paper_view/ap_packed" \
+      "skip_infonce_all_views$SUFFIX" \
+      --init-weights models/checkpoints/miscgrasp_skip_infonce_all_40$SUFFIX.safetensors ;;
+  views-skip-release)
+    STEPS=${VIEW_STEPS:-1500}
+    release "skip_infonce_all_views$SUFFIX" "$RUNS/miscgrasp_skip_infonce_all_views_40$SUFFIX.safetensors" ;;
   views-release)
     STEPS=${VIEW_STEPS:-1500}
     release "paper_cells_40_views$SUFFIX" "$RUNS/miscgrasp_paper_cells_views_40$SUFFIX.safetensors" ;;
@@ -167,6 +181,6 @@ case "${1:-}" in
     train miscgrasp-paper-cells "$DATA/probe40/ap_pile,$DATA/probe40/ap_packed" \
       "probe_40_paper_cells_crop24" --stop-at "$PROBE_STEPS" ;;
   *)
-    sed -n '2,33p' "$0"
+    sed -n '2,37p' "$0"
     exit 2 ;;
 esac
