@@ -140,13 +140,19 @@ class AsyncPerceptionConfig:
     worker: str = "thread"
 
 
+#: The grasp network the shipped scenarios (diagrams/*.yaml) name and a scenario without
+#: ``grasping.checkpoint`` uses: the best release by the test-seed tables
+#: (models/checkpoints/MODEL_CARD.md, "Which one to use").
+RELEASED_CHECKPOINT = "package://miscgrasp_models/checkpoints/miscgrasp_skip_40.safetensors"
+
+
 @dc.dataclass
 class GraspingConfig:
     """The closed loop: which network, which cameras, how to execute (see ``closed_loop``)."""
 
     # A checkpoint file (package://miscgrasp_models/..., absolute, or relative to the
     # working directory); checked when the diagram is built.
-    checkpoint: str = "package://miscgrasp_models/checkpoints/miscgrasp_40.safetensors"
+    checkpoint: str = RELEASED_CHECKPOINT
     device: str = "cpu"
     # Cameras fused into the TSDF at each scan.
     cameras: list[str] = dc.field(default_factory=list)

@@ -60,24 +60,32 @@ def test_evaluate_defaults_to_the_test_seed_and_all_cores():
                                        "--seed", "3"])) == 3
 
 
-def test_evaluate_uses_the_detection_a_checkpoint_was_released_for():
+def test_evaluate_uses_the_detection_a_checkpoint_was_released_for(tmp_path):
     import argparse
+
+    from safetensors import safe_open
+    from safetensors.torch import save_file
 
     from miscgrasp_drake import MODELS_DIR
     from miscgrasp_drake.evaluation.cli import detection_preset, register_cli
+    from miscgrasp_drake.learning.checkpoint import CALIBRATION_KEYS
 
     parser = argparse.ArgumentParser()
     register_cli(parser.add_subparsers())
-    ckpts = MODELS_DIR / "checkpoints"
+    release = MODELS_DIR / "checkpoints" / "miscgrasp_skip_infonce_40.safetensors"
+    # The same weights without the checked-detection threshold, as a run's own checkpoint.
+    untuned = tmp_path / "untuned.safetensors"
+    with safe_open(str(release), framework="pt") as f:
+        meta = {k: v for k, v in (f.metadata() or {}).items()
+                if k != CALIBRATION_KEYS[True]}
+        save_file({k: f.get_tensor(k) for k in f.keys()}, str(untuned), metadata=meta)
 
     def preset(*flags):
         return detection_preset(parser.parse_args(["evaluate", *flags]))
 
-    # The skip-InfoNCE release carries a checked-detection threshold; miscgrasp_40 has none.
-    assert preset("--checkpoint", str(ckpts / "miscgrasp_skip_infonce_40.safetensors")) == "checked"
-    assert preset("--checkpoint", str(ckpts / "miscgrasp_40.safetensors")) == "paper"
-    assert preset("--checkpoint", str(ckpts / "miscgrasp_40.safetensors"),
-                  "--detection", "checked") == "checked"
+    assert preset("--checkpoint", str(release)) == "checked"
+    assert preset("--checkpoint", str(untuned)) == "paper"
+    assert preset("--checkpoint", str(untuned), "--detection", "checked") == "checked"
 
 
 def test_a_run_states_its_configuration_in_its_first_line():
