@@ -81,7 +81,7 @@ grasping:
   # The grasp network and how its volumes become grasps: the same release and the same
   # checked detection as the simulated station (diagrams/sim_ur5_robotiq.yaml describes both;
   # models/checkpoints/MODEL_CARD.md lists the releases).
-  checkpoint: package://miscgrasp_models/checkpoints/miscgrasp_skip_40.safetensors
+  checkpoint: package://miscgrasp_models/checkpoints/miscgrasp_skip_infonce_all_40.safetensors
   device: cpu
   # The real cell has the wrist camera only: scan with it (same defaults as in simulation:
   # six views on a circle 0.45 m from the table centre, 25 degrees from vertical).

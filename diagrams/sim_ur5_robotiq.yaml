@@ -110,21 +110,27 @@ workspace:
   resolution: 40
 grasping:
   # The grasp network: a checkpoint file or package:// URI (models/checkpoints/MODEL_CARD.md
-  # lists them and says which to use). miscgrasp_skip_40 is the paper's skip-connection
-  # ablation at 40³; in this arm's loop it removed objects in 8 of 8 rounds on the demo's
-  # 5-object piles, seeds 0-7 (16 of 27; benchmarks/results/closed_loop_demo_scenes_*.md).
+  # lists them and says which to use). miscgrasp_skip_infonce_all_40 is the paper's
+  # skip-connection ablation at 40³ trained on all 5,000 shipped scenes; on the test seed it
+  # removes more objects than miscgrasp_skip_40 in all four experiments
+  # (benchmarks/results/calibrated_s23/). In this arm's loop it removed objects in 8 of 8
+  # rounds, seeds 0-7, on 3-object piles (16 of 20) and on 5-object piles (13 of 27;
+  # benchmarks/results/closed_loop_*miscgrasp_skip_infonce_all_40*.md).
   # Alternatives:
-  #   package://miscgrasp_models/checkpoints/miscgrasp_skip_infonce_40.safetensors (the same
-  #     network trained with an InfoNCE contrast term; 15 of 27 on those piles)
+  #   package://miscgrasp_models/checkpoints/miscgrasp_skip_40.safetensors (the same
+  #     network on 1,181 scenes; 14 of 20 and 16 of 27 on those piles: eight rounds
+  #     each do not tell the two apart)
+  #   package://miscgrasp_models/checkpoints/miscgrasp_paper_cells_views_40.safetensors (the
+  #     paper's network with its Insight and Empower Transformers; 2.9 s a detection)
   #   package://miscgrasp_models/checkpoints/vgn_40.safetensors (VGN)
-  checkpoint: package://miscgrasp_models/checkpoints/miscgrasp_skip_40.safetensors
+  checkpoint: package://miscgrasp_models/checkpoints/miscgrasp_skip_infonce_all_40.safetensors
   device: cpu
   cameras: [scene_camera, left_camera, right_camera]
   tsdf_backend: open3d
   truncation_voxels: 4
   # null: the threshold the checkpoint carries (learning.checkpoint.detection_threshold).
   # With the checked detection below that is its checked_detection_calibration, chosen on
-  # simulated rounds of the training objects (MISCGrasp-skip 0.15, VGN 0.55;
+  # simulated rounds of the training objects (this checkpoint 0.10, VGN 0.55;
   # models/tools/record_checked_threshold.py, benchmarks/results/threshold_sweep.md); with
   # the paper's detection the one chosen on labelled validation grasps (0.5, VGN 0.6).
   quality_threshold: null
@@ -134,8 +140,8 @@ grasping:
   # to the nearest that passes the TSDF checks, the whole gripper swept from the pre-grasp
   # against the TSDF, grasps lifted clear of the table by 5 mm, the quality averaged over
   # four turns of the grid. With the wrist scan below and this checkpoint it removed objects
-  # in 8 of 8 rounds (seeds 0-7, 3-object piles, 14 of 20 objects;
-  # benchmarks/results/closed_loop_miscgrasp_skip_40_calibrated.md).
+  # in 8 of 8 rounds (seeds 0-7, 3-object piles, 16 of 20 objects;
+  # benchmarks/results/closed_loop_miscgrasp_skip_infonce_all_40_calibrated.md).
   detection:
     refine_yaw: true
     body_check: true

@@ -143,7 +143,7 @@ class AsyncPerceptionConfig:
 #: The grasp network the shipped scenarios (diagrams/*.yaml) name and a scenario without
 #: ``grasping.checkpoint`` uses: the best release by the test-seed tables
 #: (models/checkpoints/MODEL_CARD.md, "Which one to use").
-RELEASED_CHECKPOINT = "package://miscgrasp_models/checkpoints/miscgrasp_skip_40.safetensors"
+RELEASED_CHECKPOINT = "package://miscgrasp_models/checkpoints/miscgrasp_skip_infonce_all_40.safetensors"
 
 
 @dc.dataclass

@@ -191,8 +191,9 @@ def test_a_diverging_simulation_ends_the_round_with_a_named_reason(monkeypatch):
 
 #: Seeds of the released checkpoint's closed-loop check, and how many of those rounds must
 #: remove an object by a grasp. A bar that a working checkpoint and detection clear by a
-#: margin (the shipped scenario, wrist scan and checked detection: with miscgrasp_skip_40 at
-#: its threshold 6 of these 6 and 8 of 8 seeds 0-7; with the VGN release 4 of 6 at 0.4 and
+#: margin (the shipped scenario, wrist scan and checked detection: with
+#: miscgrasp_skip_infonce_all_40 and miscgrasp_skip_40 at their thresholds 6 of these 6 and
+#: 8 of 8 seeds 0-7; with the VGN release 4 of 6 at 0.4 and
 #: 3 of 6 at its own 0.55; VGN with the paper's detection and the fixed cameras 3 of 6),
 #: not a tuned figure of one checkpoint.
 RELEASE_SEEDS = range(6)
@@ -217,8 +218,9 @@ def test_released_checkpoint_removes_objects_in_the_closed_loop():
         result = run_declutter_round(scenario, scene, assets, net=net, max_sim_time=60.0)
         assert result.objects == len(scene.active_objects) >= 1  # a pile may lose one
         # A diverging contact (Drake's NaN poses) ends a round by name; it must stay rare.
+        # The test's 60 s of simulated time may end a round that is still removing objects.
         assert result.stop_reason in ("WORKSPACE_CLEAR", "FAILURE_LIMIT", "NO_GRASP",
-                                      "SIMULATION_DIVERGED"), result
+                                      "TIME_LIMIT", "SIMULATION_DIVERGED"), result
         assert result.removed <= result.successes, result
         assert all(a["quality"] is None or a["quality"] >= threshold for a in result.attempts)
         results.append(result)
