@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import time
 from pathlib import Path
 
@@ -89,13 +90,19 @@ def _l_shape() -> trimesh.Trimesh:
     return trimesh.boolean.union([a, b], engine="manifold")
 
 
-def test_second_import_hits_cache_without_decomposing(tmp_path, monkeypatch):
+def test_second_import_hits_cache_without_decomposing(tmp_path, monkeypatch, caplog):
     src = tmp_path / "l_shape.obj"
     _l_shape().export(src)
+    caplog.set_level(logging.INFO, logger=assets.__name__)
     t = time.perf_counter()
     cold = import_object(src, cache_dir=tmp_path / "cache")
     t_cold = time.perf_counter() - t
     assert cold.decomposition == "coacd" and not cold.from_cache
+    # the slow first import says so, once
+    assert [r.getMessage() for r in caplog.records if "collision geometry" in r.getMessage()] \
+        == [f"l_shape.obj: building its collision geometry (first use on this machine, "
+            f"cached in {cold.cache_path})"]
+    caplog.clear()
     assert 2 <= len(cold.collision_pieces) <= assets.DecompositionParams().max_pieces
 
     def no_coacd(*args, **kwargs):
@@ -106,6 +113,7 @@ def test_second_import_hits_cache_without_decomposing(tmp_path, monkeypatch):
     warm = import_object(src, cache_dir=tmp_path / "cache")
     t_warm = time.perf_counter() - t
     assert warm.from_cache and warm == cold
+    assert not [r for r in caplog.records if "collision geometry" in r.getMessage()]
     assert t_warm < t_cold / 10, (t_cold, t_warm)
     # another density reuses the entry; other units do not
     assert import_object(src, density=1000.0, cache_dir=tmp_path / "cache").from_cache

@@ -820,6 +820,10 @@ def import_object(
         if limit < 1:
             raise ValueError(f"max_vertices must be ≥ 1, got {limit}")
         _check_vertices(path, files, None, limit)  # before parsing: declared counts
+        # A CoACD decomposition takes up to a core-minute a mesh: say why the first run of
+        # an object set on a machine is slow, and where its result goes.
+        log.info("%s: building its collision geometry (first use on this machine, cached "
+                 "in %s)", path.name, entry)
 
         def write(tmp: Path) -> None:
             t0 = time.perf_counter()

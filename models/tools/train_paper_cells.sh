@@ -48,6 +48,9 @@ SUFFIX=; [ "$TRAIN_SEED" = 0 ] || SUFFIX=_s$TRAIN_SEED
 export MISCGRASP_OBJECTS_ROOT="${MISCGRASP_OBJECTS_ROOT:-$(pwd)/../shared/objects}"
 export OMP_NUM_THREADS=1
 CONFIG=models/checkpoints/train_paper_cells_40.yaml
+# The view fine-tunes' mix: every shipped scene from the generator's cameras and from the
+# benchmark's.
+VIEW_DATA="$DATA/ap_pile,$DATA/ap_packed,$DATA/paper_view/ap_pile,$DATA/paper_view/ap_packed"
 
 cli() { "$PY" -m miscgrasp_drake.cli "$@"; }
 
@@ -124,9 +127,7 @@ case "${1:-}" in
     # Both views of every scene (the folders keep their names, so the split is the same),
     # from the released weights, a fresh one-cycle schedule of VIEW_STEPS steps.
     STEPS=${VIEW_STEPS:-1500}
-    train miscgrasp-paper-cells \
-      "$DATA/ap_pile,$DATA/ap_packed,$DATA/paper_view/ap_pile,$DATA/paper_view/ap_packed" \
-      "paper_cells_40_views$SUFFIX" \
+    train miscgrasp-paper-cells "$VIEW_DATA" "paper_cells_40_views$SUFFIX" \
       --init-weights models/checkpoints/miscgrasp_paper_cells_40.safetensors ;;
   vgn)
     CONFIG=models/checkpoints/train_cpu_40.yaml
@@ -134,9 +135,7 @@ case "${1:-}" in
   finetune-views-skip)
     STEPS=${VIEW_STEPS:-1500}
     CONFIG=models/tools/train_paper_lr_40.yaml
-    train miscgrasp-skip-infonce \
-      "$DATA/ap_pile,$DATA/ap_packed,$DATA/paper_view/ap_pile,$DATA/paper_view/ap_packed" \
-      "skip_infonce_all_views$SUFFIX" \
+    train miscgrasp-skip-infonce "$VIEW_DATA" "skip_infonce_all_views$SUFFIX" \
       --init-weights models/checkpoints/miscgrasp_skip_infonce_all_40$SUFFIX.safetensors ;;
   views-skip-release)
     STEPS=${VIEW_STEPS:-1500}
