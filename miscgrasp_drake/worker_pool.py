@@ -36,9 +36,24 @@ def _init_worker(parent_pid: int, initializer, initargs: tuple) -> None:
         initializer(*initargs)
 
 
+def resident_mb() -> float | None:
+    """This process's resident memory in MB (Linux ``/proc``; elsewhere None)."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def _measured(fn, *args):
+    """``fn(*args)`` and the worker's resident memory after it (MB or None)."""
+    return fn(*args), resident_mb()
+
+
 class RecyclingPool:
     """Runs ``fn(*args)`` tasks on ``workers`` spawned processes; after ``worker_tasks``
-    tasks a worker (0: never), the processes are replaced by fresh ones.
+    tasks a worker (0: never), or as soon as a worker's resident memory after a task passes
+    ``max_rss_mb`` (None: no limit), the processes are replaced by fresh ones.
 
     Why: pydrake 1.51 keeps every Diagram that holds a Python ``LeafSystem`` alive for good —
     the C++ system holds its Python object, which the garbage collector cannot see
@@ -49,14 +64,19 @@ class RecyclingPool:
     Python 3.11 it hangs when the first worker retires (CPython gh-115634). Tasks wait here,
     not in the executor, so that a retiring set of processes can drain before the next one
     starts (the machine never runs more than ``workers`` tasks). Workers die with the
-    process that started them (``die_with_parent``).
+    process that started them (``die_with_parent``). The memory limit is for tasks whose
+    leak varies: a round with EGAD's meshes keeps ~10× a procedural round's memory, so a
+    task count that suits one set lets another grow to gigabytes.
     """
 
     def __init__(self, fn, workers: int, worker_tasks: int, *, initializer=None,
-                 initargs: tuple = ()):
+                 initargs: tuple = (), max_rss_mb: float | None = None):
         self.fn, self.workers = fn, workers
         self.initializer, self.initargs = initializer, initargs
         self.per_executor = workers * worker_tasks if worker_tasks else None
+        self.max_rss_mb = max_rss_mb
+        self.retiring = False  # a worker passed max_rss_mb: replace the set when it drains
+        self.replaced = 0  # process sets replaced (for the caller's report)
         self.backlog: collections.deque = collections.deque()
         self.running: set = set()
         self.executor: cf.ProcessPoolExecutor | None = None
@@ -69,27 +89,36 @@ class RecyclingPool:
         self.backlog.append(args)
         self._top_up()
 
-    def wait(self) -> set:
-        """Blocks until at least one task is done; returns the done futures."""
+    def wait(self) -> list:
+        """Blocks until at least one task is done; returns the results of those done (the
+        first task among them that raised raises here)."""
         done, _ = cf.wait(self.running, return_when=cf.FIRST_COMPLETED)
         self.running -= done
+        results = []
+        for f in done:
+            result, rss = f.result()
+            results.append(result)
+            if self.max_rss_mb is not None and rss is not None and rss > self.max_rss_mb:
+                self.retiring = True
         self._top_up()
-        return done
+        return results
 
     def _top_up(self) -> None:
         while self.backlog and len(self.running) < self.workers:
-            if self.executor is None or (self.per_executor and
-                                         self.started >= self.per_executor):
+            if self.executor is None or self.retiring or (self.per_executor and
+                                                          self.started >= self.per_executor):
                 if self.running:
                     return  # the retiring processes finish their tasks first
                 if self.executor is not None:
                     self.executor.shutdown()
+                    self.replaced += 1
+                self.retiring = False
                 self.executor = cf.ProcessPoolExecutor(
                     self.workers, mp_context=mp.get_context("spawn"),
                     initializer=_init_worker,
                     initargs=(os.getpid(), self.initializer, self.initargs))
                 self.started = 0
-            self.running.add(self.executor.submit(self.fn, *self.backlog.popleft()))
+            self.running.add(self.executor.submit(_measured, self.fn, *self.backlog.popleft()))
             self.started += 1
 
     def map_unordered(self, tasks: Iterable[tuple]) -> Iterator:
@@ -99,8 +128,7 @@ class RecyclingPool:
             for args in tasks:
                 self.submit(*args)
             while len(self):
-                for f in self.wait():
-                    yield f.result()
+                yield from self.wait()
         finally:
             self.close()
 

@@ -87,3 +87,36 @@ def test_workers_die_when_their_parent_is_killed(tmp_path):
     while any(alive(p) for p in workers) and time.time() < deadline:
         time.sleep(0.1)
     assert not any(alive(p) for p in workers)
+
+
+_HELD: list = []
+
+
+def _footprint() -> float:
+    from miscgrasp_drake.worker_pool import resident_mb
+
+    return resident_mb()
+
+
+def _grow(i: int, mb: int) -> tuple[int, int]:
+    _HELD.append(bytearray(mb * 2**20))  # kept, as pydrake keeps each round's world
+    return i, os.getpid()
+
+
+def test_a_worker_past_the_memory_limit_is_replaced_before_its_task_budget():
+    from miscgrasp_drake.worker_pool import resident_mb
+
+    assert resident_mb() is not None  # Linux: the limit is live where CI runs
+    base = max(RecyclingPool(_footprint, 1, 0).map_unordered([()]))  # a fresh worker's
+    # Each task keeps 64 MB; with the limit at 100 MB above a fresh worker's footprint no
+    # process may run more than 2 tasks, though the task budget would allow 6.
+    pool = RecyclingPool(_grow, 1, 6, max_rss_mb=base + 100)
+    results = sorted(pool.map_unordered((i, 64) for i in range(6)))
+    per_process: dict[int, int] = {}
+    for _, pid in results:
+        per_process[pid] = per_process.get(pid, 0) + 1
+    assert [i for i, _ in results] == list(range(6))
+    assert max(per_process.values()) <= 2 and len(per_process) >= 3, per_process
+    # without the limit one process runs them all
+    assert len({pid for _, pid in RecyclingPool(_grow, 1, 6).map_unordered(
+        (i, 1) for i in range(3))}) == 1

@@ -109,9 +109,9 @@ class _ProcessPool:
     def next_result(self) -> SceneResult:
         if not self.ready:
             self.ready.extend(self.pool.wait())
-        fut = min(self.ready, key=lambda f: f.result().index)  # deterministic among simultaneous
-        self.ready.remove(fut)
-        return fut.result()
+        result = min(self.ready, key=lambda r: r.index)  # deterministic among simultaneous
+        self.ready.remove(result)
+        return result
 
     def close(self) -> None:
         self.pool.close()

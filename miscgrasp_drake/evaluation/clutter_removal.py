@@ -493,6 +493,11 @@ def _upgrade_experiment(old: dict, defaults: dict) -> dict:
 #: few seconds against ~250 s of rounds; 100 rounds on 2 workers never replace one.
 WORKER_ROUNDS = 50
 
+#: Resident memory (MB) after which a benchmark worker is replaced before its WORKER_ROUNDS:
+#: a round of EGAD's or Berkeley's meshes keeps ~10× a procedural round's memory (a worker
+#: of an EGAD-Single run reached 7 GB within its 50 rounds).
+WORKER_MAX_RSS_MB = 2500
+
 
 def run_experiment(planner, experiment: ExperimentConfig, out_dir: str | Path, *,
                    seed: int = 0, rounds: int | None = None, workers: int = 1,
@@ -576,7 +581,7 @@ def _run_rounds(planner, experiment: ExperimentConfig, out: Path, n: int, seed: 
             # Spawned (Drake and torch do not survive fork) and replaced every worker_rounds
             # rounds: each round's world stays in memory for good (worker_pool.RecyclingPool).
             pool = RecyclingPool(_round_job, workers, worker_rounds, initializer=_init_worker,
-                                 initargs=(threads,))
+                                 initargs=(threads,), max_rss_mb=WORKER_MAX_RSS_MB)
             for _ in pool.map_unordered((planner, *args, i, str(out), root, tsdf_backend)
                                         for i in todo):
                 bar.update()
