@@ -20,6 +20,10 @@
 #                                              # steps on both views of every scene
 #   models/tools/train_paper_cells.sh views-release   # the finished fine-tune as RUNS/
 #                                              # miscgrasp_paper_cells_views_40.safetensors
+#   models/tools/train_paper_cells.sh finetune-whole  # the view fine-tune continued
+#                                              # WHOLE_STEPS steps on whole volumes (no crops)
+#   models/tools/train_paper_cells.sh whole-release   # it as RUNS/
+#                                              # miscgrasp_paper_cells_whole_40.safetensors
 #   models/tools/train_paper_cells.sh finetune-views-skip  # the same fine-tune of the skip
 #                                              # ablation miscgrasp_skip_infonce_all_40
 #   models/tools/train_paper_cells.sh views-skip-release   # it as RUNS/
@@ -33,8 +37,9 @@
 #                                              # threshold calibrated on the held-out scenes)
 #
 # Environment: DATA (data), RUNS (runs), STEPS (6000: the schedule's length), PROBE_STEPS
-# (500), PROBE_SCENES (500 of each type), VIEW_STEPS (1500), TRAIN_SEED (0), MISCGRASP_OBJECTS_ROOT
-# (../shared/objects: the VGN training meshes of the shipped scenes).
+# (500), PROBE_SCENES (500 of each type), VIEW_STEPS (1500), WHOLE_STEPS (500), TRAIN_SEED
+# (0), MISCGRASP_OBJECTS_ROOT (../shared/objects: the VGN training meshes of the shipped
+# scenes).
 set -eu
 cd "$(dirname "$0")/../.."
 PY=${PY:-.venv/bin/python}
@@ -132,6 +137,16 @@ case "${1:-}" in
   vgn)
     CONFIG=models/checkpoints/train_cpu_40.yaml
     train vgn "$DATA/ap_pile,$DATA/ap_packed" "vgn_all_$STEPS$SUFFIX" --channels-last ;;
+  finetune-whole)
+    # The view fine-tune continued on whole volumes (no crops: the transformers' global
+    # reads see what detection gives them), WHOLE_STEPS steps of a fresh one-cycle.
+    STEPS=${WHOLE_STEPS:-500}
+    CONFIG=models/tools/finetune_whole_paper_cells_40.yaml
+    train miscgrasp-paper-cells "$VIEW_DATA" "paper_cells_40_whole$SUFFIX" \
+      --init-weights models/checkpoints/miscgrasp_paper_cells_views_40$SUFFIX.safetensors ;;
+  whole-release)
+    STEPS=${WHOLE_STEPS:-500}
+    release "paper_cells_40_whole$SUFFIX" "$RUNS/miscgrasp_paper_cells_whole_40$SUFFIX.safetensors" ;;
   finetune-views-skip)
     STEPS=${VIEW_STEPS:-1500}
     CONFIG=models/tools/train_paper_lr_40.yaml
@@ -180,6 +195,6 @@ case "${1:-}" in
     train miscgrasp-paper-cells "$DATA/probe40/ap_pile,$DATA/probe40/ap_packed" \
       "probe_40_paper_cells_crop24" --stop-at "$PROBE_STEPS" ;;
   *)
-    sed -n '2,37p' "$0"
+    sed -n '2,42p' "$0"
     exit 2 ;;
 esac
