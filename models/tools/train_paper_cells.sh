@@ -37,7 +37,7 @@
 #                                              # threshold calibrated on the held-out scenes)
 #
 # Environment: DATA (data), RUNS (runs), STEPS (6000: the schedule's length), PROBE_STEPS
-# (500), PROBE_SCENES (500 of each type), VIEW_STEPS (1500), WHOLE_STEPS (500), TRAIN_SEED
+# (500), PROBE_SCENES (500 of each type), VIEW_STEPS (1500), WHOLE_STEPS (250), TRAIN_SEED
 # (0), MISCGRASP_OBJECTS_ROOT (../shared/objects: the VGN training meshes of the shipped
 # scenes).
 set -eu
@@ -140,12 +140,12 @@ case "${1:-}" in
   finetune-whole)
     # The view fine-tune continued on whole volumes (no crops: the transformers' global
     # reads see what detection gives them), WHOLE_STEPS steps of a fresh one-cycle.
-    STEPS=${WHOLE_STEPS:-500}
+    STEPS=${WHOLE_STEPS:-250}
     CONFIG=models/tools/finetune_whole_paper_cells_40.yaml
     train miscgrasp-paper-cells "$VIEW_DATA" "paper_cells_40_whole$SUFFIX" \
       --init-weights models/checkpoints/miscgrasp_paper_cells_views_40$SUFFIX.safetensors ;;
   whole-release)
-    STEPS=${WHOLE_STEPS:-500}
+    STEPS=${WHOLE_STEPS:-250}
     release "paper_cells_40_whole$SUFFIX" "$RUNS/miscgrasp_paper_cells_whole_40$SUFFIX.safetensors" ;;
   finetune-views-skip)
     STEPS=${VIEW_STEPS:-1500}
