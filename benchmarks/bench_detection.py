@@ -25,6 +25,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _results import write_table  # noqa: E402
+from _timing import busy_cores  # noqa: E402
 
 from miscgrasp_drake.evaluation.clutter_removal import SimEnv  # noqa: E402
 from miscgrasp_drake.evaluation.experiments import ExperimentConfig  # noqa: E402
@@ -71,7 +72,7 @@ def main() -> int:
         if not c.is_file():
             raise SystemExit(f"no checkpoint {c}")
     obs = observations(args.scenes)
-    load = os.getloadavg()[0]
+    busy = busy_cores()
     rows = []
     for path in args.checkpoints:
         row: dict = {"checkpoint": path.stem}
@@ -91,11 +92,13 @@ def main() -> int:
                 row[f"{turns} turn{'s' * (turns > 1)}, {threads} thr (s)"] = \
                     statistics.median(times)
         rows.append(row)
+    busy_text = "an unknown share" if busy is None else f"{busy:.1f}"
     notes = (f"One call: predict_volumes with the turns, then the checked detection down to "
              f"the best passing grasp at the checkpoint's threshold, on {len(obs)} settled "
              f"5-object procedural piles (six-view 40³ TSDF); median over the scenes after a "
-             f"warm-up. Load average when the run started: {load:.1f} on {os.cpu_count()} "
-             f"cores (a loaded machine slows every row; compare rows of one run). "
+             f"warm-up. Other work kept {busy_text} of the {os.cpu_count()} cores busy when "
+             f"the timing started (a loaded machine slows every row; compare rows of one "
+             f"run). "
              f"Reproduce: .venv/bin/python benchmarks/bench_detection.py CHECKPOINT ...")
     write_table("detection_time", "Time to detect one grasp", rows, notes)
     return 0
