@@ -120,8 +120,9 @@ grasping:
   #   package://miscgrasp_models/checkpoints/miscgrasp_skip_40.safetensors (the same
   #     network on 1,181 scenes; 14 of 20 and 16 of 27 on those piles: eight rounds
   #     each do not tell the two apart)
-  #   package://miscgrasp_models/checkpoints/miscgrasp_paper_cells_views_40.safetensors (the
-  #     paper's network with its Insight and Empower Transformers; 2.9 s a detection)
+  #   package://miscgrasp_models/checkpoints/miscgrasp_paper_cells_whole_40.safetensors (the
+  #     paper's network with its Insight and Empower Transformers; 1.6 s a detection on two
+  #     threads, 0.4 s with detection.turns: 1)
   #   package://miscgrasp_models/checkpoints/vgn_40.safetensors (VGN)
   checkpoint: package://miscgrasp_models/checkpoints/miscgrasp_skip_infonce_all_40.safetensors
   device: cpu

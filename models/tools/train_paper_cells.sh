@@ -24,6 +24,7 @@
 #                                              # WHOLE_STEPS steps on whole volumes (no crops)
 #   models/tools/train_paper_cells.sh whole-release   # it as RUNS/
 #                                              # miscgrasp_paper_cells_whole_40.safetensors
+#                                              # (shipped in models/checkpoints/)
 #   models/tools/train_paper_cells.sh finetune-views-skip  # the same fine-tune of the skip
 #                                              # ablation miscgrasp_skip_infonce_all_40
 #   models/tools/train_paper_cells.sh views-skip-release   # it as RUNS/
@@ -138,12 +139,13 @@ case "${1:-}" in
     CONFIG=models/checkpoints/train_cpu_40.yaml
     train vgn "$DATA/ap_pile,$DATA/ap_packed" "vgn_all_$STEPS$SUFFIX" --channels-last ;;
   finetune-whole)
-    # The view fine-tune continued on whole volumes (no crops: the transformers' global
-    # reads see what detection gives them), WHOLE_STEPS steps of a fresh one-cycle.
+    # The view fine-tune (views-release's file) continued on whole volumes (no crops: the
+    # transformers' global reads see what detection gives them), WHOLE_STEPS steps of a
+    # fresh one-cycle.
     STEPS=${WHOLE_STEPS:-250}
     CONFIG=models/tools/finetune_whole_paper_cells_40.yaml
     train miscgrasp-paper-cells "$VIEW_DATA" "paper_cells_40_whole$SUFFIX" \
-      --init-weights models/checkpoints/miscgrasp_paper_cells_views_40$SUFFIX.safetensors ;;
+      --init-weights "$RUNS/miscgrasp_paper_cells_views_40$SUFFIX.safetensors" ;;
   whole-release)
     STEPS=${WHOLE_STEPS:-250}
     release "paper_cells_40_whole$SUFFIX" "$RUNS/miscgrasp_paper_cells_whole_40$SUFFIX.safetensors" ;;
