@@ -1,0 +1,55 @@
+train_config:
+  model: vgn
+  data:
+  - data/ap_pile
+  - data/ap_packed
+  out: runs/vgn_all_6000_s1
+  net: {}
+  steps: 6000
+  epochs: null
+  stop_at: null
+  scenes_per_batch: 4
+  positives_per_scene: 8
+  negatives_per_scene: 16
+  occupancy_points: 2048
+  lr_initial: 0.0001
+  lr_max: 0.001
+  pct_start: 0.3
+  contrast_weight: 0.5
+  geometric_queries_per_scene: 0
+  geometric_hardest_per_scene: 0
+  geometric_weight: 1.0
+  val_fraction: 0.05
+  val_every: 500
+  val_max_scenes: 40
+  checkpoint_every: 250
+  keep_checkpoints: 2
+  keep_weights_every: 0
+  log_every: 25
+  augment: true
+  seed: 1
+  split_seed: 0
+  device: cpu
+  amp: true
+  num_threads: 1
+  resume: true
+  init_weights: null
+  progress: false
+  grad_clip: 1.0
+  labels_per_scene: 128
+  channels_last: true
+  contrast_other_scenes: true
+  rotation_weight: 1.0
+  augment_rotation: true
+  crop_size: 0
+net_config:
+  name: vgn
+  architecture: vgn
+  resolution: 40
+  workspace_size: 0.4
+  input_convention: unit
+  contrast: none
+  extras: {}
+steps: 6000
+train_scenes: 4725
+val_scenes: 275
