@@ -76,7 +76,6 @@ class RecyclingPool:
         self.per_executor = workers * worker_tasks if worker_tasks else None
         self.max_rss_mb = max_rss_mb
         self.retiring = False  # a worker passed max_rss_mb: replace the set when it drains
-        self.replaced = 0  # process sets replaced (for the caller's report)
         self.backlog: collections.deque = collections.deque()
         self.running: set = set()
         self.executor: cf.ProcessPoolExecutor | None = None
@@ -111,7 +110,6 @@ class RecyclingPool:
                     return  # the retiring processes finish their tasks first
                 if self.executor is not None:
                     self.executor.shutdown()
-                    self.replaced += 1
                 self.retiring = False
                 self.executor = cf.ProcessPoolExecutor(
                     self.workers, mp_context=mp.get_context("spawn"),
