@@ -59,3 +59,25 @@ def test_a_release_of_an_unfinished_run_names_its_step(tmp_path):
                                            "PY": python})
     assert done.returncode == 2
     assert "is at step 2500 of 6000: not finished" in done.stderr
+
+
+@pytest.mark.parametrize(("seed", "init"), [
+    ("0", "models/checkpoints/miscgrasp_paper_cells_40.safetensors"),
+    ("2", "{runs}/miscgrasp_paper_cells_40_s2.safetensors"),
+])
+def test_a_training_seeds_view_fine_tune_starts_from_that_seeds_release(seed, init, tmp_path):
+    # Another seed's release lives in RUNS; starting its fine-tune from the shipped seed-0
+    # weights would make every seed the same network after its first stage.
+    script = ROOT / "models" / "tools" / "train_paper_cells.sh"
+    fake_python = tmp_path / "python"
+    fake_python.write_text('#!/bin/sh\necho "$@"\n')
+    fake_python.chmod(0o755)
+    runs = tmp_path / "runs"
+    done = subprocess.run(["sh", str(script), "finetune-views"], capture_output=True, text=True,
+                          timeout=60, env={"PATH": "/usr/bin:/bin", "RUNS": str(runs),
+                                           "PY": str(fake_python), "TRAIN_SEED": seed})
+    assert done.returncode == 0, done.stderr
+    suffix = "" if seed == "0" else f"_s{seed}"
+    logged = (runs / f"paper_cells_40_views{suffix}.log").read_text()
+    assert f"--init-weights {init.format(runs=runs)}" in logged
+    assert f"--seed {seed}" in logged

@@ -35,7 +35,9 @@
 #                                              # run's name, default the release run's)
 #   models/tools/train_paper_cells.sh release  # the finished run as models/checkpoints/
 #                                              # miscgrasp_paper_cells_40.safetensors (float16,
-#                                              # threshold calibrated on the held-out scenes)
+#                                              # threshold calibrated on the held-out scenes;
+#                                              # another TRAIN_SEED K: RUNS/…_sK.safetensors,
+#                                              # which its finetune-views starts from)
 #
 # Environment: DATA (data), RUNS (runs), STEPS (6000: the schedule's length), PROBE_STEPS
 # (500), PROBE_SCENES (500 of each type), VIEW_STEPS (1500), WHOLE_STEPS (250), TRAIN_SEED
@@ -61,6 +63,17 @@ VIEW_DATA="$DATA/ap_pile,$DATA/ap_packed,$DATA/paper_view/ap_pile,$DATA/paper_vi
 cli() { "$PY" -m miscgrasp_drake.cli "$@"; }
 
 SNAPSHOTS=models/training
+
+# Training seed 0 is the shipped release; other seeds' releases stay in RUNS (they are
+# measured, not shipped), and their fine-tunes start from them.
+paper_release_file() {
+  if [ -z "$SUFFIX" ]; then echo models/checkpoints/miscgrasp_paper_cells_40.safetensors
+  else echo "$RUNS/miscgrasp_paper_cells_40$SUFFIX.safetensors"; fi
+}
+skip_release_file() {
+  if [ -z "$SUFFIX" ]; then echo models/checkpoints/miscgrasp_skip_infonce_all_40.safetensors
+  else echo "$RUNS/miscgrasp_skip_infonce_all_40$SUFFIX.safetensors"; fi
+}
 
 latest_step() {  # $1 = run name: the step of its latest checkpoint
   [ -f "$RUNS/$1/checkpoints/latest.json" ] || { echo "$RUNS/$1 holds no checkpoint" >&2; exit 2; }
@@ -134,7 +147,7 @@ case "${1:-}" in
     # from the released weights, a fresh one-cycle schedule of VIEW_STEPS steps.
     STEPS=${VIEW_STEPS:-1500}
     train miscgrasp-paper-cells "$VIEW_DATA" "paper_cells_40_views$SUFFIX" \
-      --init-weights models/checkpoints/miscgrasp_paper_cells_40.safetensors ;;
+      --init-weights "$(paper_release_file)" ;;
   vgn)
     CONFIG=models/checkpoints/train_cpu_40.yaml
     train vgn "$DATA/ap_pile,$DATA/ap_packed" "vgn_all_$STEPS$SUFFIX" --channels-last ;;
@@ -153,7 +166,7 @@ case "${1:-}" in
     STEPS=${VIEW_STEPS:-1500}
     CONFIG=models/tools/train_paper_lr_40.yaml
     train miscgrasp-skip-infonce "$VIEW_DATA" "skip_infonce_all_views$SUFFIX" \
-      --init-weights models/checkpoints/miscgrasp_skip_infonce_all_40$SUFFIX.safetensors ;;
+      --init-weights "$(skip_release_file)" ;;
   views-skip-release)
     STEPS=${VIEW_STEPS:-1500}
     release "skip_infonce_all_views$SUFFIX" "$RUNS/miscgrasp_skip_infonce_all_views_40$SUFFIX.safetensors" ;;
@@ -174,7 +187,7 @@ case "${1:-}" in
     rm -rf "$SNAPSHOTS/$n"; mv "$SNAPSHOTS/$n.tmp" "$SNAPSHOTS/$n"
     echo "snapshot of $RUNS/$n at step $latest in $SNAPSHOTS/$n" ;;
   release)
-    release "paper_cells_40$SUFFIX" "models/checkpoints/miscgrasp_paper_cells_40$SUFFIX.safetensors" ;;
+    release "paper_cells_40$SUFFIX" "$(paper_release_file)" ;;
   probe)
     # The same first scenes of each set at both grids (folder names kept: the split hashes
     # them), the same 6,000-step schedule stopped at PROBE_STEPS, the same seed.
