@@ -12,6 +12,11 @@ opposite are the same grasp): 1 when every grasp closes along one world directio
 closing directions spread evenly in the horizontal plane. A planner whose rotation head never
 learned closes along one direction whatever the object (``miscgrasp_40``: 0.96–0.98,
 ``benchmarks/results/grasp_diagnosis.md``).
+
+The score columns say whether a planner's quality separates its own executed grasps: the
+AUC of the predicted score, successes against failures (0.5: the score says nothing about
+which of its grasps will hold; held-out AP ranks the generator's labels, not the grasps
+detection picks), and the median score of each.
 """
 
 from __future__ import annotations
@@ -32,6 +37,15 @@ OUTCOMES = ("success", "collision_approach", "collision_pregrasp", "slipped",
             "nothing_grasped")
 
 
+def score_auc(success_scores: np.ndarray, failure_scores: np.ndarray) -> float:
+    """P(a success outscores a failure), ties half (the Mann–Whitney statistic); NaN
+    without both."""
+    if len(success_scores) == 0 or len(failure_scores) == 0:
+        return float("nan")
+    diff = success_scores[:, None] - failure_scores[None, :]
+    return float(((diff > 0).sum() + 0.5 * (diff == 0).sum()) / diff.size)
+
+
 def diagnose(grasps_csv: Path) -> dict:
     with open(grasps_csv, newline="") as f:
         rows = list(csv.DictReader(f))
@@ -48,6 +62,13 @@ def diagnose(grasps_csv: Path) -> dict:
         out[f"{o} %"] = round(100.0 * counts.get(o, 0) / len(rows), 1)
     out["tilt from vertical (deg)"] = round(float(tilt.mean()), 1)
     out["closing concentration"] = round(float(np.linalg.eigvalsh(dyad)[-1]), 2)
+    scores = np.array([float(r["score"]) for r in rows])
+    held = np.array([r["outcome"] == "success" for r in rows])
+    auc = score_auc(scores[held], scores[~held])
+    out["score AUC"] = "–" if np.isnan(auc) else round(auc, 2)
+    out["median score success"] = round(float(np.median(scores[held])), 2) if held.any() else "–"
+    out["median score failure"] = (round(float(np.median(scores[~held])), 2)
+                                   if (~held).any() else "–")
     return out
 
 
