@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import statistics
 import time
 from collections.abc import Callable
@@ -11,24 +10,6 @@ import torch
 
 from miscgrasp_drake.learning.contrastive import ContrastiveModule
 from miscgrasp_drake.learning.train import TrainModule
-
-
-def busy_cores(seconds: float = 1.0) -> float | None:
-    """Cores the machine kept busy over the next ``seconds`` (Linux ``/proc/stat``; None
-    elsewhere): what other jobs take from a timing run right now, which the load average
-    (a minute's decaying mean, counting stopped jobs' recent past) does not say."""
-    def sample():
-        with open("/proc/stat") as f:
-            fields = [float(v) for v in f.readline().split()[1:]]
-        return sum(fields), fields[3] + fields[4]  # total, idle + iowait
-
-    try:
-        total0, idle0 = sample()
-        time.sleep(seconds)
-        total1, idle1 = sample()
-    except (OSError, ValueError, IndexError):
-        return None
-    return (1 - (idle1 - idle0) / max(total1 - total0, 1e-9)) * (os.cpu_count() or 1)
 
 
 def median_seconds(fn: Callable[[], object], repeats: int,

@@ -24,8 +24,8 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _machine import busy_cores  # noqa: E402
 from _results import write_table  # noqa: E402
-from _timing import busy_cores  # noqa: E402
 
 from miscgrasp_drake.evaluation.clutter_removal import SimEnv  # noqa: E402
 from miscgrasp_drake.evaluation.experiments import ExperimentConfig  # noqa: E402

@@ -20,6 +20,7 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _machine import busy_cores, busy_cores_note  # noqa: E402
 from _results import write_table  # noqa: E402
 from _timing import median_seconds, trainer_step  # noqa: E402
 
@@ -74,6 +75,7 @@ def main():
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     device = torch.device(args.device)
+    busy = busy_cores()
     rows = []
     for n, reps in ((40, args.repeats_40), (80, args.repeats_80)):
         results = {m: bench(m, n, device, reps) for m in MODELS}
@@ -86,11 +88,10 @@ def main():
             rows.append(r)
             print(f"{m:10s} {n}³ fwd {r['forward_ms']:9.1f} ms  step {r['train_step_ms']:9.1f} ms",
                   flush=True)
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     where = (torch.cuda.get_device_name(device) if device.type == "cuda"
              else f"CPU, {args.threads} torch threads, {os.cpu_count()} cores")
-    notes = (f"Device: {where}; torch {torch.__version__}; 1-minute load average at the end "
-             f"{load:.2f} (the machine is shared, so CPU times are noisy). Forward: batch 1, "
+    notes = (f"Device: {where}; torch {torch.__version__}; {busy_cores_note(busy)}. "
+             f"Forward: batch 1, "
              f"no grad, dense volumes (GIGA queries all N³ voxel centres); median of "
              f"{args.repeats_40} (40³) / {args.repeats_80} (80³) runs after a warm-up. Training "
              f"step: 4 scenes × 24 grasps, forward at the grasps + losses (+ contrastive for "

@@ -17,7 +17,6 @@ and 2 threads. Writes ``benchmarks/results/paper_scales_cost.{md,csv}``.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
@@ -25,6 +24,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _machine import busy_cores, busy_cores_note  # noqa: E402
 from _results import write_table  # noqa: E402
 from _timing import median_seconds, trainer_step  # noqa: E402
 
@@ -83,7 +83,7 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
     torch.set_num_threads(1)
-    load = os.getloadavg()[0]
+    busy = busy_cores()
     rows = []
     for label, name, n, crop in CANDIDATES:
         net = build_network(name, resolution=n)
@@ -104,9 +104,8 @@ def main() -> int:
              "inputs (the cost does not depend on the values); median of "
              f"{args.repeats} after a warm-up (1 for the whole 80³). Detection: "
              "predict_volumes on one whole volume (the dense heads), median likewise. "
-             f"Load average when the run began: {load:.1f} on {os.cpu_count()} cores (above "
-             "1 on 2 cores, another job shared the machine and the 2-thread column is "
-             "oversubscribed). Reproduce: .venv/bin/python benchmarks/bench_paper_scales.py")
+             f"{busy_cores_note(busy).capitalize()}; above 0.5 on 2 cores, the 2-thread "
+             "column is oversubscribed. Reproduce: .venv/bin/python benchmarks/bench_paper_scales.py")
     write_table("paper_scales_cost", "The paper's cell sizes: training and detection cost",
                 rows, notes)
     return 0

@@ -13,6 +13,7 @@ import argparse
 import csv
 import os
 import platform
+import sys
 import time
 from pathlib import Path
 
@@ -20,10 +21,13 @@ import numpy as np
 import torch
 from scipy.spatial.transform import Rotation
 
-from miscgrasp_drake.geometry.keypoints import tsdf_collision_mask
-from miscgrasp_drake.geometry.types import Workspace
-from miscgrasp_drake.perception.rigs import CameraIntrinsics, EvalRig
-from miscgrasp_drake.perception.tsdf import compare_states, make_tsdf_fuser
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _machine import busy_cores, busy_cores_note  # noqa: E402
+
+from miscgrasp_drake.geometry.keypoints import tsdf_collision_mask  # noqa: E402
+from miscgrasp_drake.geometry.types import Workspace  # noqa: E402
+from miscgrasp_drake.perception.rigs import CameraIntrinsics, EvalRig  # noqa: E402
+from miscgrasp_drake.perception.tsdf import compare_states, make_tsdf_fuser  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
 TABLE_Z = 0.05
@@ -93,6 +97,7 @@ def main():
     ap.add_argument("--resolutions", type=int, nargs="+", default=[40, 80, 160])
     ap.add_argument("--grasps", type=int, default=50000, help="candidates per keypoint run")
     args = ap.parse_args()
+    args.busy_cores = busy_cores()
     if args.threads:
         torch.set_num_threads(args.threads)
     K = CameraIntrinsics.d435()
@@ -130,7 +135,6 @@ def write(rows, args):
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     head = ("| N³ | torch device | Open3D ms | torch ms | torch/Open3D | cloud ms (O3D / torch) "
             "| same sign | mean abs Δtsdf | keypoint checks/s |")
     lines = [
@@ -143,8 +147,7 @@ def write(rows, args):
         "",
         f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
         f"torch {torch.__version__} with {torch.get_num_threads()} threads, "
-        f"1-min load average at the end {load:.1f} (the cores are shared, so absolute times "
-        "are noisy; compare within a row).",
+        f"{busy_cores_note(args.busy_cores)}; compare within a row.",
         "",
         head,
         "|" + "|".join(["---"] * 9) + "|",

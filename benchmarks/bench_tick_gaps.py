@@ -28,6 +28,7 @@ import threading
 import time
 
 import numpy as np
+from _machine import busy_cores
 from _results import write_table
 
 from miscgrasp_drake import DIAGRAMS_DIR
@@ -63,7 +64,7 @@ def measure(worker: str | None, priority: int, views: int, net, scene, assets) -
             f"latency: null, worker: {worker or 'thread'}}}}}")
     scenario = load_scenario(HARDWARE, scenario_text=text)
     marks, workers = [], set()
-    load = os.getloadavg()[0]
+    busy = busy_cores()
 
     def on_step(hil, t):
         ctx = hil.handles.executive.GetMyContextFromRoot(hil.simulator.get_context())
@@ -89,7 +90,7 @@ def measure(worker: str | None, priority: int, views: int, net, scene, assets) -
         worst[mode] = max(worst.get(mode, 0.0), gaps[i])
     return dict(perception=f"asynchronous ({worker})" if enabled else "synchronous",
                 scheduling=r.scheduling, worker_scheduling=", ".join(sorted(workers)) or "-",
-                load_avg=round(load, 1), ticks=len(times), sim_s=round(r.sim_time, 1),
+                busy_cores=None if busy is None else round(busy, 1), ticks=len(times), sim_s=round(r.sim_time, 1),
                 wall_s=round(r.wall_time, 1),
                 median_gap_ms=round(1000 * float(np.median(gaps)), 1),
                 p99_gap_ms=round(1000 * float(np.percentile(gaps, 99)), 1),
@@ -118,7 +119,7 @@ def main() -> None:
     net = load_network(resolve_checkpoint(scenario.grasping.checkpoint), device="cpu")
     scene, assets = build_scene(load_object_set("procedural"),
                                 SceneConfig(scene_type="pile", fixed_count=2), 0)
-    load = os.getloadavg()[0]
+    busy = busy_cores()
     fifo = args.realtime_priority
     plan = [(None, 0), ("thread", 0)] + ([("thread", fifo)] if fifo else []) + \
         [("process", 0)] + ([("process", fifo)] if fifo else [])
@@ -140,9 +141,10 @@ def main() -> None:
                     "worst_by_mode: the largest gap (ms) above 50 ms per executive mode; "
                     "max_gap_without_renders_ms: the largest gap during which the stand-in "
                     "camera did not render. "
-                    f"The gaps grow with the machine's other load: load average "
-                    f"{load:.1f} on {os.cpu_count()} cores when this ran (load_avg: the "
-                    "1-minute figure at each row's start). The stand-in camera "
+                    f"The gaps grow with the machine's other load: other work kept "
+                    f"{'?' if busy is None else f'{busy:.1f}'} of {os.cpu_count()} cores busy "
+                    "when this ran (busy_cores: the same over one second at each row's start, "
+                    "from /proc/stat). The stand-in camera "
                     "renders depth in the diagram's thread (15-35 ms a settled view; a real "
                     "D435 grabs frames on its own thread); the colour image is not rendered. "
                     "Reproduce: .venv/bin/python benchmarks/bench_tick_gaps.py "

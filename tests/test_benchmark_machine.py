@@ -1,0 +1,22 @@
+"""benchmarks/_machine.py: the share of the cores other work takes while a benchmark times."""
+
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+
+from _machine import busy_cores, busy_cores_note  # noqa: E402
+
+
+@pytest.mark.skipif(not Path("/proc/stat").exists(), reason="Linux /proc/stat only")
+def test_busy_cores_is_between_none_and_all_of_them():
+    busy = busy_cores(0.2)
+    assert busy is not None and -1e-6 <= busy <= (os.cpu_count() or 1) + 1e-6
+
+
+def test_the_note_names_the_figure_or_says_it_is_unknown():
+    assert "1.5 of" in busy_cores_note(1.5)
+    assert "not measured" in busy_cores_note(None)
