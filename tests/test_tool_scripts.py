@@ -1,6 +1,7 @@
 """The shell drivers of releases and benchmarks parse, and the staged ones explain
 themselves instead of starting work when called without a stage."""
 
+import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -81,3 +82,22 @@ def test_a_training_seeds_view_fine_tune_starts_from_that_seeds_release(seed, in
     logged = (runs / f"paper_cells_40_views{suffix}.log").read_text()
     assert f"--init-weights {init.format(runs=runs)}" in logged
     assert f"--seed {seed}" in logged
+
+
+def test_a_release_already_made_from_the_run_is_kept(tmp_path):
+    # Its header holds the checked threshold recorded after the release; releasing again
+    # would drop it.
+    script = ROOT / "models" / "tools" / "train_paper_cells.sh"
+    checkpoints = tmp_path / "vgn_all_6000" / "checkpoints"
+    checkpoints.mkdir(parents=True)
+    (checkpoints / "latest.json").write_text('{"step": 6000}')
+    os.utime(checkpoints / "latest.json", (1e9, 1e9))  # the run finished before its release
+    released = tmp_path / "vgn_all_40.safetensors"
+    released.write_bytes(b"recorded header")
+    python = shutil.which("python3") or shutil.which("python")
+    done = subprocess.run(["sh", str(script), "vgn-release"], capture_output=True, text=True,
+                          timeout=60, env={"PATH": "/usr/bin:/bin", "RUNS": str(tmp_path),
+                                           "PY": python})
+    assert done.returncode == 0, done.stderr
+    assert "already released" in done.stdout
+    assert released.read_bytes() == b"recorded header"

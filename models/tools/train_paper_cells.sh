@@ -29,6 +29,10 @@
 #                                              # ablation miscgrasp_skip_infonce_all_40
 #   models/tools/train_paper_cells.sh views-skip-release   # it as RUNS/
 #                                              # miscgrasp_skip_infonce_all_views_40.safetensors
+#   models/tools/train_paper_cells.sh recipe   # the paper network's whole CPU recipe in order:
+#                                              # train, release, finetune-views, views-release,
+#                                              # finetune-whole, whole-release (each resumes;
+#                                              # with TRAIN_SEED, a training seed's chain)
 #   models/tools/train_paper_cells.sh snapshot # a run's latest checkpoint, training state and log
 #                                              # into models/training/ (git), so that `train` or
 #                                              # `skip` continues it on another machine (RUN: the
@@ -88,6 +92,12 @@ finished_run() {  # $1 = run name: refuse a run that has not reached STEPS
 
 release() {  # $1 = run name, $2 = file: the finished run's weights (float16, held-out threshold)
   finished_run "$1"
+  # A release already made from this run keeps the threshold recorded in its header since
+  # (record_checked_threshold.py): release again only after deleting it.
+  if [ -f "$2" ] && [ "$2" -nt "$RUNS/$1/checkpoints/latest.json" ]; then
+    echo "$2 is already released from $RUNS/$1 (delete it to release again)"
+    return 0
+  fi
   "$PY" models/tools/release_checkpoint.py "$RUNS/$1" "$2" \
     --calibrate-on "$DATA/heldout_pile,$DATA/heldout_packed"
 }
@@ -177,6 +187,11 @@ case "${1:-}" in
     release "skip_infonce_all_$STEPS$SUFFIX" "$RUNS/miscgrasp_skip_infonce_all_40$SUFFIX.safetensors" ;;
   vgn-release)
     release "vgn_all_$STEPS$SUFFIX" "$RUNS/vgn_all_40$SUFFIX.safetensors" ;;
+  recipe)
+    # Each stage in its own shell: the stages set STEPS and CONFIG for themselves.
+    for stage in train release finetune-views views-release finetune-whole whole-release; do
+      sh "$0" "$stage"
+    done ;;
   snapshot)
     n=${RUN:-paper_cells_40$SUFFIX}
     latest=$(latest_step "$n")
@@ -210,6 +225,6 @@ case "${1:-}" in
     train miscgrasp-paper-cells "$DATA/probe40/ap_pile,$DATA/probe40/ap_packed" \
       "probe_40_paper_cells_crop24" --stop-at "$PROBE_STEPS" ;;
   *)
-    sed -n '2,42p' "$0"
+    sed -n '2,/^set -eu/p' "$0" | sed '$d'
     exit 2 ;;
 esac
