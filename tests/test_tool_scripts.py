@@ -101,3 +101,15 @@ def test_a_release_already_made_from_the_run_is_kept(tmp_path):
     assert done.returncode == 0, done.stderr
     assert "already released" in done.stdout
     assert released.read_bytes() == b"recorded header"
+
+
+TRAIN_CONFIGS = sorted([*ROOT.glob("models/tools/*.yaml"), *ROOT.glob("models/checkpoints/*.yaml")])
+
+
+@pytest.mark.parametrize("path", TRAIN_CONFIGS, ids=lambda p: p.name)
+def test_every_shipped_training_config_loads(path):
+    # TrainConfig raises on an unknown key: a recipe's YAML must not drift from the trainer.
+    from miscgrasp_drake.learning.train import TrainConfig
+
+    config = TrainConfig.from_yaml(path)
+    assert config.scenes_per_batch >= 1

@@ -29,6 +29,11 @@
 #                                              # ablation miscgrasp_skip_infonce_all_40
 #   models/tools/train_paper_cells.sh views-skip-release   # it as RUNS/
 #                                              # miscgrasp_skip_infonce_all_views_40.safetensors
+#   models/tools/train_paper_cells.sh train-whole  # the paper's network on whole volumes of
+#                                              # both views from the start (DEVICE: auto;
+#                                              # ≈ 13 h on one CPU thread: a GPU's recipe)
+#   models/tools/train_paper_cells.sh train-whole-release  # it as RUNS/
+#                                              # miscgrasp_paper_cells_wholetrain_40.safetensors
 #   models/tools/train_paper_cells.sh recipe   # the paper network's whole CPU recipe in order:
 #                                              # train, release, finetune-views, views-release,
 #                                              # finetune-whole, whole-release (each resumes;
@@ -45,7 +50,7 @@
 #
 # Environment: DATA (data), RUNS (runs), STEPS (6000: the schedule's length), PROBE_STEPS
 # (500), PROBE_SCENES (500 of each type), VIEW_STEPS (1500), WHOLE_STEPS (250), TRAIN_SEED
-# (0), MISCGRASP_OBJECTS_ROOT (../shared/objects: the VGN training meshes of the shipped
+# (0), DEVICE (train-whole: auto), MISCGRASP_OBJECTS_ROOT (../shared/objects: the VGN training meshes of the shipped
 # scenes).
 set -eu
 cd "$(dirname "$0")/../.."
@@ -187,6 +192,13 @@ case "${1:-}" in
     release "skip_infonce_all_$STEPS$SUFFIX" "$RUNS/miscgrasp_skip_infonce_all_40$SUFFIX.safetensors" ;;
   vgn-release)
     release "vgn_all_$STEPS$SUFFIX" "$RUNS/vgn_all_40$SUFFIX.safetensors" ;;
+  train-whole)
+    CONFIG=models/tools/train_paper_cells_whole_40.yaml
+    train miscgrasp-paper-cells "$VIEW_DATA" "paper_cells_40_wholetrain$SUFFIX" \
+      --device "${DEVICE:-auto}" ;;
+  train-whole-release)
+    release "paper_cells_40_wholetrain$SUFFIX" \
+      "$RUNS/miscgrasp_paper_cells_wholetrain_40$SUFFIX.safetensors" ;;
   recipe)
     # Each stage in its own shell: the stages set STEPS and CONFIG for themselves.
     for stage in train release finetune-views views-release finetune-whole whole-release; do
