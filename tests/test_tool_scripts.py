@@ -113,3 +113,20 @@ def test_every_shipped_training_config_loads(path):
 
     config = TrainConfig.from_yaml(path)
     assert config.scenes_per_batch >= 1
+
+
+def test_a_seed_study_of_an_untrained_seed_says_what_to_train(tmp_path):
+    script = ROOT / "benchmarks" / "run_seed_study.sh"
+    done = subprocess.run(["bash", str(script), "bench", "3"], capture_output=True, text=True,
+                          timeout=60, env={"PATH": "/usr/bin:/bin", "RUNS": str(tmp_path)})
+    assert done.returncode == 2
+    assert done.stdout.count("skipped") == 3 and f"{script} train 3" in done.stdout
+    assert done.stderr.strip() == f"no release of training seed 3 in {tmp_path}"
+
+
+@pytest.mark.parametrize("seed", ["0", "x", ""])
+def test_a_seed_study_refuses_a_seed_that_is_not_a_training_seed(seed):
+    script = ROOT / "benchmarks" / "run_seed_study.sh"
+    done = subprocess.run(["bash", str(script), "train", seed], capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 2 and "integer ≥ 1" in done.stderr

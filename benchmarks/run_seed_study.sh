@@ -1,0 +1,101 @@
+#!/usr/bin/env bash
+# Training seeds of the three equal-budget networks (all 5,000 shipped scenes, 6,000 steps,
+# the same split): VGN, the skip ablation with InfoNCE and the paper's network, on the test
+# seed's Pile-Pile and Packed-Packed. Each seed's checked threshold is chosen on its own
+# validation rounds (run_calibrated_benchmark.sh); seed 0 is the shipped releases, whose
+# rounds are those of benchmarks/results/calibrated_s23/. Every stage resumes after a kill.
+#
+#   benchmarks/run_seed_study.sh train K   # seed K of the three (train_paper_cells.sh vgn,
+#                                          # vgn-release, skip, skip-release, recipe)
+#   benchmarks/run_seed_study.sh bench K   # seed K's releases: validation tuning, then the
+#                                          # test rounds; a release not yet trained is skipped
+#   benchmarks/run_seed_study.sh tables    # every seed with rounds: one row a network (mean
+#                                          # over seeds, Student-t interval) and the pairs
+#
+# Environment: RUNS (runs: the seeds' releases), STUDY_RUNS (out/seeds_s23), SEED0_RUNS
+# (out/calibrated_s23: seed 0's rounds), OUT (benchmarks/results/seeds_s23), WORKERS (1), PY.
+# Cost on two cores, a seed: training ≈ 35 min (VGN) + 1.8 h (skip) + 5.5 h (paper's
+# network); rounds ≈ 1 core-hour for VGN and the skip ablation each, ≈ 2 for the paper's.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY=${PY:-.venv/bin/python}
+RUNS=${RUNS:-runs}
+STUDY_RUNS=${STUDY_RUNS:-out/seeds_s23}
+SEED0_RUNS=${SEED0_RUNS:-out/calibrated_s23}
+OUT=${OUT:-benchmarks/results/seeds_s23}
+EXPERIMENTS="pile-pile packed-packed"
+# method name = seed-0 release file = seed K's file stem in RUNS (…_sK.safetensors)
+METHODS="vgn-all=models/checkpoints/vgn_all_40.safetensors
+miscgrasp-skip-infonce-all=models/checkpoints/miscgrasp_skip_infonce_all_40.safetensors
+miscgrasp-paper-cells-whole=models/checkpoints/miscgrasp_paper_cells_whole_40.safetensors"
+
+usage() { sed -n '2,/^set -euo/p' "$0" | sed '$d'; exit 2; }
+seed_arg() {
+  [[ ${1:-} =~ ^[1-9][0-9]*$ ]] || { echo "training seed K must be an integer ≥ 1 (seed 0 is the shipped releases), not '${1:-}'" >&2; exit 2; }
+}
+seed_file() {  # $1 = seed-0 file, $2 = K
+  local stem; stem=$(basename "$1" .safetensors)
+  echo "$RUNS/${stem}_s$2.safetensors"
+}
+
+case "${1:-}" in
+  train)
+    seed_arg "${2:-}"
+    for stage in vgn vgn-release skip skip-release recipe; do
+      TRAIN_SEED=$2 RUNS=$RUNS sh models/tools/train_paper_cells.sh "$stage"
+    done ;;
+  bench)
+    seed_arg "${2:-}"
+    specs=()
+    while IFS== read -r name file; do
+      f=$(seed_file "$file" "$2")
+      if [ -f "$f" ]; then specs+=("$name@s$2=$f"); else echo "skipped $name@s$2: no $f (run: $0 train $2)"; fi
+    done <<< "$METHODS"
+    [ ${#specs[@]} -gt 0 ] || { echo "no release of training seed $2 in $RUNS" >&2; exit 2; }
+    # The heuristic's rounds are seed 0's (the same scenes): linked, not rerun.
+    for exp in $EXPERIMENTS; do
+      mkdir -p "$STUDY_RUNS/bench/$exp"
+      [ -e "$STUDY_RUNS/bench/$exp/top-down" ] || [ ! -d "$SEED0_RUNS/bench/$exp/top-down" ] ||
+        ln -s "$(realpath "$SEED0_RUNS/bench/$exp/top-down")" "$STUDY_RUNS/bench/$exp/top-down"
+    done
+    RUNS=$STUDY_RUNS OUT=$STUDY_RUNS/tables WORKERS=${WORKERS:-1} EXPERIMENTS=$EXPERIMENTS \
+      benchmarks/run_calibrated_benchmark.sh "${specs[@]}" ;;
+  tables)
+    # One folder of derived runs: seed 0's as NAME@s0, the others as they are.
+    study=$STUDY_RUNS/study
+    rm -rf "$study"
+    bases=()
+    for exp in $EXPERIMENTS; do
+      mkdir -p "$study/$exp"
+      [ ! -d "$SEED0_RUNS/derived/$exp/top-down" ] ||
+        ln -s "$(realpath "$SEED0_RUNS/derived/$exp/top-down")" "$study/$exp/top-down"
+      while IFS== read -r name file; do
+        [ ! -d "$SEED0_RUNS/derived/$exp/$name+checked" ] ||
+          ln -s "$(realpath "$SEED0_RUNS/derived/$exp/$name+checked")" "$study/$exp/$name@s0+checked"
+        for run in "$STUDY_RUNS/derived/$exp/$name"@s*+checked; do
+          [ ! -d "$run" ] || ln -s "$(realpath "$run")" "$study/$exp/$(basename "$run")"
+        done
+        [ -z "$(ls -d "$study/$exp/$name"@s*+checked 2>/dev/null)" ] ||
+          [[ " ${bases[*]} " == *" $name "* ]] || bases+=("$name")
+      done <<< "$METHODS"
+    done
+    [ ${#bases[@]} -gt 0 ] || { echo "no rounds of any seed under $SEED0_RUNS or $STUDY_RUNS" >&2; exit 2; }
+    # Each network against the heuristic and against the others as a whole (seed means);
+    # the paper's network against its skip ablation seed by seed too.
+    pairs=()
+    for ((i = 0; i < ${#bases[@]}; i++)); do
+      pairs+=("${bases[i]}+checked:top-down")
+      for ((j = i + 1; j < ${#bases[@]}; j++)); do
+        pairs+=("${bases[j]}+checked:${bases[i]}+checked")
+      done
+    done
+    for run in "$study"/pile-pile/miscgrasp-paper-cells-whole@s*+checked; do
+      [ -d "$run" ] || continue
+      k=$(basename "$run" +checked); k=${k##*@s}
+      [ ! -d "$study/pile-pile/miscgrasp-skip-infonce-all@s$k+checked" ] ||
+        pairs+=("miscgrasp-paper-cells-whole@s$k+checked:miscgrasp-skip-infonce-all@s$k+checked")
+    done
+    "$PY" -m miscgrasp_drake.cli benchmark-tables --runs "$study" --out "$OUT" \
+      --pairs "$(IFS=,; echo "${pairs[*]}")" ;;
+  *) usage ;;
+esac
