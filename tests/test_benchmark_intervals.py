@@ -171,9 +171,13 @@ def test_tables_print_intervals_pairs_seeds_oracle_and_anchors(tmp_path):
     _save_run(runs, "pile-pile-val", "vgn", b)
     for s, script in enumerate(("SS", "SSF", "SSS")):  # three seeds of a second method
         _save_run(runs, "packed-packed", f"mg@s{s}+checked", [_round(0, script, 4)])
+    # A method with one seed so far pairs as that run, against one run or several seeds.
+    _save_run(runs, "packed-packed", "one@s0+checked", [_round(0, "SF", 4)])
     out = tmp_path / "results"
     written = {p.name for p in write_tables(
-        runs, out, plot=False, pairs=(("miscgrasp", "vgn"), ("mg+checked", "vgn+checked")))}
+        runs, out, plot=False, pairs=(("miscgrasp", "vgn"), ("mg+checked", "vgn+checked"),
+                                      ("one+checked", "vgn@s0+checked"),
+                                      ("one+checked", "mg+checked")))}
     assert {"benchmark_multi_object.md", "benchmark_multi_object_paired.csv",
             "benchmark_multi_object_oracle.csv", "benchmark_giga.md"} <= written
     md = (out / "benchmark_multi_object.md").read_text()
@@ -187,6 +191,8 @@ def test_tables_print_intervals_pairs_seeds_oracle_and_anchors(tmp_path):
     assert "| vgn+checked |" in md and md.count("1×3") >= 2  # and so is vgn+checked
     # Seed means: mg 88.9 (100, 66.7, 100) against vgn 83.3 (100, 50, 100), Welch across seeds.
     assert "| Packed-Packed | mg+checked − vgn+checked | 1 | 3/3 | 5.6 [" in md
+    assert "| Packed-Packed | one+checked − vgn@s0+checked | 1 | 1/1 | -50.0 [" in md
+    assert "| Packed-Packed | one+checked − mg+checked | 1 | 1/3 |" in md
     assert "ceiling (physics look-ahead oracle)" in md
     oracle_csv = (out / "benchmark_multi_object_oracle.csv").read_text().splitlines()
     row = dict(zip(oracle_csv[0].split(","), oracle_csv[1].split(","), strict=True))

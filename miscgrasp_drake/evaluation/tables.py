@@ -259,20 +259,17 @@ def paired_rows(runs: dict[str, dict[str, list]], experiments: tuple[str, ...],
     for a, b in pairs:
         for e in experiments:
             runs_e, groups = runs.get(e, {}), grouped(runs.get(e, {}))
-            seeded = {m: (groups[m] if m not in runs_e and len(groups.get(m, {})) > 1
-                          else None) for m in (a, b)}
+            # A run folder is itself; a method is all its @sK folders (one of them alone
+            # when it has one seed so far).
+            side = {m: {None: runs_e[m]} if m in runs_e else groups.get(m) for m in (a, b)}
+            if not side[a] or not side[b]:
+                continue
             try:
-                if seeded[a] or seeded[b]:
-                    side = {m: seeded[m] or ({None: runs_e[m]} if m in runs_e else None)
-                            for m in (a, b)}
-                    if not side[a] or not side[b]:
-                        continue
+                if len(side[a]) > 1 or len(side[b]) > 1:
                     d = difference_across_seeds(side[a], side[b])
                     seeds = f"{len(side[a])}/{len(side[b])}"
                 else:
-                    ra, rb = runs_e.get(a), runs_e.get(b)
-                    if not ra or not rb:
-                        continue
+                    (ra,), (rb,) = side[a].values(), side[b].values()
                     d, seeds = paired_comparison(ra, rb), "1/1"
             except ValueError as err:
                 logger.warning("%s: %s − %s not paired: %s", e, a, b, err)
