@@ -209,7 +209,9 @@ case "${1:-}" in
     latest=$(latest_step "$n")
     stem=$(printf 'step_%08d' "$latest")
     rm -rf "$SNAPSHOTS/$n.tmp"; mkdir -p "$SNAPSHOTS/$n.tmp/checkpoints"
-    cp "$RUNS/$n/config.yaml" "$RUNS/$n/log.csv" "$RUNS/$n/training.png" "$SNAPSHOTS/$n.tmp/"
+    cp "$RUNS/$n/config.yaml" "$RUNS/$n/log.csv" "$SNAPSHOTS/$n.tmp/"
+    # The plot is drawn at the first validation: a young run has none yet.
+    [ ! -f "$RUNS/$n/training.png" ] || cp "$RUNS/$n/training.png" "$SNAPSHOTS/$n.tmp/"
     cp "$RUNS/$n/checkpoints/latest.json" "$RUNS/$n/checkpoints/$stem".* "$SNAPSHOTS/$n.tmp/checkpoints/"
     rm -rf "$SNAPSHOTS/$n"; mv "$SNAPSHOTS/$n.tmp" "$SNAPSHOTS/$n"
     echo "snapshot of $RUNS/$n at step $latest in $SNAPSHOTS/$n" ;;
