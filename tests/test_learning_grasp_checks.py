@@ -155,6 +155,59 @@ def test_deepen_moves_a_fingertip_grasp_in_along_its_approach(grid):
     assert not empty_grasps(out, grid, WORKSPACE).any()
 
 
+def test_deepen_stops_short_of_the_table_and_keeps_every_grasp_that_passes():
+    from miscgrasp_drake.geometry import Workspace
+    from miscgrasp_drake.learning.grasp_checks import below_table, deepen, failing_grasps
+
+    # A 4 × 4 × 2 cm block on the table (unit grid: observed free space 1, inside 0.25).
+    ws = Workspace(resolution=40)
+    unit = np.ones((40, 40, 40), dtype=np.float32)
+    unit[18:22, 18:22, 0:2] = 0.25
+    d = GripperSpec().finger_depth
+    # Top-down across it, the pads' tips 4 mm below its top (16 mm above the table): 1.5 cm
+    # deeper would put them 1 mm above the table, 1 cm deeper leaves them 6 mm above it.
+    shallow = top_down((0.2, 0.2), 0.02 + d - 0.004, yaw=0.0)
+    assert not failing_grasps([shallow], unit, ws).any()
+    free = deepen([shallow], unit, ws)
+    assert free[0].extras["depth_shift"] == pytest.approx(0.02)
+    kept = deepen([shallow], unit, ws, table_z=0.0, table_clearance=0.005)
+    assert kept[0].extras["depth_shift"] == pytest.approx(0.01)
+    assert not below_table(kept, 0.0, 0.005).any()
+    # already at the table: no shift clears it, and the grasp that passed is kept as it was
+    at_table = top_down((0.2, 0.2), d + 0.006, yaw=0.0)
+    same = deepen([at_table], unit, ws, table_z=0.0, table_clearance=0.005)
+    assert len(same) == 1 and same[0].extras["depth_shift"] == 0.0
+    with pytest.raises(ValueError, match="table_z"):
+        deepen([shallow], unit, ws, table_clearance=0.005)
+
+
+def test_checked_detection_with_deepen_keeps_the_same_grasps_only_deeper():
+    from miscgrasp_drake.geometry import Workspace
+    from miscgrasp_drake.learning.detection import DetectionOptions
+    from miscgrasp_drake.learning.inference import detect_gripper_grasps
+
+    ws = Workspace(resolution=40)
+    unit = np.ones((40, 40, 40), dtype=np.float32)
+    unit[18:22, 18:22, 0:3] = 0.25  # a 4 × 4 × 3 cm block
+    quality = np.zeros((40, 40, 40))
+    quality[19:21, 19:21, 5:7] = 0.9  # palms 2.5–3.5 cm above its top: fingertips only
+    # (σ = 1 smoothing leaves a plateau of ≈ 0.24, eight voxels that all pass NMS)
+    rotation = np.zeros((40, 40, 40, 4))
+    rotation[..., 0] = 1.0  # approach straight down (180° about x)
+    width = np.full((40, 40, 40), 0.06)
+
+    def detect(**kw):
+        return detect_gripper_grasps(quality, rotation, width, unit, ws, threshold=0.2,
+                                     truncation_voxels=4,
+                                     options=DetectionOptions.checked(turns=1, **kw))
+
+    plain, deeper = detect(), detect(deepen=True)
+    assert len(plain) == len(deeper) >= 1
+    for a, b in zip(plain, deeper, strict=True):
+        assert b.extras["depth_shift"] > 0.0
+        np.testing.assert_allclose(b.position, a.position + [0, 0, -b.extras["depth_shift"]])
+
+
 def test_fingers_below_the_table_are_found_with_the_fingers_open():
     from miscgrasp_drake.learning.grasp_checks import below_table
 

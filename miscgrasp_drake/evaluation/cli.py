@@ -356,8 +356,9 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
                         "the grasp, not five keypoints at two poses; implies --geometric-check "
                         "(not in the paper)")
     p.add_argument("--deepen", action="store_true",
-                   help="move each grasp up to 2 cm further along its approach while it passes "
-                        "the geometric checks (not in the paper)")
+                   help="after the checks, move each grasp that passes them up to 2 cm in along "
+                        "its approach, the deepest 5 mm step that still passes them and clears "
+                        "the table (not in the paper)")
     p.add_argument("--max-grasps", type=int_at_least(1), dest="max_grasps",
                    help="return only the best N grasps that pass the checks, checked best "
                         "first (the benchmark executes the best one, so 1 gives the same "

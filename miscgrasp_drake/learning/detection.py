@@ -70,8 +70,9 @@ class DetectionOptions:
             those checks, drop it if none does (``grasp_checks.refine_yaw``).
         yaw_select: with ``refine_yaw``, ``"nearest"`` (first passing yaw from the
             network's) or ``"narrowest"`` (across the object's narrowest extent).
-        deepen: move each grasp up to 2 cm along its approach while it passes the checks
-            (``grasp_checks.deepen``).
+        deepen: after the other checks, move each grasp that passes them up to 2 cm in
+            along its approach, the deepest of 5 mm steps at which it still passes them and
+            clears the table (``grasp_checks.deepen``); it drops no grasp.
         table_clearance: drop grasps whose open fingers pass lower than this (m) above the
             workspace's floor, the table top (``grasp_checks.below_table``), before the other
             checks and again after them (a turned yaw or a deepened grasp can lower a

@@ -253,26 +253,40 @@ def refine_yaw(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Worksp
     return out
 
 
-#: Shifts (m) along the approach tried by ``deepen``, deepest first.
-DEEPEN_SHIFTS = (0.02, 0.01, 0.0)
+#: Shifts (m) along the approach tried by ``deepen``, deepest first; the last is none.
+DEEPEN_SHIFTS = (0.02, 0.015, 0.01, 0.005, 0.0)
 
 
 def deepen(grasps: Sequence[Grasp], unit_grid: np.ndarray, workspace: Workspace,
            gripper: GripperSpec | None = None, shifts: Sequence[float] = DEEPEN_SHIFTS,
-           body: bool = False) -> list[Grasp]:
+           body: bool = False, table_z: float | None = None,
+           table_clearance: float | None = None) -> list[Grasp]:
     """Each grasp moved along its approach by the first of ``shifts`` (deepest first) at
-    which it neither closes on nothing nor collides; grasps with none are dropped.
+    which it neither closes on nothing nor collides, nor (with ``table_clearance``) puts an
+    open finger lower than that above the table top ``table_z``; grasps with none are
+    dropped. With a last shift of 0, a grasp that already passes those checks is kept: the
+    search only moves it (``DetectionOptions.deepen`` runs it after the yaw refinement, on
+    grasps that pass).
 
-    A smooth quality field peaks where only the fingertips reach the object (measured on
-    a 40³ MISCGrasp checkpoint trained at CPU scale: its top grasps sat 4 voxels from the object, at the edge
-    of the pads' reach); moving in until the palm would collide gives the pads more of it.
+    Why: how deep the object sits between the pads decides whether it slips out in the lift
+    (``benchmarks/results/grasp_geometry_validation_depth.md``: a palm gap of 30 mm or more,
+    only the last centimetre of the pads on the object, slipped 70–75 % for the paper's
+    network and VGN, below 10 mm 0–16 %), and a network whose features are coarser than a
+    voxel does not resolve the depth in its score (the paper's network scores its grasps at a
+    30 mm gap 0.71 and at < 10 mm 0.83). Moving in until the gripper would collide gives the
+    pads more of the object.
     """
     if not grasps:
         return []
     shifts = list(shifts)
     moved = [Grasp(g.rotation, g.position + d * g.rotation[:, 2], g.width, g.quality,
                    dict(g.extras, depth_shift=float(d))) for g in grasps for d in shifts]
-    bad = failing_grasps(moved, unit_grid, workspace, gripper, body).reshape(len(grasps), -1)
+    bad = failing_grasps(moved, unit_grid, workspace, gripper, body)
+    if table_clearance is not None:
+        if table_z is None:
+            raise ValueError("deepen: a table_clearance needs the table's height table_z")
+        bad |= below_table(moved, table_z, table_clearance, gripper)
+    bad = bad.reshape(len(grasps), -1)
     out = []
     for i in range(len(grasps)):
         ok = np.flatnonzero(~bad[i])

@@ -168,14 +168,15 @@ def detect_gripper_grasps(quality: np.ndarray, rotation: np.ndarray, width: np.n
             counts["rejected_table"] += n - len(grasps)
         grasps = above_table(grasps, "rejected_table")
         before = len(grasps)
-        if o.deepen:
-            grasps = grasp_checks.deepen(grasps, tsdf, workspace, gripper, body=o.body_check)
         if o.refine_yaw:
             grasps = grasp_checks.refine_yaw(grasps, tsdf, workspace, gripper,
                                              select=o.yaw_select, body=o.body_check)
-        elif o.geometric_check or o.body_check:
+        elif o.geometric_check or o.body_check or o.deepen:
             grasps = grasp_checks.drop_failing_grasps(grasps, tsdf, workspace, gripper,
                                                       body=o.body_check)
+        if o.deepen:  # after the checks: it moves the grasps that pass, it drops none of them
+            grasps = grasp_checks.deepen(grasps, tsdf, workspace, gripper, body=o.body_check,
+                                         table_z=table_z, table_clearance=o.table_clearance)
         counts["rejected_gripper"] += before - len(grasps)
         return above_table(grasps, "rejected_table_after")
 
