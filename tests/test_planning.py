@@ -83,6 +83,14 @@ def test_a_benchmark_run_records_its_detection_and_refuses_another_on_resume(tmp
     run_experiment(paper, exp, tmp_path, progress=False)  # the same planner resumes
     with pytest.raises(RunMismatchError, match="detection"):
         run_experiment(checked, exp, tmp_path, progress=False)
+    # A run recorded before a detection option existed resumes: it ran without it.
+    del meta["planner_config"]["detection"]["deepen"]
+    (tmp_path / "run.json").write_text(json.dumps(meta))
+    run_experiment(paper, exp, tmp_path, progress=False)
+    with pytest.raises(RunMismatchError, match="detection"):
+        run_experiment(NetworkPlanner.from_network(net, threshold=0.5,
+                                                   detection=DetectionOptions(deepen=True)),
+                       exp, tmp_path, progress=False)
 
 
 def test_a_resumed_run_refuses_another_tsdf_backend_and_a_failed_start_leaves_no_run_json(

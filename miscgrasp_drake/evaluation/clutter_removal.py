@@ -486,6 +486,19 @@ def _upgrade_experiment(old: dict, defaults: dict) -> dict:
     return old
 
 
+def _upgrade_planner_config(old: dict) -> dict:
+    """A network planner's record of an earlier run in today's shape: detection options
+    added since compare at their defaults (every option is off by default, as the run ran
+    without it)."""
+    detection = old.get("detection")
+    if not isinstance(detection, dict):
+        return old
+    from miscgrasp_drake.learning.detection import DetectionOptions
+
+    defaults = json.loads(json.dumps(dc.asdict(DetectionOptions()), default=str))
+    return {**old, "detection": {**defaults, **detection}}
+
+
 #: Rounds a benchmark worker runs before it is replaced: pydrake keeps every round's world
 #: (``worker_pool.RecyclingPool``), measured 13–15 MB a Pile-Pile round (25 heuristic rounds
 #: in one process: RSS 479 → 873 MB), so 50 bound a worker's growth to about 0.7 GB whatever
@@ -534,6 +547,7 @@ def run_experiment(planner, experiment: ExperimentConfig, out_dir: str | Path, *
         keys = ["experiment", "seed", "planner"]
         if "planner_config" in old and "planner_config" in meta:
             keys.append("planner_config")
+            old["planner_config"] = _upgrade_planner_config(old["planner_config"])
         for key, before in _RESUME_SETTINGS.items():
             if before is not None:
                 old.setdefault(key, before)
