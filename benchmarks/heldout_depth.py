@@ -36,6 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _results import write_table  # noqa: E402
 from heldout_validation import average_precision  # noqa: E402
 
+from miscgrasp_drake.errors import UserError  # noqa: E402
 from miscgrasp_drake.geometry import GripperSpec  # noqa: E402
 from miscgrasp_drake.learning.checkpoint import load_network  # noqa: E402
 from miscgrasp_drake.learning.config import to_network_input  # noqa: E402
@@ -123,7 +124,13 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--name", default="heldout_depth")
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
-    data = GraspDataset(args.data.split(","), split="all")
+    try:
+        data = GraspDataset(args.data.split(","), split="all")
+    except (UserError, ValueError) as e:
+        raise SystemExit(f"heldout_depth: {e}") from None
+    for path in args.checkpoints:
+        if not Path(path).exists():
+            raise SystemExit(f"heldout_depth: no checkpoint {path}")
     gaps = np.concatenate(label_gaps(data, data.workspace.voxel_size, GripperSpec()))
     labels = np.concatenate([data.grasps(i).labels > 0.5 for i in range(len(data))])
     table, shifted = [], []
