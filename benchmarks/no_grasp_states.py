@@ -85,16 +85,17 @@ def main(argv: list[str]) -> int:
 
 
 def replay(run_dir: Path, threshold: float | None, rounds: int | None):
-    from miscgrasp_drake.datagen.pipeline import _object_set
     from miscgrasp_drake.evaluation.clutter_removal import SimEnv
     from miscgrasp_drake.geometry import Grasp
     from miscgrasp_drake.learning import grasp_checks
     from miscgrasp_drake.learning.detection import DetectionOptions, process, select
     from miscgrasp_drake.learning.inference import (
+        detect_gripper_grasps,
         gripper_band_dilation,
         predict_volumes,
         torch_threads,
     )
+    from miscgrasp_drake.objects.registry import load_object_set
     from miscgrasp_drake.planning import NetworkPlanner, TopDownPlanner
     from miscgrasp_drake.sim.scene import SceneDescription
     from miscgrasp_drake.sim.world import GraspWorld
@@ -111,7 +112,7 @@ def replay(run_dir: Path, threshold: float | None, rounds: int | None):
         log = next(g for g in logs if g.round_index == round_index)
         start = log.scene if attempt is None else attempt.scene_before
         scene = SceneDescription.from_json(json.dumps(start))
-        assets = [_object_set(o.set_name, None)[o.name].load() for o in scene.objects]
+        assets = [load_object_set(o.set_name)[o.name].load() for o in scene.objects]
         world = GraspWorld(scene, assets, exp.world, renderer=True)
         env = SimEnv(world, scene, exp, meta["tsdf_backend"], seed=log.scene_seed)
         world.set_object_poses(scene)
@@ -122,12 +123,16 @@ def replay(run_dir: Path, threshold: float | None, rounds: int | None):
             env.execute(g)
             env.observations = attempt.index + 1
         obs = env.observe(planner.resolution, planner.truncation_voxels)
-        kept, _ = planner.detect(obs)
-        funnel = dict(planner.last_stats or {})
+        # The network once: the run's detection (with its funnel) and the candidates before
+        # the checks both read these volumes.
         with torch_threads(1):
             q, rot, width = predict_volumes(planner._network(), obs.tsdf,
                                             turns=detection.turns)
         gripper = planner.gripper
+        funnel: dict = {}
+        kept = detect_gripper_grasps(q, rot, width, obs.tsdf, obs.workspace, threshold=t,
+                                     truncation_voxels=planner.truncation_voxels,
+                                     gripper=gripper, options=detection, funnel=funnel)
         dil = gripper_band_dilation(obs.workspace.voxel_size, planner.truncation_voxels,
                                     gripper.finger_depth)
         qs, rs, ws_ = process(q, np.moveaxis(rot, -1, 0), width, tsdf=obs.tsdf,
@@ -135,7 +140,8 @@ def replay(run_dir: Path, threshold: float | None, rounds: int | None):
         candidates = select(qs, rs, ws_, workspace=obs.workspace, threshold=t)
         table_z = float(obs.workspace.origin[2])
         left = world.objects_in_workspace()
-        positions = np.array([world.object_poses()[i][0] for i in left]).reshape(-1, 3)
+        poses = world.object_poses()
+        positions = np.array([poses[i][0] for i in left]).reshape(-1, 3)
         cand_p = np.array([c.position for c in candidates]).reshape(-1, 3)
         nearest = (np.linalg.norm(cand_p[:, None, :2] - positions[None, :, :2], axis=-1)
                    .min(1) if len(left) and len(candidates) else np.full(len(candidates),

@@ -23,11 +23,12 @@ NARRATION_ALLOWED = HISTORY_FILES | PATTERN_FILES
 _ORDINAL = (r"first|second|third|fourth|fifth|sixth|seventh|eighth|ninth|tenth|eleventh|"
             r"twelfth|thirteenth|fourteenth|fifteenth|sixteenth|seventeenth|eighteenth|"
             r"nineteenth|twentieth|\d+(?:st|nd|rd|th)")
-#: Development narration: numbered work periods and releases, "this session", "was:" notes.
+#: Development narration: numbered work periods and releases, references to the current
+#: work period, "before/after" notes (the examples below the patterns show each).
 NARRATION = [
     re.compile(rf"\b(?:{_ORDINAL})[\s-]+(?:session|release|work period)s?\b", re.I),
     re.compile(r"\bsession\s+\d+", re.I),
-    # release6 in prose; benchmarks/results/release6/ is a folder name and may stay as a path.
+    # a numbered release in prose; a results folder of that name may stay as a path.
     re.compile(r"(?<![/\w])release\d+\b(?!/)", re.I),
     re.compile(r"\b(?:this|that|last|previous|next|earlier|later|the)\s+(?:session|work period)\b",
                re.I),
