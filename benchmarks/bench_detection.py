@@ -1,5 +1,6 @@
 """Time to detect one grasp, as the benchmark detects it: each checkpoint side by side on
-the same settled piles, 1, 2 and 4 test-time turns, 1 and 2 threads.
+the same settled piles, 1, 2 and 4 test-time turns, 1 and 2 threads, and two turns at once
+(one thread each: the diagram's detection, ``GraspInference``).
 
     .venv/bin/python benchmarks/bench_detection.py models/checkpoints/vgn_40.safetensors \
         models/checkpoints/miscgrasp_skip_40.safetensors \
@@ -59,6 +60,24 @@ def observations(count: int):
     return out
 
 
+def detection_times(path: Path, obs: list, turns: int, threads: int, turn_threads: int,
+                    row: dict) -> list[float]:
+    """Seconds of each observation's detection by the benchmark's planner (the checkpoint's
+    threshold for checked detection), after a warm-up call; fills the row's architecture and
+    threshold."""
+    planner = NetworkPlanner(str(path), threads=threads, turn_threads=turn_threads,
+                             detection=DetectionOptions.checked(turns=turns, max_grasps=1))
+    planner.detect(obs[0])  # warm-up (and the network's loading)
+    times = []
+    for o in obs:
+        t = time.perf_counter()
+        planner.detect(o)
+        times.append(time.perf_counter() - t)
+    row.setdefault("architecture", planner.net_config.architecture)
+    row.setdefault("threshold", planner.threshold)
+    return times
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("checkpoints", nargs="+", type=Path)
@@ -78,24 +97,21 @@ def main() -> int:
         row: dict = {"checkpoint": path.stem}
         for threads in threads_list:
             for turns in TURNS:
-                # The benchmark's planner (the checkpoint's threshold for checked detection).
-                planner = NetworkPlanner(str(path), threads=threads, detection=DetectionOptions
-                                         .checked(turns=turns, max_grasps=1))
-                planner.detect(obs[0])  # warm-up (and the network's loading)
-                times = []
-                for o in obs:
-                    t = time.perf_counter()
-                    planner.detect(o)
-                    times.append(time.perf_counter() - t)
-                row.setdefault("architecture", planner.net_config.architecture)
-                row.setdefault("threshold", planner.threshold)
-                row[f"{turns} turn{'s' * (turns > 1)}, {threads} thr (s)"] = \
-                    statistics.median(times)
+                # Intra-op threads, and (several threads, several turns) the turns side by
+                # side on one thread each: the grasps of one thread.
+                ways = [(threads, 1, f"{threads} thr")]
+                if threads > 1 and turns > 1:
+                    ways.append((1, threads, f"{threads} turns at once"))
+                for intra, turn_threads, label in ways:
+                    row[f"{turns} turn{'s' * (turns > 1)}, {label} (s)"] = statistics.median(
+                        detection_times(path, obs, turns, intra, turn_threads, row))
         rows.append(row)
     busy_text = "an unknown share" if busy is None else f"{busy:.1f}"
     notes = (f"One call: predict_volumes with the turns, then the checked detection down to "
-             f"the best passing grasp at the checkpoint's threshold, on {len(obs)} settled "
-             f"5-object procedural piles (six-view 40³ TSDF); median over the scenes after a "
+             f"the best passing grasp at the checkpoint's threshold. 'N thr': N intra-op "
+             f"threads; 'N turns at once': the turns side by side, one thread each "
+             f"(predict_volumes' turn_threads; the grasps of one thread, the diagram's "
+             f"default). The scenes: {len(obs)} settled 5-object procedural piles (six-view 40³ TSDF); median over the scenes after a "
              f"warm-up. Other work kept {busy_text} of the {os.cpu_count()} cores busy when "
              f"the timing started (a loaded machine slows every row; compare rows of one "
              f"run). "

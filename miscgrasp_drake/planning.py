@@ -190,6 +190,8 @@ class NetworkPlanner:
             the paper's by default; ``DetectionOptions.checked()`` the project's checks).
         threads: PyTorch threads for the network (``inference.INFERENCE_THREADS``: rounds
             do not depend on what the process set before; None: the process's setting).
+        turn_threads: test-time turns run side by side (``inference.predict_volumes``);
+            the grasps do not depend on it, the time of a several-turn detection does.
         protocol: the grasp protocol the arm runs the grasps with: detection's collision
             checks start at its pre-grasp (``pregrasp_distance``; the body check sweeps the
             gripper from there). ``GraspInference`` passes the scenario's
@@ -203,6 +205,7 @@ class NetworkPlanner:
     name: str | None = None
     detection: DetectionOptions = dc.field(default_factory=DetectionOptions)
     threads: int | None = 1
+    turn_threads: int = 1
     protocol: GraspProtocol = dc.field(default_factory=GraspProtocol)
     _net: object = dc.field(default=None, repr=False, compare=False)
     #: The detection funnel of the last call (``inference.detect_gripper_grasps``' ``funnel``);
@@ -287,7 +290,8 @@ class NetworkPlanner:
                              f"workspace, the observation's is {obs.workspace.size} m")
         with torch_threads(self.threads):
             q, rot, width = predict_volumes(self._network(), obs.tsdf, device=self.device,
-                                            turns=self.detection.turns)
+                                            turns=self.detection.turns,
+                                            turn_threads=self.turn_threads)
         funnel: dict = {}
         grasps = detect_gripper_grasps(q, rot, width, obs.tsdf, obs.workspace,
                                        threshold=self.threshold,

@@ -241,6 +241,27 @@ def test_turned_orientations_are_those_of_turning_every_volume():
         assert rotation.dtype == expected.dtype and np.array_equal(rotation, expected)
 
 
+def test_turns_side_by_side_give_the_bits_of_one_thread():
+    """``turn_threads`` runs the turns on their own threads: the same bits as one after the
+    other on the caller's thread (the diagram's detection relies on it), for the MISCGrasp
+    trunk with its oneDNN convolutions too; a count below one is refused."""
+    import numpy as np
+
+    from miscgrasp_drake.learning.inference import predict_volumes, torch_threads
+
+    torch.manual_seed(2)
+    net = build_network("miscgrasp-paper-cells", resolution=16)
+    grid = np.random.default_rng(2).uniform(0.0, 1.0, (16, 16, 16)).astype(np.float32)
+    with torch_threads(1):
+        alone = predict_volumes(net, grid, turns=4)
+        for turn_threads in (2, 4):
+            together = predict_volumes(net, grid, turns=4, turn_threads=turn_threads)
+            assert all(np.array_equal(a, b) for a, b in zip(alone, together, strict=True))
+    assert net.training  # the mode is restored
+    with pytest.raises(ValueError, match="turn_threads"):
+        predict_volumes(net, grid, turns=2, turn_threads=0)
+
+
 def test_heads_report_how_many_hidden_units_a_query_activates():
     """The dead-head detector training logs (``quality_head_active``): a quality head whose
     ReLU layer died predicts one constant everywhere."""

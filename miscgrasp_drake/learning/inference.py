@@ -8,6 +8,7 @@ The grid convention is the network's ``NetConfig.input_convention`` (``"unit"``:
 from __future__ import annotations
 
 import contextlib
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import torch
@@ -32,6 +33,11 @@ from miscgrasp_drake.learning.detection import (
 #: (``NetworkPlanner``) alike. One thread also gives the same bits on machines with other core
 #: counts (the same CPU kind and PyTorch build assumed) and costs ≈ 0.25 s a scan at 40³.
 INFERENCE_THREADS = 1
+#: Test-time turns the diagram's detection runs side by side (``predict_volumes``'
+#: ``turn_threads``), each on one intra-op thread: the grasps of one thread in about half the
+#: time on two cores (``benchmarks/bench_detection.py``). The benchmark keeps 1: its worker
+#: processes already hold the cores.
+DETECTION_TURN_THREADS = 2
 
 
 @contextlib.contextmanager
@@ -54,6 +60,7 @@ def torch_threads(threads: int | None):
 def predict_volumes(net: GraspNetwork, tsdf_grid: np.ndarray | torch.Tensor, *,
                     input_convention: InputConvention | None = None,
                     device: str | torch.device | None = None, turns: int = 1,
+                    turn_threads: int = 1,
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-voxel grasp quality, orientation and width for one TSDF grid.
 
@@ -66,6 +73,11 @@ def predict_volumes(net: GraspNetwork, tsdf_grid: np.ndarray | torch.Tensor, *,
             augmentation's turns), turn the outputs back and average the quality; each
             voxel's orientation and width come from the turn that scored it highest
             (test-time augmentation; not in the paper; ``turns``× the network's time).
+        turn_threads: how many turns run at once, each on its own Python thread with the
+            intra-op threads the caller set (``torch_threads``). Each turn is the same
+            computation as alone, so the output has the same bits for every
+            ``turn_threads``: with one intra-op thread, two cores detect four turns in about
+            half the time with the grasps of one core.
 
     Returns:
         ``quality`` (N, N, N) in [0, 1], ``rotation`` (N, N, N, 4) unit quaternions xyzw of
@@ -81,22 +93,37 @@ def predict_volumes(net: GraspNetwork, tsdf_grid: np.ndarray | torch.Tensor, *,
         device = next(net.parameters()).device
     if turns not in (1, 2, 4):
         raise ValueError(f"turns must be 1, 2 or 4, got {turns}")
+    if turn_threads < 1:
+        raise ValueError(f"turn_threads must be ≥ 1, got {turn_threads}")
     x = to_network_input(grid.to(device), input_convention or cfg.input_convention)
+
+    def one_turn(k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        # no_grad is per thread: each turn sets it where it runs.
+        with torch.no_grad():
+            out = net(torch.rot90(x, k, dims=(2, 3)))
+        # Back to the grid's frame: np.rot90 by −k moves voxel values, and R_z(−k·90°)
+        # turns the orientations (dataset.rotate_z90 turned them by +k in training); the
+        # orientations are turned back below, only the winning turn's of each voxel.
+        return (np.rot90(torch.sigmoid(out["quality"][0, 0]).cpu().numpy(), -k),
+                np.rot90(out["rotation"][0].permute(1, 2, 3, 0).cpu().numpy(), -k),
+                np.rot90((out["width"][0, 0] * cfg.voxel_size).cpu().numpy(), -k))
+
+    ks = list(range(0, 4, 4 // turns))
     was_training = net.training
     net.eval()
-    qualities, rotations, widths = [], [], []
     try:
-        for k in range(0, 4, 4 // turns):
-            with torch.no_grad():
-                out = net(torch.rot90(x, k, dims=(2, 3)))
-            # Back to the grid's frame: np.rot90 by −k moves voxel values, and R_z(−k·90°)
-            # turns the orientations (dataset.rotate_z90 turned them by +k in training).
-            qualities.append(np.rot90(torch.sigmoid(out["quality"][0, 0]).cpu().numpy(), -k))
-            widths.append(np.rot90((out["width"][0, 0] * cfg.voxel_size).cpu().numpy(), -k))
-            # The orientations are turned back below, only the winning turn's of each voxel.
-            rotations.append(np.rot90(out["rotation"][0].permute(1, 2, 3, 0).cpu().numpy(), -k))
+        if turn_threads > 1 and len(ks) > 1:
+            # Fresh threads each call: PyTorch reads the intra-op thread count into a new
+            # thread when it first runs an op there, so they take the caller's setting.
+            with ThreadPoolExecutor(min(turn_threads, len(ks))) as pool:
+                results = list(pool.map(one_turn, ks))
+        else:
+            results = [one_turn(k) for k in ks]
     finally:
         net.train(was_training)
+    qualities = [r[0] for r in results]
+    rotations = [r[1] for r in results]
+    widths = [r[2] for r in results]
     if len(qualities) == 1:
         return qualities[0], np.ascontiguousarray(rotations[0]), widths[0]
     q = np.stack(qualities)

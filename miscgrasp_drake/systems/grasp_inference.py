@@ -13,7 +13,7 @@ from pydrake.systems.framework import LeafSystem
 from miscgrasp_drake.geometry import Workspace
 from miscgrasp_drake.grasp_protocol import GraspProtocol
 from miscgrasp_drake.learning.detection import DetectionOptions
-from miscgrasp_drake.learning.inference import INFERENCE_THREADS
+from miscgrasp_drake.learning.inference import DETECTION_TURN_THREADS, INFERENCE_THREADS
 from miscgrasp_drake.planning import NetworkPlanner, observation_from_tsdf
 
 logger = logging.getLogger(__name__)
@@ -95,6 +95,9 @@ class GraspInference(LeafSystem):
         truncation_voxels: the TSDF's truncation, for the valid band's extent.
         threads: PyTorch intra-op threads for the network (``INFERENCE_THREADS``; None: the
             process's current setting, whatever earlier code left it at).
+        turn_threads: the detection's test-time turns run this many at once, each on one
+            thread (``DETECTION_TURN_THREADS``: two cores detect four turns in about half
+            the time of one; the grasps are the same for every value).
         planner: a ``planning.Planner`` (observation → ranked grasps) used instead of the
             network: baselines (``planning.TopDownPlanner``), tests. A planner with a
             ``detect(obs) -> (grasps, quality)`` method also fills ``quality``.
@@ -107,7 +110,8 @@ class GraspInference(LeafSystem):
     def __init__(self, net, *, workspace: Workspace, threshold: float | None = None,
                  device: str = "cpu", planner=None, detection: DetectionOptions | None = None,
                  truncation_voxels: float = 4.0, threads: int | None = INFERENCE_THREADS,
-                 protocol: GraspProtocol | None = None):
+                 protocol: GraspProtocol | None = None,
+                 turn_threads: int = DETECTION_TURN_THREADS):
         super().__init__()
         if planner is None:
             if net.config.resolution != workspace.resolution:
@@ -116,6 +120,7 @@ class GraspInference(LeafSystem):
             planner = NetworkPlanner.from_network(
                 net, threshold=threshold, device=device, truncation_voxels=truncation_voxels,
                 detection=detection or DetectionOptions(max_grasps=32), threads=threads,
+                turn_threads=turn_threads,
                 protocol=protocol or GraspProtocol())
         self._detector = Detector(planner, workspace)
         n = workspace.resolution
