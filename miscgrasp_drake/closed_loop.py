@@ -142,7 +142,8 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
             scene, assets, X_WT), hardware_clients=hardware_clients))
     inference = GraspInference(
         net, workspace=ws, threshold=g.quality_threshold, device=g.device, planner=planner,
-        detection=g.detection, truncation_voxels=g.truncation_voxels, protocol=g.protocol)
+        detection=g.detection, truncation_voxels=g.truncation_voxels, protocol=g.protocol,
+        turn_threads=g.turn_threads)
     inference.set_name("grasp_inference")
     perception = None
     if g.asynchronous.enabled:

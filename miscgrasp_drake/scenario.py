@@ -154,6 +154,9 @@ class GraspingConfig:
     # working directory); checked when the diagram is built.
     checkpoint: str = RELEASED_CHECKPOINT
     device: str = "cpu"
+    # Test-time turns of the detection run this many at once, one thread each (the grasps
+    # are the same for every value; two cores detect four turns in about half the time).
+    turn_threads: int = 2
     # Cameras fused into the TSDF at each scan.
     cameras: list[str] = dc.field(default_factory=list)
     tsdf_backend: str = "open3d"
@@ -323,6 +326,7 @@ def validate_scenario(scenario: "Scenario") -> None:
             field = str(e).split()[0]
             raise InputValueError(f"grasping.{e}", field=f"grasping.{field}") from None
     rng("grasping.max_attempts", g.max_attempts, lo=1, integer=True)
+    rng("grasping.turn_threads", g.turn_threads, lo=1, integer=True)
     for name, values, n in (("grasping.observe_joints", g.observe_joints, 6),
                             ("grasping.place_position", g.place_position, 3)):
         if len(values) != n:
