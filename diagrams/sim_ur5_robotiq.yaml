@@ -126,6 +126,9 @@ grasping:
   #   package://miscgrasp_models/checkpoints/vgn_40.safetensors (VGN)
   checkpoint: package://miscgrasp_models/checkpoints/miscgrasp_skip_infonce_all_40.safetensors
   device: cpu
+  # The detection's test-time turns run this many at once, one thread each: the same grasps
+  # for every value, about half the time of one on two cores (benchmarks/results/detection_time.md).
+  turn_threads: 2
   cameras: [scene_camera, left_camera, right_camera]
   tsdf_backend: open3d
   truncation_voxels: 4
