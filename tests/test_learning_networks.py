@@ -262,6 +262,24 @@ def test_turns_side_by_side_give_the_bits_of_one_thread():
         predict_volumes(net, grid, turns=2, turn_threads=0)
 
 
+def test_stacked_head_convs_give_the_bits_of_three(monkeypatch):
+    """Detection runs the heads' first convs as one stacked conv (``GraspHeads
+    .stack_first_convs``): every output has the bits of the three separate convs."""
+    from miscgrasp_drake.learning.base import GraspHeads
+
+    torch.manual_seed(3)
+    for name in ("miscgrasp-skip", "miscgrasp-paper-cells"):
+        net = build_network(name, resolution=16).eval()
+        x = torch.randn(1, 1, 16, 16, 16)
+        with torch.no_grad():
+            stacked = net(x)
+            monkeypatch.setattr(GraspHeads, "stack_first_convs", False)
+            separate = net(x)
+            monkeypatch.setattr(GraspHeads, "stack_first_convs", True)
+        for key in ("quality", "rotation", "width"):
+            assert torch.equal(stacked[key], separate[key]), (name, key)
+
+
 def test_heads_report_how_many_hidden_units_a_query_activates():
     """The dead-head detector training logs (``quality_head_active``): a quality head whose
     ReLU layer died predicts one constant everywhere."""

@@ -123,6 +123,13 @@ class GraspNetwork(nn.Module):
         }
 
 
+def _takes_onednn(x: torch.Tensor) -> bool:
+    """Whether ``conv3d_one_volume`` sends a k³ conv of ``x`` to oneDNN: one CPU float32
+    volume, no gradients."""
+    return (x.shape[0] == 1 and x.device.type == "cpu" and x.dtype == torch.float32
+            and not torch.is_grad_enabled())
+
+
 def conv3d_one_volume(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None,
                       stride: int | tuple[int, ...] = 1, padding: int | tuple[int, ...] = 0
                       ) -> torch.Tensor:
@@ -138,8 +145,7 @@ def conv3d_one_volume(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor 
     def three(v: int | tuple[int, ...]) -> tuple[int, ...]:
         return (v,) * 3 if isinstance(v, int) else tuple(v)
 
-    if (x.shape[0] == 1 and x.device.type == "cpu" and x.dtype == torch.float32
-            and tuple(weight.shape[2:]) != (1, 1, 1) and not torch.is_grad_enabled()):
+    if _takes_onednn(x) and tuple(weight.shape[2:]) != (1, 1, 1):
         return torch.mkldnn_convolution(x.contiguous(), weight, bias, three(padding),
                                         three(stride), (1, 1, 1), 1)
     return F.conv3d(x, weight, bias, stride=stride, padding=padding)
@@ -198,12 +204,23 @@ class GraspHeads(nn.Module):
         self.width = head(1)
         self.active_fraction: dict[str, torch.Tensor] = {}
 
+    #: Detection (one CPU volume, no gradients) runs the three heads' first convs as one conv
+    #: of their stacked kernels: oneDNN gives each output channel the same bits either way,
+    #: and one wide conv is ≈ 30 % faster at 40³ than three narrow ones. False keeps three.
+    stack_first_convs: bool = True
+
     def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
-        return {
-            "quality": self.quality(x),
-            "rotation": F.normalize(self.rotation(x), dim=1, eps=1e-6),
-            "width": self.width(x),
-        }
+        if self.stack_first_convs and _takes_onednn(x):
+            firsts = [getattr(self, name)[0] for name in ("quality", "rotation", "width")]
+            hidden = torch.relu_(conv3d_one_volume(
+                x, torch.cat([c.weight for c in firsts]), torch.cat([c.bias for c in firsts]),
+                padding=firsts[0].padding))
+            q, r, w = (getattr(self, name)[2](part.contiguous()) for name, part in zip(
+                ("quality", "rotation", "width"), hidden.split(firsts[0].out_channels, dim=1),
+                strict=True))
+        else:
+            q, r, w = self.quality(x), self.rotation(x), self.width(x)
+        return {"quality": q, "rotation": F.normalize(r, dim=1, eps=1e-6), "width": w}
 
     def at_voxels(self, x: torch.Tensor, points: torch.Tensor) -> dict[str, torch.Tensor]:
         """The heads at the nearest voxels of ``points`` (B, M, 3): (B, M, C) each, the
