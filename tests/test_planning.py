@@ -93,6 +93,44 @@ def test_a_benchmark_run_records_its_detection_and_refuses_another_on_resume(tmp
                        exp, tmp_path, progress=False)
 
 
+def test_a_run_resumes_after_a_calibration_is_recorded_but_not_after_new_weights(tmp_path):
+    """A run compares the checkpoint's tensors, not its header: ``record_checked_threshold``
+    rewriting the header with the same weights resumes (at the same threshold); other weights
+    are refused, and a run recorded before the weights hash compares the whole file."""
+    import json
+
+    import pytest
+    import torch
+
+    from miscgrasp_drake.evaluation.clutter_removal import RunMismatchError, run_experiment
+    from miscgrasp_drake.evaluation.experiments import ExperimentConfig
+    from miscgrasp_drake.learning.checkpoint import save_checkpoint, write_header_entry
+    from miscgrasp_drake.learning.networks import build_network
+    from miscgrasp_drake.planning import NetworkPlanner
+
+    torch.manual_seed(0)
+    net = build_network("vgn", resolution=16)
+    ckpt = save_checkpoint(tmp_path / "run", net, step=1)
+    exp = ExperimentConfig(name="pile", objects=("procedural",), object_count=3, rounds=0)
+    out = tmp_path / "bench"
+    run_experiment(NetworkPlanner(str(ckpt), threshold=0.5), exp, out, progress=False)
+    before = json.loads((out / "run.json").read_text())
+    write_header_entry(ckpt, "checked_detection_calibration", {"threshold": 0.3})
+    run_experiment(NetworkPlanner(str(ckpt), threshold=0.5), exp, out, progress=False)
+    # A run from before the weights hash: the file's own hash, which the header changed.
+    del before["weights_sha256"]
+    (out / "run.json").write_text(json.dumps(before))
+    with pytest.raises(RunMismatchError, match="checkpoint_sha256"):
+        run_experiment(NetworkPlanner(str(ckpt), threshold=0.5), exp, out, progress=False)
+    (out / "run.json").unlink()
+    run_experiment(NetworkPlanner(str(ckpt), threshold=0.5), exp, out, progress=False)
+    with torch.no_grad():
+        next(net.parameters()).add_(1.0)
+    save_checkpoint(tmp_path / "run", net, step=1)
+    with pytest.raises(RunMismatchError, match="weights_sha256"):
+        run_experiment(NetworkPlanner(str(ckpt), threshold=0.5), exp, out, progress=False)
+
+
 def test_a_resumed_run_refuses_another_tsdf_backend_and_a_failed_start_leaves_no_run_json(
         tmp_path):
     import json

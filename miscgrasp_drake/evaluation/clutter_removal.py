@@ -436,7 +436,12 @@ def _run_meta(planner, experiment: ExperimentConfig, seed: int,
         meta["planner_config"] = json.loads(json.dumps(dc.asdict(config), default=str))
     checkpoint = getattr(planner, "checkpoint", None)
     if checkpoint and Path(checkpoint).is_file():
+        from miscgrasp_drake.learning.checkpoint import weights_sha256
+
         meta["checkpoint_sha256"] = _sha256(Path(checkpoint))
+        weights = weights_sha256(checkpoint)
+        if weights is not None:
+            meta["weights_sha256"] = weights
     return meta
 
 
@@ -548,7 +553,14 @@ def run_experiment(planner, experiment: ExperimentConfig, out_dir: str | Path, *
         if "planner_config" in old and "planner_config" in meta:
             keys.append("planner_config")
             old["planner_config"] = _upgrade_planner_config(old["planner_config"])
-        for key, before in _RESUME_SETTINGS.items():
+        settings = dict(_RESUME_SETTINGS)
+        if "weights_sha256" in old and "weights_sha256" in meta:
+            # The weights decide the grasps, the planner config the threshold: a calibration
+            # recorded in the file's header since (record_checked_threshold.py) changes
+            # neither. A run that predates the key compares the whole file.
+            settings.pop("checkpoint_sha256")
+            settings["weights_sha256"] = None
+        for key, before in settings.items():
             if before is not None:
                 old.setdefault(key, before)
             if key in old and key in meta:

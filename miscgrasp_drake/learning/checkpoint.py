@@ -261,6 +261,28 @@ def write_header_entry(path: str | Path, key: str, value: dict) -> Path:
     return path
 
 
+def weights_sha256(path: str | Path) -> str | None:
+    """SHA-256 of a safetensors checkpoint's tensors (names, dtypes, shapes and bytes), not
+    of its header metadata: the same for a file before and after ``write_header_entry``
+    records a calibration in it. None for a file that is not safetensors."""
+    import hashlib
+
+    path = Path(path)
+    if not _looks_like_safetensors(path):
+        return None
+    with open(path, "rb") as f:
+        size = int.from_bytes(f.read(8), "little")
+        try:
+            header = json.loads(f.read(size))
+        except ValueError:
+            return None
+        header.pop("__metadata__", None)
+        h = hashlib.sha256(json.dumps(header, sort_keys=True).encode())
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
 #: Detection threshold of checkpoints that carry none: the paper's and VGN's.
 PAPER_THRESHOLD = 0.9
 
