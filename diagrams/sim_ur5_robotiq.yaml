@@ -127,7 +127,7 @@ grasping:
   checkpoint: package://miscgrasp_models/checkpoints/miscgrasp_skip_infonce_all_40.safetensors
   device: cpu
   # The detection's test-time turns run this many at once, one thread each: the same grasps
-  # for every value, about half the time of one on two cores (benchmarks/results/detection_time.md).
+  # for every value, 0.55–0.8 of one's time on two cores (benchmarks/results/detection_time.md).
   turn_threads: 2
   cameras: [scene_camera, left_camera, right_camera]
   tsdf_backend: open3d

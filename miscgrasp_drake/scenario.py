@@ -155,7 +155,7 @@ class GraspingConfig:
     checkpoint: str = RELEASED_CHECKPOINT
     device: str = "cpu"
     # Test-time turns of the detection run this many at once, one thread each (the grasps
-    # are the same for every value; two cores detect four turns in about half the time).
+    # are the same for every value; two cores detect four turns in 0.55–0.8 of one's time).
     turn_threads: int = 2
     # Cameras fused into the TSDF at each scan.
     cameras: list[str] = dc.field(default_factory=list)

@@ -34,7 +34,7 @@ from miscgrasp_drake.learning.detection import (
 #: counts (the same CPU kind and PyTorch build assumed) and costs ≈ 0.25 s a scan at 40³.
 INFERENCE_THREADS = 1
 #: Test-time turns the diagram's detection runs side by side (``predict_volumes``'
-#: ``turn_threads``), each on one intra-op thread: the grasps of one thread in about half the
+#: ``turn_threads``), each on one intra-op thread: the grasps of one thread in 0.55–0.8 of its
 #: time on two cores (``benchmarks/bench_detection.py``). The benchmark keeps 1: its worker
 #: processes already hold the cores.
 DETECTION_TURN_THREADS = 2
@@ -76,8 +76,8 @@ def predict_volumes(net: GraspNetwork, tsdf_grid: np.ndarray | torch.Tensor, *,
         turn_threads: how many turns run at once, each on its own Python thread with the
             intra-op threads the caller set (``torch_threads``). Each turn is the same
             computation as alone, so the output has the same bits for every
-            ``turn_threads``: with one intra-op thread, two cores detect four turns in about
-            half the time with the grasps of one core.
+            ``turn_threads``: with one intra-op thread, two cores detect four turns in 0.55–0.8
+            of one core's time with its grasps.
 
     Returns:
         ``quality`` (N, N, N) in [0, 1], ``rotation`` (N, N, N, 4) unit quaternions xyzw of

@@ -96,8 +96,8 @@ class GraspInference(LeafSystem):
         threads: PyTorch intra-op threads for the network (``INFERENCE_THREADS``; None: the
             process's current setting, whatever earlier code left it at).
         turn_threads: the detection's test-time turns run this many at once, each on one
-            thread (``DETECTION_TURN_THREADS``: two cores detect four turns in about half
-            the time of one; the grasps are the same for every value).
+            thread (``DETECTION_TURN_THREADS``: two cores detect four turns in 0.55–0.8
+            of one's time; the grasps are the same for every value).
         planner: a ``planning.Planner`` (observation → ranked grasps) used instead of the
             network: baselines (``planning.TopDownPlanner``), tests. A planner with a
             ``detect(obs) -> (grasps, quality)`` method also fills ``quality``.
