@@ -92,8 +92,6 @@ def replay(run_dir: Path, threshold: float | None, rounds: int | None):
     from miscgrasp_drake.learning.inference import (
         detect_gripper_grasps,
         gripper_band_dilation,
-        predict_volumes,
-        torch_threads,
     )
     from miscgrasp_drake.objects.registry import load_object_set
     from miscgrasp_drake.planning import NetworkPlanner, TopDownPlanner
@@ -125,9 +123,7 @@ def replay(run_dir: Path, threshold: float | None, rounds: int | None):
         obs = env.observe(planner.resolution, planner.truncation_voxels)
         # The network once: the run's detection (with its funnel) and the candidates before
         # the checks both read these volumes.
-        with torch_threads(1):
-            q, rot, width = predict_volumes(planner._network(), obs.tsdf,
-                                            turns=detection.turns)
+        q, rot, width = planner.volumes(obs)
         gripper = planner.gripper
         funnel: dict = {}
         kept = detect_gripper_grasps(q, rot, width, obs.tsdf, obs.workspace, threshold=t,

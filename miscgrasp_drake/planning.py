@@ -277,21 +277,23 @@ class NetworkPlanner:
     def __call__(self, obs: Observation) -> list[Grasp]:
         return self.detect(obs)[0]
 
-    def detect(self, obs: Observation) -> tuple[list[Grasp], np.ndarray]:
-        """The ranked grasps and the quality volume behind them."""
-        from miscgrasp_drake.learning.inference import (
-            detect_gripper_grasps,
-            predict_volumes,
-            torch_threads,
-        )
+    def volumes(self, obs: Observation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The network's quality, orientation and width volumes for ``obs``, as ``detect``
+        computes them (its threads and test-time turns)."""
+        from miscgrasp_drake.learning.inference import predict_volumes, torch_threads
 
         if not np.isclose(obs.workspace.size, self.net_config.workspace_size):
             raise ValueError(f"{self.name} was trained on a {self.net_config.workspace_size} m "
                              f"workspace, the observation's is {obs.workspace.size} m")
         with torch_threads(self.threads):
-            q, rot, width = predict_volumes(self._network(), obs.tsdf, device=self.device,
-                                            turns=self.detection.turns,
-                                            turn_threads=self.turn_threads)
+            return predict_volumes(self._network(), obs.tsdf, device=self.device,
+                                   turns=self.detection.turns, turn_threads=self.turn_threads)
+
+    def detect(self, obs: Observation) -> tuple[list[Grasp], np.ndarray]:
+        """The ranked grasps and the quality volume behind them."""
+        from miscgrasp_drake.learning.inference import detect_gripper_grasps
+
+        q, rot, width = self.volumes(obs)
         funnel: dict = {}
         grasps = detect_gripper_grasps(q, rot, width, obs.tsdf, obs.workspace,
                                        threshold=self.threshold,
