@@ -1,10 +1,12 @@
 """Time to detect one grasp, as the benchmark detects it: each checkpoint side by side on
 the same settled piles, 1, 2 and 4 test-time turns, 1 and 2 threads, and two turns at once
-(one thread each: the diagram's detection, ``GraspInference``).
+(one thread each: the diagram's detection, ``GraspInference``), on each runtime (PyTorch,
+and the network compiled by OpenVINO: ``learning.runtimes``).
 
     .venv/bin/python benchmarks/bench_detection.py models/checkpoints/vgn_40.safetensors \
         models/checkpoints/miscgrasp_skip_40.safetensors \
-        models/checkpoints/miscgrasp_paper_cells_40.safetensors [--scenes 4]
+        models/checkpoints/miscgrasp_paper_cells_40.safetensors [--scenes 4] \
+        [--runtimes torch,openvino]
 
 One call is what a benchmark attempt costs the planner: the network on the six-view 40³ TSDF
 (``inference.predict_volumes`` with the turns) and the checked detection down to the best
@@ -28,9 +30,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import busy_cores  # noqa: E402
 from _results import write_table  # noqa: E402
 
+from miscgrasp_drake.errors import UserError  # noqa: E402
 from miscgrasp_drake.evaluation.clutter_removal import SimEnv  # noqa: E402
 from miscgrasp_drake.evaluation.experiments import ExperimentConfig  # noqa: E402
 from miscgrasp_drake.learning.detection import DetectionOptions  # noqa: E402
+from miscgrasp_drake.learning.runtimes import RUNTIMES, check_runtime  # noqa: E402
 from miscgrasp_drake.objects.registry import load_object_set  # noqa: E402
 from miscgrasp_drake.planning import NetworkPlanner  # noqa: E402
 from miscgrasp_drake.sim.scene_builders import SceneConfig, SceneError, build_scene  # noqa: E402
@@ -61,20 +65,29 @@ def observations(count: int):
 
 
 def detection_times(path: Path, obs: list, turns: int, threads: int, turn_threads: int,
-                    row: dict) -> list[float]:
+                    rows: dict[str, dict], repeats: int = 2) -> dict[str, list[float]]:
     """Seconds of each observation's detection by the benchmark's planner (the checkpoint's
-    threshold for checked detection), after a warm-up call; fills the row's architecture and
-    threshold."""
-    planner = NetworkPlanner(str(path), threads=threads, turn_threads=turn_threads,
-                             detection=DetectionOptions.checked(turns=turns, max_grasps=1))
-    planner.detect(obs[0])  # warm-up (and the network's loading)
-    times = []
-    for o in obs:
-        t = time.perf_counter()
-        planner.detect(o)
-        times.append(time.perf_counter() - t)
-    row.setdefault("architecture", planner.net_config.architecture)
-    row.setdefault("threshold", planner.threshold)
+    threshold for checked detection) on each runtime of ``rows``, after a warm-up call each;
+    fills the rows' architecture and threshold.
+
+    The runtimes take turns call by call, ``repeats`` times over the observations: this
+    machine's speed drifts by a third within minutes, and alternating puts the drift on every
+    runtime alike."""
+    planners = {rt: NetworkPlanner(str(path), threads=threads, turn_threads=turn_threads,
+                                   detection=DetectionOptions.checked(turns=turns,
+                                                                      max_grasps=1),
+                                   runtime=rt) for rt in rows}
+    for planner in planners.values():
+        planner.detect(obs[0])  # warm-up (the network's loading, a runtime's compilation)
+    times: dict[str, list[float]] = {rt: [] for rt in rows}
+    for o in obs * repeats:
+        for rt, planner in planners.items():
+            t = time.perf_counter()
+            planner.detect(o)
+            times[rt].append(time.perf_counter() - t)
+    for rt, planner in planners.items():
+        rows[rt].setdefault("architecture", planner.net_config.architecture)
+        rows[rt].setdefault("threshold", planner.threshold)
     return times
 
 
@@ -85,16 +98,26 @@ def main() -> int:
     ap.add_argument("--threads", default=",".join(map(str, THREADS)),
                     help="comma-separated thread counts (default: %(default)s; 1 alone when "
                          "another job holds a core)")
+    ap.add_argument("--runtimes", default=",".join(RUNTIMES),
+                    help="comma-separated runtimes (default: %(default)s)")
+    ap.add_argument("--repeats", type=int, default=2,
+                    help="times each scene is detected per configuration (default: %(default)s)")
     args = ap.parse_args()
     threads_list = [int(t) for t in args.threads.split(",") if t]
+    runtimes = [r for r in args.runtimes.split(",") if r]
     for c in args.checkpoints:
         if not c.is_file():
             raise SystemExit(f"no checkpoint {c}")
+    for r in runtimes:
+        try:
+            check_runtime(r, "--runtimes")
+        except UserError as e:
+            raise SystemExit(str(e)) from None
     obs = observations(args.scenes)
     busy = busy_cores()
     rows = []
     for path in args.checkpoints:
-        row: dict = {"checkpoint": path.stem}
+        by_runtime = {rt: {"checkpoint": path.stem, "runtime": rt} for rt in runtimes}
         for threads in threads_list:
             for turns in TURNS:
                 # Intra-op threads, and (several threads, several turns) the turns side by
@@ -103,16 +126,22 @@ def main() -> int:
                 if threads > 1 and turns > 1:
                     ways.append((1, threads, f"{threads} turns at once"))
                 for intra, turn_threads, label in ways:
-                    row[f"{turns} turn{'s' * (turns > 1)}, {label} (s)"] = statistics.median(
-                        detection_times(path, obs, turns, intra, turn_threads, row))
-        rows.append(row)
+                    times = detection_times(path, obs, turns, intra, turn_threads, by_runtime,
+                                            args.repeats)
+                    for rt, row in by_runtime.items():
+                        row[f"{turns} turn{'s' * (turns > 1)}, {label} (s)"] = (
+                            statistics.median(times[rt]))
+        rows.extend(by_runtime.values())
     busy_text = "an unknown share" if busy is None else f"{busy:.1f}"
     notes = (f"One call: predict_volumes with the turns, then the checked detection down to "
              f"the best passing grasp at the checkpoint's threshold. 'N thr': N intra-op "
              f"threads; 'N turns at once': the turns side by side, one thread each "
              f"(predict_volumes' turn_threads; the grasps of one thread, the diagram's "
-             f"default). The scenes: {len(obs)} settled 5-object procedural piles (six-view 40³ TSDF); median over the scenes after a "
-             f"warm-up. Other work kept {busy_text} of the {os.cpu_count()} cores busy when "
+             f"default; on OpenVINO, streams of one thread). 'openvino': the network compiled "
+             f"by OpenVINO (learning.runtimes; the same grasps up to float32 rounding). The "
+             f"scenes: {len(obs)} settled 5-object procedural piles (six-view 40³ TSDF), each "
+             f"detected {args.repeats} times; the median after a warm-up, the runtimes' calls "
+             f"alternating (the machine's speed drifts; alternating puts it on all alike). Other work kept {busy_text} of the {os.cpu_count()} cores busy when "
              f"the timing started (a loaded machine slows every row; compare rows of one "
              f"run). "
              f"Reproduce: .venv/bin/python benchmarks/bench_detection.py CHECKPOINT ...")

@@ -143,7 +143,7 @@ def build_declutter_diagram(scenario: Scenario, scene: SceneDescription, assets,
     inference = GraspInference(
         net, workspace=ws, threshold=g.quality_threshold, device=g.device, planner=planner,
         detection=g.detection, truncation_voxels=g.truncation_voxels, protocol=g.protocol,
-        turn_threads=g.turn_threads)
+        turn_threads=g.turn_threads, runtime=g.runtime)
     inference.set_name("grasp_inference")
     perception = None
     if g.asynchronous.enabled:

@@ -23,6 +23,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from miscgrasp_drake.errors import InputValueError
 from miscgrasp_drake.geometry import Grasp, GripperSpec, Workspace
 from miscgrasp_drake.grasp_protocol import GraspProtocol
 from miscgrasp_drake.learning.detection import DetectionOptions
@@ -160,12 +161,14 @@ class TopDownPlanner:
 
 @dc.dataclass(frozen=True)
 class NetworkPlannerRecord:
-    """A ``NetworkPlanner``'s checkpoint, threshold, truncation and detection options."""
+    """A ``NetworkPlanner``'s checkpoint, threshold, truncation, detection options and
+    runtime."""
 
     checkpoint: str | None
     threshold: float
     truncation_voxels: float
     detection: DetectionOptions
+    runtime: str = "torch"
 
 
 @dc.dataclass
@@ -192,6 +195,10 @@ class NetworkPlanner:
             do not depend on what the process set before; None: the process's setting).
         turn_threads: test-time turns run side by side (``inference.predict_volumes``);
             the grasps do not depend on it, the time of a several-turn detection does.
+        runtime: what runs the network (``learning.runtimes.RUNTIMES``): ``torch``, or
+            ``openvino`` (the network compiled by OpenVINO at first use: the same grasps up
+            to float32 rounding, 1.2–2.5× faster on CPUs; ``turn_threads`` streams of
+            ``threads`` threads each).
         protocol: the grasp protocol the arm runs the grasps with: detection's collision
             checks start at its pre-grasp (``pregrasp_distance``; the body check sweeps the
             gripper from there). ``GraspInference`` passes the scenario's
@@ -207,7 +214,11 @@ class NetworkPlanner:
     threads: int | None = 1
     turn_threads: int = 1
     protocol: GraspProtocol = dc.field(default_factory=GraspProtocol)
+    runtime: str = "torch"
     _net: object = dc.field(default=None, repr=False, compare=False)
+    #: The network compiled for ``runtime`` (None: PyTorch runs it); built at first use in
+    #: each process, never pickled.
+    _compiled: object = dc.field(default=None, repr=False, compare=False)
     #: The detection funnel of the last call (``inference.detect_gripper_grasps``' ``funnel``);
     #: the benchmark logs it per call (``RoundLog.planner_stats``).
     last_stats: dict | None = dc.field(default=None, repr=False, compare=False)
@@ -224,7 +235,12 @@ class NetworkPlanner:
 
     def __post_init__(self):
         from miscgrasp_drake.learning.checkpoint import detection_threshold, read_checkpoint
+        from miscgrasp_drake.learning.runtimes import check_runtime
 
+        check_runtime(self.runtime)
+        if self.runtime != "torch" and str(self.device) != "cpu":
+            raise InputValueError(f"runtime {self.runtime!r} runs on the CPU, not on device "
+                                  f"{self.device!r}", field="runtime")
         if self.checkpoint is None:
             if self._net is None:
                 raise ValueError("NetworkPlanner needs a checkpoint or a network")
@@ -257,10 +273,11 @@ class NetworkPlanner:
         """What decides this planner's grasps, for a benchmark run's ``run.json`` (a resumed
         run with other options is refused)."""
         return NetworkPlannerRecord(self.checkpoint, float(self.threshold),
-                                    float(self.truncation_voxels), self.detection)
+                                    float(self.truncation_voxels), self.detection, self.runtime)
 
     def __getstate__(self):
         state = dict(self.__dict__)
+        state["_compiled"] = None  # a compiled model is not picklable: compiled again there
         if self.checkpoint is not None:
             state["_net"] = None  # reloaded lazily in the worker
         return state
@@ -273,6 +290,23 @@ class NetworkPlanner:
             logger.info("loaded %s (%s at %d³) from %s", self.name,
                         self.net_config.architecture, self.resolution, self.checkpoint)
         return self._net
+
+    def _forward(self):
+        """The network's forward for ``predict_volumes``: None (PyTorch runs ``_network()``)
+        or the network compiled for ``runtime``."""
+        if self.runtime == "torch":
+            return None
+        if self._compiled is None:
+            import torch
+
+            from miscgrasp_drake.learning.runtimes import OpenVINONetwork
+
+            threads = self.threads or torch.get_num_threads()
+            streams = self.turn_threads if self.detection.turns > 1 else 1
+            self._compiled = OpenVINONetwork(self._network(), threads=threads, streams=streams)
+            logger.info("%s: compiled by OpenVINO (%d stream%s of %d thread%s)", self.name,
+                        streams, "s" * (streams > 1), threads, "s" * (threads > 1))
+        return self._compiled
 
     def __call__(self, obs: Observation) -> list[Grasp]:
         return self.detect(obs)[0]
@@ -287,7 +321,8 @@ class NetworkPlanner:
                              f"workspace, the observation's is {obs.workspace.size} m")
         with torch_threads(self.threads):
             return predict_volumes(self._network(), obs.tsdf, device=self.device,
-                                   turns=self.detection.turns, turn_threads=self.turn_threads)
+                                   turns=self.detection.turns, turn_threads=self.turn_threads,
+                                   forward=self._forward())
 
     def detect(self, obs: Observation) -> tuple[list[Grasp], np.ndarray]:
         """The ranked grasps and the quality volume behind them."""

@@ -33,6 +33,7 @@ from miscgrasp_drake.driver_configs import RealSenseDriver, RobotiqModbusDriver,
 from miscgrasp_drake.errors import InputValueError, UserError, check_grid, check_range
 from miscgrasp_drake.grasp_protocol import GraspProtocol
 from miscgrasp_drake.learning.detection import DetectionOptions
+from miscgrasp_drake.learning.runtimes import check_runtime
 from miscgrasp_drake.realtime import check_priority
 
 
@@ -157,6 +158,10 @@ class GraspingConfig:
     # Test-time turns of the detection run this many at once, one thread each (the grasps
     # are the same for every value; two cores detect four turns in 0.55–0.8 of one's time).
     turn_threads: int = 2
+    # What runs the network (learning.runtimes.RUNTIMES): torch, or openvino (the network
+    # compiled by OpenVINO when the diagram first detects: the same grasps up to float32
+    # rounding, 1.2–2.5× faster on CPUs; needs miscgrasp_drake[openvino]).
+    runtime: str = "torch"
     # Cameras fused into the TSDF at each scan.
     cameras: list[str] = dc.field(default_factory=list)
     tsdf_backend: str = "open3d"
@@ -327,6 +332,7 @@ def validate_scenario(scenario: "Scenario") -> None:
             raise InputValueError(f"grasping.{e}", field=f"grasping.{field}") from None
     rng("grasping.max_attempts", g.max_attempts, lo=1, integer=True)
     rng("grasping.turn_threads", g.turn_threads, lo=1, integer=True)
+    check_runtime(g.runtime, "grasping.runtime")
     for name, values, n in (("grasping.observe_joints", g.observe_joints, 6),
                             ("grasping.place_position", g.place_position, 3)):
         if len(values) != n:

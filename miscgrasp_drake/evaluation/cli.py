@@ -52,6 +52,8 @@ _EXPERIMENTS = ("egad-single", "pile-pile", "packed-packed", "egad-adv-pile")
 _VALIDATION_EXPERIMENTS = ("pile-pile-val", "packed-packed-val")
 #: ``experiments.EVALUATION_PROTOCOLS`` (not imported: it pulls in Drake).
 _EVALUATION_PROTOCOLS = ("paper", "giga")
+#: ``learning.runtimes.RUNTIMES`` (not imported: it pulls in PyTorch).
+_RUNTIMES = ("torch", "openvino")
 
 
 def _planner(args, trial: GraspProtocol):
@@ -75,7 +77,7 @@ def _planner(args, trial: GraspProtocol):
         return network_planner(args.checkpoint, args.device, name=args.name,
                                truncation_voxels=args.truncation_voxels,
                                threshold=args.threshold, detection=detection_options(args),
-                               protocol=trial)
+                               protocol=trial, runtime=args.runtime)
     if args.planner == "top-down":
         return TopDownPlanner(resolution=args.resolution)
     raise UserError("give --checkpoint PATH or --planner top-down|oracle")
@@ -192,6 +194,8 @@ def run_description(args, planner, exp, out) -> str:
     config = getattr(planner, "config", None)
     if args.checkpoint and config is not None:
         parts.append(f"detection {detection_preset(args)} at threshold {config.threshold:g}")
+        if config.runtime != "torch":
+            parts.append(f"runtime {config.runtime}")
     rounds = exp.rounds if args.rounds is None else args.rounds
     contact = "closes" if exp.trial.allow_approach_contact else "fails"
     parts += [f"protocol {exp.protocol} (a touched approach {contact}"
@@ -366,6 +370,10 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--name", help="method label in outputs (default: network name)")
     p.add_argument("--device", default="cpu",
                    help="where the network runs: cpu, cuda, cuda:1, ...")
+    p.add_argument("--runtime", choices=_RUNTIMES, default="torch",
+                   help="what runs the network on the CPU: torch, or openvino (compiled at "
+                        "first use; the same grasps up to float32 rounding, faster; needs "
+                        "miscgrasp_drake[openvino]) (default: %(default)s)")
     p.add_argument("--rounds", type=int_at_least(1),
                    help="default: the experiment's (147 or 100)")
     p.add_argument("--seed", type=int_at_least(0), default=None,

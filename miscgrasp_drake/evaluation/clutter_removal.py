@@ -494,14 +494,14 @@ def _upgrade_experiment(old: dict, defaults: dict) -> dict:
 def _upgrade_planner_config(old: dict) -> dict:
     """A network planner's record of an earlier run in today's shape: detection options
     added since compare at their defaults (every option is off by default, as the run ran
-    without it)."""
+    without it), and a run recorded before the planner had a runtime ran PyTorch."""
     detection = old.get("detection")
     if not isinstance(detection, dict):
         return old
     from miscgrasp_drake.learning.detection import DetectionOptions
 
     defaults = json.loads(json.dumps(dc.asdict(DetectionOptions()), default=str))
-    return {**old, "detection": {**defaults, **detection}}
+    return {"runtime": "torch", **old, "detection": {**defaults, **detection}}
 
 
 #: Rounds a benchmark worker runs before it is replaced: pydrake keeps every round's world

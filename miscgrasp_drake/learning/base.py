@@ -125,9 +125,10 @@ class GraspNetwork(nn.Module):
 
 def _takes_onednn(x: torch.Tensor) -> bool:
     """Whether ``conv3d_one_volume`` sends a k³ conv of ``x`` to oneDNN: one CPU float32
-    volume, no gradients."""
+    volume, no gradients, not traced for a compiler (``torch.export`` for ``runtimes``'
+    OpenVINO, ``torch.compile``: they know ``conv3d``, not PyTorch's oneDNN op)."""
     return (x.shape[0] == 1 and x.device.type == "cpu" and x.dtype == torch.float32
-            and not torch.is_grad_enabled())
+            and not torch.is_grad_enabled() and not torch.compiler.is_compiling())
 
 
 def conv3d_one_volume(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None,

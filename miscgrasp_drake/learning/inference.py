@@ -8,6 +8,7 @@ The grid convention is the network's ``NetConfig.input_convention`` (``"unit"``:
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -61,6 +62,7 @@ def predict_volumes(net: GraspNetwork, tsdf_grid: np.ndarray | torch.Tensor, *,
                     input_convention: InputConvention | None = None,
                     device: str | torch.device | None = None, turns: int = 1,
                     turn_threads: int = 1,
+                    forward: Callable[[torch.Tensor], dict] | None = None,
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per-voxel grasp quality, orientation and width for one TSDF grid.
 
@@ -78,6 +80,8 @@ def predict_volumes(net: GraspNetwork, tsdf_grid: np.ndarray | torch.Tensor, *,
             computation as alone, so the output has the same bits for every
             ``turn_threads``: with one intra-op thread, two cores detect four turns in 0.55–0.8
             of one core's time with its grasps.
+        forward: what runs the network on one turned volume (default ``net`` itself): an
+            ``runtimes.OpenVINONetwork`` of ``net``, compiled with ``turn_threads`` streams.
 
     Returns:
         ``quality`` (N, N, N) in [0, 1], ``rotation`` (N, N, N, 4) unit quaternions xyzw of
@@ -100,7 +104,7 @@ def predict_volumes(net: GraspNetwork, tsdf_grid: np.ndarray | torch.Tensor, *,
     def one_turn(k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         # no_grad is per thread: each turn sets it where it runs.
         with torch.no_grad():
-            out = net(torch.rot90(x, k, dims=(2, 3)))
+            out = run(torch.rot90(x, k, dims=(2, 3)))
         # Back to the grid's frame: np.rot90 by −k moves voxel values, and R_z(−k·90°)
         # turns the orientations (dataset.rotate_z90 turned them by +k in training); the
         # orientations are turned back below, only the winning turn's of each voxel.
@@ -108,6 +112,7 @@ def predict_volumes(net: GraspNetwork, tsdf_grid: np.ndarray | torch.Tensor, *,
                 np.rot90(out["rotation"][0].permute(1, 2, 3, 0).cpu().numpy(), -k),
                 np.rot90((out["width"][0, 0] * cfg.voxel_size).cpu().numpy(), -k))
 
+    run = net if forward is None else forward
     ks = list(range(0, 4, 4 // turns))
     was_training = net.training
     net.eval()

@@ -98,6 +98,9 @@ class GraspInference(LeafSystem):
         turn_threads: the detection's test-time turns run this many at once, each on one
             thread (``DETECTION_TURN_THREADS``: two cores detect four turns in 0.55–0.8
             of one's time; the grasps are the same for every value).
+        runtime: what runs the network (``learning.runtimes.RUNTIMES``): ``torch``, or
+            ``openvino`` (compiled when the diagram first detects; the same grasps up to
+            float32 rounding, faster on CPUs).
         planner: a ``planning.Planner`` (observation → ranked grasps) used instead of the
             network: baselines (``planning.TopDownPlanner``), tests. A planner with a
             ``detect(obs) -> (grasps, quality)`` method also fills ``quality``.
@@ -111,7 +114,7 @@ class GraspInference(LeafSystem):
                  device: str = "cpu", planner=None, detection: DetectionOptions | None = None,
                  truncation_voxels: float = 4.0, threads: int | None = INFERENCE_THREADS,
                  protocol: GraspProtocol | None = None,
-                 turn_threads: int = DETECTION_TURN_THREADS):
+                 turn_threads: int = DETECTION_TURN_THREADS, runtime: str = "torch"):
         super().__init__()
         if planner is None:
             if net.config.resolution != workspace.resolution:
@@ -120,7 +123,7 @@ class GraspInference(LeafSystem):
             planner = NetworkPlanner.from_network(
                 net, threshold=threshold, device=device, truncation_voxels=truncation_voxels,
                 detection=detection or DetectionOptions(max_grasps=32), threads=threads,
-                turn_threads=turn_threads,
+                turn_threads=turn_threads, runtime=runtime,
                 protocol=protocol or GraspProtocol())
         self._detector = Detector(planner, workspace)
         n = workspace.resolution

@@ -1,0 +1,133 @@
+"""Where a network's detection pass runs: PyTorch itself, or the network compiled by OpenVINO.
+
+Detection evaluates one dense volume at a time with no gradients, a workload that PyTorch's
+eager CPU kernels serve less well than an inference compiler: OpenVINO fuses each
+convolution with its GroupNorm and activation and picks its own 3D-convolution kernels. On
+this project's 2-core machine (``benchmarks/bench_detection.py``) it detects the same grasps
+1.2× (the paper's network) to 2.5× (VGN) faster. The compiled network is traced from the
+PyTorch one in memory at first use (``torch.export``, a few seconds), so it always runs the weights and code
+that PyTorch would; its outputs agree with PyTorch's to float32 rounding (≈ 1e-5 in the
+quality logits), not to the bit.
+
+Like PyTorch, OpenVINO's float sums depend on the threads of one inference, not on how many
+run at once: ``threads`` threads per request and ``streams`` requests side by side give the
+bits of one request alone (``tests/test_runtimes.py``). Rounds therefore do not depend on
+``streams`` (the planner's ``turn_threads``), as with PyTorch.
+
+OpenVINO is an optional dependency (``pip install 'miscgrasp_drake[openvino]'``).
+"""
+
+from __future__ import annotations
+
+import queue
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from miscgrasp_drake.errors import InputValueError, MissingDependencyError
+
+# PyTorch is imported where a network is compiled, so that the scenario's check of its
+# runtime name stays light.
+if TYPE_CHECKING:
+    import torch
+
+#: The runtimes ``NetworkPlanner.runtime``, the scenario's ``grasping.runtime`` and
+#: ``miscgrasp evaluate --runtime`` accept; ``torch`` is the default everywhere.
+RUNTIMES = ("torch", "openvino")
+
+_OUTPUTS = ("quality", "rotation", "width")
+
+
+def check_runtime(name: str, field: str = "runtime") -> None:
+    """Refuses an unknown runtime, or ``openvino`` where the package is not installed."""
+    if name not in RUNTIMES:
+        raise InputValueError(f"{field} must be one of {', '.join(RUNTIMES)}, got {name!r}",
+                              field=field)
+    if name == "openvino":
+        _openvino()
+
+
+def _openvino():
+    try:
+        import openvino
+    except ImportError as e:
+        raise MissingDependencyError(
+            "runtime 'openvino' needs the openvino package: "
+            "pip install 'miscgrasp_drake[openvino]'") from e
+    return openvino
+
+
+def _volume_outputs(net):
+    """A grasp network's dense forward as the tuple of the three volumes (the tracer needs
+    tensors out, not the dict with the FPN features)."""
+    import torch
+
+    class VolumeOutputs(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.net = net
+
+        def forward(self, x):
+            out = self.net(x)
+            return tuple(out[name] for name in _OUTPUTS)
+
+    return VolumeOutputs()
+
+
+class OpenVINONetwork:
+    """A grasp network compiled by OpenVINO for the CPU: called like the network's forward on
+    one (1, 1, N, N, N) volume, it returns the ``quality`` logits, ``rotation`` and ``width``
+    volumes as tensors. Safe to call from ``streams`` threads at once (one infer request
+    each; a further caller waits for a free one).
+
+    Args:
+        net: the network (eval mode is set for the trace; its weights are copied into the
+            compiled model, so later changes to them are not seen).
+        threads: threads of one inference (the bits of its float sums depend on it).
+        streams: inferences that run side by side, ``threads`` each.
+    """
+
+    def __init__(self, net: torch.nn.Module, *, threads: int = 1, streams: int = 1):
+        import torch
+
+        if threads < 1 or streams < 1:
+            raise ValueError(f"threads and streams must be ≥ 1, got {threads}, {streams}")
+        ov = _openvino()
+        n = int(net.config.resolution)
+        example = torch.zeros(1, 1, n, n, n)
+        was_training = net.training
+        net.eval()
+        try:
+            # The export fixes the Python branches on shapes and modes: one resolution, eval
+            # mode, as detection runs it.
+            with torch.no_grad():
+                exported = torch.export.export(_volume_outputs(net), (example,))
+            model = ov.convert_model(exported)
+        finally:
+            net.train(was_training)
+        self.threads, self.streams, self.resolution = threads, streams, n
+        # f32: the default precision hint may pick bf16 on CPUs that have it, which would
+        # change the grasps; here the network's own precision is kept.
+        self._compiled = ov.Core().compile_model(model, "CPU", {
+            "NUM_STREAMS": streams, "INFERENCE_NUM_THREADS": threads * streams,
+            "INFERENCE_PRECISION_HINT": "f32"})
+        self._requests: queue.SimpleQueue = queue.SimpleQueue()
+        for _ in range(streams):
+            self._requests.put(self._compiled.create_infer_request())
+
+    def __call__(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
+        import torch
+
+        if tuple(x.shape) != (1, 1, *(self.resolution,) * 3):
+            raise ValueError(f"OpenVINONetwork runs one (1, 1, {self.resolution}, "
+                             f"{self.resolution}, {self.resolution}) volume, got "
+                             f"{tuple(x.shape)}")
+        request = self._requests.get()
+        try:
+            result = request.infer({0: np.ascontiguousarray(x.detach().cpu().numpy(),
+                                                            dtype=np.float32)})
+            # The request reuses its output buffers on the next call: copy out.
+            return {name: torch.from_numpy(np.array(result[self._compiled.output(i)]))
+                    for i, name in enumerate(_OUTPUTS)}
+        finally:
+            self._requests.put(request)

@@ -1,0 +1,106 @@
+"""The networks' runtimes: OpenVINO computes PyTorch's volumes, its streams keep the bits of
+one request, and a runtime that cannot run is refused by name."""
+
+import pickle
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from miscgrasp_drake.errors import InputValueError, MissingDependencyError
+from miscgrasp_drake.learning.inference import predict_volumes, torch_threads
+from miscgrasp_drake.learning.networks import build_network
+from miscgrasp_drake.learning.runtimes import RUNTIMES, check_runtime
+from miscgrasp_drake.planning import NetworkPlanner, observation_from_tsdf
+
+torch.set_num_threads(1)
+
+N = 16
+
+
+def _grid(seed: int = 0) -> np.ndarray:
+    """A TSDF-like grid: a slab of free space above a rough surface (values in [0, 1])."""
+    rng = np.random.default_rng(seed)
+    z = np.arange(N)[None, None, :]
+    height = 5 + rng.integers(0, 4, (N, N, 1))
+    return np.clip(0.5 + (z - height) / 8.0, 0.0, 1.0).astype(np.float32)
+
+
+def test_runtime_names_are_checked():
+    assert RUNTIMES[0] == "torch"
+    check_runtime("torch")
+    with pytest.raises(InputValueError, match="grasping.runtime must be one of torch"):
+        check_runtime("onnx", "grasping.runtime")
+    net = build_network("vgn", resolution=N)
+    with pytest.raises(InputValueError, match="runtime must be one of"):
+        NetworkPlanner.from_network(net, runtime="tensorrt")
+
+
+def test_missing_openvino_is_a_one_line_error(monkeypatch):
+    monkeypatch.setitem(sys.modules, "openvino", None)  # import openvino → ImportError
+    with pytest.raises(MissingDependencyError, match=r"pip install 'miscgrasp_drake\[openvino\]'"):
+        check_runtime("openvino")
+
+
+ov = pytest.importorskip("openvino")
+from miscgrasp_drake.learning.runtimes import OpenVINONetwork  # noqa: E402
+
+
+@pytest.mark.parametrize("name", ["vgn", "giga", "miscgrasp-skip", "miscgrasp-paper-cells",
+                                  "miscgrasp"])
+def test_openvino_computes_the_volumes_of_pytorch(name):
+    torch.manual_seed(0)
+    net = build_network(name, resolution=N).eval()
+    x = torch.from_numpy(2 * _grid() - 1)[None, None]
+    with torch.no_grad():
+        expected = net(x)
+    got = OpenVINONetwork(net)(x)
+    for key in ("quality", "rotation", "width"):
+        assert got[key].shape == expected[key].shape
+        assert torch.allclose(got[key], expected[key], atol=1e-4, rtol=1e-4), key
+    assert net.training is False
+
+
+def test_openvino_streams_give_the_bits_of_one_request():
+    """Four turns two at once on two one-thread streams: the bits of one stream in turn (the
+    runtime keeps the property the diagram's ``turn_threads`` relies on)."""
+    torch.manual_seed(1)
+    net = build_network("miscgrasp-paper-cells", resolution=N)
+    grid = _grid(1)
+    with torch_threads(1):
+        alone = predict_volumes(net, grid, turns=4, forward=OpenVINONetwork(net))
+        together = predict_volumes(net, grid, turns=4, turn_threads=2,
+                                   forward=OpenVINONetwork(net, streams=2))
+    assert all(np.array_equal(a, b) for a, b in zip(alone, together, strict=True))
+    with pytest.raises(ValueError, match="one \\(1, 1, 16, 16, 16\\) volume"):
+        OpenVINONetwork(net)(torch.zeros(2, 1, N, N, N))
+
+
+def test_planner_on_openvino_detects_pytorchs_grasps():
+    """The planner's runtime: the same quality volume up to float rounding and the same
+    grasps; recorded for the run's resume check; a pickled planner compiles again."""
+    from miscgrasp_drake.geometry import Workspace
+
+    torch.manual_seed(3)
+    net = build_network("vgn", resolution=N)
+    obs = observation_from_tsdf(_grid(3), Workspace(size=0.4, resolution=N))
+    on_torch = NetworkPlanner.from_network(net, threshold=0.0, turn_threads=2)
+    on_ov = NetworkPlanner.from_network(net, threshold=0.0, turn_threads=2, runtime="openvino")
+    assert on_ov.config.runtime == "openvino" and on_torch.config.runtime == "torch"
+    (g_torch, q_torch), (g_ov, q_ov) = on_torch.detect(obs), on_ov.detect(obs)
+    assert np.allclose(q_torch, q_ov, atol=1e-5)
+    assert [tuple(g.position) for g in g_torch] == [tuple(g.position) for g in g_ov]
+    copy = pickle.loads(pickle.dumps(on_ov))
+    assert copy._compiled is None
+    assert np.array_equal(copy.detect(obs)[1], q_ov)
+    with pytest.raises(InputValueError, match="runs on the CPU"):
+        NetworkPlanner.from_network(net, runtime="openvino", device="cuda")
+
+
+def test_a_run_recorded_before_runtimes_ran_pytorch():
+    from miscgrasp_drake.evaluation.clutter_removal import _upgrade_planner_config
+
+    old = {"checkpoint": "x", "threshold": 0.5, "truncation_voxels": 4.0, "detection": {}}
+    assert _upgrade_planner_config(old)["runtime"] == "torch"
+    assert _upgrade_planner_config({**old, "runtime": "openvino"})["runtime"] == "openvino"
