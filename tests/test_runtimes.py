@@ -27,6 +27,17 @@ def _grid(seed: int = 0) -> np.ndarray:
     return np.clip(0.5 + (z - height) / 8.0, 0.0, 1.0).astype(np.float32)
 
 
+def _vgn_with_widths(seed: int):
+    """A fresh VGN whose widths sit at 2 voxels (5 cm at 16³ over 0.4 m), inside the
+    gripper's range, so that its random qualities become grasps."""
+    torch.manual_seed(seed)
+    net = build_network("vgn", resolution=N)
+    with torch.no_grad():
+        net.width.weight.zero_()
+        net.width.bias.fill_(2.0)
+    return net
+
+
 def test_runtime_names_are_checked():
     assert RUNTIMES[0] == "torch"
     check_runtime("torch")
@@ -82,13 +93,13 @@ def test_planner_on_openvino_detects_pytorchs_grasps():
     grasps; recorded for the run's resume check; a pickled planner compiles again."""
     from miscgrasp_drake.geometry import Workspace
 
-    torch.manual_seed(3)
-    net = build_network("vgn", resolution=N)
+    net = _vgn_with_widths(3)
     obs = observation_from_tsdf(_grid(3), Workspace(size=0.4, resolution=N))
     on_torch = NetworkPlanner.from_network(net, threshold=0.0, turn_threads=2)
     on_ov = NetworkPlanner.from_network(net, threshold=0.0, turn_threads=2, runtime="openvino")
     assert on_ov.config.runtime == "openvino" and on_torch.config.runtime == "torch"
     (g_torch, q_torch), (g_ov, q_ov) = on_torch.detect(obs), on_ov.detect(obs)
+    assert g_ov
     assert np.allclose(q_torch, q_ov, atol=1e-5)
     assert [tuple(g.position) for g in g_torch] == [tuple(g.position) for g in g_ov]
     copy = pickle.loads(pickle.dumps(on_ov))
@@ -104,3 +115,18 @@ def test_a_run_recorded_before_runtimes_ran_pytorch():
     old = {"checkpoint": "x", "threshold": 0.5, "truncation_voxels": 4.0, "detection": {}}
     assert _upgrade_planner_config(old)["runtime"] == "torch"
     assert _upgrade_planner_config({**old, "runtime": "openvino"})["runtime"] == "openvino"
+
+
+def test_grasp_inference_system_runs_on_openvino():
+    """The diagram's ``GraspInference`` with ``runtime="openvino"`` (the scenario's
+    ``grasping.runtime``): the grasps of PyTorch on the same TSDF."""
+    from miscgrasp_drake.geometry import Workspace
+    from miscgrasp_drake.systems.grasp_inference import GraspInference
+
+    net = _vgn_with_widths(4)
+    ws = Workspace(size=0.4, resolution=N)
+    grids = {rt: GraspInference(net, workspace=ws, threshold=0.0, runtime=rt).detect(_grid(4))
+             for rt in RUNTIMES}
+    assert grids["openvino"].grasps
+    assert ([tuple(g.position) for g in grids["torch"].grasps]
+            == [tuple(g.position) for g in grids["openvino"].grasps])
