@@ -290,3 +290,17 @@ def test_detection_sweeps_the_body_from_the_scenarios_pregrasp(pregrasp, monkeyp
     # reads the fingers at the grasp alone: 0).
     assert set(swept) - {0.0} == {expected}, "detection checked no grasp" if not swept else ""
     assert h.inference.detector.planner.gripper.pregrasp_distance == expected
+
+
+def test_the_scenarios_runtime_reaches_the_diagrams_detection():
+    """``grasping.runtime`` is the runtime of the diagram's ``GraspInference`` (the one place
+    the closed loop builds its planner)."""
+    pytest.importorskip("openvino")
+    from miscgrasp_drake.learning.networks import build_network
+
+    s = load_scenario(SCENARIO, scenario_text="grasping: {wrist_scan: null, runtime: openvino}")
+    scene, assets = build_scene(load_object_set("procedural"),
+                                SceneConfig(scene_type="single"), seed=0)
+    h = build_declutter_diagram(s, scene, assets, net=build_network("vgn", resolution=40))
+    assert h.inference.detector.planner.runtime == "openvino"
+    assert load_scenario(SCENARIO).grasping.runtime == "torch"
