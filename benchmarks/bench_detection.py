@@ -13,8 +13,8 @@ One call is what a benchmark attempt costs the planner: the network on the six-v
 passing grasp (``detect_gripper_grasps`` with ``DetectionOptions.checked`` and
 ``max_grasps=1``, at the checkpoint's threshold for it). The scenes are settled 5-object
 procedural piles (shipped objects: the script needs nothing from ``../shared``); every
-configuration runs on every scene after one warm-up call, and the table gives the median.
-Writes ``benchmarks/results/detection_time.{md,csv}``.
+configuration runs on every scene ``--repeats`` times after one warm-up call, the runtimes
+taking turns call by call, and the table gives the median. Writes ``benchmarks/results/detection_time.{md,csv}``.
 """
 
 from __future__ import annotations
