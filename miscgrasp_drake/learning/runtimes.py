@@ -1,13 +1,14 @@
 """Where a network's detection pass runs: PyTorch itself, or the network compiled by OpenVINO.
 
-Detection evaluates one dense volume at a time with no gradients, a workload that PyTorch's
-eager CPU kernels serve less well than an inference compiler: OpenVINO fuses each
-convolution with its GroupNorm and activation and picks its own 3D-convolution kernels. On
-this project's 2-core machine (``benchmarks/bench_detection.py``) it detects the same grasps
-1.2× (the paper's network) to 2.5× (VGN) faster. The compiled network is traced from the
-PyTorch one in memory at first use (``torch.export``, a few seconds), so it always runs the weights and code
-that PyTorch would; its outputs agree with PyTorch's to float32 rounding (≈ 1e-5 in the
-quality logits), not to the bit.
+Detection evaluates one dense volume at a time with no gradients, a workload that an
+inference compiler serves better than PyTorch's eager kernels, one op at a time: OpenVINO
+compiles the whole graph for the CPU. On this project's 2-core machine it detects the same
+grasps 1.1–1.6× faster (``benchmarks/results/detection_time.md``; four turns two at once:
+VGN 0.44 s against 0.55, the skip ablation 0.50 against 0.65, the paper's network 1.59
+against 1.85). The compiled network is exported from the PyTorch one in memory at first use
+(``torch.export``, a few seconds), so it always runs the weights and code that PyTorch
+would; its outputs agree with PyTorch's to float32 rounding (≈ 1e-5 in the quality logits),
+not to the bit.
 
 Like PyTorch, OpenVINO's float sums depend on the threads of one inference, not on how many
 run at once: ``threads`` threads per request and ``streams`` requests side by side give the
