@@ -21,7 +21,9 @@
 # folders EXPERIMENT-giga), SEED (23), TUNE_SEED (11), RUNS (out/calibrated), OUT
 # (benchmarks/results/calibrated), WORKERS (2), ROUNDS_MULTI (100: Pile-Pile, Packed-Packed),
 # ROUNDS_ADV (100: EGAD+Adv-Pile), TUNE_SINGLE (80), TUNE_PILE (30), EXPERIMENTS (all four),
-# PY, MISCGRASP_OBJECTS_ROOT.
+# RUNTIME (torch; openvino: the networks compiled by OpenVINO, 1.1–1.6× faster detection, for
+# the tuning and the test rounds alike: a study keeps one runtime), PY,
+# MISCGRASP_OBJECTS_ROOT.
 # Cost on this 2-core machine: ~2 core-hours a checkpoint (tuning ~10 min; Pile 28, Packed 35,
 # EGAD+Adv 32, EGAD-Single 5 core-minutes of rounds for MISCGrasp-skip), the heuristic ~20.
 set -euo pipefail
@@ -33,6 +35,7 @@ RUNS=${RUNS:-out/calibrated}
 OUT=${OUT:-benchmarks/results/calibrated}
 WORKERS=${WORKERS:-2}
 PROTOCOL=${PROTOCOL:-paper}
+RUNTIME=${RUNTIME:-torch}
 SUFFIX=; [ "$PROTOCOL" = paper ] || SUFFIX=-$PROTOCOL
 if [ "$PROTOCOL" = paper ]; then
   EXPERIMENTS=${EXPERIMENTS:-"pile-pile packed-packed egad-adv-pile egad-single"}
@@ -40,9 +43,9 @@ else
   EXPERIMENTS=${EXPERIMENTS:-"pile-pile packed-packed"}
 fi
 export MISCGRASP_OBJECTS_ROOT=${MISCGRASP_OBJECTS_ROOT:-../shared/objects}
-[ $# -ge 1 ] || { sed -n '2,23p' "$0"; exit 2; }
+[ $# -ge 1 ] || { sed -n '2,/^set -euo/p' "$0" | sed '$d'; exit 2; }
 LOW=(--detection checked --threshold 0.05 --max-grasps 1 --workers "$WORKERS"
-     --protocol "$PROTOCOL")
+     --protocol "$PROTOCOL" --runtime "$RUNTIME")
 miscgrasp() { "$PY" -m miscgrasp_drake.cli "$@"; }
 rounds_of() {
   case $1 in
