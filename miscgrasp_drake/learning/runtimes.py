@@ -59,7 +59,7 @@ def _openvino():
 
 
 def _volume_outputs(net):
-    """A grasp network's dense forward as the tuple of the three volumes (the tracer needs
+    """A grasp network's dense forward as the tuple of the three volumes (the export takes
     tensors out, not the dict with the FPN features)."""
     import torch
 
@@ -82,7 +82,7 @@ class OpenVINONetwork:
     each; a further caller waits for a free one).
 
     Args:
-        net: the network (eval mode is set for the trace; its weights are copied into the
+        net: the network (eval mode is set for the export; its weights are copied into the
             compiled model, so later changes to them are not seen).
         threads: threads of one inference (the bits of its float sums depend on it).
         streams: inferences that run side by side, ``threads`` each.
