@@ -129,7 +129,7 @@ grasping:
   # The detection's test-time turns run this many at once, one thread each: the same grasps
   # for every value, 0.55–0.8 of one's time on two cores (benchmarks/results/detection_time.md).
   turn_threads: 2
-  # What runs the network: torch, or openvino (compiled at the first detection; the same
+  # What runs the network: torch, or openvino (compiled when the diagram is built; the same
   # grasps up to float32 rounding, faster on CPUs; needs miscgrasp_drake[openvino]).
   runtime: torch
   cameras: [scene_camera, left_camera, right_camera]

@@ -291,6 +291,12 @@ class NetworkPlanner:
                         self.net_config.architecture, self.resolution, self.checkpoint)
         return self._net
 
+    def compile_runtime(self) -> NetworkPlanner:
+        """Compiles the network for ``runtime`` now rather than at the first detection
+        (seconds for OpenVINO; nothing for PyTorch). Returns the planner."""
+        self._forward()
+        return self
+
     def _forward(self):
         """The network's forward for ``predict_volumes``: None (PyTorch runs ``_network()``)
         or the network compiled for ``runtime``."""

@@ -159,7 +159,7 @@ class GraspingConfig:
     # are the same for every value; two cores detect four turns in 0.55–0.8 of one's time).
     turn_threads: int = 2
     # What runs the network (learning.runtimes.RUNTIMES): torch, or openvino (the network
-    # compiled by OpenVINO when the diagram first detects: the same grasps up to float32
+    # compiled by OpenVINO when the diagram is built: the same grasps up to float32
     # rounding, 1.1–1.6× faster on two cores; needs miscgrasp_drake[openvino]).
     runtime: str = "torch"
     # Cameras fused into the TSDF at each scan.

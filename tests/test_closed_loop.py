@@ -294,7 +294,7 @@ def test_detection_sweeps_the_body_from_the_scenarios_pregrasp(pregrasp, monkeyp
 
 def test_the_scenarios_runtime_reaches_the_diagrams_detection():
     """``grasping.runtime`` is the runtime of the diagram's ``GraspInference`` (the one place
-    the closed loop builds its planner)."""
+    the closed loop builds its planner), compiled before anything runs."""
     pytest.importorskip("openvino")
     from miscgrasp_drake.learning.networks import build_network
 
@@ -302,5 +302,7 @@ def test_the_scenarios_runtime_reaches_the_diagrams_detection():
     scene, assets = build_scene(load_object_set("procedural"),
                                 SceneConfig(scene_type="single"), seed=0)
     h = build_declutter_diagram(s, scene, assets, net=build_network("vgn", resolution=40))
-    assert h.inference.detector.planner.runtime == "openvino"
+    planner = h.inference.detector.planner
+    assert planner.runtime == "openvino"
+    assert planner._compiled is not None  # compiled when the diagram was built
     assert load_scenario(SCENARIO).grasping.runtime == "torch"

@@ -99,7 +99,7 @@ class GraspInference(LeafSystem):
             thread (``DETECTION_TURN_THREADS``: two cores detect four turns in 0.55–0.8
             of one's time; the grasps are the same for every value).
         runtime: what runs the network (``learning.runtimes.RUNTIMES``): ``torch``, or
-            ``openvino`` (compiled when the diagram first detects; the same grasps up to
+            ``openvino`` (compiled here, when the system is built; the same grasps up to
             float32 rounding, faster on CPUs).
         planner: a ``planning.Planner`` (observation → ranked grasps) used instead of the
             network: baselines (``planning.TopDownPlanner``), tests. A planner with a
@@ -125,6 +125,9 @@ class GraspInference(LeafSystem):
                 detection=detection or DetectionOptions(max_grasps=32), threads=threads,
                 turn_threads=turn_threads, runtime=runtime,
                 protocol=protocol or GraspProtocol())
+            # At build time: the diagram's first scan should not wait for the compiler, and
+            # a network the runtime cannot compile should fail before anything moves.
+            planner.compile_runtime()
         self._detector = Detector(planner, workspace)
         n = workspace.resolution
         self.DeclareAbstractInputPort("tsdf", AbstractValue.Make(np.zeros((n, n, n), np.float32)))
