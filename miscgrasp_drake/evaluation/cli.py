@@ -36,6 +36,7 @@ from miscgrasp_drake.errors import (
     grid_resolution,
     int_at_least,
 )
+from miscgrasp_drake.learning.runtimes import RUNTIMES
 from miscgrasp_drake.seeds import TEST_SEED, VALIDATION_SEED
 
 if TYPE_CHECKING:
@@ -52,8 +53,6 @@ _EXPERIMENTS = ("egad-single", "pile-pile", "packed-packed", "egad-adv-pile")
 _VALIDATION_EXPERIMENTS = ("pile-pile-val", "packed-packed-val")
 #: ``experiments.EVALUATION_PROTOCOLS`` (not imported: it pulls in Drake).
 _EVALUATION_PROTOCOLS = ("paper", "giga")
-#: ``learning.runtimes.RUNTIMES`` (not imported: it pulls in PyTorch).
-_RUNTIMES = ("torch", "openvino")
 
 
 def _planner(args, trial: GraspProtocol):
@@ -370,7 +369,7 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--name", help="method label in outputs (default: network name)")
     p.add_argument("--device", default="cpu",
                    help="where the network runs: cpu, cuda, cuda:1, ...")
-    p.add_argument("--runtime", choices=_RUNTIMES, default="torch",
+    p.add_argument("--runtime", choices=RUNTIMES, default="torch",
                    help="what runs the network on the CPU: torch, or openvino (compiled at "
                         "first use; the same grasps up to float32 rounding, faster; needs "
                         "miscgrasp_drake[openvino]) (default: %(default)s)")
