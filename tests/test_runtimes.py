@@ -84,6 +84,8 @@ def test_openvino_streams_give_the_bits_of_one_request():
         together = predict_volumes(net, grid, turns=4, turn_threads=2,
                                    forward=OpenVINONetwork(net, streams=2))
     assert all(np.array_equal(a, b) for a, b in zip(alone, together, strict=True))
+    # Unpinned: two processes with a stream each must not share one core.
+    assert OpenVINONetwork(net)._compiled.get_property("ENABLE_CPU_PINNING") is False
     with pytest.raises(ValueError, match="one \\(1, 1, 16, 16, 16\\) volume"):
         OpenVINONetwork(net)(torch.zeros(2, 1, N, N, N))
 

@@ -108,10 +108,13 @@ class OpenVINONetwork:
             net.train(was_training)
         self.threads, self.streams, self.resolution = threads, streams, n
         # f32: the default precision hint may pick bf16 on CPUs that have it, which would
-        # change the grasps; here the network's own precision is kept.
+        # change the grasps; here the network's own precision is kept. No pinning: OpenVINO
+        # pins its threads to cores by default, and two processes that each pin one thread
+        # (two benchmark workers; the diagram beside a real-time driver thread) share one
+        # core — measured here, VGN at 40³ 0.28 s an inference pinned against 0.15 unpinned.
         self._compiled = ov.Core().compile_model(model, "CPU", {
             "NUM_STREAMS": streams, "INFERENCE_NUM_THREADS": threads * streams,
-            "INFERENCE_PRECISION_HINT": "f32"})
+            "INFERENCE_PRECISION_HINT": "f32", "ENABLE_CPU_PINNING": False})
         self._requests: queue.SimpleQueue = queue.SimpleQueue()
         for _ in range(streams):
             self._requests.put(self._compiled.create_infer_request())
