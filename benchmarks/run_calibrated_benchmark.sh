@@ -21,7 +21,7 @@
 # folders EXPERIMENT-giga), SEED (23), TUNE_SEED (11), RUNS (out/calibrated), OUT
 # (benchmarks/results/calibrated), WORKERS (2), ROUNDS_MULTI (100: Pile-Pile, Packed-Packed),
 # ROUNDS_ADV (100: EGAD+Adv-Pile), TUNE_SINGLE (80), TUNE_PILE (30), EXPERIMENTS (all four),
-# RUNTIME (torch; openvino: the networks compiled by OpenVINO, 1.1–1.6× faster detection, for
+# RUNTIME (torch; openvino: the networks compiled by OpenVINO, 1.1–2× faster detection, for
 # the tuning and the test rounds alike: a study keeps one runtime), PY,
 # MISCGRASP_OBJECTS_ROOT.
 # Cost on this 2-core machine: ~2 core-hours a checkpoint (tuning ~10 min; Pile 28, Packed 35,

@@ -197,7 +197,7 @@ class NetworkPlanner:
             the grasps do not depend on it, the time of a several-turn detection does.
         runtime: what runs the network (``learning.runtimes.RUNTIMES``): ``torch``, or
             ``openvino`` (the network compiled by OpenVINO at first use: the same grasps up
-            to float32 rounding, 1.1–1.6× faster on two cores; ``turn_threads`` streams of
+            to float32 rounding, 1.1–2× faster on two cores; ``turn_threads`` streams of
             ``threads`` threads each).
         protocol: the grasp protocol the arm runs the grasps with: detection's collision
             checks start at its pre-grasp (``pregrasp_distance``; the body check sweeps the

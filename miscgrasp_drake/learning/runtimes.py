@@ -3,9 +3,9 @@
 Detection evaluates one dense volume at a time with no gradients, a workload that an
 inference compiler serves better than PyTorch's eager kernels, one op at a time: OpenVINO
 compiles the whole graph for the CPU. On this project's 2-core machine it detects the same
-grasps 1.1–1.6× faster (``benchmarks/results/detection_time.md``; four turns two at once:
-VGN 0.44 s against 0.55, the skip ablation 0.50 against 0.65, the paper's network 1.59
-against 1.85). The compiled network is exported from the PyTorch one in memory at first use
+grasps 1.1–2× faster (``benchmarks/results/detection_time.md``; four turns two at once:
+VGN 0.37 s against 0.52, the skip ablation 0.51 against 0.62, the paper's network 1.12
+against 1.35). The compiled network is exported from the PyTorch one in memory at first use
 (``torch.export``, a few seconds), so it always runs the weights and code that PyTorch
 would; its outputs agree with PyTorch's to float32 rounding (≈ 1e-5 in the quality logits),
 not to the bit.
