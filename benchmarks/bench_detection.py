@@ -14,7 +14,8 @@ passing grasp (``detect_gripper_grasps`` with ``DetectionOptions.checked`` and
 ``max_grasps=1``, at the checkpoint's threshold for it). The scenes are settled 5-object
 procedural piles (shipped objects: the script needs nothing from ``../shared``); every
 configuration runs on every scene ``--repeats`` times after one warm-up call, the runtimes
-taking turns call by call, and the table gives the median. Writes ``benchmarks/results/detection_time.{md,csv}``.
+taking turns call by call, and the table gives the median. Writes
+``benchmarks/results/detection_time.{md,csv}``.
 """
 
 from __future__ import annotations
@@ -141,7 +142,8 @@ def main() -> int:
              f"by OpenVINO (learning.runtimes; the same grasps up to float32 rounding). The "
              f"scenes: {len(obs)} settled 5-object procedural piles (six-view 40³ TSDF), each "
              f"detected {args.repeats} times; the median after a warm-up, the runtimes' calls "
-             f"alternating (the machine's speed drifts; alternating puts it on all alike). Other work kept {busy_text} of the {os.cpu_count()} cores busy when "
+             f"alternating (the machine's speed drifts; alternating puts it on all alike). "
+             f"Other work kept {busy_text} of the {os.cpu_count()} cores busy when "
              f"the timing started (a loaded machine slows every row; compare rows of one "
              f"run). "
              f"Reproduce: .venv/bin/python benchmarks/bench_detection.py CHECKPOINT ...")
