@@ -12,8 +12,12 @@
 #   benchmarks/run_seed_study.sh tables    # every seed with rounds: one row a network (mean
 #                                          # over seeds, Student-t interval) and the pairs
 #
+# The test rounds of every seed, read at its threshold, are kept in git (RECORDS: each run's
+# folder as `threshold-sweep --derive` wrote it), so `tables` runs on a machine that never
+# ran them; a run on this machine (STUDY_RUNS, SEED0_RUNS) takes precedence over its record.
 # Environment: RUNS (runs: the seeds' releases), STUDY_RUNS (out/seeds_s23), SEED0_RUNS
-# (out/calibrated_s23: seed 0's rounds), OUT (benchmarks/results/seeds_s23), WORKERS (1), PY.
+# (out/calibrated_s23: seed 0's rounds), OUT (benchmarks/results/seeds_s23), RECORDS
+# ($OUT/runs), WORKERS (1), PY.
 # Cost on two cores, a seed: training ≈ 35 min (VGN) + 1.8 h (skip) + 5.5 h (paper's
 # network); rounds ≈ 1 core-hour for VGN and the skip ablation each, ≈ 2 for the paper's.
 set -euo pipefail
@@ -23,6 +27,7 @@ RUNS=${RUNS:-runs}
 STUDY_RUNS=${STUDY_RUNS:-out/seeds_s23}
 SEED0_RUNS=${SEED0_RUNS:-out/calibrated_s23}
 OUT=${OUT:-benchmarks/results/seeds_s23}
+RECORDS=${RECORDS:-$OUT/runs}
 EXPERIMENTS="pile-pile packed-packed"
 # method name = seed-0 release file = seed K's file stem in RUNS (…_sK.safetensors)
 METHODS="vgn-all=models/checkpoints/vgn_all_40.safetensors
@@ -32,6 +37,17 @@ miscgrasp-paper-cells-whole=models/checkpoints/miscgrasp_paper_cells_whole_40.sa
 usage() { sed -n '2,/^set -euo/p' "$0" | sed '$d'; exit 2; }
 seed_arg() {
   [[ ${1:-} =~ ^[1-9][0-9]*$ ]] || { echo "training seed K must be an integer ≥ 1 (seed 0 is the shipped releases), not '${1:-}'" >&2; exit 2; }
+}
+record() {  # $1 = a derived run folder, $2 = experiment, $3 = its name in the study
+  local dst=$RECORDS/$2/$3
+  mkdir -p "$RECORDS/$2"
+  rm -rf "$dst.tmp"
+  cp -rL "$1" "$dst.tmp"
+  rm -rf "$dst"
+  mv "$dst.tmp" "$dst"
+}
+link() {  # $1 = a run folder, $2 = its name in the study: the first source found stays
+  if [ -d "$1" ] && [ ! -e "$study/$exp/$2" ]; then ln -s "$(realpath "$1")" "$study/$exp/$2"; fi
 }
 seed_file() {  # $1 = seed-0 file, $2 = K
   local stem; stem=$(basename "$1" .safetensors)
@@ -52,34 +68,50 @@ case "${1:-}" in
       if [ -f "$f" ]; then specs+=("$name@s$2=$f"); else echo "skipped $name@s$2: no $f (run: $0 train $2)"; fi
     done <<< "$METHODS"
     [ ${#specs[@]} -gt 0 ] || { echo "no release of training seed $2 in $RUNS" >&2; exit 2; }
-    # The heuristic's rounds are seed 0's (the same scenes): linked, not rerun.
+    # The heuristic's rounds are seed 0's (the same scenes): linked (or copied from their
+    # record), not rerun.
     for exp in $EXPERIMENTS; do
       mkdir -p "$STUDY_RUNS/bench/$exp"
-      [ -e "$STUDY_RUNS/bench/$exp/top-down" ] || [ ! -d "$SEED0_RUNS/bench/$exp/top-down" ] ||
+      if [ -e "$STUDY_RUNS/bench/$exp/top-down" ]; then :
+      elif [ -d "$SEED0_RUNS/bench/$exp/top-down" ]; then
         ln -s "$(realpath "$SEED0_RUNS/bench/$exp/top-down")" "$STUDY_RUNS/bench/$exp/top-down"
+      elif [ -d "$RECORDS/$exp/top-down" ]; then
+        cp -r "$RECORDS/$exp/top-down" "$STUDY_RUNS/bench/$exp/top-down"
+      fi
     done
     RUNS=$STUDY_RUNS OUT=$STUDY_RUNS/tables WORKERS=${WORKERS:-1} EXPERIMENTS=$EXPERIMENTS \
-      benchmarks/run_calibrated_benchmark.sh "${specs[@]}" ;;
+      benchmarks/run_calibrated_benchmark.sh "${specs[@]}"
+    for exp in $EXPERIMENTS; do
+      for run in "$STUDY_RUNS/derived/$exp"/*@s"$2"+checked "$STUDY_RUNS/derived/$exp/top-down"; do
+        if [ -d "$run" ]; then record "$run" "$exp" "$(basename "$run")"; fi
+      done
+    done
+    echo "seed $2's rounds recorded in $RECORDS (commit them: tables reads them on any machine)" ;;
   tables)
-    # One folder of derived runs: seed 0's as NAME@s0, the others as they are.
+    # One folder of derived runs: seed 0's as NAME@s0, the others as they are; each run from
+    # this machine's folders, else from its record.
     study=$STUDY_RUNS/study
     rm -rf "$study"
     bases=()
     for exp in $EXPERIMENTS; do
       mkdir -p "$study/$exp"
-      [ ! -d "$SEED0_RUNS/derived/$exp/top-down" ] ||
-        ln -s "$(realpath "$SEED0_RUNS/derived/$exp/top-down")" "$study/$exp/top-down"
+      link "$SEED0_RUNS/derived/$exp/top-down" top-down
+      link "$RECORDS/$exp/top-down" top-down
       while IFS== read -r name file; do
-        [ ! -d "$SEED0_RUNS/derived/$exp/$name+checked" ] ||
-          ln -s "$(realpath "$SEED0_RUNS/derived/$exp/$name+checked")" "$study/$exp/$name@s0+checked"
-        for run in "$STUDY_RUNS/derived/$exp/$name"@s*+checked; do
-          [ ! -d "$run" ] || ln -s "$(realpath "$run")" "$study/$exp/$(basename "$run")"
+        link "$SEED0_RUNS/derived/$exp/$name+checked" "$name@s0+checked"
+        for run in "$STUDY_RUNS/derived/$exp/$name"@s*+checked "$RECORDS/$exp/$name"@s*+checked; do
+          link "$run" "$(basename "$run")"
         done
         [ -z "$(ls -d "$study/$exp/$name"@s*+checked 2>/dev/null)" ] ||
           [[ " ${bases[*]} " == *" $name "* ]] || bases+=("$name")
       done <<< "$METHODS"
+      # Seed 0's runs join the records too, so the next machine has every seed.
+      for run in "$study/$exp"/*; do
+        if [ -d "$run" ] && [ ! -d "$RECORDS/$exp/$(basename "$run")" ]; then record "$run" "$exp" "$(basename "$run")"; fi
+      done
+      echo "$exp: $(cd "$study/$exp" && ls | tr '\n' ' ')"
     done
-    [ ${#bases[@]} -gt 0 ] || { echo "no rounds of any seed under $SEED0_RUNS or $STUDY_RUNS" >&2; exit 2; }
+    [ ${#bases[@]} -gt 0 ] || { echo "no rounds of any seed under $SEED0_RUNS, $STUDY_RUNS or $RECORDS" >&2; exit 2; }
     # Each network against the heuristic and against the others as a whole (seed means);
     # the paper's network against its skip ablation seed by seed too.
     pairs=()
