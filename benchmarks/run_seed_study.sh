@@ -15,6 +15,8 @@
 # The test rounds of every seed, read at its threshold, are kept in git (RECORDS: each run's
 # folder as `threshold-sweep --derive` wrote it), so `tables` runs on a machine that never
 # ran them; a run on this machine (STUDY_RUNS, SEED0_RUNS) takes precedence over its record.
+# Seeds 0 and 1 are recorded by their totals alone (benchmarks/seed_totals_from_tables.py):
+# they enter the seed means and the differences across seeds, not the seed-by-seed pairs.
 # Environment: RUNS (runs: the seeds' releases), STUDY_RUNS (out/seeds_s23), SEED0_RUNS
 # (out/calibrated_s23: seed 0's rounds), OUT (benchmarks/results/seeds_s23), RECORDS
 # ($OUT/runs), WORKERS (1), PY.
@@ -75,7 +77,7 @@ case "${1:-}" in
       if [ -e "$STUDY_RUNS/bench/$exp/top-down" ]; then :
       elif [ -d "$SEED0_RUNS/bench/$exp/top-down" ]; then
         ln -s "$(realpath "$SEED0_RUNS/bench/$exp/top-down")" "$STUDY_RUNS/bench/$exp/top-down"
-      elif [ -d "$RECORDS/$exp/top-down" ]; then
+      elif [ -d "$RECORDS/$exp/top-down/rounds" ]; then  # a record of its rounds, not totals
         cp -r "$RECORDS/$exp/top-down" "$STUDY_RUNS/bench/$exp/top-down"
       fi
     done

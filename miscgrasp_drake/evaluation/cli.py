@@ -222,8 +222,10 @@ def _tables(args) -> int:
     from miscgrasp_drake.evaluation.tables import write_tables
 
     check_input_dir("--runs", args.runs)
-    if not any(Path(args.runs).glob("*/*/run.json")):
-        raise UserError(f"--runs {args.runs}: no `evaluate` runs in it (EXPERIMENT/NAME/run.json)")
+    if not any(Path(args.runs).glob("*/*/run.json")) and \
+            not any(Path(args.runs).glob("*/*/totals.json")):
+        raise UserError(f"--runs {args.runs}: no `evaluate` runs in it (EXPERIMENT/NAME/run.json, "
+                        f"or a run's totals.json)")
     pairs = [tuple(x.split(":", 1)) for x in args.pairs.split(",") if ":" in x]
     for p in write_tables(args.runs, args.out, classes_csv=args.classes, pairs=pairs):
         print(f"wrote {p}")

@@ -33,7 +33,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from miscgrasp_drake.evaluation.clutter_removal import RoundLog
+from miscgrasp_drake.evaluation.clutter_removal import RoundLog, round_seed
 
 EGAD_CLASSES = ("easy", "medium", "hard")
 #: Fixed seed and size of every bootstrap in the tables (reproducible intervals).
@@ -218,7 +218,7 @@ def pair_rounds(logs_a: Sequence[RoundLog], logs_b: Sequence[RoundLog]
 def paired_comparison(logs_a: Sequence[RoundLog], logs_b: Sequence[RoundLog],
                       **kw) -> dict[str, Interval]:
     """SR and DR of A − B in percentage points on their common rounds (paired bootstrap)."""
-    a, b = pair_rounds(logs_a, logs_b)
+    a, b = pair_rounds(rounds_of(logs_a), rounds_of(logs_b))
     ra, rb = round_rates(a), round_rates(b)
     return {k: paired_difference(*ra[k], *rb[k], **kw).scaled(100.0) for k in ("sr", "dr")}
 
@@ -234,9 +234,10 @@ def difference_across_seeds(runs_a: Mapping[object, Sequence[RoundLog]],
                             level: float = BOOTSTRAP_LEVEL) -> dict[str, Interval]:
     """SR and DR of A − B (percentage points) when A or B has several training seeds.
 
-    ``runs_a`` / ``runs_b`` map a training seed to its run on one experiment. Every run is cut
-    to the rounds they all completed (same scenes, checked as ``pair_rounds`` does), so the
-    scene-to-scene variance is common to all and cancels in the difference; what is left is
+    ``runs_a`` / ``runs_b`` map a training seed to its run on one experiment: its rounds, or
+    its ``RunTotals`` where only those were kept (then every run must hold exactly the
+    rounds of those totals). Every run is cut to the rounds they all completed (same scenes,
+    checked as ``pair_rounds`` does), so the scene-to-scene variance is common to all and cancels in the difference; what is left is
     the seeds' spread, the part the paper's single runs cannot show. Two seeded sides: Welch's
     t on the per-seed pooled rates (the seeds of A and B are independent trainings). A side
     with a single run (the heuristic, a one-seed checkpoint): the per-seed differences against
@@ -248,17 +249,27 @@ def difference_across_seeds(runs_a: Mapping[object, Sequence[RoundLog]],
         raise ValueError("difference_across_seeds needs several seeds on one side; "
                          "use paired_comparison for two single runs")
     all_runs = [*runs_a.values(), *runs_b.values()]
-    common = set.intersection(*({r.round_index for r in logs} for logs in all_runs))
+    with_rounds = [run for run in all_runs if not isinstance(run, RunTotals)]
+    totals = [run for run in all_runs if isinstance(run, RunTotals)]
+    common = set.intersection(*({r.round_index for r in logs} for logs in with_rounds),
+                              *(set(range(t.rounds)) for t in totals))
     if not common:
         raise ValueError("the runs share no rounds")
-    reference = {r.round_index: r.scene_seed for r in all_runs[0]}
-    for logs in all_runs[1:]:
-        for r in logs:
-            if r.round_index in common and r.scene_seed != reference[r.round_index]:
-                raise ValueError(f"round {r.round_index}: scene seeds differ "
-                                 f"({r.scene_seed} vs {reference[r.round_index]})")
+    if with_rounds:
+        reference = {r.round_index: r.scene_seed for r in with_rounds[0]}
+        for logs in with_rounds[1:]:
+            for r in logs:
+                if r.round_index in common and r.scene_seed != reference[r.round_index]:
+                    raise ValueError(f"round {r.round_index}: scene seeds differ "
+                                     f"({r.scene_seed} vs {reference[r.round_index]})")
+    for t in totals:
+        t.check_pairs_with(with_rounds[0] if with_rounds else [], common)
+        if any(u.run_seed != t.run_seed for u in totals):
+            raise ValueError("run totals of different run seeds do not compare")
 
     def rates(logs) -> dict[str, float]:
+        if isinstance(logs, RunTotals):
+            return {"sr": logs.sr, "dr": logs.dr}
         kept = [r for r in logs if r.round_index in common]
         return {k: 100.0 * _estimate(num, den) for k, (num, den) in round_rates(kept).items()}
 
@@ -315,6 +326,96 @@ class ExperimentMetrics:
 
     def to_dict(self) -> dict:
         return dc.asdict(self)
+
+
+TOTALS_FILE = "totals.json"
+
+
+@dc.dataclass(frozen=True)
+class RunTotals:
+    """A benchmark run known by its totals alone, its rounds not kept (``totals.json`` in a
+    run folder, beside no ``rounds/``): enough for a seed-mean row and for differences across
+    training seeds, which read one rate a seed, never for a paired bootstrap, which resamples
+    rounds. ``source`` says where the numbers come from. Rates in percent, times in seconds;
+    the rounds are ``0 … rounds − 1`` of run seed ``run_seed`` (``round_seed``)."""
+
+    experiment: str
+    planner: str
+    run_seed: int
+    rounds: int
+    sr: float
+    dr: float
+    first_grasp_sr: float
+    planning_time_mean: float
+    round_time_mean: float
+    end_reasons: dict[str, int]
+    source: str
+    sr_interval: Interval = NAN_INTERVAL
+    dr_interval: Interval = NAN_INTERVAL
+
+    @property
+    def no_grasp_share(self) -> float:
+        return _pct(self.end_reasons.get("no_grasp", 0), self.rounds)
+
+    def to_dict(self) -> dict:
+        """JSON fields; a single run's intervals as ``[low, high]`` where they are known."""
+        d = dc.asdict(self)
+        for k in ("sr", "dr"):
+            iv = d.pop(f"{k}_interval")
+            if np.isfinite(iv["low"]) and np.isfinite(iv["high"]):
+                d[f"{k}_interval"] = [iv["low"], iv["high"]]
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Mapping) -> RunTotals:
+        intervals = ("sr_interval", "dr_interval")
+        fields = {f.name for f in dc.fields(cls)} - set(intervals)
+        missing = sorted(fields - set(d))
+        if missing:
+            raise ValueError(f"run totals lack {', '.join(missing)}")
+        kw = {k: d[k] for k in fields}
+        for k in intervals:
+            if k in d:
+                low, high = (float(x) for x in d[k])
+                kw[k] = Interval(float(d[k.split("_")[0]]), low, high, int(d["rounds"]),
+                                 BOOTSTRAP_LEVEL, BOOTSTRAP_METHOD)
+        return cls(**kw)
+
+    @classmethod
+    def from_rounds(cls, logs: Sequence[RoundLog], run_seed: int, source: str) -> RunTotals:
+        """The totals of a run's rounds (``summarize``'s numbers)."""
+        if not logs:
+            raise ValueError("no rounds to total")
+        if sorted(r.round_index for r in logs) != list(range(len(logs))):
+            raise ValueError("totals are of rounds 0 … n − 1: the run has gaps")
+        if any(r.scene_seed != round_seed(run_seed, r.round_index) for r in logs):
+            raise ValueError(f"the rounds were not played with run seed {run_seed}")
+        m = summarize(logs)
+        return cls(experiment=logs[0].experiment, planner=logs[0].planner,
+                   run_seed=int(run_seed), rounds=m.rounds, sr=m.sr, dr=m.dr,
+                   first_grasp_sr=m.first_grasp_sr, planning_time_mean=m.planning_time_mean,
+                   round_time_mean=m.round_time_mean, end_reasons=dict(m.end_reasons),
+                   source=source, sr_interval=m.sr_interval, dr_interval=m.dr_interval)
+
+    def check_pairs_with(self, logs: Sequence[RoundLog], common: set[int]) -> None:
+        """Raises unless ``common`` is all of this run's rounds and ``logs`` (a run with its
+        rounds) played the same scenes on them."""
+        if common != set(range(self.rounds)):
+            raise ValueError(f"{self.planner} holds totals over rounds 0–{self.rounds - 1} "
+                             f"only: it compares with runs of exactly those rounds")
+        for r in logs:
+            if r.round_index in common and r.scene_seed != round_seed(self.run_seed,
+                                                                      r.round_index):
+                raise ValueError(f"round {r.round_index}: scene seeds differ ({r.scene_seed} "
+                                 f"vs run seed {self.run_seed}'s); the runs used different "
+                                 f"run seeds or experiments")
+
+
+def rounds_of(run: Sequence[RoundLog] | RunTotals) -> Sequence[RoundLog]:
+    """The rounds of a run; a run of totals alone has none to resample or pair."""
+    if isinstance(run, RunTotals):
+        raise ValueError(f"{run.planner} holds totals only ({run.source}): no rounds to pair")
+    return run
 
 
 def summarize(logs: Sequence[RoundLog]) -> ExperimentMetrics:

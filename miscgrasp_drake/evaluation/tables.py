@@ -39,7 +39,9 @@ from miscgrasp_drake.evaluation.metrics import (
     BOOTSTRAP_METHOD,
     EGAD_CLASSES,
     NAN_INTERVAL,
+    TOTALS_FILE,
     Interval,
+    RunTotals,
     across_seeds,
     difference_across_seeds,
     egad_single_metrics,
@@ -123,13 +125,27 @@ def split_seed(method: str) -> tuple[str, int | None]:
     return (m["base"] + (m["variant"] or ""), int(m["seed"])) if m else (method, None)
 
 
-def collect_runs(run_root: str | Path) -> dict[str, dict[str, list]]:
-    """``{experiment: {method: [RoundLog, ...]}}`` for every run folder under ``run_root``."""
-    out: dict[str, dict[str, list]] = {}
+def collect_runs(run_root: str | Path) -> dict[str, dict[str, list | RunTotals]]:
+    """``{experiment: {method: [RoundLog, ...]}}`` for every run folder under ``run_root``;
+    a folder that holds only its totals (``totals.json``) gives its ``RunTotals``."""
+    out: dict[str, dict[str, list | RunTotals]] = {}
     for meta in sorted(Path(run_root).glob("*/*/run.json")):
         logs = load_rounds(meta.parent)
         if logs:
             out.setdefault(meta.parent.parent.name, {})[meta.parent.name] = logs
+    for path in sorted(Path(run_root).glob(f"*/*/{TOTALS_FILE}")):
+        experiment, method = path.parent.parent.name, path.parent.name
+        if method in out.get(experiment, {}):
+            continue  # the rounds themselves
+        try:
+            totals = RunTotals.from_dict(json.loads(path.read_text()))
+        except (ValueError, TypeError) as err:
+            raise UserError(f"{path}: not a run's totals ({err})") from None
+        if totals.experiment != experiment or experiment not in MULTI + GIGA_MULTI:
+            raise UserError(f"{path}: totals of {totals.experiment} in the folder of "
+                            f"{experiment} (totals serve the multi-object tables: "
+                            f"{', '.join(MULTI + GIGA_MULTI)})")
+        out.setdefault(experiment, {})[method] = totals
     return out
 
 
@@ -172,7 +188,8 @@ END_REASONS = {"cleared": "cleared", "max_failures": "two failures",
 
 def method_cell(by_seed: dict[int | None, list]) -> dict:
     """SR / DR intervals of one method on one experiment (over rounds, or over seeds)."""
-    ms = {s: summarize(logs) for s, logs in by_seed.items()}
+    ms = {s: logs if isinstance(logs, RunTotals) else summarize(logs)
+          for s, logs in by_seed.items()}
     if len(ms) == 1:
         (m,) = ms.values()
         sr, dr = m.sr_interval, m.dr_interval
@@ -288,7 +305,7 @@ def oracle_rows(runs: dict[str, dict[str, list]], experiments: tuple[str, ...]) 
     rows = []
     for e in experiments:
         for m, logs in sorted(runs.get(e, {}).items()):
-            if _reference(m) != "oracle":
+            if _reference(m) != "oracle" or isinstance(logs, RunTotals):
                 continue
             s = summarize(logs)
             stats = [st for r in logs for st in r.planner_stats]
@@ -455,6 +472,23 @@ class NothingToTabulateError(UserError, ValueError):
     """The runs hold none of the experiments the tables are made of."""
 
 
+def _totals_note(runs: dict, experiments: tuple[str, ...]) -> str:
+    """Which runs entered by their totals alone, and where those came from."""
+    by_source: dict[str, dict[str, list[str]]] = {}
+    for e in experiments:
+        for m, run in sorted(runs.get(e, {}).items()):
+            if isinstance(run, RunTotals):
+                by_source.setdefault(run.source, {}).setdefault(m, []).append(TITLES.get(e, e))
+    if not by_source:
+        return ""
+    lines = [f"- {source}: " + ", ".join(f"`{m}` ({' and '.join(exps)})"
+                                         for m, exps in methods.items())
+             for source, methods in by_source.items()]
+    return ("\nRuns known by their totals alone (their rounds were not kept: they enter the "
+            "seed means and the differences across seeds, not the paired bootstrap):\n\n"
+            + "\n".join(lines) + "\n")
+
+
 def _nothing_to_tabulate(run_root, runs: dict, classes_csv) -> str:
     tabled = ("egad-single",) + MULTI + GIGA_MULTI + VALIDATION_MULTI
     if not runs:
@@ -489,6 +523,7 @@ def write_tables(run_root: str | Path, out_dir: str | Path = DEFAULT_OUT, *,
         rows = multi_object_rows(runs, exps, anchors, source)
         md = _multi_markdown(title, rows, exps, paired_rows(runs, exps, pairs),
                              oracle_rows(runs, exps), PROTOCOL_NOTES[protocol])
+        md += _totals_note(runs, exps)
         atomic_write_text(out / f"{stem}.md", md)
         _write_csv(out / f"{stem}.csv", rows)
         written += [out / f"{stem}.md", out / f"{stem}.csv"]
