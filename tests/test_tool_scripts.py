@@ -4,6 +4,7 @@ themselves instead of starting work when called without a stage."""
 import os
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -130,3 +131,34 @@ def test_a_seed_study_refuses_a_seed_that_is_not_a_training_seed(seed):
     done = subprocess.run(["bash", str(script), "train", seed], capture_output=True, text=True,
                           timeout=60)
     assert done.returncode == 2 and "integer ≥ 1" in done.stderr
+
+
+def test_snapshot_unfinished_takes_the_runs_whose_own_schedule_is_not_done(tmp_path):
+    # A fine-tune's schedule is shorter than STEPS: each run is judged by its config.yaml.
+    script = ROOT / "models" / "tools" / "train_paper_cells.sh"
+    runs, snapshots = tmp_path / "runs", tmp_path / "snapshots"
+    for name, step, steps in (("paper_cells_40_s2", 3250, 6000), ("vgn_all_6000_s2", 6000, 6000),
+                              ("paper_cells_40_whole_s2", 100, 250)):
+        checkpoints = runs / name / "checkpoints"
+        checkpoints.mkdir(parents=True)
+        stem = f"step_{step:08d}"
+        (checkpoints / "latest.json").write_text(f'{{"step": {step}}}')
+        (checkpoints / f"{stem}.safetensors").write_bytes(b"w")
+        (checkpoints / f"{stem}.state.pt").write_bytes(b"s")
+        (runs / name / "config.yaml").write_text(f"steps: {steps}\n")
+        (runs / name / "log.csv").write_text("step\n")
+    done = subprocess.run(["sh", str(script), "snapshot-unfinished"], capture_output=True,
+                          text=True, timeout=120,
+                          env={"PATH": "/usr/bin:/bin", "RUNS": str(runs),
+                               "SNAPSHOTS": str(snapshots), "PY": sys.executable})
+    assert done.returncode == 0, done.stderr
+    assert sorted(p.name for p in snapshots.iterdir()) == ["paper_cells_40_s2",
+                                                           "paper_cells_40_whole_s2"]
+    kept = snapshots / "paper_cells_40_s2" / "checkpoints"
+    assert sorted(p.name for p in kept.iterdir()) == [
+        "latest.json", "step_00003250.safetensors", "step_00003250.state.pt"]
+    again = subprocess.run(["sh", str(script), "snapshot-unfinished"], capture_output=True,
+                           text=True, timeout=120,
+                           env={"PATH": "/usr/bin:/bin", "RUNS": str(tmp_path / "none"),
+                                "SNAPSHOTS": str(snapshots), "PY": sys.executable})
+    assert again.returncode == 0 and "no unfinished run" in again.stdout

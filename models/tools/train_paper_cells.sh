@@ -42,6 +42,9 @@
 #                                              # into models/training/ (git), so that `train` or
 #                                              # `skip` continues it on another machine (RUN: the
 #                                              # run's name, default the release run's)
+#   models/tools/train_paper_cells.sh snapshot-unfinished  # a snapshot of every run in RUNS
+#                                              # whose schedule has not finished (the end of
+#                                              # a session: commit models/training/ after it)
 #   models/tools/train_paper_cells.sh release  # the finished run as models/checkpoints/
 #                                              # miscgrasp_paper_cells_40.safetensors (float16,
 #                                              # threshold calibrated on the held-out scenes;
@@ -50,8 +53,8 @@
 #
 # Environment: DATA (data), RUNS (runs), STEPS (6000: the schedule's length), PROBE_STEPS
 # (500), PROBE_SCENES (500 of each type), VIEW_STEPS (1500), WHOLE_STEPS (250), TRAIN_SEED
-# (0), DEVICE (train-whole: auto), MISCGRASP_OBJECTS_ROOT (../shared/objects: the VGN training meshes of the shipped
-# scenes).
+# (0), DEVICE (train-whole: auto), SNAPSHOTS (models/training), MISCGRASP_OBJECTS_ROOT
+# (../shared/objects: the VGN training meshes of the shipped scenes).
 set -eu
 cd "$(dirname "$0")/../.."
 PY=${PY:-.venv/bin/python}
@@ -71,7 +74,7 @@ VIEW_DATA="$DATA/ap_pile,$DATA/ap_packed,$DATA/paper_view/ap_pile,$DATA/paper_vi
 
 cli() { "$PY" -m miscgrasp_drake.cli "$@"; }
 
-SNAPSHOTS=models/training
+SNAPSHOTS=${SNAPSHOTS:-models/training}
 
 # Training seed 0 is the shipped release; other seeds' releases stay in RUNS (they are
 # measured, not shipped), and their fine-tunes start from them.
@@ -215,6 +218,22 @@ case "${1:-}" in
     cp "$RUNS/$n/checkpoints/latest.json" "$RUNS/$n/checkpoints/$stem".* "$SNAPSHOTS/$n.tmp/checkpoints/"
     rm -rf "$SNAPSHOTS/$n"; mv "$SNAPSHOTS/$n.tmp" "$SNAPSHOTS/$n"
     echo "snapshot of $RUNS/$n at step $latest in $SNAPSHOTS/$n" ;;
+  snapshot-unfinished)
+    found=0
+    for latest in "$RUNS"/*/checkpoints/latest.json; do
+      [ -f "$latest" ] || continue
+      run=$(dirname "$(dirname "$latest")")
+      # The run's own schedule (config.yaml), not STEPS: the fine-tunes are shorter.
+      left=$("$PY" -c "import json, sys, yaml
+step = json.load(open(sys.argv[1]))['step']
+steps = yaml.safe_load(open(sys.argv[2]))['steps']
+print(steps - step)" "$latest" "$run/config.yaml")
+      if [ "$left" -gt 0 ]; then
+        RUN=$(basename "$run") sh "$0" snapshot
+        found=1
+      fi
+    done
+    [ "$found" = 1 ] || echo "no unfinished run in $RUNS" ;;
   release)
     release "paper_cells_40$SUFFIX" "$(paper_release_file)" ;;
   probe)
