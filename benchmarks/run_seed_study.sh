@@ -19,7 +19,8 @@
 # they enter the seed means and the differences across seeds, not the seed-by-seed pairs.
 # Environment: RUNS (runs: the seeds' releases), STUDY_RUNS (out/seeds_s23), SEED0_RUNS
 # (out/calibrated_s23: seed 0's rounds), OUT (benchmarks/results/seeds_s23), RECORDS
-# ($OUT/runs), WORKERS (1), PY.
+# ($OUT/runs), SEEDS (models/checkpoints/seeds: the shipped seed releases, used where RUNS
+# lacks one), WORKERS (1), PY.
 # Cost on two cores, a seed: training ≈ 35 min (VGN) + 1.8 h (skip) + 5.5 h (paper's
 # network); rounds ≈ 1 core-hour for VGN and the skip ablation each, ≈ 2 for the paper's.
 set -euo pipefail
@@ -30,6 +31,7 @@ STUDY_RUNS=${STUDY_RUNS:-out/seeds_s23}
 SEED0_RUNS=${SEED0_RUNS:-out/calibrated_s23}
 OUT=${OUT:-benchmarks/results/seeds_s23}
 RECORDS=${RECORDS:-$OUT/runs}
+SEEDS=${SEEDS:-models/checkpoints/seeds}
 EXPERIMENTS="pile-pile packed-packed"
 # method name = seed-0 release file = seed K's file stem in RUNS (…_sK.safetensors)
 METHODS="vgn-all=models/checkpoints/vgn_all_40.safetensors
@@ -51,9 +53,13 @@ record() {  # $1 = a derived run folder, $2 = experiment, $3 = its name in the s
 link() {  # $1 = a run folder, $2 = its name in the study: the first source found stays
   if [ -d "$1" ] && [ ! -e "$study/$exp/$2" ]; then ln -s "$(realpath "$1")" "$study/$exp/$2"; fi
 }
-seed_file() {  # $1 = seed-0 file, $2 = K
+seed_file() {  # $1 = seed-0 file, $2 = K: this machine's release, else the shipped one
   local stem; stem=$(basename "$1" .safetensors)
-  echo "$RUNS/${stem}_s$2.safetensors"
+  if [ ! -f "$RUNS/${stem}_s$2.safetensors" ] && [ -f "$SEEDS/${stem}_s$2.safetensors" ]; then
+    echo "$SEEDS/${stem}_s$2.safetensors"
+  else
+    echo "$RUNS/${stem}_s$2.safetensors"
+  fi
 }
 
 case "${1:-}" in

@@ -162,3 +162,22 @@ def test_snapshot_unfinished_takes_the_runs_whose_own_schedule_is_not_done(tmp_p
                            env={"PATH": "/usr/bin:/bin", "RUNS": str(tmp_path / "none"),
                                 "SNAPSHOTS": str(snapshots), "PY": sys.executable})
     assert again.returncode == 0 and "no unfinished run" in again.stdout
+
+
+def test_a_recipe_continued_elsewhere_fine_tunes_from_the_committed_release(tmp_path):
+    # The seed's first-stage release was committed to SNAPSHOTS; RUNS on the new machine is
+    # empty, and the fine-tune must start from that release, not fail or start afresh.
+    script = ROOT / "models" / "tools" / "train_paper_cells.sh"
+    fake_python = tmp_path / "python"
+    fake_python.write_text('#!/bin/sh\necho "$@"\n')
+    fake_python.chmod(0o755)
+    runs, snapshots = tmp_path / "runs", tmp_path / "snapshots"
+    snapshots.mkdir()
+    (snapshots / "miscgrasp_paper_cells_40_s2.safetensors").write_bytes(b"w")
+    done = subprocess.run(["sh", str(script), "finetune-views"], capture_output=True, text=True,
+                          timeout=60, env={"PATH": "/usr/bin:/bin", "RUNS": str(runs),
+                                           "SNAPSHOTS": str(snapshots),
+                                           "PY": str(fake_python), "TRAIN_SEED": "2"})
+    assert done.returncode == 0, done.stderr
+    logged = (runs / "paper_cells_40_views_s2.log").read_text()
+    assert f"--init-weights {snapshots}/miscgrasp_paper_cells_40_s2.safetensors" in logged

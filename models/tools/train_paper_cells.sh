@@ -78,9 +78,14 @@ SNAPSHOTS=${SNAPSHOTS:-models/training}
 
 # Training seed 0 is the shipped release; other seeds' releases stay in RUNS (they are
 # measured, not shipped), and their fine-tunes start from them.
+# A stage's release in RUNS, or its copy in SNAPSHOTS where RUNS lacks it (an unfinished
+# recipe continued on another machine).
+in_runs() {  # $1 = file name
+  if [ ! -f "$RUNS/$1" ] && [ -f "$SNAPSHOTS/$1" ]; then echo "$SNAPSHOTS/$1"; else echo "$RUNS/$1"; fi
+}
 paper_release_file() {
   if [ -z "$SUFFIX" ]; then echo models/checkpoints/miscgrasp_paper_cells_40.safetensors
-  else echo "$RUNS/miscgrasp_paper_cells_40$SUFFIX.safetensors"; fi
+  else in_runs "miscgrasp_paper_cells_40$SUFFIX.safetensors"; fi
 }
 skip_release_file() {
   if [ -z "$SUFFIX" ]; then echo models/checkpoints/miscgrasp_skip_infonce_all_40.safetensors
@@ -176,7 +181,7 @@ case "${1:-}" in
     STEPS=${WHOLE_STEPS:-250}
     CONFIG=models/tools/finetune_whole_paper_cells_40.yaml
     train miscgrasp-paper-cells "$VIEW_DATA" "paper_cells_40_whole$SUFFIX" \
-      --init-weights "$RUNS/miscgrasp_paper_cells_views_40$SUFFIX.safetensors" ;;
+      --init-weights "$(in_runs "miscgrasp_paper_cells_views_40$SUFFIX.safetensors")" ;;
   whole-release)
     STEPS=${WHOLE_STEPS:-250}
     release "paper_cells_40_whole$SUFFIX" "$RUNS/miscgrasp_paper_cells_whole_40$SUFFIX.safetensors" ;;
