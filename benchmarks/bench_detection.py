@@ -27,6 +27,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import busy_cores  # noqa: E402
 from _results import write_table  # noqa: E402
@@ -65,11 +67,24 @@ def observations(count: int):
     return out
 
 
+def same_grasp(a, b) -> bool:
+    """Two detections' best grasps are one grasp: positions within 1 mm (a tenth of a voxel),
+    orientations within 5°; or both found none."""
+    if a is None or b is None:
+        return a is None and b is None
+    cos = (np.trace(a.rotation.T @ b.rotation) - 1) / 2
+    return (np.linalg.norm(a.position - b.position) < 1e-3
+            and np.degrees(np.arccos(np.clip(cos, -1, 1))) < 5)
+
+
 def detection_times(path: Path, obs: list, turns: int, threads: int, turn_threads: int,
-                    rows: dict[str, dict], repeats: int = 2) -> dict[str, list[float]]:
+                    rows: dict[str, dict], repeats: int = 2,
+                    agreement: dict[str, list] | None = None) -> dict[str, list[float]]:
     """Seconds of each observation's detection by the benchmark's planner (the checkpoint's
     threshold for checked detection) on each runtime of ``rows``, after a warm-up call each;
-    fills the rows' architecture and threshold.
+    fills the rows' architecture and threshold. With ``agreement`` (and ``torch`` among the
+    runtimes), appends to ``agreement[rt]`` per observation whether the runtime's best grasp
+    is PyTorch's, and the largest change of its quality volume from PyTorch's.
 
     The runtimes take turns call by call, ``repeats`` times over the observations: this
     machine's speed drifts by a third within minutes, and alternating puts the drift on every
@@ -81,15 +96,27 @@ def detection_times(path: Path, obs: list, turns: int, threads: int, turn_thread
     for planner in planners.values():
         planner.detect(obs[0])  # warm-up (the network's loading, a runtime's compilation)
     times: dict[str, list[float]] = {rt: [] for rt in rows}
-    for o in obs * repeats:
+    for k, o in enumerate(obs * repeats):
+        found = {}
         for rt, planner in planners.items():
             t = time.perf_counter()
-            planner.detect(o)
+            found[rt] = planner.detect(o)
             times[rt].append(time.perf_counter() - t)
+        if agreement is not None and "torch" in found and k < len(obs):
+            best = {rt: (g[0] if g else None) for rt, (g, _) in found.items()}
+            for rt, (_, q) in found.items():
+                agreement.setdefault(rt, []).append(
+                    (same_grasp(best[rt], best["torch"]),
+                     float(np.abs(q - found["torch"][1]).max())))
     for rt, planner in planners.items():
         rows[rt].setdefault("architecture", planner.net_config.architecture)
         rows[rt].setdefault("threshold", planner.threshold)
     return times
+
+
+def precision_of(runtime: str, path: Path) -> str:
+    """The precision the runtime runs the checkpoint's network in here."""
+    return NetworkPlanner(str(path), runtime=runtime).precision
 
 
 def main() -> int:
@@ -119,6 +146,7 @@ def main() -> int:
     rows = []
     for path in args.checkpoints:
         by_runtime = {rt: {"checkpoint": path.stem, "runtime": rt} for rt in runtimes}
+        agreement: dict[str, list] = {}
         for threads in threads_list:
             for turns in TURNS:
                 # Intra-op threads, and (several threads, several turns) the turns side by
@@ -128,10 +156,16 @@ def main() -> int:
                     ways.append((1, threads, f"{threads} turns at once"))
                 for intra, turn_threads, label in ways:
                     times = detection_times(path, obs, turns, intra, turn_threads, by_runtime,
-                                            args.repeats)
+                                            args.repeats, agreement)
                     for rt, row in by_runtime.items():
                         row[f"{turns} turn{'s' * (turns > 1)}, {label} (s)"] = (
                             statistics.median(times[rt]))
+        for rt, row in by_runtime.items():
+            if rt in agreement:
+                hits = [same for same, _ in agreement[rt]]
+                row["PyTorch's best grasp"] = f"{sum(hits)}/{len(hits)}"
+                row["max |Δ quality|"] = max(d for _, d in agreement[rt])
+            row["precision"] = precision_of(rt, path)
         rows.extend(by_runtime.values())
     busy_text = "an unknown share" if busy is None else f"{busy:.1f}"
     notes = (f"One call: predict_volumes with the turns, then the checked detection down to "
@@ -139,7 +173,12 @@ def main() -> int:
              f"threads; 'N turns at once': the turns side by side, one thread each "
              f"(predict_volumes' turn_threads; the grasps of one thread, the diagram's "
              f"default; on OpenVINO, streams of one thread). 'openvino': the network compiled "
-             f"by OpenVINO (learning.runtimes; the same grasps up to float32 rounding). The "
+             f"by OpenVINO (learning.runtimes; the same grasps up to float32 rounding); "
+             f"'openvino-bf16': compiled to bfloat16 where the CPU has it ('precision' says "
+             f"what it ran). 'PyTorch's best grasp': of every configuration's first pass over "
+             f"the scenes, how often the runtime's best grasp is PyTorch's (within 1 mm and "
+             f"5°); 'max |Δ quality|': the largest change of a quality (sigmoid) from "
+             f"PyTorch's. The "
              f"scenes: {len(obs)} settled 5-object procedural piles (six-view 40³ TSDF), each "
              f"detected {args.repeats} times; the median after a warm-up, the runtimes' calls "
              f"alternating (the machine's speed drifts; alternating puts it on all alike). "

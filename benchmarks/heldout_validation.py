@@ -24,9 +24,16 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _results import write_table  # noqa: E402
 
+from miscgrasp_drake.errors import UserError
 from miscgrasp_drake.learning.calibration import calibrate_threshold, validation_scores
 from miscgrasp_drake.learning.checkpoint import checkpoint_threshold, load_network
 from miscgrasp_drake.learning.dataset import GraspDataset
+from miscgrasp_drake.learning.runtimes import (
+    OPENVINO_PRECISIONS,
+    RUNTIMES,
+    OpenVINONetwork,
+    check_runtime,
+)
 from miscgrasp_drake.learning.train import validate
 
 
@@ -46,14 +53,20 @@ def precision_recall(q: np.ndarray, y: np.ndarray, t: float) -> tuple[float, flo
     return tp / max(1, int(p.sum())), tp / max(1, int(y.sum()))
 
 
-def row(path: str, data: GraspDataset) -> dict:
+def row(path: str, data: GraspDataset, runtime: str = "torch", show_runtime: bool = False
+        ) -> dict:
     net = load_network(path).eval()
-    q, y = validation_scores(net, data)
+    forward = None
+    if runtime != "torch":
+        forward = OpenVINONetwork(net, precision=OPENVINO_PRECISIONS[runtime])
+    q, y = validation_scores(net, data, forward=forward)
     q, y = np.asarray(q, float), np.asarray(y, bool)
     own, _ = checkpoint_threshold(net)
     cal = calibrate_threshold(q, y)
     m = validate(net, data, torch.device("cpu"), max_scenes=len(data))
-    out = {"checkpoint": path, "AP": round(average_precision(q, y), 3),
+    precision = "f32" if forward is None else forward.precision
+    out = {"checkpoint": path, **({"runtime": f"{runtime} ({precision})"} if show_runtime else {}),
+           "AP": round(average_precision(q, y), 3),
            "own threshold": own, "held-out F0.5 threshold": cal["threshold"]}
     for name, t in (("0.5", 0.5), ("own", own), ("held-out F0.5", cal["threshold"])):
         p, r = precision_recall(q, y, t)
@@ -70,13 +83,26 @@ def main() -> int:
     ap.add_argument("--name", default="heldout_validation",
                     help="result file name under benchmarks/results/ (default %(default)s)")
     ap.add_argument("--title", default="Checkpoints on held-out scenes (never trained on)")
+    ap.add_argument("--runtimes", default="torch",
+                    help="comma-separated runtimes of the quality scores, a row each "
+                         f"({', '.join(RUNTIMES)}; the rotation and width errors are "
+                         "PyTorch's) (default: %(default)s)")
     args = ap.parse_args()
+    runtimes = [r for r in args.runtimes.split(",") if r]
+    for r in runtimes:
+        try:
+            check_runtime(r, "--runtimes")
+        except UserError as e:
+            raise SystemExit(str(e)) from None
     torch.set_num_threads(1)
     data = GraspDataset(args.data.split(","), split="all")
-    rows = [row(p, data) for p in args.checkpoints]
+    show = runtimes != ["torch"]
+    rows = [row(p, data, r, show) for p in args.checkpoints for r in runtimes]
     n_grasps = sum(len(data.grasps(i).labels) for i in range(len(data)))
     n_pos = int(sum(data.grasps(i).labels.sum() for i in range(len(data))))
     name_flag = "" if args.name == "heldout_validation" else f" --name {args.name}"
+    if show:
+        name_flag += f" --runtimes {args.runtimes}"
     write_table(args.name, args.title, rows,
                 notes=(f"{len(data)} held-out scenes ({args.data}), {n_grasps} labelled "
                        f"grasps, {n_pos} positive. AP: average precision of the quality "

@@ -198,7 +198,8 @@ class NetworkPlanner:
         runtime: what runs the network (``learning.runtimes.RUNTIMES``): ``torch``, or
             ``openvino`` (the network compiled by OpenVINO at first use: the same grasps up
             to float32 rounding, 1.1–2× faster on two cores; ``turn_threads`` streams of
-            ``threads`` threads each).
+            ``threads`` threads each), or ``openvino-bf16`` (compiled to bfloat16 where the
+            CPU has it: ≈ 2× faster again, qualities within ≈ 0.01; not the bits of f32).
         protocol: the grasp protocol the arm runs the grasps with: detection's collision
             checks start at its pre-grasp (``pregrasp_distance``; the body check sweeps the
             gripper from there). ``GraspInference`` passes the scenario's
@@ -297,6 +298,14 @@ class NetworkPlanner:
         self._forward()
         return self
 
+    @property
+    def precision(self) -> str:
+        """The floating-point precision the network runs in: ``f32`` on PyTorch, the compiled
+        model's on OpenVINO (``openvino-bf16`` is ``bf16`` only where the CPU has it);
+        compiles the network if it is not yet."""
+        forward = self._forward()
+        return "f32" if forward is None else forward.precision
+
     def _forward(self):
         """The network's forward for ``predict_volumes``: None (PyTorch runs ``_network()``)
         or the network compiled for ``runtime``."""
@@ -305,13 +314,15 @@ class NetworkPlanner:
         if self._compiled is None:
             import torch
 
-            from miscgrasp_drake.learning.runtimes import OpenVINONetwork
+            from miscgrasp_drake.learning.runtimes import OPENVINO_PRECISIONS, OpenVINONetwork
 
             threads = self.threads or torch.get_num_threads()
             streams = self.turn_threads if self.detection.turns > 1 else 1
-            self._compiled = OpenVINONetwork(self._network(), threads=threads, streams=streams)
-            logger.info("%s: compiled by OpenVINO (%d stream%s of %d thread%s)", self.name,
-                        streams, "s" * (streams > 1), threads, "s" * (threads > 1))
+            self._compiled = OpenVINONetwork(self._network(), threads=threads, streams=streams,
+                                             precision=OPENVINO_PRECISIONS[self.runtime])
+            logger.info("%s: compiled by OpenVINO (%d stream%s of %d thread%s, %s)", self.name,
+                        streams, "s" * (streams > 1), threads, "s" * (threads > 1),
+                        self._compiled.precision)
         return self._compiled
 
     def __call__(self, obs: Observation) -> list[Grasp]:

@@ -160,7 +160,9 @@ class GraspingConfig:
     turn_threads: int = 2
     # What runs the network (learning.runtimes.RUNTIMES): torch, or openvino (the network
     # compiled by OpenVINO when the diagram is built: the same grasps up to float32
-    # rounding, 1.1–2× faster on two cores; needs miscgrasp_drake[openvino]).
+    # rounding, 1.1–2× faster on two cores; needs miscgrasp_drake[openvino]), or
+    # openvino-bf16 (bfloat16 where the CPU has it: ≈ 2× faster again, qualities within
+    # ≈ 0.01 of float32's).
     runtime: str = "torch"
     # Cameras fused into the TSDF at each scan.
     cameras: list[str] = dc.field(default_factory=list)

@@ -90,6 +90,41 @@ def test_openvino_streams_give_the_bits_of_one_request():
         OpenVINONetwork(net)(torch.zeros(2, 1, N, N, N))
 
 
+def _cpu_has_bf16() -> bool:
+    return "BF16" in ov.Core().get_property("CPU", "OPTIMIZATION_CAPABILITIES")
+
+
+def test_openvino_bf16_runs_bfloat16_where_the_cpu_has_it():
+    """``openvino-bf16``: bfloat16 on a CPU that computes it natively, f32 elsewhere (the
+    compiled model says which); qualities near float32's either way. ``f32`` asked for is
+    f32 on every CPU (OpenVINO's own default would pick bf16)."""
+    torch.manual_seed(2)
+    net = build_network("miscgrasp-paper-cells", resolution=N).eval()
+    x = torch.from_numpy(2 * _grid(2) - 1)[None, None]
+    with torch.no_grad():
+        expected = torch.sigmoid(net(x)["quality"])
+    half = OpenVINONetwork(net, precision="bf16")
+    assert half.precision == ("bf16" if _cpu_has_bf16() else "f32")
+    assert OpenVINONetwork(net).precision == "f32"
+    got = torch.sigmoid(half(x)["quality"])
+    assert float((got - expected).abs().max()) < 0.05
+    with pytest.raises(ValueError, match="precision must be f32 or bf16"):
+        OpenVINONetwork(net, precision="f16")
+
+
+def test_planner_on_openvino_bf16_compiles_in_bfloat16():
+    from miscgrasp_drake.geometry import Workspace
+
+    net = _vgn_with_widths(5)
+    obs = observation_from_tsdf(_grid(5), Workspace(size=0.4, resolution=N))
+    planner = NetworkPlanner.from_network(net, threshold=0.0, runtime="openvino-bf16")
+    _, q_half = planner.detect(obs)
+    _, q_torch = NetworkPlanner.from_network(net, threshold=0.0).detect(obs)
+    assert planner.precision == ("bf16" if _cpu_has_bf16() else "f32")
+    assert NetworkPlanner.from_network(net, runtime="openvino").precision == "f32"
+    assert np.abs(q_half - q_torch).max() < 0.05
+
+
 def test_planner_on_openvino_detects_pytorchs_grasps():
     """The planner's runtime: the same quality volume up to float rounding and the same
     grasps; recorded for the run's resume check; a pickled planner compiles again."""
@@ -132,3 +167,20 @@ def test_grasp_inference_system_runs_on_openvino():
     assert grids["openvino"].grasps
     assert ([tuple(g.position) for g in grids["torch"].grasps]
             == [tuple(g.position) for g in grids["openvino"].grasps])
+
+
+def test_validation_scores_read_another_runtimes_volumes(tmp_path):
+    """Held-out scores on OpenVINO (``benchmarks/heldout_validation.py --runtimes``): the
+    dense volume read at the labelled voxels, as ``forward_at`` reads PyTorch's."""
+    from miscgrasp_drake.learning.calibration import validation_scores
+    from miscgrasp_drake.learning.dataset import GraspDataset
+    from miscgrasp_drake.learning.synthetic import write_box_dataset
+
+    data = GraspDataset([write_box_dataset(tmp_path, n_scenes=2, resolution=N)], split="all")
+    torch.manual_seed(3)
+    net = build_network("vgn", resolution=N).eval()
+    q_torch, y_torch = validation_scores(net, data)
+    q_ov, y_ov = validation_scores(net, data, forward=OpenVINONetwork(net))
+    assert len(q_torch) == len(y_torch) > 0
+    assert np.array_equal(y_torch, y_ov)
+    assert np.allclose(q_torch, q_ov, atol=1e-5)

@@ -13,21 +13,30 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from miscgrasp_drake.learning.base import gather_at_voxels
 from miscgrasp_drake.learning.config import to_network_input
 
 THRESHOLD_GRID = tuple(round(t, 2) for t in np.arange(0.50, 0.951, 0.05))
 
 
-def validation_scores(net, data, max_scenes: int | None = None
+def validation_scores(net, data, max_scenes: int | None = None, forward=None
                       ) -> tuple[np.ndarray, np.ndarray]:
-    """Predicted qualities (sigmoid) and labels of every labelled grasp of ``data``."""
+    """Predicted qualities (sigmoid) and labels of every labelled grasp of ``data``.
+
+    ``forward``: the network's dense forward as another runtime runs it (a
+    ``runtimes.OpenVINONetwork`` of ``net``), read at the grasps' voxels; None: ``net``'s own
+    ``forward_at``."""
     qs, ys = [], []
     n = len(data) if max_scenes is None else min(len(data), max_scenes)
     with torch.no_grad():
         for i in range(n):
             b = data.scene_batch(i)
             x = to_network_input(b["tsdf"], net.config.input_convention)
-            q = torch.sigmoid(net.forward_at(x, b["points"])["quality"])
+            if forward is None:
+                logits = net.forward_at(x, b["points"])["quality"]
+            else:
+                logits = gather_at_voxels(forward(x)["quality"], b["points"])[..., 0]
+            q = torch.sigmoid(logits)
             valid = b["valid"] > 0.5
             qs.append(q[valid].numpy())
             ys.append((b["labels"][valid] > 0.5).numpy())

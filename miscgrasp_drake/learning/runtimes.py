@@ -15,6 +15,14 @@ run at once: ``threads`` threads per request and ``streams`` requests side by si
 bits of one request alone (``tests/test_runtimes.py``). Rounds therefore do not depend on
 ``streams`` (the planner's ``turn_threads``), as with PyTorch.
 
+``openvino-bf16`` compiles the same network to compute in bfloat16 where the CPU does so
+natively (AVX512_BF16 or AMX; OpenVINO keeps float32 elsewhere, and
+``OpenVINONetwork.precision`` says which it got). Its grasp qualities move by up to ≈ 0.01
+(sigmoid) from float32's, and on such a CPU it detects ≈ 2× faster than ``openvino``
+(``benchmarks/results/detection_time.md`` gives both, with how often each picks PyTorch's
+best grasp). It is a choice, not the default: rounds run on it are not the bits of rounds
+run on ``torch`` or ``openvino``.
+
 OpenVINO is an optional dependency (``pip install 'miscgrasp_drake[openvino]'``).
 """
 
@@ -34,17 +42,20 @@ if TYPE_CHECKING:
 
 #: The runtimes ``NetworkPlanner.runtime``, the scenario's ``grasping.runtime`` and
 #: ``miscgrasp evaluate --runtime`` accept; ``torch`` is the default everywhere.
-RUNTIMES = ("torch", "openvino")
+RUNTIMES = ("torch", "openvino", "openvino-bf16")
+
+#: The inference precision each OpenVINO runtime asks for.
+OPENVINO_PRECISIONS = {"openvino": "f32", "openvino-bf16": "bf16"}
 
 _OUTPUTS = ("quality", "rotation", "width")
 
 
 def check_runtime(name: str, field: str = "runtime") -> None:
-    """Refuses an unknown runtime, or ``openvino`` where the package is not installed."""
+    """Refuses an unknown runtime, or an OpenVINO one where the package is not installed."""
     if name not in RUNTIMES:
         raise InputValueError(f"{field} must be one of {', '.join(RUNTIMES)}, got {name!r}",
                               field=field)
-    if name == "openvino":
+    if name in OPENVINO_PRECISIONS:
         _openvino()
 
 
@@ -53,7 +64,7 @@ def _openvino():
         import openvino
     except ImportError as e:
         raise MissingDependencyError(
-            "runtime 'openvino' needs the openvino package: "
+            "the OpenVINO runtimes need the openvino package: "
             "pip install 'miscgrasp_drake[openvino]'") from e
     return openvino
 
@@ -86,13 +97,19 @@ class OpenVINONetwork:
             compiled model, so later changes to them are not seen).
         threads: threads of one inference (the bits of its float sums depend on it).
         streams: inferences that run side by side, ``threads`` each.
+        precision: ``f32`` (the network's own), or ``bf16`` where the CPU computes it
+            natively (else OpenVINO keeps f32); ``precision`` after construction is the one
+            the compiled model runs.
     """
 
-    def __init__(self, net: torch.nn.Module, *, threads: int = 1, streams: int = 1):
+    def __init__(self, net: torch.nn.Module, *, threads: int = 1, streams: int = 1,
+                 precision: str = "f32"):
         import torch
 
         if threads < 1 or streams < 1:
             raise ValueError(f"threads and streams must be ≥ 1, got {threads}, {streams}")
+        if precision not in ("f32", "bf16"):
+            raise ValueError(f"precision must be f32 or bf16, got {precision!r}")
         ov = _openvino()
         n = int(net.config.resolution)
         example = torch.zeros(1, 1, n, n, n)
@@ -107,14 +124,16 @@ class OpenVINONetwork:
         finally:
             net.train(was_training)
         self.threads, self.streams, self.resolution = threads, streams, n
-        # f32: the default precision hint may pick bf16 on CPUs that have it, which would
-        # change the grasps; here the network's own precision is kept. No pinning: OpenVINO
+        # The hint is always given: left out, OpenVINO picks bf16 on CPUs that have it, which
+        # would change the grasps of a run asked for in f32. No pinning: OpenVINO
         # pins its threads to cores by default, and two processes that each pin one thread
         # (two benchmark workers; the diagram beside a real-time driver thread) share one
         # core — measured here, VGN at 40³ 0.28 s an inference pinned against 0.15 unpinned.
         self._compiled = ov.Core().compile_model(model, "CPU", {
             "NUM_STREAMS": streams, "INFERENCE_NUM_THREADS": threads * streams,
-            "INFERENCE_PRECISION_HINT": "f32", "ENABLE_CPU_PINNING": False})
+            "INFERENCE_PRECISION_HINT": precision, "ENABLE_CPU_PINNING": False})
+        # What the compiled model runs: bf16 falls back to f32 on a CPU without it.
+        self.precision = self._compiled.get_property("INFERENCE_PRECISION_HINT").get_type_name()
         self._requests: queue.SimpleQueue = queue.SimpleQueue()
         for _ in range(streams):
             self._requests.put(self._compiled.create_infer_request())
