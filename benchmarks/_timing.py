@@ -33,10 +33,12 @@ def median_seconds(fn: Callable[[], object], repeats: int,
 
 
 def trainer_step(net: torch.nn.Module, *, seed: int = 0, other_scenes_only: bool = False,
-                 channels_last: bool = False) -> Callable[[dict[str, torch.Tensor]], None]:
+                 channels_last: bool = False, cpu_bf16: bool = False
+                 ) -> Callable[[dict[str, torch.Tensor]], None]:
     """One training step of ``net`` as the trainer takes it: ``TrainModule`` forward (grasp
     losses, the contrastive loss where the config has one, weight 0.5), backward, an Adam
-    step (lr 1e-4) and the memory-bank update. The module lives on ``net``'s device."""
+    step (lr 1e-4) and the memory-bank update. The module lives on ``net``'s device.
+    ``cpu_bf16``: the forward under bfloat16 autocast on the CPU (``TrainConfig.cpu_bf16``)."""
     device = next(net.parameters()).device
     contrast = (ContrastiveModule(net.config, net.feature_channels, seed,
                                   other_scenes_only=other_scenes_only)
@@ -47,11 +49,12 @@ def trainer_step(net: torch.nn.Module, *, seed: int = 0, other_scenes_only: bool
     opt = torch.optim.Adam(module.parameters(), lr=1e-4)
 
     def step(batch: dict[str, torch.Tensor]) -> None:
-        losses, z_pos = module(batch)
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cpu_bf16):
+            losses, z_pos = module(batch)
         opt.zero_grad(set_to_none=True)
         losses["loss"].backward()
         opt.step()
         if contrast is not None and z_pos is not None:
-            contrast.update(z_pos, contrast.last_scene)
+            contrast.update(z_pos.float(), contrast.last_scene)
 
     return step

@@ -11,6 +11,7 @@ import pytest
 import torch
 from safetensors.torch import save_file
 
+from miscgrasp_drake.errors import UserError
 from miscgrasp_drake.learning.checkpoint import (
     FORMAT,
     CheckpointError,
@@ -24,7 +25,7 @@ from miscgrasp_drake.learning.dataset import GraspDataset
 from miscgrasp_drake.learning.inference import predict_volumes
 from miscgrasp_drake.learning.networks import build_network
 from miscgrasp_drake.learning.synthetic import write_box_dataset
-from miscgrasp_drake.learning.train import TrainConfig, train, validate
+from miscgrasp_drake.learning.train import TrainConfig, cpu_has_native_bf16, train, validate
 
 torch.set_num_threads(1)  # the CI machine has 2 shared cores; 1 thread avoids contention
 RES = 16
@@ -411,3 +412,28 @@ def test_a_training_warning_is_logged_once(caplog):
             _warn_once(warned, "dead quality head", "step %d: dead", step)
             _warn_once(warned, "collapsed contrast", "step %d: collapsed", step)
     assert [r.getMessage() for r in caplog.records] == ["step 100: dead", "step 100: collapsed"]
+
+
+@pytest.mark.skipif(not cpu_has_native_bf16(), reason="this CPU has no native bfloat16")
+def test_cpu_bf16_training_learns_and_keeps_float32_weights(data, tmp_path):
+    """``cpu_bf16``: the steps under bfloat16 autocast still overfit the tiny set, and what
+    is saved (weights, validation) stays float32."""
+    result = train(_overfit_config("vgn", data, tmp_path / "run", cpu_bf16=True,
+                                   device="cpu"))
+    losses = _grasp_losses(result.run_dir)
+    assert losses[-1] <= 0.5 * losses[0], losses
+    net = load_network(latest_checkpoint(result.run_dir)["weights"])
+    assert all(p.dtype == torch.float32 for p in net.parameters())
+    import yaml
+
+    saved = yaml.safe_load((result.run_dir / "config.yaml").read_text())
+    assert saved["train_config"]["cpu_bf16"] is True
+
+
+def test_cpu_bf16_is_refused_where_it_would_be_emulated(data, tmp_path, monkeypatch):
+    import miscgrasp_drake.learning.train as train_module
+
+    monkeypatch.setattr(train_module, "cpu_has_native_bf16", lambda: False)
+    with pytest.raises(UserError, match="no native bfloat16"):
+        train(_overfit_config("vgn", data, tmp_path / "run", cpu_bf16=True, device="cpu"))
+    assert not (tmp_path / "run" / "checkpoints").exists()

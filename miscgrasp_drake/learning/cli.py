@@ -65,6 +65,9 @@ def register_cli(subparsers: argparse._SubParsersAction) -> argparse.ArgumentPar
     p.add_argument("--no-resume", action="store_false", dest="resume", default=None,
                    help="start afresh even if --out holds a checkpoint")
     p.add_argument("--no-amp", action="store_false", dest="amp", default=None)
+    p.add_argument("--cpu-bf16", action="store_true", dest="cpu_bf16", default=None,
+                   help="bfloat16 autocast of the steps on a CPU that has it natively "
+                        "(AVX512_BF16 or AMX): about 0.6 of a float32 step's time for MISCGrasp")
     p.add_argument("--channels-last", action="store_true", dest="channels_last", default=None,
                    help="channels_last_3d memory format (faster for VGN on CPU)")
     p.add_argument("--no-progress", action="store_false", dest="progress", default=None)
@@ -99,7 +102,7 @@ def config_from_args(args: argparse.Namespace):
     given = set()
     for key in ("model", "out", "steps", "stop_at", "epochs", "seed", "split_seed", "device",
                 "val_every", "checkpoint_every", "num_threads", "init_weights", "resume", "amp",
-                "progress", "channels_last"):
+                "progress", "channels_last", "cpu_bf16"):
         value = getattr(args, key, None)
         if value is not None:
             base[key] = value

@@ -110,6 +110,14 @@ class TrainConfig:
             several training seeds can train on the same scenes (a seed study).
         device: ``auto`` (CUDA if available), ``cpu``, ``cuda``, ``cuda:1`` ...
         amp: mixed precision on CUDA (bf16 where supported, else fp16 with loss scaling).
+        cpu_bf16: bfloat16 autocast of the training steps on the CPU (weights, optimiser and
+            validation stay float32). Only where the CPU computes bfloat16 natively
+            (AVX512_BF16 or AMX: ``cpu_has_native_bf16``), where a MISCGrasp step costs
+            ≈ 0.6 of a float32 one and a VGN step 0.9
+            (``benchmarks/results/cpu_bf16_training.md``); refused elsewhere, as emulated
+            bfloat16 is slower than float32. Not the bits of a float32 run, and not yet
+            measured over a whole schedule (``cpu_bf16_training_curve.md``: equal ranking,
+            larger width and rotation errors at step 1,000 of 6,000).
         num_threads: torch CPU threads (None leaves torch's default).
         resume: continue from ``out``'s latest checkpoint when there is one.
         init_weights: a checkpoint of the same network whose weights start a fresh run
@@ -165,6 +173,7 @@ class TrainConfig:
     split_seed: int | None = None
     device: str = "auto"
     amp: bool = True
+    cpu_bf16: bool = False
     num_threads: int | None = None
     resume: bool = True
     init_weights: str | None = None
@@ -285,6 +294,17 @@ class TrainModule(nn.Module):
             total = total + self.contrast_weight * lc
         losses["loss"] = total
         return losses, z_pos
+
+
+def cpu_has_native_bf16() -> bool:
+    """Whether this CPU computes bfloat16 in hardware (AVX512_BF16 or AMX), where oneDNN's
+    bfloat16 convolutions beat float32 ones; read from ``/proc/cpuinfo`` (False where it
+    cannot be read)."""
+    try:
+        flags = Path("/proc/cpuinfo").read_text().split()
+    except OSError:
+        return False
+    return "avx512_bf16" in flags or "amx_bf16" in flags
 
 
 def _device(spec: str, local_rank: int) -> torch.device:
@@ -454,6 +474,9 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
     rank = int(os.environ.get("RANK", "0"))
     local_rank = int(os.environ.get("LOCAL_RANK", "0"))
     device = _device(cfg.device, local_rank)
+    if cfg.cpu_bf16 and device.type == "cpu" and not cpu_has_native_bf16():
+        raise UserError("cpu_bf16: this CPU has no native bfloat16 (AVX512_BF16 or AMX); "
+                        "emulated, a step would be slower than in float32")
     distributed = world > 1
     if distributed and not dist.is_initialized():
         dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
@@ -502,6 +525,8 @@ def train(cfg: TrainConfig, *, fuse: FuseFn | None = None,
         div_factor=cfg.lr_max / cfg.lr_initial)
     use_amp = cfg.amp and device.type == "cuda"
     amp_dtype = (torch.bfloat16 if use_amp and torch.cuda.is_bf16_supported() else torch.float16)
+    if cfg.cpu_bf16 and device.type == "cpu":
+        use_amp, amp_dtype = True, torch.bfloat16
     scaler = torch.amp.GradScaler("cuda", enabled=use_amp and amp_dtype == torch.float16)
 
     start_step = 0
