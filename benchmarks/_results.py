@@ -7,6 +7,8 @@ import datetime
 import platform
 from pathlib import Path
 
+from _machine import cpu_description
+
 RESULTS = Path(__file__).resolve().parent / "results"
 
 
@@ -16,7 +18,9 @@ def write_table(name: str, title: str, rows: list[dict], notes: str = "") -> Pat
     columns = list(rows[0].keys())
     lines = [f"# {title}", "",
              f"Measured {datetime.date.today()} on {platform.node() or 'this machine'} "
-             f"({platform.processor() or platform.machine()}, Python {platform.python_version()}).",
+             f"({platform.processor() or platform.machine()}"
+             f"{f': {cpu}' if (cpu := cpu_description()) else ''}, "
+             f"Python {platform.python_version()}).",
              "", "| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     for r in rows:
         lines.append("| " + " | ".join(_fmt(r[c]) for c in columns) + " |")

@@ -199,7 +199,7 @@ class NetworkPlanner:
             ``openvino`` (the network compiled by OpenVINO at first use: the same grasps up
             to float32 rounding, 1.1–2× faster on two cores; ``turn_threads`` streams of
             ``threads`` threads each), or ``openvino-bf16`` (compiled to bfloat16 where the
-            CPU has it: ≈ 2× faster again, qualities within ≈ 0.01; not the bits of f32).
+            CPU has it: ≈ 2× faster again, qualities within ≈ 0.02; not the bits of f32).
         protocol: the grasp protocol the arm runs the grasps with: detection's collision
             checks start at its pre-grasp (``pregrasp_distance``; the body check sweeps the
             gripper from there). ``GraspInference`` passes the scenario's

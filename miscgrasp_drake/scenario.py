@@ -162,7 +162,7 @@ class GraspingConfig:
     # compiled by OpenVINO when the diagram is built: the same grasps up to float32
     # rounding, 1.1–2× faster on two cores; needs miscgrasp_drake[openvino]), or
     # openvino-bf16 (bfloat16 where the CPU has it: ≈ 2× faster again, qualities within
-    # ≈ 0.01 of float32's).
+    # ≈ 0.02 of float32's).
     runtime: str = "torch"
     # Cameras fused into the TSDF at each scan.
     cameras: list[str] = dc.field(default_factory=list)

@@ -375,7 +375,7 @@ def register_cli(subparsers: argparse._SubParsersAction) -> None:
                    help="what runs the network on the CPU: torch, or openvino (compiled at "
                         "first use; the same grasps up to float32 rounding, faster; needs "
                         "miscgrasp_drake[openvino]), or openvino-bf16 (bfloat16 where the "
-                        "CPU has it: faster again, qualities within about 0.01) "
+                        "CPU has it: faster again, qualities within about 0.02) "
                         "(default: %(default)s)")
     p.add_argument("--rounds", type=int_at_least(1),
                    help="default: the experiment's (147 or 100)")

@@ -2,10 +2,10 @@
 
 Detection evaluates one dense volume at a time with no gradients, a workload that an
 inference compiler serves better than PyTorch's eager kernels, one op at a time: OpenVINO
-compiles the whole graph for the CPU. On this project's 2-core machine it detects the same
-grasps 1.1–2× faster (``benchmarks/results/detection_time.md``; four turns two at once:
-VGN 0.37 s against 0.52, the skip ablation 0.51 against 0.62, the paper's network 1.12
-against 1.35). The compiled network is exported from the PyTorch one in memory at first use
+compiles the whole graph for the CPU. On a 2-core machine it detects the same grasps
+1.1–1.4× faster (``benchmarks/results/detection_time.md``, AVX-512; four turns two at once:
+VGN 0.20 s against 0.23, the skip ablation 0.28 against 0.35, the paper's network 0.67
+against 0.76; on an AVX2 machine 0.37 / 0.52, 0.51 / 0.62, 1.12 / 1.35). The compiled network is exported from the PyTorch one in memory at first use
 (``torch.export``, a few seconds), so it always runs the weights and code that PyTorch
 would; its outputs agree with PyTorch's to float32 rounding (≈ 1e-5 in the quality logits),
 not to the bit.
@@ -17,11 +17,14 @@ bits of one request alone (``tests/test_runtimes.py``). Rounds therefore do not 
 
 ``openvino-bf16`` compiles the same network to compute in bfloat16 where the CPU does so
 natively (AVX512_BF16 or AMX; OpenVINO keeps float32 elsewhere, and
-``OpenVINONetwork.precision`` says which it got). Its grasp qualities move by up to ≈ 0.01
-(sigmoid) from float32's, and on such a CPU it detects ≈ 2× faster than ``openvino``
-(``benchmarks/results/detection_time.md`` gives both, with how often each picks PyTorch's
-best grasp). It is a choice, not the default: rounds run on it are not the bits of rounds
-run on ``torch`` or ``openvino``.
+``OpenVINONetwork.precision`` says which it got). Its grasp qualities move by up to ≈ 0.02
+(sigmoid) from float32's, and on such a CPU it detects 1.4–1.8× faster than ``openvino``
+(four turns two at once: VGN 0.14 s, the skip ablation 0.19, the paper's network 0.37).
+The ranking holds (held-out AP 0.856 / 0.853 / 0.832 in both precisions,
+``benchmarks/results/heldout_runtimes.md``); where qualities crowd, the best grasp changes
+(the paper's network: PyTorch's best grasp in 17 of 24 detections, the others in 24 of 24).
+It is a choice, not the default: rounds run on it are not the bits of rounds run on
+``torch`` or ``openvino``.
 
 OpenVINO is an optional dependency (``pip install 'miscgrasp_drake[openvino]'``).
 """

@@ -101,7 +101,7 @@ class GraspInference(LeafSystem):
         runtime: what runs the network (``learning.runtimes.RUNTIMES``): ``torch``, or
             ``openvino`` (compiled here, when the system is built; the same grasps up to
             float32 rounding, faster on CPUs), or ``openvino-bf16`` (bfloat16 where the
-            CPU has it: faster again, qualities within ≈ 0.01).
+            CPU has it: faster again, qualities within ≈ 0.02).
         planner: a ``planning.Planner`` (observation → ranked grasps) used instead of the
             network: baselines (``planning.TopDownPlanner``), tests. A planner with a
             ``detect(obs) -> (grasps, quality)`` method also fills ``quality``.
