@@ -181,3 +181,25 @@ def test_a_recipe_continued_elsewhere_fine_tunes_from_the_committed_release(tmp_
     assert done.returncode == 0, done.stderr
     logged = (runs / "paper_cells_40_views_s2.log").read_text()
     assert f"--init-weights {snapshots}/miscgrasp_paper_cells_40_s2.safetensors" in logged
+
+
+def test_a_recipe_skips_the_stages_already_released(tmp_path):
+    # On a new machine RUNS is empty: the seed's crop stage, released into SNAPSHOTS, must
+    # not train again from step 0; the recipe goes on with the view fine-tune from it.
+    script = ROOT / "models" / "tools" / "train_paper_cells.sh"
+    fake_python = tmp_path / "python"
+    fake_python.write_text('#!/bin/sh\necho "$@"\n')
+    fake_python.chmod(0o755)
+    runs, snapshots = tmp_path / "runs", tmp_path / "snapshots"
+    snapshots.mkdir()
+    (snapshots / "miscgrasp_paper_cells_40_s2.safetensors").write_bytes(b"w")
+    done = subprocess.run(["sh", str(script), "recipe"], capture_output=True, text=True,
+                          timeout=60, env={"PATH": "/usr/bin:/bin", "RUNS": str(runs),
+                                           "SNAPSHOTS": str(snapshots),
+                                           "PY": str(fake_python), "TRAIN_SEED": "2"})
+    assert "train: done" in done.stdout and "release: done" in done.stdout
+    assert not (runs / "paper_cells_40_s2.log").exists()
+    logged = (runs / "paper_cells_40_views_s2.log").read_text()
+    assert f"--init-weights {snapshots}/miscgrasp_paper_cells_40_s2.safetensors" in logged
+    # The fake trainer writes no checkpoint, so views-release stops the recipe there.
+    assert done.returncode != 0 and "holds no checkpoint" in done.stderr

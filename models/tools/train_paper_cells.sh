@@ -37,7 +37,8 @@
 #   models/tools/train_paper_cells.sh recipe   # the paper network's whole CPU recipe in order:
 #                                              # train, release, finetune-views, views-release,
 #                                              # finetune-whole, whole-release (each resumes;
-#                                              # with TRAIN_SEED, a training seed's chain)
+#                                              # a stage already released is skipped; with
+#                                              # TRAIN_SEED, a training seed's chain)
 #   models/tools/train_paper_cells.sh snapshot # a run's latest checkpoint, training state and log
 #                                              # into models/training/ (git), so that `train` or
 #                                              # `skip` continues it on another machine (RUN: the
@@ -86,6 +87,17 @@ in_runs() {  # $1 = file name
 paper_release_file() {
   if [ -z "$SUFFIX" ]; then echo models/checkpoints/miscgrasp_paper_cells_40.safetensors
   else in_runs "miscgrasp_paper_cells_40$SUFFIX.safetensors"; fi
+}
+stage_release() {  # $1 = a stage of the recipe: the file it (or its training) releases
+  case "$1" in
+    train|release) paper_release_file ;;
+    finetune-views|views-release) released "miscgrasp_paper_cells_views_40$SUFFIX.safetensors" ;;
+    finetune-whole|whole-release) released "miscgrasp_paper_cells_whole_40$SUFFIX.safetensors" ;;
+  esac
+}
+released() {  # $1 = file name: seed 0's shipped copy where there is one, else in_runs
+  if [ -z "$SUFFIX" ] && [ -f "models/checkpoints/$1" ]; then echo "models/checkpoints/$1"
+  else in_runs "$1"; fi
 }
 skip_release_file() {
   if [ -z "$SUFFIX" ]; then echo models/checkpoints/miscgrasp_skip_infonce_all_40.safetensors
@@ -208,8 +220,12 @@ case "${1:-}" in
     release "paper_cells_40_wholetrain$SUFFIX" \
       "$RUNS/miscgrasp_paper_cells_wholetrain_40$SUFFIX.safetensors" ;;
   recipe)
-    # Each stage in its own shell: the stages set STEPS and CONFIG for themselves.
+    # Each stage in its own shell: the stages set STEPS and CONFIG for themselves. A stage
+    # whose release exists (RUNS, SNAPSHOTS, or the shipped seed 0) is done: on a machine
+    # whose RUNS lacks its run, training it again would start it from step 0.
     for stage in train release finetune-views views-release finetune-whole whole-release; do
+      done_file=$(stage_release "$stage")
+      if [ -f "$done_file" ]; then echo "$stage: done ($done_file is released)"; continue; fi
       sh "$0" "$stage"
     done ;;
   snapshot)
