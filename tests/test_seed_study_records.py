@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from miscgrasp_drake.evaluation.clutter_removal import AttemptLog, RoundLog, round_path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -70,3 +72,18 @@ def test_tables_without_any_rounds_say_where_they_looked(tmp_path):
     done = _tables(tmp_path)
     assert done.returncode == 2
     assert "no rounds of any seed under" in done.stderr and "records" in done.stderr
+
+
+def test_the_records_are_not_ignored_by_git():
+    """The records live under a folder named ``runs``: git must keep them (the run folders
+    at the root are what stays outside git)."""
+    import shutil
+
+    root = Path(__file__).resolve().parents[1]
+    if shutil.which("git") is None or not (root / ".git").exists():
+        pytest.skip("not a git checkout")
+    record = "benchmarks/results/seeds_s23/runs/pile-pile/top-down/totals.json"
+    kept = subprocess.run(["git", "check-ignore", "-q", record], cwd=root)
+    assert kept.returncode == 1, f"{record} is ignored by .gitignore"
+    ignored = subprocess.run(["git", "check-ignore", "-q", "runs/x/log.csv"], cwd=root)
+    assert ignored.returncode == 0
