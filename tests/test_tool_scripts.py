@@ -75,8 +75,10 @@ def test_a_training_seeds_view_fine_tune_starts_from_that_seeds_release(seed, in
     fake_python.write_text('#!/bin/sh\necho "$@"\n')
     fake_python.chmod(0o755)
     runs = tmp_path / "runs"
+    # SNAPSHOTS empty: the repository's own (a seed's committed release) must not answer.
     done = subprocess.run(["sh", str(script), "finetune-views"], capture_output=True, text=True,
                           timeout=60, env={"PATH": "/usr/bin:/bin", "RUNS": str(runs),
+                                           "SNAPSHOTS": str(tmp_path / "snapshots"),
                                            "PY": str(fake_python), "TRAIN_SEED": seed})
     assert done.returncode == 0, done.stderr
     suffix = "" if seed == "0" else f"_s{seed}"
@@ -164,9 +166,10 @@ def test_snapshot_unfinished_takes_the_runs_whose_own_schedule_is_not_done(tmp_p
     assert again.returncode == 0 and "no unfinished run" in again.stdout
 
 
-def test_a_recipe_continued_elsewhere_fine_tunes_from_the_committed_release(tmp_path):
-    # The seed's first-stage release was committed to SNAPSHOTS; RUNS on the new machine is
-    # empty, and the fine-tune must start from that release, not fail or start afresh.
+def _seed2_with_committed_first_stage(stage, tmp_path):
+    """``stage`` of training seed 2 on a machine whose RUNS is empty and whose SNAPSHOTS
+    holds the seed's first-stage release; the trainer a fake that echoes its arguments.
+    Returns (the completed process, runs, snapshots)."""
     script = ROOT / "models" / "tools" / "train_paper_cells.sh"
     fake_python = tmp_path / "python"
     fake_python.write_text('#!/bin/sh\necho "$@"\n')
@@ -174,10 +177,17 @@ def test_a_recipe_continued_elsewhere_fine_tunes_from_the_committed_release(tmp_
     runs, snapshots = tmp_path / "runs", tmp_path / "snapshots"
     snapshots.mkdir()
     (snapshots / "miscgrasp_paper_cells_40_s2.safetensors").write_bytes(b"w")
-    done = subprocess.run(["sh", str(script), "finetune-views"], capture_output=True, text=True,
+    done = subprocess.run(["sh", str(script), stage], capture_output=True, text=True,
                           timeout=60, env={"PATH": "/usr/bin:/bin", "RUNS": str(runs),
                                            "SNAPSHOTS": str(snapshots),
                                            "PY": str(fake_python), "TRAIN_SEED": "2"})
+    return done, runs, snapshots
+
+
+def test_a_recipe_continued_elsewhere_fine_tunes_from_the_committed_release(tmp_path):
+    # The seed's first-stage release was committed to SNAPSHOTS; RUNS on the new machine is
+    # empty, and the fine-tune must start from that release, not fail or start afresh.
+    done, runs, snapshots = _seed2_with_committed_first_stage("finetune-views", tmp_path)
     assert done.returncode == 0, done.stderr
     logged = (runs / "paper_cells_40_views_s2.log").read_text()
     assert f"--init-weights {snapshots}/miscgrasp_paper_cells_40_s2.safetensors" in logged
@@ -186,17 +196,7 @@ def test_a_recipe_continued_elsewhere_fine_tunes_from_the_committed_release(tmp_
 def test_a_recipe_skips_the_stages_already_released(tmp_path):
     # On a new machine RUNS is empty: the seed's crop stage, released into SNAPSHOTS, must
     # not train again from step 0; the recipe goes on with the view fine-tune from it.
-    script = ROOT / "models" / "tools" / "train_paper_cells.sh"
-    fake_python = tmp_path / "python"
-    fake_python.write_text('#!/bin/sh\necho "$@"\n')
-    fake_python.chmod(0o755)
-    runs, snapshots = tmp_path / "runs", tmp_path / "snapshots"
-    snapshots.mkdir()
-    (snapshots / "miscgrasp_paper_cells_40_s2.safetensors").write_bytes(b"w")
-    done = subprocess.run(["sh", str(script), "recipe"], capture_output=True, text=True,
-                          timeout=60, env={"PATH": "/usr/bin:/bin", "RUNS": str(runs),
-                                           "SNAPSHOTS": str(snapshots),
-                                           "PY": str(fake_python), "TRAIN_SEED": "2"})
+    done, runs, snapshots = _seed2_with_committed_first_stage("recipe", tmp_path)
     assert "train: done" in done.stdout and "release: done" in done.stdout
     assert not (runs / "paper_cells_40_s2.log").exists()
     logged = (runs / "paper_cells_40_views_s2.log").read_text()
