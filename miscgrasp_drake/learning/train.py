@@ -116,8 +116,8 @@ class TrainConfig:
             ≈ 0.6 of a float32 one and a VGN step 0.9
             (``benchmarks/results/cpu_bf16_training.md``); refused elsewhere, as emulated
             bfloat16 is slower than float32. Not the bits of a float32 run, and not yet
-            measured over a whole schedule (``cpu_bf16_training_curve.md``: to step 3,000 of
-            6,000 the ranking learns alike and the rotation head trails by ≈ 3°).
+            measured over a whole schedule (``cpu_bf16_training_curve.md``: to step 4,000 of
+            6,000 held-out AP within 0.008 of float32's, the rotation head 3–6° behind).
         num_threads: torch CPU threads (None leaves torch's default).
         resume: continue from ``out``'s latest checkpoint when there is one.
         init_weights: a checkpoint of the same network whose weights start a fresh run
