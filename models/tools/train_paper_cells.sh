@@ -44,8 +44,8 @@
 #                                              # `skip` continues it on another machine (RUN: the
 #                                              # run's name, default the release run's)
 #   models/tools/train_paper_cells.sh snapshot-unfinished  # a snapshot of every run in RUNS
-#                                              # whose schedule has not finished (the end of
-#                                              # a session: commit models/training/ after it)
+#                                              # whose schedule has not finished (before the
+#                                              # machine is given up: commit models/training/ after it)
 #   models/tools/train_paper_cells.sh release  # the finished run as models/checkpoints/
 #                                              # miscgrasp_paper_cells_40.safetensors (float16,
 #                                              # threshold calibrated on the held-out scenes;
