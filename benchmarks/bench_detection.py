@@ -111,12 +111,8 @@ def detection_times(path: Path, obs: list, turns: int, threads: int, turn_thread
     for rt, planner in planners.items():
         rows[rt].setdefault("architecture", planner.net_config.architecture)
         rows[rt].setdefault("threshold", planner.threshold)
+        rows[rt].setdefault("precision", planner.precision)
     return times
-
-
-def precision_of(runtime: str, path: Path) -> str:
-    """The precision the runtime runs the checkpoint's network in here."""
-    return NetworkPlanner(str(path), runtime=runtime).precision
 
 
 def main() -> int:
@@ -165,7 +161,6 @@ def main() -> int:
                 hits = [same for same, _ in agreement[rt]]
                 row["PyTorch's best grasp"] = f"{sum(hits)}/{len(hits)}"
                 row["max |Δ quality|"] = max(d for _, d in agreement[rt])
-            row["precision"] = precision_of(rt, path)
         rows.extend(by_runtime.values())
     busy_text = "an unknown share" if busy is None else f"{busy:.1f}"
     notes = (f"One call: predict_volumes with the turns, then the checked detection down to "
