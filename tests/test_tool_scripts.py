@@ -121,7 +121,9 @@ def test_every_shipped_training_config_loads(path):
 def test_a_seed_study_of_an_untrained_seed_says_what_to_train(tmp_path):
     script = ROOT / "benchmarks" / "run_seed_study.sh"
     done = subprocess.run(["bash", str(script), "bench", "3"], capture_output=True, text=True,
-                          timeout=60, env={"PATH": "/usr/bin:/bin", "RUNS": str(tmp_path)})
+                          timeout=60, env={"PATH": "/usr/bin:/bin", "RUNS": str(tmp_path),
+                                           # not the repository's shipped seed releases
+                                           "SEEDS": str(tmp_path / "seeds")})
     assert done.returncode == 2
     assert done.stdout.count("skipped") == 3 and f"{script} train 3" in done.stdout
     assert done.stderr.strip() == f"no release of training seed 3 in {tmp_path}"
