@@ -9,6 +9,9 @@
 #                                          # vgn-release, skip, skip-release, recipe)
 #   benchmarks/run_seed_study.sh bench K   # seed K's releases: validation tuning, then the
 #                                          # test rounds; a release not yet trained is skipped
+#   benchmarks/run_seed_study.sh snapshot K  # seed K's rounds so far (tuning and test runs
+#                                          # at 0.05) into UNFINISHED (git), so that
+#                                          # `bench K` on another machine continues them
 #   benchmarks/run_seed_study.sh tables    # every seed with rounds: one row a network (mean
 #                                          # over seeds, Student-t interval) and the pairs
 #
@@ -17,10 +20,14 @@
 # ran them; a run on this machine (STUDY_RUNS, SEED0_RUNS) takes precedence over its record.
 # Seeds 0 and 1 are recorded by their totals alone (benchmarks/seed_totals_from_tables.py):
 # they enter the seed means and the differences across seeds, not the seed-by-seed pairs.
+# A seed's rounds that a machine could not finish are snapshotted (`snapshot K`, with the
+# seed's files in SEEDS, whose headers hold the thresholds chosen so far) and committed;
+# `bench K` copies them into STUDY_RUNS where that lacks them, and drops the snapshot once
+# the seed's rounds are recorded.
 # Environment: RUNS (runs: the seeds' releases), STUDY_RUNS (out/seeds_s23), SEED0_RUNS
 # (out/calibrated_s23: seed 0's rounds), OUT (benchmarks/results/seeds_s23), RECORDS
-# ($OUT/runs), SEEDS (models/checkpoints/seeds: the shipped seed releases, used where RUNS
-# lacks one), WORKERS (1), PY.
+# ($OUT/runs), UNFINISHED ($OUT/unfinished), SEEDS (models/checkpoints/seeds: the shipped
+# seed releases, used where RUNS lacks one), WORKERS (1), PY.
 # Cost on two cores, a seed: training ≈ 35 min (VGN) + 1.8 h (skip) + 5.5 h (paper's
 # network); rounds ≈ 1 core-hour for VGN and the skip ablation each, ≈ 2 for the paper's.
 set -euo pipefail
@@ -31,6 +38,7 @@ STUDY_RUNS=${STUDY_RUNS:-out/seeds_s23}
 SEED0_RUNS=${SEED0_RUNS:-out/calibrated_s23}
 OUT=${OUT:-benchmarks/results/seeds_s23}
 RECORDS=${RECORDS:-$OUT/runs}
+UNFINISHED=${UNFINISHED:-$OUT/unfinished}
 SEEDS=${SEEDS:-models/checkpoints/seeds}
 EXPERIMENTS="pile-pile packed-packed"
 # method name = seed-0 release file = seed K's file stem in RUNS (…_sK.safetensors)
@@ -49,6 +57,11 @@ record() {  # $1 = a derived run folder, $2 = experiment, $3 = its name in the s
   cp -rL "$1" "$dst.tmp"
   rm -rf "$dst"
   mv "$dst.tmp" "$dst"
+}
+copy_rounds() {  # $1 = a run folder, $2 = its copy: round files $2 lacks, never its lock
+  mkdir -p "$2"
+  cp -rn "$1"/. "$2"/
+  rm -f "$2/.lock"
 }
 link() {  # $1 = a run folder, $2 = its name in the study: the first source found stays
   if [ -d "$1" ] && [ ! -e "$study/$exp/$2" ]; then ln -s "$(realpath "$1")" "$study/$exp/$2"; fi
@@ -76,6 +89,13 @@ case "${1:-}" in
       if [ -f "$f" ]; then specs+=("$name@s$2=$f"); else echo "skipped $name@s$2: no $f (run: $0 train $2)"; fi
     done <<< "$METHODS"
     [ ${#specs[@]} -gt 0 ] || { echo "no release of training seed $2 in $RUNS" >&2; exit 2; }
+    # Rounds another machine snapshotted: continued here, not run again.
+    for run in "$UNFINISHED/s$2"/*/*/*; do
+      [ -f "$run/run.json" ] || continue
+      rel=${run#"$UNFINISHED/s$2/"}
+      copy_rounds "$run" "$STUDY_RUNS/$rel"
+      echo "continuing $rel from its snapshot ($(ls "$run/rounds" 2>/dev/null | wc -l) rounds)"
+    done
     # The heuristic's rounds are seed 0's (the same scenes): linked (or copied from their
     # record), not rerun.
     for exp in $EXPERIMENTS; do
@@ -94,7 +114,25 @@ case "${1:-}" in
         if [ -d "$run" ]; then record "$run" "$exp" "$(basename "$run")"; fi
       done
     done
+    # The snapshots of the networks benchmarked here are superseded by their records.
+    for spec in "${specs[@]}"; do rm -rf "$UNFINISHED/s$2"/*/*/"${spec%%=*}+checked-low"; done
+    find "$UNFINISHED" -depth -type d -empty -delete 2>/dev/null || true
     echo "seed $2's rounds recorded in $RECORDS (commit them: tables reads them on any machine)" ;;
+  snapshot)
+    seed_arg "${2:-}"
+    dst=$UNFINISHED/s$2
+    rm -rf "$dst.tmp"
+    n=0
+    for run in "$STUDY_RUNS"/tune/*/*@s"$2"+checked-low "$STUDY_RUNS"/bench/*/*@s"$2"+checked-low; do
+      [ -f "$run/run.json" ] || continue
+      rel=${run#"$STUDY_RUNS/"}
+      copy_rounds "$run" "$dst.tmp/$rel"
+      n=$((n + 1))
+    done
+    [ "$n" -gt 0 ] || { echo "no rounds of training seed $2 under $STUDY_RUNS" >&2; exit 2; }
+    rm -rf "$dst"
+    mv "$dst.tmp" "$dst"
+    echo "seed $2: $n runs in $dst (commit it and $SEEDS: bench $2 continues them)" ;;
   tables)
     # One folder of derived runs: seed 0's as NAME@s0, the others as they are; each run from
     # this machine's folders, else from its record.

@@ -205,3 +205,45 @@ def test_a_recipe_skips_the_stages_already_released(tmp_path):
     assert f"--init-weights {snapshots}/miscgrasp_paper_cells_40_s2.safetensors" in logged
     # The fake trainer writes no checkpoint, so views-release stops the recipe there.
     assert done.returncode != 0 and "holds no checkpoint" in done.stderr
+
+
+def test_a_seed_studys_unfinished_rounds_continue_on_another_machine(tmp_path):
+    script = ROOT / "benchmarks" / "run_seed_study.sh"
+    study, out = tmp_path / "study", tmp_path / "out"
+    for stage, exp, name in (("bench", "pile-pile", "vgn-all@s2+checked-low"),
+                             ("tune", "pile-pile-val", "vgn-all@s2+checked-low"),
+                             ("bench", "pile-pile", "vgn-all@s1+checked-low")):
+        run = study / stage / exp / name
+        (run / "rounds").mkdir(parents=True)
+        (run / "run.json").write_text("{}")
+        (run / ".lock").write_text("123")
+        (run / "rounds" / "round_00000.json").write_text("{}")
+    env = {"PATH": "/usr/bin:/bin", "STUDY_RUNS": str(study), "OUT": str(out)}
+    done = subprocess.run(["bash", str(script), "snapshot", "2"], capture_output=True,
+                          text=True, timeout=60, env=env)
+    assert done.returncode == 0, done.stderr
+    snap = out / "unfinished" / "s2"
+    assert sorted(str(p.relative_to(snap)) for p in snap.rglob("round_*.json")) == [
+        "bench/pile-pile/vgn-all@s2+checked-low/rounds/round_00000.json",
+        "tune/pile-pile-val/vgn-all@s2+checked-low/rounds/round_00000.json"]
+    assert not list(snap.rglob(".lock"))
+    # Another machine: no rounds of its own; the benchmark itself fails at once (PY), after
+    # the snapshot was copied in.
+    seeds = tmp_path / "seeds"
+    seeds.mkdir()
+    (seeds / "vgn_all_40_s2.safetensors").write_bytes(b"w")
+    elsewhere = tmp_path / "elsewhere"
+    done = subprocess.run(["bash", str(script), "bench", "2"], capture_output=True, text=True,
+                          timeout=60, env={**env, "STUDY_RUNS": str(elsewhere),
+                                           "SEEDS": str(seeds), "RUNS": str(tmp_path / "none"),
+                                           "SEED0_RUNS": str(tmp_path / "none"),
+                                           "PY": "/bin/false"})
+    assert done.returncode != 0
+    assert "continuing bench/pile-pile/vgn-all@s2+checked-low from its snapshot (1 rounds)" \
+        in done.stdout
+    assert (elsewhere / "bench/pile-pile/vgn-all@s2+checked-low/rounds/round_00000.json").is_file()
+    assert (elsewhere / "tune/pile-pile-val/vgn-all@s2+checked-low/run.json").is_file()
+    assert snap.is_dir()  # kept until the seed's rounds are recorded
+    empty = subprocess.run(["bash", str(script), "snapshot", "3"], capture_output=True,
+                           text=True, timeout=60, env=env)
+    assert empty.returncode == 2 and "no rounds of training seed 3" in empty.stderr
