@@ -55,6 +55,7 @@ record() {  # $1 = a derived run folder, $2 = experiment, $3 = its name in the s
   mkdir -p "$RECORDS/$2"
   rm -rf "$dst.tmp"
   cp -rL "$1" "$dst.tmp"
+  rm -f "$dst.tmp/.lock"  # the run's lock on this machine, not part of its record
   rm -rf "$dst"
   mv "$dst.tmp" "$dst"
 }

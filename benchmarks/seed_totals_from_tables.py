@@ -3,8 +3,8 @@
 Seeds 0 and 1 of the seed study (``run_seed_study.sh``) were benchmarked before the study
 recorded its rounds in git. Their numbers survive in two machine-written tables: seed 0's
 runs are the rows of ``results/calibrated_s23/benchmark_multi_object.csv`` (one run each),
-and ``results/seeds_s23/benchmark_multi_object.csv`` holds the mean of seeds 0 and 1, so
-seed 1's value of every mean column is ``2 × mean − seed 0``. This writes each run's
+and ``results/seeds_s23/runs/seeds_0_1_mean.csv`` (the study's table when it held those two
+seeds) their mean, so seed 1's value of every mean column is ``2 × mean − seed 0``. This writes each run's
 ``totals.json`` (``evaluation.metrics.RunTotals``) into the study's records
 (``results/seeds_s23/runs/EXPERIMENT/NAME@sK+checked/``; the heuristic as ``top-down``),
 where ``run_seed_study.sh tables`` reads them beside the rounds of later seeds. A folder that
@@ -78,7 +78,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seed0-table", type=Path,
                     default=RESULTS / "calibrated_s23" / "benchmark_multi_object.csv")
     ap.add_argument("--mean-table", type=Path,
-                    default=RESULTS / "seeds_s23" / "benchmark_multi_object.csv",
+                    default=RESULTS / "seeds_s23" / "runs" / "seeds_0_1_mean.csv",
                     help="the table of the mean of seeds 0 and 1")
     ap.add_argument("--records", type=Path, default=RESULTS / "seeds_s23" / "runs")
     args = ap.parse_args(argv)

@@ -60,7 +60,7 @@ def test_totals_compare_only_with_runs_of_the_same_rounds_and_scenes():
     with pytest.raises(ValueError, match="rounds 0–2 only"):
         difference_across_seeds({0: _totals(A[0]), 1: A[1][:2], 2: A[2]}, B)
     other_scenes = {0: _totals(_run(["SS", "SF", "S"], seed=11), seed=11), 1: A[1], 2: A[2]}
-    with pytest.raises(ValueError, match="scene seeds differ"):
+    with pytest.raises(ValueError, match=r"round\(s\) 0, 1, 2 on other scenes than run seed 11"):
         difference_across_seeds(other_scenes, B)
     with pytest.raises(ValueError, match="totals only"):
         paired_comparison(_totals(A[0]), B[0])
@@ -109,6 +109,10 @@ def test_tables_mix_totals_with_rounds_and_say_which_runs_are_totals(tmp_path, c
     assert "totals only" in caplog.text
     assert "Runs known by their totals alone" in md and "- a test: `mg@s0+checked` (Pile-Pile)" in md
     assert "totals alone" not in md_exact
+    # The table says which pairs it left out, and why.
+    assert "Pairs asked for and not shown:\n\n- Pile-Pile, `mg@s0+checked` − `vgn@s0+checked`: " \
+        "p holds totals only (a test): no rounds to pair" in md
+    assert "not shown" not in md_exact
 
 
 def test_a_broken_totals_file_is_one_line_naming_it(tmp_path):
@@ -144,7 +148,7 @@ def test_seed_one_totals_from_the_tables_restore_their_seed_mean(tmp_path):
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     module.main(["--records", str(tmp_path)])
-    with (root / "results" / "seeds_s23" / "benchmark_multi_object.csv").open(newline="") as f:
+    with (root / "results" / "seeds_s23" / "runs" / "seeds_0_1_mean.csv").open(newline="") as f:
         mean = {r["method"]: r for r in csv.DictReader(f)}
     for net in module.NETWORKS:
         s0, s1 = (RunTotals.from_dict(json.loads(

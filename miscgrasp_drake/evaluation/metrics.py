@@ -403,12 +403,15 @@ class RunTotals:
         if common != set(range(self.rounds)):
             raise ValueError(f"{self.planner} holds totals over rounds 0–{self.rounds - 1} "
                              f"only: it compares with runs of exactly those rounds")
-        for r in logs:
-            if r.round_index in common and r.scene_seed != round_seed(self.run_seed,
-                                                                      r.round_index):
-                raise ValueError(f"round {r.round_index}: scene seeds differ ({r.scene_seed} "
-                                 f"vs run seed {self.run_seed}'s); the runs used different "
-                                 f"run seeds or experiments")
+        other = sorted(r.round_index for r in logs if r.round_index in common
+                       and r.scene_seed != round_seed(self.run_seed, r.round_index))
+        if other:
+            # A scene that fails to settle is rebuilt from a derived seed; whether it settles
+            # can differ between processors, so runs from two machine kinds may part here.
+            raise ValueError(f"{logs[0].planner} played round(s) "
+                             f"{', '.join(map(str, other))} on other scenes than run seed "
+                             f"{self.run_seed}'s, which {self.planner}'s totals assume "
+                             f"(scenes rebuilt after failing to settle, or another run seed)")
 
 
 def rounds_of(run: Sequence[RoundLog] | RunTotals) -> Sequence[RoundLog]:

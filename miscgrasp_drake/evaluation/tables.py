@@ -265,13 +265,14 @@ def _cell(row: dict, key: str) -> str:
 
 
 def paired_rows(runs: dict[str, dict[str, list]], experiments: tuple[str, ...],
-                pairs=DEFAULT_PAIRS) -> list[dict]:
+                pairs=DEFAULT_PAIRS, refused: list[str] | None = None) -> list[dict]:
     """A − B on the rounds both ran (identical scenes), SR and DR in percentage points.
 
     A name is a run folder (``vgn-3500@s1+checked``: that seed alone, paired bootstrap over
     rounds) or a method with training seeds (``vgn-3500+checked``: every ``@sK`` folder of it,
     the difference of seed means with a Student-t interval across seeds,
-    ``metrics.difference_across_seeds``)."""
+    ``metrics.difference_across_seeds``). A pair the runs cannot make is left out, and why
+    is appended to ``refused`` when given."""
     rows = []
     for a, b in pairs:
         for e in experiments:
@@ -290,6 +291,8 @@ def paired_rows(runs: dict[str, dict[str, list]], experiments: tuple[str, ...],
                     d, seeds = paired_comparison(ra, rb), "1/1"
             except ValueError as err:
                 logger.warning("%s: %s − %s not paired: %s", e, a, b, err)
+                if refused is not None:
+                    refused.append(f"{TITLES.get(e, e)}, `{a}` − `{b}`: {err}")
                 continue
             rows.append({"experiment": e, "a": a, "b": b, "rounds": d["sr"].n,
                          "seeds (A/B)": seeds,
@@ -489,6 +492,14 @@ def _totals_note(runs: dict, experiments: tuple[str, ...]) -> str:
             + "\n".join(lines) + "\n")
 
 
+def _refused_note(refused: list[str]) -> str:
+    """The pairs asked for that the runs could not make, each with its reason."""
+    if not refused:
+        return ""
+    return ("\nPairs asked for and not shown:\n\n"
+            + "\n".join(f"- {line}" for line in dict.fromkeys(refused)) + "\n")
+
+
 def _nothing_to_tabulate(run_root, runs: dict, classes_csv) -> str:
     tabled = ("egad-single",) + MULTI + GIGA_MULTI + VALIDATION_MULTI
     if not runs:
@@ -521,13 +532,14 @@ def write_tables(run_root: str | Path, out_dir: str | Path = DEFAULT_OUT, *,
         if not any(e in runs for e in exps):
             continue
         rows = multi_object_rows(runs, exps, anchors, source)
-        md = _multi_markdown(title, rows, exps, paired_rows(runs, exps, pairs),
-                             oracle_rows(runs, exps), PROTOCOL_NOTES[protocol])
-        md += _totals_note(runs, exps)
+        refused: list[str] = []
+        prs = paired_rows(runs, exps, pairs, refused)
+        md = _multi_markdown(title, rows, exps, prs, oracle_rows(runs, exps),
+                             PROTOCOL_NOTES[protocol])
+        md += _totals_note(runs, exps) + _refused_note(refused)
         atomic_write_text(out / f"{stem}.md", md)
         _write_csv(out / f"{stem}.csv", rows)
         written += [out / f"{stem}.md", out / f"{stem}.csv"]
-        prs = paired_rows(runs, exps, pairs)
         if prs:
             _write_csv(out / f"{stem}_paired.csv", prs)
             written.append(out / f"{stem}_paired.csv")
