@@ -29,3 +29,12 @@ def test_the_cpu_is_named_with_its_widest_vector_instructions():
     assert cpu_description(avx512).endswith("AVX-512 with BF16")
     assert cpu_description(avx2).endswith("cores, AVX2")
     assert cpu_description("") is None
+
+
+def test_native_bfloat16_is_read_from_the_cpu_flags():
+    from miscgrasp_drake.machine import cpu_has_native_bf16
+
+    assert cpu_has_native_bf16("flags\t: fpu avx512f avx512_bf16\n")
+    assert cpu_has_native_bf16("flags\t: fpu amx_bf16\n")
+    assert not cpu_has_native_bf16("flags\t: fpu avx2\n")
+    assert not cpu_has_native_bf16("")

@@ -14,7 +14,7 @@ PACKAGE = Path(miscgrasp_drake.__file__).parent
 #: do not import each other. ARCHITECTURE.md's module table and dependency rules are this.
 LAYERS = (
     # stdlib-level: they import nothing of the package, and any layer may use them
-    {"atomic", "errors", "seeds", "grasp_protocol", "worker_pool", "station_ports"},
+    {"atomic", "errors", "seeds", "machine", "grasp_protocol", "worker_pool", "station_ports"},
     # shared types, formats and configs
     {"geometry", "realtime"},
     {"driver_configs", "objects", "dataset_format"},

@@ -168,3 +168,34 @@ def test_evaluate_and_generate_data_refuse_a_folder_another_live_run_is_writing(
         code = main(["generate-data", str(tmp_path / "data"), "--scenes", "1",
                      "--object-sets", "procedural", "--no-progress"])
     assert code == 2 and "another live run" in capsys.readouterr().err
+
+
+def test_a_run_records_its_machine_and_a_resume_elsewhere_adds_the_other(tmp_path, caplog):
+    import json
+    import logging
+
+    from miscgrasp_drake.evaluation.clutter_removal import run_experiment
+    from miscgrasp_drake.evaluation.experiments import ExperimentConfig
+    from miscgrasp_drake.machine import machine_record
+    from miscgrasp_drake.planning import TopDownPlanner
+
+    exp = ExperimentConfig(name="pile", objects=("procedural",), object_count=3, rounds=0)
+    meta_file = tmp_path / "run.json"
+    run_experiment(TopDownPlanner(), exp, tmp_path, progress=False)
+    here = machine_record()
+    assert json.loads(meta_file.read_text())["machines"] == [here]
+    assert here["drake"] and here["torch"] and here["python"]
+    run_experiment(TopDownPlanner(), exp, tmp_path, progress=False)  # the same machine
+    assert json.loads(meta_file.read_text())["machines"] == [here]
+    elsewhere = {**here, "cpu": "Some CPU, 2 cores, AVX2"}
+    meta_file.write_text(json.dumps({**json.loads(meta_file.read_text()),
+                                     "machines": [elsewhere]}))
+    with caplog.at_level(logging.WARNING):
+        run_experiment(TopDownPlanner(), exp, tmp_path, progress=False)
+    assert json.loads(meta_file.read_text())["machines"] == [elsewhere, here]
+    assert "a run begun on Some CPU, 2 cores, AVX2" in caplog.text
+    # A run recorded before runs named their machine resumes, and names this one.
+    meta_file.write_text(json.dumps({k: v for k, v in json.loads(meta_file.read_text()).items()
+                                     if k != "machines"}))
+    run_experiment(TopDownPlanner(), exp, tmp_path, progress=False)
+    assert json.loads(meta_file.read_text())["machines"] == [here]

@@ -42,6 +42,7 @@ from miscgrasp_drake.errors import MissingDependencyError, UserError
 from miscgrasp_drake.evaluation.experiments import ExperimentConfig, resolve_object_set
 from miscgrasp_drake.geometry import Grasp, Workspace
 from miscgrasp_drake.grasp_protocol import RoundPolicy, StopReason, is_physics_failure
+from miscgrasp_drake.machine import machine_record
 from miscgrasp_drake.objects.registry import ObjectSet
 from miscgrasp_drake.planning import (
     Observation,
@@ -430,7 +431,9 @@ def _run_meta(planner, experiment: ExperimentConfig, seed: int,
               tsdf_backend: str = "open3d") -> dict:
     meta = {"experiment": experiment.to_dict(), "seed": int(seed),
             "planner": planner_name(planner), "resolution": planner_resolution(planner),
-            "truncation_voxels": planner_truncation(planner), "tsdf_backend": tsdf_backend}
+            "truncation_voxels": planner_truncation(planner), "tsdf_backend": tsdf_backend,
+            # Not a resume setting: a run may continue elsewhere, and says where it ran.
+            "machines": [machine_record()]}
     config = getattr(planner, "config", None)
     if dc.is_dataclass(config):
         meta["planner_config"] = json.loads(json.dumps(dc.asdict(config), default=str))
@@ -459,6 +462,20 @@ def _sha256(path: Path) -> str:
 #: experiment, seed and planner), with the value a run that predates the key used.
 _RESUME_SETTINGS = {"resolution": None, "truncation_voxels": None, "tsdf_backend": "open3d",
                     "checkpoint_sha256": None}
+
+
+def _note_machine(meta_file: Path, stored: dict, here: dict) -> None:
+    """A run resumed on a machine it has not run on adds it to its ``machines``: whether a
+    pile settles, and so which scene a round plays, can differ between processors."""
+    machines = stored.get("machines", [])
+    if here in machines:
+        return
+    if machines:
+        logger.warning("%s: continuing on %s a run begun on %s: its rounds may play other "
+                       "scenes or outcomes than one machine would", meta_file.parent,
+                       here.get("cpu"), ", ".join(str(m.get("cpu")) for m in machines))
+    atomic_write_text(meta_file, json.dumps({**stored, "machines": [*machines, here]},
+                                            indent=1))
 
 
 class RunMismatchError(UserError, ValueError):
@@ -570,6 +587,7 @@ def run_experiment(planner, experiment: ExperimentConfig, out_dir: str | Path, *
             raise RunMismatchError(f"{out} holds a run with another experiment, seed or "
                                    f"planner ({_differences(old, new, keys)}); use a new "
                                    f"output folder (--out or --name)")
+        _note_machine(meta_file, json.loads(meta_file.read_text()), meta["machines"][0])
     else:
         atomic_write_text(meta_file, json.dumps(meta, indent=1))
         wrote_meta = True

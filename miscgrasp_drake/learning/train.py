@@ -55,6 +55,7 @@ from miscgrasp_drake.learning.dataset import FuseFn, GraspDataset, collate
 from miscgrasp_drake.learning.grasp_checks import closing_lattice, geometric_failure_mask
 from miscgrasp_drake.learning.losses import LossWeights, grasp_losses, rotation_error_deg
 from miscgrasp_drake.learning.networks import build_network, net_config
+from miscgrasp_drake.machine import cpu_has_native_bf16
 
 log = logging.getLogger(__name__)
 
@@ -294,17 +295,6 @@ class TrainModule(nn.Module):
             total = total + self.contrast_weight * lc
         losses["loss"] = total
         return losses, z_pos
-
-
-def cpu_has_native_bf16() -> bool:
-    """Whether this CPU computes bfloat16 in hardware (AVX512_BF16 or AMX), where oneDNN's
-    bfloat16 convolutions beat float32 ones; read from ``/proc/cpuinfo`` (False where it
-    cannot be read)."""
-    try:
-        flags = Path("/proc/cpuinfo").read_text().split()
-    except OSError:
-        return False
-    return "avx512_bf16" in flags or "amx_bf16" in flags
 
 
 def _device(spec: str, local_rank: int) -> torch.device:
