@@ -59,10 +59,15 @@ record() {  # $1 = a derived run folder, $2 = experiment, $3 = its name in the s
   rm -rf "$dst"
   mv "$dst.tmp" "$dst"
 }
-copy_rounds() {  # $1 = a run folder, $2 = its copy: round files $2 lacks, never its lock
-  mkdir -p "$2"
-  cp -rn "$1"/. "$2"/
-  rm -f "$2/.lock"
+copy_rounds() {  # $1 = a run folder, $2 = its copy: the files $2 lacks, never the lock
+  local f rel
+  # (not `cp -n`: coreutils ≥ 9.2 fails on every file it skips)
+  while IFS= read -r f; do
+    rel=${f#"$1"/}
+    [ "$rel" != .lock ] && [ ! -e "$2/$rel" ] || continue
+    mkdir -p "$(dirname "$2/$rel")"
+    cp "$f" "$2/$rel"
+  done < <(find "$1" -type f)
 }
 link() {  # $1 = a run folder, $2 = its name in the study: the first source found stays
   if [ -d "$1" ] && [ ! -e "$study/$exp/$2" ]; then ln -s "$(realpath "$1")" "$study/$exp/$2"; fi

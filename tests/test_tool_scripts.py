@@ -218,6 +218,7 @@ def test_a_seed_studys_unfinished_rounds_continue_on_another_machine(tmp_path):
         (run / "run.json").write_text("{}")
         (run / ".lock").write_text("123")
         (run / "rounds" / "round_00000.json").write_text("{}")
+    (study / "bench/pile-pile/vgn-all@s2+checked-low/rounds/round_00001.json").write_text("{}")
     env = {"PATH": "/usr/bin:/bin", "STUDY_RUNS": str(study), "OUT": str(out)}
     done = subprocess.run(["bash", str(script), "snapshot", "2"], capture_output=True,
                           text=True, timeout=60, env=env)
@@ -225,6 +226,7 @@ def test_a_seed_studys_unfinished_rounds_continue_on_another_machine(tmp_path):
     snap = out / "unfinished" / "s2"
     assert sorted(str(p.relative_to(snap)) for p in snap.rglob("round_*.json")) == [
         "bench/pile-pile/vgn-all@s2+checked-low/rounds/round_00000.json",
+        "bench/pile-pile/vgn-all@s2+checked-low/rounds/round_00001.json",
         "tune/pile-pile-val/vgn-all@s2+checked-low/rounds/round_00000.json"]
     assert not list(snap.rglob(".lock"))
     # Another machine: no rounds of its own; the benchmark itself fails at once (PY), after
@@ -233,15 +235,21 @@ def test_a_seed_studys_unfinished_rounds_continue_on_another_machine(tmp_path):
     seeds.mkdir()
     (seeds / "vgn_all_40_s2.safetensors").write_bytes(b"w")
     elsewhere = tmp_path / "elsewhere"
+    # That machine played round 0 itself: its own round is kept, the snapshot adds round 1.
+    mine = elsewhere / "bench/pile-pile/vgn-all@s2+checked-low/rounds/round_00000.json"
+    mine.parent.mkdir(parents=True)
+    mine.write_text('{"mine": 1}')
     done = subprocess.run(["bash", str(script), "bench", "2"], capture_output=True, text=True,
                           timeout=60, env={**env, "STUDY_RUNS": str(elsewhere),
                                            "SEEDS": str(seeds), "RUNS": str(tmp_path / "none"),
                                            "SEED0_RUNS": str(tmp_path / "none"),
                                            "PY": "/bin/false"})
     assert done.returncode != 0
-    assert "continuing bench/pile-pile/vgn-all@s2+checked-low from its snapshot (1 rounds)" \
+    assert "continuing bench/pile-pile/vgn-all@s2+checked-low from its snapshot (2 rounds)" \
         in done.stdout
-    assert (elsewhere / "bench/pile-pile/vgn-all@s2+checked-low/rounds/round_00000.json").is_file()
+    assert mine.read_text() == '{"mine": 1}'
+    assert (mine.parent / "round_00001.json").is_file()
+    assert not (mine.parent.parent / ".lock").exists()
     assert (elsewhere / "tune/pile-pile-val/vgn-all@s2+checked-low/run.json").is_file()
     assert snap.is_dir()  # kept until the seed's rounds are recorded
     empty = subprocess.run(["bash", str(script), "snapshot", "3"], capture_output=True,
