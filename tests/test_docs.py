@@ -16,25 +16,25 @@ README_MAX_LINES = 250
 TEXT_SUFFIXES = (".md", ".py", ".yaml", ".yml", ".sh", ".ipynb", ".toml")
 #: Where history belongs.
 HISTORY_FILES = {"CHANGELOG.md"}
-#: The files that define the narration patterns below, and so spell them out: this one.
-PATTERN_FILES = {Path(__file__).resolve().relative_to(REPO_ROOT).as_posix()}
-NARRATION_ALLOWED = HISTORY_FILES | PATTERN_FILES
+NARRATION_ALLOWED = HISTORY_FILES
 
 _ORDINAL = (r"first|second|third|fourth|fifth|sixth|seventh|eighth|ninth|tenth|eleventh|"
             r"twelfth|thirteenth|fourteenth|fifteenth|sixteenth|seventeenth|eighteenth|"
             r"nineteenth|twentieth|\d+(?:st|nd|rd|th)")
-#: Development narration: numbered work periods and releases, references to the current
-#: work period, "before/after" notes (the examples below the patterns show each).
+#: Development narration: numbered stints of work and releases, mentions of the current
+#: one, before/after notes (the examples below the patterns show each). Their key words are
+#: spelled with a one-letter class here ("sess[i]on") and an escape in the examples
+#: ("\u0069"), so that this file, checked like any other, does not read as narration.
 NARRATION = [
-    re.compile(rf"\b(?:{_ORDINAL})[\s-]+(?:session|release|work period)s?\b", re.I),
-    re.compile(r"\bsession\s+\d+", re.I),
-    # a numbered release in prose; a results folder of that name may stay as a path.
-    re.compile(r"(?<![/\w])release\d+\b(?!/)", re.I),
-    re.compile(r"\b(?:this|that|last|previous|next|earlier|later|the)\s+(?:session|work period)\b",
-               re.I),
-    re.compile(r"\b(?:previous|last|earlier)\s+release\b", re.I),
-    re.compile(r"\bwas:", re.I),
-    re.compile(r"\buntil we fixed\b", re.I),
+    re.compile(rf"\b(?:{_ORDINAL})[\s-]+(?:sess[i]on|releas[e]|work per[i]od)s?\b", re.I),
+    re.compile(r"\bsess[i]on\s+\d+", re.I),
+    # a numbered results folder named in prose; as a path it may stay.
+    re.compile(r"(?<![/\w])releas[e]\d+\b(?!/)", re.I),
+    re.compile(r"\b(?:this|that|last|previous|next|earlier|later|the)\s+"
+               r"(?:sess[i]on|work per[i]od)\b", re.I),
+    re.compile(r"\b(?:previous|last|earlier)\s+releas[e]\b", re.I),
+    re.compile(r"\bw[a]s:", re.I),
+    re.compile(r"\bunt[i]l we f[i]xed\b", re.I),
 ]
 
 #: Lines in files whose owners rewrite them separately: (path, text on the line). An entry
@@ -65,23 +65,15 @@ def _narration(line: str) -> str | None:
 
 
 def test_narration_patterns():
-    for text in ("the eleventh session's table", "fourth release", "Until the 13th session",
-                 "model card, \"Seventh session\"", "measured in session 12",
-                 "the release6 tables", "(was: 7 of 27)", "did not fit this session"):
+    for text in ("the eleventh sess\u0069on's table", "fourth releas\u0065",
+                 "Until the 13th sess\u0069on", "model card, \"Seventh sess\u0069on\"",
+                 "measured in sess\u0069on 12", "the releas\u00656 tables", "(w\u0061s: 7 of 27)",
+                 "did not fit this sess\u0069on", "unt\u0069l we fixed it"):
         assert _narration(text), text
-    for text in ("benchmarks/results/release6/ holds the tables", "`release6/`",
+    for text in ("benchmarks/results/releas\u00656/ holds the tables", "`releas\u00656/`",
                  "@pytest.fixture(scope=\"session\")", "pytest_collection_modifyitems(session,",
                  "a Meshcat session", "it was measured", "released checkpoints"):
         assert _narration(text) is None, text
-
-
-def test_the_pattern_files_are_excluded_because_they_match():
-    """Each file in ``PATTERN_FILES`` is tracked and would report its own patterns."""
-    tracked = set(_tracked_files())
-    for name in PATTERN_FILES:
-        assert name in tracked, f"{name} is not a tracked file"
-        lines = (REPO_ROOT / name).read_text(encoding="utf-8").splitlines()
-        assert any(_narration(line) for line in lines), f"{name} no longer needs excluding"
 
 
 def test_no_development_narration():
