@@ -1,11 +1,10 @@
-"""What the machine is and what else it is doing while a benchmark times something."""
+"""What else the machine is doing while a benchmark times something (what it is:
+``miscgrasp_drake.machine``)."""
 
 from __future__ import annotations
 
 import os
 import time
-
-from miscgrasp_drake.machine import cpu_description  # noqa: F401  (the tables' header)
 
 
 def busy_cores(seconds: float = 1.0) -> float | None:

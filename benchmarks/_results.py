@@ -7,7 +7,7 @@ import datetime
 import platform
 from pathlib import Path
 
-from _machine import cpu_description
+from miscgrasp_drake.machine import cpu_description
 
 RESULTS = Path(__file__).resolve().parent / "results"
 

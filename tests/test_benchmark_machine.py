@@ -8,7 +8,9 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
-from _machine import busy_cores, busy_cores_note, cpu_description  # noqa: E402
+from _machine import busy_cores, busy_cores_note  # noqa: E402
+
+from miscgrasp_drake.machine import cpu_description  # noqa: E402
 
 
 @pytest.mark.skipif(not Path("/proc/stat").exists(), reason="Linux /proc/stat only")
