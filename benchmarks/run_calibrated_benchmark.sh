@@ -14,25 +14,34 @@
 #     miscgrasp-skip=models/checkpoints/miscgrasp_skip_40.safetensors \
 #     vgn=models/checkpoints/vgn_40.safetensors
 #
-# Runs are named NAME+checked-low (at 0.05) and NAME+checked (derived). A checkpoint whose
-# header already holds a checked-detection threshold keeps it and skips the tuning rounds
-# (RECORD=again runs them and chooses anew, rewriting the header).
+#   benchmarks/run_calibrated_benchmark.sh snapshot  # the rounds so far (tuning and test
+#                                                    # runs at 0.05) into SNAPSHOT (git)
+#
+# Runs are named NAME+checked-low (at 0.05) and NAME+checked (derived). A study that cannot
+# finish on one machine is snapshotted and committed with its checkpoints (whose headers hold
+# the thresholds chosen so far); the same command on another machine copies the snapshot's
+# rounds into RUNS where that lacks them, continues, and drops the snapshot once its tables
+# are written. A checkpoint whose header already holds a checked-detection threshold keeps it
+# and skips the tuning rounds (RECORD=again runs them and chooses anew, rewriting the header).
 # Environment: PROTOCOL (paper; giga: GIGA's side view and noise, Pile and Packed only, run
 # folders EXPERIMENT-giga), SEED (23), TUNE_SEED (11), RUNS (out/calibrated), OUT
-# (benchmarks/results/calibrated), WORKERS (2), ROUNDS_MULTI (100: Pile-Pile, Packed-Packed),
-# ROUNDS_ADV (100: EGAD+Adv-Pile), TUNE_SINGLE (80), TUNE_PILE (30), EXPERIMENTS (all four),
-# RUNTIME (torch; openvino: the networks compiled by OpenVINO, 1.1–2× faster detection, for
-# the tuning and the test rounds alike: a study keeps one runtime), PY,
-# MISCGRASP_OBJECTS_ROOT.
+# (benchmarks/results/calibrated), SNAPSHOT ($OUT/unfinished), WORKERS (2), ROUNDS_MULTI
+# (100: Pile-Pile, Packed-Packed), ROUNDS_ADV (100: EGAD+Adv-Pile), TUNE_SINGLE (80),
+# TUNE_PILE (30), EXPERIMENTS (all four), RUNTIME (torch; openvino: the networks compiled by
+# OpenVINO, 1.1–2× faster detection, for the tuning and the test rounds alike: a study keeps
+# one runtime), PY, MISCGRASP_OBJECTS_ROOT.
 # Cost on this 2-core machine: ~2 core-hours a checkpoint (tuning ~10 min; Pile 28, Packed 35,
 # EGAD+Adv 32, EGAD-Single 5 core-minutes of rounds for MISCGrasp-skip), the heuristic ~20.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# shellcheck source=benchmarks/_runs.sh
+. benchmarks/_runs.sh
 PY=${PY:-.venv/bin/python}
 SEED=${SEED:-23}
 TUNE_SEED=${TUNE_SEED:-11}
 RUNS=${RUNS:-out/calibrated}
 OUT=${OUT:-benchmarks/results/calibrated}
+SNAPSHOT=${SNAPSHOT:-$OUT/unfinished}
 WORKERS=${WORKERS:-2}
 PROTOCOL=${PROTOCOL:-paper}
 RUNTIME=${RUNTIME:-torch}
@@ -44,6 +53,13 @@ else
 fi
 export MISCGRASP_OBJECTS_ROOT=${MISCGRASP_OBJECTS_ROOT:-../shared/objects}
 [ $# -ge 1 ] || { sed -n '2,/^set -euo/p' "$0" | sed '$d'; exit 2; }
+if [ "$1" = snapshot ]; then
+  n=$(snapshot_runs "$RUNS" "$SNAPSHOT" "$RUNS"/tune/*/* "$RUNS"/bench/*/*)
+  [ "$n" -gt 0 ] || { echo "no rounds under $RUNS/tune or $RUNS/bench" >&2; exit 2; }
+  echo "$n runs in $SNAPSHOT (commit it with the checkpoints: the same benchmark command continues them)"
+  exit 0
+fi
+continue_runs "$SNAPSHOT" "$RUNS"
 LOW=(--detection checked --threshold 0.05 --max-grasps 1 --workers "$WORKERS"
      --protocol "$PROTOCOL" --runtime "$RUNTIME")
 miscgrasp() { "$PY" -m miscgrasp_drake.cli "$@"; }
@@ -125,5 +141,7 @@ for ((i = 0; i < ${#bases[@]}; i++)); do
 done
 miscgrasp benchmark-tables --runs "$RUNS/derived" --out "$OUT" \
   --classes benchmarks/results/egad_classes.csv --pairs "$(IFS=,; echo "${pairs[*]}")"
+# Every snapshotted run is complete now (in RUNS): the tables supersede the snapshot.
+rm -rf "$SNAPSHOT"
 # The SR-against-DR curves over every threshold: benchmarks/threshold_sweep.py --bench
 # "$RUNS/bench" --tune "$RUNS/tune" --methods NAME-low,... (writes results/threshold_sweep.*).

@@ -32,6 +32,8 @@
 # network); rounds ≈ 1 core-hour for VGN and the skip ablation each, ≈ 2 for the paper's.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# shellcheck source=benchmarks/_runs.sh
+. benchmarks/_runs.sh
 PY=${PY:-.venv/bin/python}
 RUNS=${RUNS:-runs}
 STUDY_RUNS=${STUDY_RUNS:-out/seeds_s23}
@@ -58,16 +60,6 @@ record() {  # $1 = a derived run folder, $2 = experiment, $3 = its name in the s
   rm -f "$dst.tmp/.lock"  # the run's lock on this machine, not part of its record
   rm -rf "$dst"
   mv "$dst.tmp" "$dst"
-}
-copy_rounds() {  # $1 = a run folder, $2 = its copy: the files $2 lacks, never the lock
-  local f rel
-  # (not `cp -n`: coreutils ≥ 9.2 fails on every file it skips)
-  while IFS= read -r f; do
-    rel=${f#"$1"/}
-    [ "$rel" != .lock ] && [ ! -e "$2/$rel" ] || continue
-    mkdir -p "$(dirname "$2/$rel")"
-    cp "$f" "$2/$rel"
-  done < <(find "$1" -type f)
 }
 link() {  # $1 = a run folder, $2 = its name in the study: the first source found stays
   if [ -d "$1" ] && [ ! -e "$study/$exp/$2" ]; then ln -s "$(realpath "$1")" "$study/$exp/$2"; fi
@@ -96,12 +88,7 @@ case "${1:-}" in
     done <<< "$METHODS"
     [ ${#specs[@]} -gt 0 ] || { echo "no release of training seed $2 in $RUNS" >&2; exit 2; }
     # Rounds another machine snapshotted: continued here, not run again.
-    for run in "$UNFINISHED/s$2"/*/*/*; do
-      [ -f "$run/run.json" ] || continue
-      rel=${run#"$UNFINISHED/s$2/"}
-      copy_rounds "$run" "$STUDY_RUNS/$rel"
-      echo "continuing $rel from its snapshot ($(ls "$run/rounds" 2>/dev/null | wc -l) rounds)"
-    done
+    continue_runs "$UNFINISHED/s$2" "$STUDY_RUNS"
     # The heuristic's rounds are seed 0's (the same scenes): linked (or copied from their
     # record), not rerun.
     for exp in $EXPERIMENTS; do
@@ -113,7 +100,8 @@ case "${1:-}" in
         cp -r "$RECORDS/$exp/top-down" "$STUDY_RUNS/bench/$exp/top-down"
       fi
     done
-    RUNS=$STUDY_RUNS OUT=$STUDY_RUNS/tables WORKERS=${WORKERS:-1} EXPERIMENTS=$EXPERIMENTS \
+    RUNS=$STUDY_RUNS OUT=$STUDY_RUNS/tables SNAPSHOT=$STUDY_RUNS/tables/unfinished \
+      WORKERS=${WORKERS:-1} EXPERIMENTS=$EXPERIMENTS \
       benchmarks/run_calibrated_benchmark.sh "${specs[@]}"
     for exp in $EXPERIMENTS; do
       for run in "$STUDY_RUNS/derived/$exp"/*@s"$2"+checked "$STUDY_RUNS/derived/$exp/top-down"; do
@@ -126,19 +114,10 @@ case "${1:-}" in
     echo "seed $2's rounds recorded in $RECORDS (commit them: tables reads them on any machine)" ;;
   snapshot)
     seed_arg "${2:-}"
-    dst=$UNFINISHED/s$2
-    rm -rf "$dst.tmp"
-    n=0
-    for run in "$STUDY_RUNS"/tune/*/*@s"$2"+checked-low "$STUDY_RUNS"/bench/*/*@s"$2"+checked-low; do
-      [ -f "$run/run.json" ] || continue
-      rel=${run#"$STUDY_RUNS/"}
-      copy_rounds "$run" "$dst.tmp/$rel"
-      n=$((n + 1))
-    done
+    n=$(snapshot_runs "$STUDY_RUNS" "$UNFINISHED/s$2" \
+      "$STUDY_RUNS"/tune/*/*@s"$2"+checked-low "$STUDY_RUNS"/bench/*/*@s"$2"+checked-low)
     [ "$n" -gt 0 ] || { echo "no rounds of training seed $2 under $STUDY_RUNS" >&2; exit 2; }
-    rm -rf "$dst"
-    mv "$dst.tmp" "$dst"
-    echo "seed $2: $n runs in $dst (commit it and $SEEDS: bench $2 continues them)" ;;
+    echo "seed $2: $n runs in $UNFINISHED/s$2 (commit it and $SEEDS: bench $2 continues them)" ;;
   tables)
     # One folder of derived runs: seed 0's as NAME@s0, the others as they are; each run from
     # this machine's folders, else from its record.

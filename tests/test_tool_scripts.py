@@ -255,3 +255,39 @@ def test_a_seed_studys_unfinished_rounds_continue_on_another_machine(tmp_path):
     empty = subprocess.run(["bash", str(script), "snapshot", "3"], capture_output=True,
                            text=True, timeout=60, env=env)
     assert empty.returncode == 2 and "no rounds of training seed 3" in empty.stderr
+
+
+def test_a_calibrated_benchmarks_unfinished_rounds_continue_on_another_machine(tmp_path):
+    script = ROOT / "benchmarks" / "run_calibrated_benchmark.sh"
+    runs, snap = tmp_path / "runs", tmp_path / "snap"
+    for stage, exp, name in (("tune", "pile-pile-val-giga", "vgn-giga+checked-low"),
+                             ("bench", "pile-pile-giga", "vgn-giga+checked-low"),
+                             ("bench", "pile-pile-giga", "top-down")):
+        run = runs / stage / exp / name
+        (run / "rounds").mkdir(parents=True)
+        (run / "run.json").write_text("{}")
+        (run / ".lock").write_text("123")
+        (run / "rounds" / "round_00000.json").write_text("{}")
+    env = {"PATH": "/usr/bin:/bin", "RUNS": str(runs), "SNAPSHOT": str(snap)}
+    done = subprocess.run(["bash", str(script), "snapshot"], capture_output=True, text=True,
+                          timeout=60, env=env)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith(f"3 runs in {snap}")
+    assert len(list(snap.rglob("round_00000.json"))) == 3 and not list(snap.rglob(".lock"))
+    # Another machine played round 1 of the heuristic itself: kept; the snapshot adds the
+    # rest. The benchmark then fails at once (PY) with the snapshot still there.
+    elsewhere = tmp_path / "elsewhere"
+    mine = elsewhere / "bench/pile-pile-giga/top-down/rounds/round_00001.json"
+    mine.parent.mkdir(parents=True)
+    mine.write_text('{"mine": 1}')
+    again = subprocess.run(["bash", str(script), "vgn-giga=x.safetensors"], capture_output=True,
+                           text=True, timeout=60,
+                           env={**env, "RUNS": str(elsewhere), "PY": "/bin/false"})
+    assert again.returncode != 0
+    assert "continuing bench/pile-pile-giga/top-down from its snapshot (1 rounds)" in again.stdout
+    assert mine.read_text() == '{"mine": 1}' and (mine.parent / "round_00000.json").is_file()
+    assert (elsewhere / "tune/pile-pile-val-giga/vgn-giga+checked-low/run.json").is_file()
+    assert snap.is_dir()
+    empty = subprocess.run(["bash", str(script), "snapshot"], capture_output=True, text=True,
+                           timeout=60, env={**env, "RUNS": str(tmp_path / "none")})
+    assert empty.returncode == 2 and "no rounds under" in empty.stderr

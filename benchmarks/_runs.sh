@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# Shell helpers for the benchmark drivers' run folders (sourced by run_calibrated_benchmark.sh
+# and run_seed_study.sh).
+
+copy_rounds() {  # $1 = a run folder, $2 = its copy: the files $2 lacks, never the lock
+  local f rel
+  # (not `cp -n`: coreutils ≥ 9.2 fails on every file it skips)
+  while IFS= read -r f; do
+    rel=${f#"$1"/}
+    [ "$rel" != .lock ] && [ ! -e "$2/$rel" ] || continue
+    mkdir -p "$(dirname "$2/$rel")"
+    cp "$f" "$2/$rel"
+  done < <(find "$1" -type f)
+}
+
+snapshot_runs() {  # $1 = the runs' root, $2 = the snapshot, $3... = run folders under $1:
+  # their files (never a lock) into $2, which is replaced whole; prints how many were taken
+  local root=$1 dst=$2 run n=0
+  shift 2
+  rm -rf "$dst.tmp"
+  for run in "$@"; do
+    [ -f "$run/run.json" ] || continue
+    copy_rounds "$run" "$dst.tmp/${run#"$root/"}"
+    n=$((n + 1))
+  done
+  if [ "$n" -gt 0 ]; then rm -rf "$dst"; mv "$dst.tmp" "$dst"; fi
+  echo "$n"
+}
+
+continue_runs() {  # $1 = a snapshot, $2 = the runs' root: each snapshotted run's files that
+  # $2 lacks are copied in (rounds played here stay), and named on stdout
+  local run rel
+  [ -d "$1" ] || return 0
+  while IFS= read -r run; do
+    run=$(dirname "$run")
+    rel=${run#"$1/"}
+    copy_rounds "$run" "$2/$rel"
+    echo "continuing $rel from its snapshot ($(find "$run/rounds" -name 'round_*.json' 2>/dev/null | wc -l) rounds)"
+  done < <(find "$1" -name run.json | sort)
+}
