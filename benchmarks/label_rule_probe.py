@@ -1,0 +1,139 @@
+"""Training labels under the benchmark's grasp rule: the generator's approach-collision
+negatives replayed with VGN's clutter-removal rule.
+
+    .venv/bin/python benchmarks/label_rule_probe.py --data data/ap_pile,data/ap_packed \
+        --scenes 20 --per-scene 10
+
+Data generation labels a grasp whose approach touches anything a failure (VGN's generator,
+``GraspProtocol(allow_approach_contact=False)``); the benchmark closes the gripper where the
+contact stopped the approach and judges the lift (VGN's clutter removal,
+``evaluation.experiments.benchmark_grasp_protocol``). A network trained on the first rule
+learns to score low every grasp the second would still win that way — for a flat object on
+the table that is most of them, since its fingertips reach the table. This script replays a
+sample of the stored ``collision_approach`` negatives (the first scenes of each dataset that
+hold one, evenly spaced, a fixed sample per scene) in a fresh world of their scene under both
+rules: the strict replay checks the sample against its stored label, the other says what
+share of those labels the benchmark's rule would call a success, by the height of the grasp
+centre above the table. Writes ``benchmarks/results/<name>.md`` / ``.csv``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _results import write_table  # noqa: E402
+
+from miscgrasp_drake.errors import UserError  # noqa: E402
+
+#: grasp-centre height bins above the table top (m)
+HEIGHT_BINS = ((0.0, 0.02), (0.02, 0.04), (0.04, 0.4))
+
+
+def approach_negatives(root: Path, scenes: int, per_scene: int) -> list[dict]:
+    """The sample: up to ``per_scene`` evenly spaced ``collision_approach`` rows from each of
+    the first ``scenes`` scenes of ``root`` that hold one (``grasps.csv`` order)."""
+    by_scene: dict[str, list[dict]] = {}
+    with open(root / "grasps.csv", newline="") as f:
+        for row in csv.DictReader(f):
+            if row["outcome"] == "collision_approach":
+                by_scene.setdefault(row["scene_id"], []).append(row)
+    out = []
+    for sid in sorted(by_scene)[:scenes]:
+        rows = by_scene[sid]
+        take = np.linspace(0, len(rows) - 1, min(per_scene, len(rows))).round().astype(int)
+        out += [rows[i] for i in sorted(set(take))]
+    return out
+
+
+def replay(root: Path, rows: list[dict], objects_root: str | None) -> list[dict]:
+    """Each row's grasp in a fresh world of its scene, under the strict and the clutter-removal
+    rule: ``{"height", "strict", "allow", "allow_outcome"}`` per row."""
+    from scipy.spatial.transform import Rotation
+
+    from miscgrasp_drake.datagen.compact import _world_for
+    from miscgrasp_drake.datagen.config import DataGenConfig
+    from miscgrasp_drake.dataset_format import read_metadata, scene_path
+    from miscgrasp_drake.evaluation.experiments import benchmark_grasp_protocol
+    from miscgrasp_drake.geometry import Grasp
+    from miscgrasp_drake.sim.scene import SceneDescription
+    from miscgrasp_drake.sim.trial import execute_grasp
+
+    config = DataGenConfig.from_dict(read_metadata(root)["config"])
+    rules = {"strict": benchmark_grasp_protocol(False), "allow": benchmark_grasp_protocol(True)}
+    out = []
+    by_scene: dict[str, list[dict]] = {}
+    for r in rows:
+        by_scene.setdefault(r["scene_id"], []).append(r)
+    for n, (sid, items) in enumerate(sorted(by_scene.items())):
+        scene = SceneDescription.load(scene_path(root, sid, ".json"))
+        world, _ = _world_for(scene, config, objects_root, renderer=False)
+        for r in items:
+            R = Rotation.from_quat([float(r[k]) for k in ("qx", "qy", "qz", "qw")]).as_matrix()
+            p = np.array([float(r["x"]), float(r["y"]), float(r["z"])])
+            res = {}
+            for name, rule in rules.items():
+                world.set_object_poses(scene)  # every trial from the settled scene
+                res[name] = execute_grasp(world, Grasp(R, p), rule)
+            out.append({"height": float(p[2]), "strict": res["strict"].success,
+                        "strict_outcome": res["strict"].outcome.value,
+                        "allow": res["allow"].success,
+                        "allow_outcome": res["allow"].outcome.value})
+        print(f"{root.name} {n + 1}/{len(by_scene)} scenes, {len(out)} grasps", flush=True)
+    return out
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--data", default="data/ap_pile,data/ap_packed",
+                   help="generated dataset folders (with grasps.csv and scenes/), comma-separated")
+    p.add_argument("--scenes", type=int, default=20, help="scenes per dataset")
+    p.add_argument("--per-scene", type=int, default=10, help="negatives per scene")
+    p.add_argument("--objects-root", default=None, help="object meshes (MISCGRASP_OBJECTS_ROOT)")
+    p.add_argument("--name", default="label_rule_probe")
+    args = p.parse_args(argv)
+    results, started = [], time.perf_counter()
+    for d in args.data.split(","):
+        root = Path(d)
+        if not (root / "grasps.csv").is_file():
+            raise UserError(f"--data: {root} holds no grasps.csv (a generated dataset folder)")
+        rows = approach_negatives(root, args.scenes, args.per_scene)
+        results += [dict(r, dataset=root.name) for r in replay(root, rows, args.objects_root)]
+    table = []
+    for ds in sorted({r["dataset"] for r in results}) + ["all"]:
+        for lo, hi in HEIGHT_BINS + ((0.0, 0.4),):
+            sel = [r for r in results if (ds == "all" or r["dataset"] == ds)
+                   and lo <= r["height"] < hi]
+            if not sel:
+                continue
+            table.append({
+                "dataset": ds,
+                "grasp centre above table (cm)": ("all" if (lo, hi) == (0.0, 0.4)
+                                                  else f"{100 * lo:g}–{100 * hi:g}"),
+                "negatives replayed": len(sel),
+                "still fail, strict rule (%)": round(100 * float(np.mean(
+                    [not r["strict"] for r in sel])), 1),
+                "succeed under the benchmark's rule (%)": round(100 * float(np.mean(
+                    [r["allow"] for r in sel])), 1)})
+    notes = (f"The first {args.scenes} scenes of each dataset that hold a `collision_approach` "
+             f"negative, up to {args.per_scene} of them a scene, each replayed from the settled "
+             "scene under the generator's rule (a touched approach fails) and the benchmark's "
+             "(it closes where contact stopped it). Heights are of the grasp centre above the "
+             "workspace floor (the table top). "
+             f"{len(results)} grasps in {time.perf_counter() - started:.0f} s. Reproduce: "
+             f"`.venv/bin/python benchmarks/label_rule_probe.py --data {args.data} "
+             f"--scenes {args.scenes} --per-scene {args.per_scene}`.")
+    path = write_table(args.name, "Approach-collision labels under the benchmark's grasp rule",
+                       table, notes)
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))
