@@ -39,10 +39,11 @@ def test_giga_protocol_builds_its_rig_camera_noise_and_scaling():
     assert (pile.intrinsics.width, pile.intrinsics.height, pile.intrinsics.fx) == (640, 480, 540.0)
     assert pile.rig == GIGA_SIDE_VIEW
     (X,) = pile.rig.poses(Workspace(size=0.4))
-    # GIGA: origin (s/2, s/2, s/3), r = 2 s, polar π/3, azimuth −π/2 → on the −y side.
+    # GIGA: origin (s/2, s/2, s/3), polar π/3, azimuth −π/2 → on the −y side, at GIGA's own
+    # distance 2 × 0.3 m (its noise is a fraction of the depth: metres of error need metres).
     s = 0.4
     target = np.array([s / 2, s / 2, s / 3])
-    eye = target + 2 * s * np.array([0.0, -math.sin(math.pi / 3), math.cos(math.pi / 3)])
+    eye = target + 0.6 * np.array([0.0, -math.sin(math.pi / 3), math.cos(math.pi / 3)])
     np.testing.assert_allclose(X[:3, 3], eye, atol=1e-12)
     np.testing.assert_allclose(X[:3, 2], (target - eye) / np.linalg.norm(target - eye),
                                atol=1e-12)  # optical axis at the target

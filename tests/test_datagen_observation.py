@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import yaml
 
 from miscgrasp_drake.datagen.compact import CompactDatasetError, export_compact, rebuild
 from miscgrasp_drake.datagen.config import DataGenConfig
@@ -55,7 +56,7 @@ def test_giga_volumes_are_the_side_view_and_the_labels_stay_the_rigs(generated):
         assert giga["intrinsics"][2] == EVALUATION_PROTOCOLS["giga"].intrinsics.fx == 540.0
         # One side view leaves far more of the workspace unobserved than six around it.
         unknown = [float(np.mean(v["tsdf"] == 0.0)) for v in (rig, giga)]
-        assert unknown[1] > unknown[0] + 0.05, unknown
+        assert unknown[1] > unknown[0] + 0.03, unknown
 
 
 def test_a_rig_compact_set_rebuilds_as_giga_as_the_generator_made_it(generated, tmp_path):
@@ -72,6 +73,14 @@ def test_a_rig_compact_set_rebuilds_as_giga_as_the_generator_made_it(generated, 
     rebuild(tmp_path / "c", tmp_path / "rig", progress=False)
     with pytest.raises(ConfigMismatchError, match="observation"):
         rebuild(tmp_path / "c", tmp_path / "rig", observation="giga", progress=False)
+    # Nor beside volumes the protocol's cameras fused from elsewhere: resuming a folder
+    # whose recorded cameras differ from the protocol's now would mix two datasets.
+    meta = yaml.safe_load((tmp_path / "giga" / "metadata.yaml").read_text())
+    assert meta["observation_cameras"]["rig"]["radius"] == 0.6
+    meta["observation_cameras"]["rig"]["radius"] = 0.8
+    (tmp_path / "giga" / "metadata.yaml").write_text(yaml.safe_dump(meta))
+    with pytest.raises(CompactDatasetError, match="fused by other cameras"):
+        rebuild(tmp_path / "c", tmp_path / "giga", observation="giga", progress=False)
 
 
 def test_a_giga_compact_set_cannot_pretend_to_hold_the_rigs_views(generated, tmp_path):

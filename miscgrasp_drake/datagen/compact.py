@@ -390,6 +390,16 @@ def rebuild(compact: str | Path, out: str | Path, *, objects_root: str | None = 
     # same scene under every id it shares with the compact set.
     held = check_dataset_folder(out, config.identity(), what="dataset rebuild",
                                 bare_scenes=True)
+    if config.observation != RIG:
+        from miscgrasp_drake.perception.rigs import PROTOCOL_CAMERAS
+
+        cameras = PROTOCOL_CAMERAS[config.observation].record()
+        meta = {**meta, "observation_cameras": cameras}
+        if held is not None and held.get("observation_cameras") != cameras:
+            raise CompactDatasetError(
+                f"{out} holds volumes of observation {config.observation!r} fused by other "
+                f"cameras ({held.get('observation_cameras') or 'not recorded'}; now "
+                f"{cameras}): rebuild into an empty folder")
     _check_same_scenes(out, records, Path(compact), grown_ok=held is not None)
     if scenes is not None:
         records = records[:scenes]

@@ -30,11 +30,11 @@ cameras, noise and object count; how a grasp is executed is the grasp protocol,
 * ``giga``: GIGA's (Jiang et al. 2021, also used by Edge-Grasp and OrbitGrasp) for Pile and
   Packed with the VGN test sets — 5 objects, VGN's object scaling (pile U(0.8, 1.0), packed
   U(0.7, 0.9) × the set's size), **one** side view at GIGA's pose (polar π/3, azimuth −π/2,
-  distance 2 × the workspace, looking at a point one third of the way up the workspace's
-  centre line), VGN's 540 px camera, and GIGA's "dex" depth noise on that view
-  (``perception.depth_noise.DexNoise.giga``). The workspace stays 0.4 m (the networks' size;
-  GIGA's is 0.3 m) and the rig scales with it. Experiment names get a ``-giga`` suffix so
-  their runs sit beside the paper protocol's.
+  looking at a point one third of the way up the workspace's centre line), VGN's 540 px
+  camera, and GIGA's "dex" depth noise on that view (``perception.depth_noise.DexNoise.giga``).
+  The workspace stays 0.4 m (the networks' size; GIGA's is 0.3 m); the camera stays at GIGA's
+  0.6 m, where its noise has GIGA's size in metres (``perception.rigs.GIGA_SIDE_VIEW``).
+  Experiment names get a ``-giga`` suffix so their runs sit beside the paper protocol's.
 """
 
 from __future__ import annotations

@@ -442,7 +442,7 @@ PROTOCOL_NOTES = {
     "paper": "Protocol `paper` (MISCGrasp §IV): 10 objects per scene, six noise-free views "
              "(polar π/4), D435-like camera; `miscgrasp evaluate --protocol paper`.",
     "giga": "Protocol `giga` (GIGA's clutter removal): 5 objects, VGN's test sets and object "
-            "scaling, one side view at GIGA's pose (polar π/3, azimuth −π/2, 2 × workspace "
+            "scaling, one side view at GIGA's pose (polar π/3, azimuth −π/2, 0.6 m "
             "away), 540 px camera, GIGA's dex depth noise (`DexNoise.giga`); `miscgrasp "
             "evaluate --protocol giga`. The released checkpoints were trained on random 1–6 "
             "noise-free views with polar angle ≤ π/4 (MODEL_CARD.md): a π/3 side view with "

@@ -12,6 +12,7 @@ same camera as a look-at with world +z as "up" whenever θ > 0.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -130,6 +131,9 @@ class EvalRig:
         radius_factor: distance to the target as a multiple of the workspace size. At 2.0 a
             0.4 m cube stays inside a 640×480 D435 image (its bounding sphere subtends ±26°
             against a ±32° vertical field of view); VGN uses 2.0 too.
+        radius: distance to the target in metres, in place of ``radius_factor`` (None). A
+            camera whose depth noise grows with distance keeps its error in metres only at
+            its own distance: a protocol copied from a smaller workspace names it here.
         azimuth_offset: azimuth of the first camera (rad).
         target_height: look-at point as a fraction of the cube height; 0.5 is the cube centre
             (VGN looks at the table centre, 0.0).
@@ -140,13 +144,16 @@ class EvalRig:
     radius_factor: float = 2.0
     azimuth_offset: float = 0.0
     target_height: float = 0.5
+    radius: float | None = None
 
     def poses(self, workspace: Workspace) -> list[np.ndarray]:
         """Camera poses X_WC (4×4) for this rig around ``workspace``."""
         if self.n_views < 1:
             raise ValueError(f"EvalRig.n_views must be ≥ 1, got {self.n_views}")
+        if self.radius is not None and self.radius <= 0:
+            raise ValueError(f"EvalRig.radius must be > 0 m, got {self.radius}")
         target = _target(workspace, self.target_height)
-        r = self.radius_factor * workspace.size
+        r = self.radius_factor * workspace.size if self.radius is None else self.radius
         return [
             camera_on_sphere(target, r, self.polar,
                              self.azimuth_offset + 2.0 * math.pi * i / self.n_views)
@@ -189,8 +196,13 @@ class RandomRig:
 
 
 #: GIGA's single side view (``vgn.simulation.ClutterRemovalSim.acquire_tsdf`` with
-#: ``sideview``): polar π/3, azimuth −π/2, radius 2 × size, looking at (s/2, s/2, s/3).
-GIGA_SIDE_VIEW = EvalRig(n_views=1, polar=math.pi / 3, radius_factor=2.0,
+#: ``sideview``): polar π/3, azimuth −π/2, looking at (s/2, s/2, s/3), at GIGA's distance
+#: 2 × its 0.3 m workspace = 0.6 m, not 2 × ours: its dex noise scales the whole depth image
+#: by one gamma factor (σ ≈ 3 %), so at 0.8 m the scene would shift by σ ≈ 2.4 cm along the
+#: ray instead of GIGA's 1.8 cm. Measured on the validation seed (top-down heuristic,
+#: pile-pile-val, 60 rounds): SR / DR 27.4 / 15.2 at 0.8 m, 40.1 / 26.2 at 0.6 m, 47.1 /
+#: 37.6 without noise (benchmarks/results/giga_camera_distance.md).
+GIGA_SIDE_VIEW = EvalRig(n_views=1, polar=math.pi / 3, radius=0.6,
                          azimuth_offset=-math.pi / 2, target_height=1.0 / 3.0)
 
 
@@ -204,6 +216,19 @@ class ProtocolCameras:
     rig: EvalRig
     intrinsics: CameraIntrinsics
     depth_noise: str | None
+
+    def record(self) -> dict:
+        """Plain data of what these cameras are (rig, intrinsics, noise), for metadata: a
+        volume fused by other cameras under the same protocol name is another dataset."""
+        return _plain(dataclasses.asdict(self))
+
+
+def _plain(x):
+    if isinstance(x, dict):
+        return {k: _plain(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_plain(v) for v in x]
+    return float(x) if isinstance(x, np.floating) else x
 
 
 PROTOCOL_CAMERAS: dict[str, ProtocolCameras] = {

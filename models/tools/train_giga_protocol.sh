@@ -14,13 +14,18 @@
 #
 # `skip` and `vgn` run side by side, one a core. Then the benchmark's tuning and test rounds
 # under the protocol (benchmarks/README.md, "GIGA's protocol").
-# Environment: DATA (data), RUNS (runs), STEPS (6000), TRAIN_SEED (0), MISCGRASP_OBJECTS_ROOT
-# (../shared/objects: the VGN training meshes of the shipped scenes).
+# A training this machine cannot finish is snapshotted into SNAPSHOTS and committed
+# (`RUN=giga_skip_infonce_6000 models/tools/train_paper_cells.sh snapshot`); `skip` or `vgn`
+# on another machine continues it from there.
+# Environment: DATA (data), RUNS (runs), STEPS (6000), TRAIN_SEED (0), SNAPSHOTS
+# (models/training), MISCGRASP_OBJECTS_ROOT (../shared/objects: the VGN training meshes of
+# the shipped scenes).
 set -eu
 cd "$(dirname "$0")/../.."
 PY=${PY:-.venv/bin/python}
 DATA=${DATA:-data}
 RUNS=${RUNS:-runs}
+SNAPSHOTS=${SNAPSHOTS:-models/training}
 STEPS=${STEPS:-6000}
 TRAIN_SEED=${TRAIN_SEED:-0}
 SUFFIX=; [ "$TRAIN_SEED" = 0 ] || SUFFIX=_s$TRAIN_SEED
@@ -37,6 +42,12 @@ cli() { "$PY" -m miscgrasp_drake.cli "$@"; }
 train() {  # $1 = model, $2 = config, $3 = run name, $4... extra flags
   m=$1; c=$2; n=$3; shift 3
   mkdir -p "$RUNS"
+  # A run this machine has not seen continues from its committed snapshot
+  # (`RUN=NAME models/tools/train_paper_cells.sh snapshot`; exact resume).
+  if [ ! -f "$RUNS/$n/checkpoints/latest.json" ] && [ -f "$SNAPSHOTS/$n/checkpoints/latest.json" ]; then
+    mkdir -p "$RUNS/$n"
+    cp -r "$SNAPSHOTS/$n/." "$RUNS/$n/"
+  fi
   cli train --model "$m" --data "$TRAIN_DATA" --out "$RUNS/$n" --config "$c" \
     --steps "$STEPS" --seed "$TRAIN_SEED" --split-seed 0 --num-threads 1 --no-progress "$@" \
     >> "$RUNS/$n.log" 2>&1
@@ -71,6 +82,6 @@ case "${1:-}" in
         "models/checkpoints/${pair#*:}.safetensors" --calibrate-on "$HELDOUT"
     done ;;
   *)
-    sed -n '2,19p' "$0"
+    sed -n '2,/^set -eu/p' "$0" | sed '$d'
     exit 2 ;;
 esac
