@@ -180,6 +180,15 @@ def test_eval_rig_geometry():
     np.testing.assert_allclose(np.diff(np.unwrap(az)), 2 * math.pi / 6, atol=1e-12)
 
 
+def test_an_eval_rigs_radius_in_metres_replaces_the_factor():
+    near = EvalRig(radius=0.6).poses(WORKSPACE)
+    for X, X_factor in zip(near, EvalRig().poses(WORKSPACE), strict=True):
+        assert np.linalg.norm(WORKSPACE.center - X[:3, 3]) == pytest.approx(0.6)
+        np.testing.assert_allclose(X[:3, :3], X_factor[:3, :3], atol=1e-12)  # same directions
+    with pytest.raises(ValueError, match="radius must be > 0 m"):
+        EvalRig(radius=0.0).poses(WORKSPACE)
+
+
 def test_random_rig_is_seeded_and_in_range():
     rig = RandomRig()
     a = rig.poses(WORKSPACE, np.random.default_rng(3))

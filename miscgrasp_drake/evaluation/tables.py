@@ -444,9 +444,9 @@ PROTOCOL_NOTES = {
     "giga": "Protocol `giga` (GIGA's clutter removal): 5 objects, VGN's test sets and object "
             "scaling, one side view at GIGA's pose (polar π/3, azimuth −π/2, 0.6 m "
             "away), 540 px camera, GIGA's dex depth noise (`DexNoise.giga`); `miscgrasp "
-            "evaluate --protocol giga`. The released checkpoints were trained on random 1–6 "
-            "noise-free views with polar angle ≤ π/4 (MODEL_CARD.md): a π/3 side view with "
-            "noise is outside their training distribution.",
+            "evaluate --protocol giga`. The `*_giga_40` checkpoints train on this view with "
+            "its noise (`models/tools/train_giga_protocol.sh`); the others on random 1–6 "
+            "noise-free views with polar angle ≤ π/4 (MODEL_CARD.md), outside it.",
 }
 
 
