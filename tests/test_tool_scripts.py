@@ -207,17 +207,22 @@ def test_a_recipe_skips_the_stages_already_released(tmp_path):
     assert done.returncode != 0 and "holds no checkpoint" in done.stderr
 
 
-def test_a_seed_studys_unfinished_rounds_continue_on_another_machine(tmp_path):
-    script = ROOT / "benchmarks" / "run_seed_study.sh"
-    study, out = tmp_path / "study", tmp_path / "out"
-    for stage, exp, name in (("bench", "pile-pile", "vgn-all@s2+checked-low"),
-                             ("tune", "pile-pile-val", "vgn-all@s2+checked-low"),
-                             ("bench", "pile-pile", "vgn-all@s1+checked-low")):
-        run = study / stage / exp / name
+def _runs_with_a_round(root: Path, runs) -> None:
+    """Run folders ``root/stage/experiment/name`` holding round 0, a run.json and a lock."""
+    for stage, exp, name in runs:
+        run = root / stage / exp / name
         (run / "rounds").mkdir(parents=True)
         (run / "run.json").write_text("{}")
         (run / ".lock").write_text("123")
         (run / "rounds" / "round_00000.json").write_text("{}")
+
+
+def test_a_seed_studys_unfinished_rounds_continue_on_another_machine(tmp_path):
+    script = ROOT / "benchmarks" / "run_seed_study.sh"
+    study, out = tmp_path / "study", tmp_path / "out"
+    _runs_with_a_round(study, (("bench", "pile-pile", "vgn-all@s2+checked-low"),
+                               ("tune", "pile-pile-val", "vgn-all@s2+checked-low"),
+                               ("bench", "pile-pile", "vgn-all@s1+checked-low")))
     (study / "bench/pile-pile/vgn-all@s2+checked-low/rounds/round_00001.json").write_text("{}")
     env = {"PATH": "/usr/bin:/bin", "STUDY_RUNS": str(study), "OUT": str(out)}
     done = subprocess.run(["bash", str(script), "snapshot", "2"], capture_output=True,
@@ -260,14 +265,9 @@ def test_a_seed_studys_unfinished_rounds_continue_on_another_machine(tmp_path):
 def test_a_calibrated_benchmarks_unfinished_rounds_continue_on_another_machine(tmp_path):
     script = ROOT / "benchmarks" / "run_calibrated_benchmark.sh"
     runs, snap = tmp_path / "runs", tmp_path / "snap"
-    for stage, exp, name in (("tune", "pile-pile-val-giga", "vgn-giga+checked-low"),
-                             ("bench", "pile-pile-giga", "vgn-giga+checked-low"),
-                             ("bench", "pile-pile-giga", "top-down")):
-        run = runs / stage / exp / name
-        (run / "rounds").mkdir(parents=True)
-        (run / "run.json").write_text("{}")
-        (run / ".lock").write_text("123")
-        (run / "rounds" / "round_00000.json").write_text("{}")
+    _runs_with_a_round(runs, (("tune", "pile-pile-val-giga", "vgn-giga+checked-low"),
+                              ("bench", "pile-pile-giga", "vgn-giga+checked-low"),
+                              ("bench", "pile-pile-giga", "top-down")))
     env = {"PATH": "/usr/bin:/bin", "RUNS": str(runs), "SNAPSHOT": str(snap)}
     done = subprocess.run(["bash", str(script), "snapshot"], capture_output=True, text=True,
                           timeout=60, env=env)
