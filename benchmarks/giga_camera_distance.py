@@ -7,8 +7,8 @@ observed scene shifts along the view ray by ≈ 3 % of the camera's distance. GI
 0.6 m away (2 × its 0.3 m workspace); this package's workspace is 0.4 m, and a rig scaled with
 it (2 × 0.4 m) would put 33 % more error in metres into every volume. The top-down heuristic
 (no learning, so no training distribution to match) on the validation seed with the training
-objects (`pile-pile-val` under `--protocol giga`), with the protocol's camera at 0.6 m, at
-0.8 m, and at 0.8 m without noise; the same scenes for all three. Writes
+objects (`pile-pile-val` under `--protocol giga`), with the protocol's camera at 0.6 m and at
+0.8 m, each with and without the noise; the same scenes in every row. Writes
 ``benchmarks/results/<name>.md`` / ``.csv``.
 """
 
@@ -29,7 +29,8 @@ def variants():
     base = validation_experiment("pile-pile", "giga")
     far = base.replace(rig=dc.replace(base.rig, radius=0.8))
     return {"0.6 m, dex noise (the protocol)": base, "0.8 m, dex noise": far,
-            "0.8 m, no noise": far.replace(depth_noise=None)}
+            "0.8 m, no noise": far.replace(depth_noise=None),
+            "0.6 m, no noise": base.replace(depth_noise=None)}
 
 
 def main(argv=None) -> int:

@@ -78,8 +78,10 @@ case "${1:-}" in
     for pair in "giga_skip_infonce_$STEPS$SUFFIX:miscgrasp_skip_infonce_giga_40$SUFFIX" \
                 "giga_vgn_$STEPS$SUFFIX:vgn_giga_40$SUFFIX"; do
       run=$RUNS/${pair%%:*}
-      "$PY" models/tools/release_checkpoint.py "$run" \
-        "models/checkpoints/${pair#*:}.safetensors" --calibrate-on "$HELDOUT"
+      file=models/checkpoints/${pair#*:}.safetensors
+      # A release's header holds the thresholds its benchmark chose: never written over.
+      if [ -f "$file" ]; then echo "$file: already released"; continue; fi
+      "$PY" models/tools/release_checkpoint.py "$run" "$file" --calibrate-on "$HELDOUT"
     done ;;
   *)
     sed -n '2,/^set -eu/p' "$0" | sed '$d'
