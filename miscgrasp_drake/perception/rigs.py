@@ -200,8 +200,8 @@ class RandomRig:
 #: 2 × its 0.3 m workspace = 0.6 m, not 2 × ours: its dex noise scales the whole depth image
 #: by one gamma factor (σ ≈ 3 %), so at 0.8 m the scene would shift by σ ≈ 2.4 cm along the
 #: ray instead of GIGA's 1.8 cm. Measured on the validation seed (top-down heuristic,
-#: pile-pile-val, 60 rounds): SR / DR 27.4 / 15.2 at 0.8 m, 40.1 / 26.2 at 0.6 m, 47.1 /
-#: 37.6 without noise (benchmarks/results/giga_camera_distance.md).
+#: pile-pile-val, 60 rounds): SR / DR 27.4 / 15.2 at 0.8 m, 40.1 / 26.2 at 0.6 m, 50.0 /
+#: 39.5 at 0.6 m without noise (benchmarks/results/giga_camera_distance.md).
 GIGA_SIDE_VIEW = EvalRig(n_views=1, polar=math.pi / 3, radius=0.6,
                          azimuth_offset=-math.pi / 2, target_height=1.0 / 3.0)
 
