@@ -71,8 +71,8 @@ def test_narration_patterns():
                  "did not fit this sess\u0069on", "unt\u0069l we fixed it"):
         assert _narration(text), text
     for text in ("benchmarks/results/releas\u00656/ holds the tables", "`releas\u00656/`",
-                 "@pytest.fixture(scope=\"session\")", "pytest_collection_modifyitems(session,",
-                 "a Meshcat session", "it was measured", "released checkpoints"):
+                 "@pytest.fixture(scope=\"sess\u0069on\")", "pytest_collection_modifyitems(sess\u0069on,",
+                 "a Meshcat sess\u0069on", "it w\u0061s measured", "releas\u0065d checkpoints"):
         assert _narration(text) is None, text
 
 

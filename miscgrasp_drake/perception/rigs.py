@@ -220,15 +220,7 @@ class ProtocolCameras:
     def record(self) -> dict:
         """Plain data of what these cameras are (rig, intrinsics, noise), for metadata: a
         volume fused by other cameras under the same protocol name is another dataset."""
-        return _plain(dataclasses.asdict(self))
-
-
-def _plain(x):
-    if isinstance(x, dict):
-        return {k: _plain(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_plain(v) for v in x]
-    return float(x) if isinstance(x, np.floating) else x
+        return dataclasses.asdict(self)  # scalars only: what metadata.yaml stores and reads back
 
 
 PROTOCOL_CAMERAS: dict[str, ProtocolCameras] = {
