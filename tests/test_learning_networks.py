@@ -7,6 +7,7 @@ from miscgrasp_drake.learning.base import gather_at_voxels, sample_trilinear
 from miscgrasp_drake.learning.config import NetConfig
 from miscgrasp_drake.learning.networks import available_networks, build_network, net_config
 from miscgrasp_drake.learning.transformers import EmpowerTransformer
+from miscgrasp_drake.machine import cpu_has_native_bf16
 
 torch.set_num_threads(1)  # the CI machine has 2 shared cores; 1 thread avoids contention
 
@@ -383,3 +384,25 @@ def test_one_volume_convolution_matches_pytorchs():
     w.requires_grad_(True)
     conv3d_one_volume(x, w, b, stride=2, padding=2).sum().backward()
     assert w.grad is not None
+
+
+@pytest.mark.skipif(not cpu_has_native_bf16(), reason="this CPU has no native bfloat16")
+@pytest.mark.parametrize("depth, k", [(2, 3), (3, 5), (6, 3)])
+def test_cpu_bf16_weight_gradients_match_float32_at_every_depth(depth, k):
+    """Under CPU bfloat16 autocast the weight gradient of a k³ conv stays within bfloat16's
+    rounding of float32's, call after call: PyTorch's own is garbage where the depth lies
+    between 1 and k (``_cpu_bf16_weight_grad_is_wrong``)."""
+    from miscgrasp_drake.learning.base import conv3d
+
+    torch.manual_seed(0)
+    conv = conv3d(32, 32, k)
+    x = torch.randn(2, 32, depth, 5, 5)
+    conv(x).sum().backward()
+    reference = conv.weight.grad.clone()
+    for _ in range(6):
+        conv.zero_grad(set_to_none=True)
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            y = conv(x)
+        y.float().sum().backward()
+        error = (conv.weight.grad - reference).norm() / reference.norm()
+        assert torch.isfinite(conv.weight.grad).all() and error < 0.02, float(error)

@@ -149,7 +149,26 @@ def conv3d_one_volume(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor 
     if _takes_onednn(x) and tuple(weight.shape[2:]) != (1, 1, 1):
         return torch.mkldnn_convolution(x.contiguous(), weight, bias, three(padding),
                                         three(stride), (1, 1, 1), 1)
+    if _cpu_bf16_weight_grad_is_wrong(x, weight):
+        with torch.autocast("cpu", enabled=False):
+            return F.conv3d(x.float(), weight.float(), None if bias is None else bias.float(),
+                            stride=stride, padding=padding)
     return F.conv3d(x, weight, bias, stride=stride, padding=padding)
+
+
+def _cpu_bf16_weight_grad_is_wrong(x: torch.Tensor, weight: torch.Tensor) -> bool:
+    """Whether PyTorch's CPU bfloat16 ``conv3d`` would return a wrong weight gradient.
+
+    Measured on PyTorch 2.13 (oneDNN, AVX512_BF16): where the input's depth D lies strictly
+    between 1 and the kernel's depth (D = 2 for a 3³ kernel, 2–4 for 5³), the weight gradient
+    reads memory it never wrote, a different wrong value each call (now and then inf or NaN,
+    which ends a training run; ``tests/test_learning_networks.py`` holds the measurement).
+    Such layers see a handful of voxels, so they run in float32 for the cost of nothing.
+    """
+    if x.device.type != "cpu" or not torch.is_grad_enabled() or not 1 < x.shape[2] < weight.shape[2]:
+        return False
+    return x.dtype == torch.bfloat16 or (torch.is_autocast_enabled("cpu")
+                                         and torch.get_autocast_dtype("cpu") == torch.bfloat16)
 
 
 class Conv3d(nn.Conv3d):
