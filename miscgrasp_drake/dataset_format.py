@@ -285,21 +285,49 @@ def write_head_view(src: str | Path, dst: str | Path, scenes: int, *,
     is copied, ``grasps.csv`` holds those scenes' rows, and ``scenes/`` links to ``src``'s
     files (a view: nothing is copied, so ``src`` must stay). Returns the number of scenes in
     the view; with ``exact``, fewer than ``scenes`` is an error."""
-    src, dst = Path(src), Path(dst)
+    src = Path(src)
     if scenes < 1:
         raise DatasetError(f"a view needs at least one scene, got {scenes}")
-    meta = read_metadata(src)
     rows = parse_label_rows((src / GRASPS_FILE).read_text(), src / GRASPS_FILE)
     keep = set(sorted({r["scene_id"] for r in rows})[:scenes])
     if exact and len(keep) < scenes:
         raise DatasetError(f"{src} has {len(keep)} scenes, fewer than the {scenes} asked for")
+    _write_view(src, Path(dst), [r for r in rows if r["scene_id"] in keep], keep)
+    return len(keep)
+
+
+def write_outcome_view(src: str | Path, dst: str | Path, drop_outcomes: Sequence[str]
+                       ) -> tuple[int, int]:
+    """``dst``: every scene of the dataset ``src`` without its negatives whose ``outcome`` is
+    one of ``drop_outcomes`` (a view as :func:`write_head_view`'s: ``scenes/`` links to
+    ``src``). A label rule is a choice of the generator (e.g. VGN's, which fails every grasp
+    whose approach touches anything, where the benchmark closes the gripper); the view lets a
+    network train without the labels one rule would call otherwise. Positives stay whatever
+    their outcome. Returns (rows kept, rows dropped)."""
+    src = Path(src)
+    unknown = sorted(set(drop_outcomes) - set(OUTCOME_CODES))
+    if unknown or not drop_outcomes:
+        raise DatasetError(f"outcomes to drop must be some of {', '.join(OUTCOME_CODES)}; "
+                           f"got {', '.join(unknown) or 'none'}")
+    if "outcome" not in (read_metadata(src).get("csv_columns") or ALL_COLUMNS):
+        raise DatasetError(f"{src}/{GRASPS_FILE} has no outcome column (a VGN-layout dataset?)")
+    rows = parse_label_rows((src / GRASPS_FILE).read_text(), src / GRASPS_FILE)
+    kept = [r for r in rows if not (int(r["label"]) == 0 and r["outcome"] in drop_outcomes)]
+    _write_view(src, Path(dst), kept, {r["scene_id"] for r in rows})
+    return len(kept), len(rows) - len(kept)
+
+
+def _write_view(src: Path, dst: Path, rows: list[dict], scene_ids: set[str]) -> None:
+    """``dst`` holds ``src``'s metadata, ``rows`` as its ``grasps.csv`` and links to the files
+    of ``scene_ids``."""
+    if dst.resolve() == src.resolve():
+        raise DatasetError(f"a view cannot be written over its dataset ({src})")
+    meta = read_metadata(src)
     (dst / SCENES_DIR).mkdir(parents=True, exist_ok=True)
     write_metadata(dst, meta)
-    columns = meta.get("csv_columns") or ALL_COLUMNS
-    write_grasps_csv(dst, [r for r in rows if r["scene_id"] in keep], columns=columns)
-    for scene_id in sorted(keep):
+    write_grasps_csv(dst, rows, columns=meta.get("csv_columns") or ALL_COLUMNS)
+    for scene_id in sorted(scene_ids):
         for suffix in (".npz", ".json", ".stats.json"):
             target, link = scene_path(src, scene_id, suffix), scene_path(dst, scene_id, suffix)
             if target.exists() and not link.exists():
                 link.symlink_to(target.resolve())
-    return len(keep)

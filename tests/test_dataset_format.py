@@ -58,6 +58,30 @@ def written(tmp_path_factory):
     return root, scenes
 
 
+def test_an_outcome_view_drops_only_the_negatives_of_those_outcomes(tmp_path):
+    root = tmp_path / "data"
+    writer = storage.DatasetWriter(root, CONFIG)
+    scene = _scene(0, np.random.default_rng(4))
+    outcomes = ["collision_approach", "collision_approach", "slipped", "success", "pruned"]
+    for row, outcome in zip(scene.rows, outcomes, strict=True):
+        row["outcome"] = outcome
+    writer.write(scene)
+    writer.merge()
+    view = tmp_path / "view"
+    # Labels 0..4 alternate 0/1: the negative approach collision goes, the positive one stays.
+    assert fmt.write_outcome_view(root, view, ["collision_approach"]) == (4, 1)
+    kept = fmt.read_labels(view)
+    assert [(r["label"], r["outcome"]) for r in kept] == [
+        (1, "collision_approach"), (0, "slipped"), (1, "success"), (0, "pruned")]
+    ds = GraspDataset([view], split="all")
+    assert np.array_equal(ds.tsdf(0), scene.arrays["tsdf"])
+    assert fmt.scene_path(view, scene.scene_id).is_symlink()
+    with pytest.raises(fmt.DatasetError, match="some of pruned, success.*got touched"):
+        fmt.write_outcome_view(root, tmp_path / "bad", ["touched"])
+    with pytest.raises(fmt.DatasetError, match="over its dataset"):
+        fmt.write_outcome_view(root, root, ["slipped"])
+
+
 def test_datagen_writer_output_is_read_by_the_trainer_through_one_format(written):
     root, scenes = written
     meta = fmt.read_metadata(root)

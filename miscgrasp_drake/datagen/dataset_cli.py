@@ -4,6 +4,8 @@
     miscgrasp dataset rebuild datasets/ap_pile data/ap_pile_rebuilt   # volumes for training
     miscgrasp dataset merge datasets/ap_pile shard_a shard_b    # shards of one config
     miscgrasp dataset head data/ap_pile data/ap_pile_150 --scenes 150   # a nested subset
+    miscgrasp dataset drop data/ap_pile data/ap_pile_touch --outcome collision_approach
+                                            # without the negatives of one trial outcome
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import argparse
 import logging
 
 from miscgrasp_drake.datagen.observation import OBSERVATIONS
+from miscgrasp_drake.dataset_format import OUTCOME_CODES
 from miscgrasp_drake.errors import grid_resolution, int_at_least
 
 log = logging.getLogger(__name__)
@@ -52,12 +55,21 @@ def _head(args) -> int:
     return 0
 
 
+def _drop(args) -> int:
+    from miscgrasp_drake.dataset_format import write_outcome_view
+
+    kept, dropped = write_outcome_view(args.dataset, args.out, args.outcome)
+    print(f"wrote {args.out}: {args.dataset} without its {dropped} negatives "
+          f"({', '.join(args.outcome)}), {kept} labels kept (linked, not copied)")
+    return 0
+
+
 def register_cli(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    p = subparsers.add_parser("dataset", help="compact datasets: export, rebuild, merge; views: head",
+    p = subparsers.add_parser("dataset", help="compact datasets: export, rebuild, merge; views: head, drop",
                               description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="dataset_command", required=True,
-                           metavar="{export,rebuild,merge,head}", help="what to do")
+                           metavar="{export,rebuild,merge,head,drop}", help="what to do")
     e = sub.add_parser("export", help="write the compact form of a generated dataset")
     e.add_argument("dataset", help="a generated dataset (grasps.csv + scenes/)")
     e.add_argument("out", help="folder of its compact form")
@@ -95,4 +107,11 @@ def register_cli(subparsers: argparse._SubParsersAction) -> argparse.ArgumentPar
     h.add_argument("--exact", action="store_true",
                    help="fail if the dataset has fewer scenes than --scenes")
     h.set_defaults(func=_head)
+    d = sub.add_parser("drop", help="a view of a generated dataset without the negatives of "
+                                    "given trial outcomes")
+    d.add_argument("dataset", help="a generated dataset")
+    d.add_argument("out", help="folder of the view (links into the dataset)")
+    d.add_argument("--outcome", action="append", required=True, choices=sorted(OUTCOME_CODES),
+                   help="a trial outcome whose negatives the view leaves out (repeatable)")
+    d.set_defaults(func=_drop)
     return p

@@ -10,6 +10,12 @@
 #   models/tools/train_paper_cells.sh skip-release  # the finished skip run as RUNS/
 #                                              # miscgrasp_skip_infonce_all_40.safetensors
 #                                              # (float16, held-out threshold), for the benchmark
+#   models/tools/train_paper_cells.sh skip-drop-approach  # the same skip run on the same scenes
+#                                              # without the negatives whose approach touched
+#                                              # something (the generator's rule fails them; the
+#                                              # benchmark's closes the gripper there)
+#   models/tools/train_paper_cells.sh skip-drop-approach-release  # it as RUNS/
+#                                              # miscgrasp_skip_infonce_drop_approach_40.safetensors
 #   models/tools/train_paper_cells.sh vgn      # VGN on the same data and steps (its own recipe,
 #                                              # train_cpu_40.yaml with channels-last)
 #   models/tools/train_paper_cells.sh vgn-release   # the finished VGN run as RUNS/
@@ -162,6 +168,16 @@ case "${1:-}" in
     # (miscgrasp-skip-infonce, 40³ levels 20³/10³/5³) is the one its curve extends.
     CONFIG=models/tools/train_paper_lr_40.yaml
     train miscgrasp-skip-infonce "$DATA/ap_pile,$DATA/ap_packed" "skip_infonce_all_$STEPS$SUFFIX" ;;
+  skip-drop-approach)
+    for t in pile packed; do
+      cli dataset drop "$DATA/ap_$t" "$DATA/drop_approach/ap_$t" --outcome collision_approach
+    done
+    CONFIG=models/tools/train_paper_lr_40.yaml
+    train miscgrasp-skip-infonce "$DATA/drop_approach/ap_pile,$DATA/drop_approach/ap_packed" \
+      "skip_infonce_drop_approach_$STEPS$SUFFIX" ;;
+  skip-drop-approach-release)
+    release "skip_infonce_drop_approach_$STEPS$SUFFIX" \
+      "$RUNS/miscgrasp_skip_infonce_drop_approach_40$SUFFIX.safetensors" ;;
   views)
     # The generator fused six views at random poses; the benchmark fuses six on a circle at
     # polar π/4. The same scenes and labels, volumes from the benchmark's cameras.
