@@ -37,6 +37,10 @@ class InputValueError(UserError, ValueError):
         super().__init__(message)
         self.field = field
 
+    def __reduce__(self):
+        # Pickled whole: an error raised in a worker process reaches the parent intact.
+        return _input_value_error, (str(self), self.field)
+
     def named(self, flag: str) -> InputValueError:
         """The same error, naming the flag (or file) the value came from:
         ``num_scenes must be ≥ 1`` → ``--scenes (num_scenes) must be ≥ 1``."""
@@ -362,3 +366,7 @@ def load_config_mapping(flag: str, path: str | Path, what: str) -> dict:
         raise UserError(f"{flag} {path}: a {what} file is a mapping of fields, got "
                         f"{type(loaded).__name__}")
     return loaded or {}
+
+
+def _input_value_error(message: str, field: str | None) -> InputValueError:
+    return InputValueError(message, field=field)

@@ -78,6 +78,11 @@ class ObjectImportError(UserError, RuntimeError):
         self.reason = reason
         super().__init__(f"{path}: {reason}")
 
+    def __reduce__(self):
+        # An import fails in a benchmark's worker processes; the parent must unpickle it to
+        # print its one line (the default reduce would call __init__ with the message alone).
+        return type(self), (self.path, self.reason)
+
 
 @dataclass(frozen=True)
 class DecompositionParams:
