@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Shell helpers for the benchmark drivers' run folders (sourced by run_calibrated_benchmark.sh
-# and run_seed_study.sh).
+# Shell helpers of the benchmark drivers: run folders and the checked-detection tuning
+# (sourced by run_calibrated_benchmark.sh, run_seed_study.sh and run_validation_pair.sh).
 
 copy_rounds() {  # $1 = a run folder, $2 = its copy: the files $2 lacks, never the lock
   local f rel
@@ -37,4 +37,31 @@ continue_runs() {  # $1 = a snapshot, $2 = the runs' root: each snapshotted run'
     copy_rounds "$run" "$2/$rel"
     echo "continuing $rel from its snapshot ($(find "$run/rounds" -name 'round_*.json' 2>/dev/null | wc -l) rounds)"
   done < <(find "$1" -name run.json | sort)
+}
+
+tune_checked_threshold() {  # $1 = name, $2 = checkpoint, $3 = tuning runs' root, $4... =
+  # evaluate flags (detection, workers, protocol, runtime): the release rule's tuning rounds on
+  # the training objects (TUNE_SEED; TUNE_SINGLE procedural singles, TUNE_PILE rounds of
+  # pile-pile-val), the threshold recorded in the checkpoint's header. A checkpoint whose header
+  # holds one keeps it (RECORD=again chooses anew).
+  local name=$1 ckpt=$2 root=$3 recorded
+  shift 3
+  recorded=$("$PY" -c "import sys
+from miscgrasp_drake.learning.checkpoint import detection_calibration
+print(int(detection_calibration(sys.argv[1], checks=True) is not None))" "$ckpt")
+  if [ "$recorded" = 0 ] || [ "${RECORD:-}" = again ]; then
+    echo "== $name: tuning rounds (training objects, seed $TUNE_SEED)"
+    "$PY" -m miscgrasp_drake.cli evaluate --checkpoint "$ckpt" --name "$name+checked-low" "$@" \
+      --seed "$TUNE_SEED" --out "$root" --scene single --objects procedural --scale paper \
+      --rounds "${TUNE_SINGLE:-80}"
+    "$PY" -m miscgrasp_drake.cli evaluate --checkpoint "$ckpt" --name "$name+checked-low" "$@" \
+      --seed "$TUNE_SEED" --out "$root" --experiment pile-pile-val --rounds "${TUNE_PILE:-30}"
+    "$PY" models/tools/record_checked_threshold.py "$ckpt" "$root"/*/"$name+checked-low"
+  fi
+}
+
+checked_threshold() {  # $1 = checkpoint: its checked-detection threshold, two decimals
+  "$PY" -c "import sys
+from miscgrasp_drake.learning.checkpoint import checkpoint_threshold
+print('%.2f' % checkpoint_threshold(sys.argv[1], checks=True)[0])" "$1"
 }

@@ -82,22 +82,9 @@ pairs=()
 for spec in "$@"; do
   name=${spec%%=*}; ckpt=${spec#*=}
   [ -f "$ckpt" ] || { echo "no checkpoint $ckpt (argument $spec)" >&2; exit 2; }
-  recorded=$("$PY" -c "import sys
-from miscgrasp_drake.learning.checkpoint import detection_calibration
-print(int(detection_calibration(sys.argv[1], checks=True) is not None))" "$ckpt")
   # The tuning rounds only choose the threshold: a checkpoint that has one skips them.
-  if [ "$recorded" = 0 ] || [ "${RECORD:-}" = again ]; then
-    echo "== $name: tuning rounds (training objects, seed $TUNE_SEED)"
-    miscgrasp evaluate --checkpoint "$ckpt" --name "$name+checked-low" "${LOW[@]}" \
-      --seed "$TUNE_SEED" --out "$RUNS/tune" --scene single --objects procedural --scale paper \
-      --rounds "${TUNE_SINGLE:-80}"
-    miscgrasp evaluate --checkpoint "$ckpt" --name "$name+checked-low" "${LOW[@]}" \
-      --seed "$TUNE_SEED" --out "$RUNS/tune" --experiment pile-pile-val --rounds "${TUNE_PILE:-30}"
-    "$PY" models/tools/record_checked_threshold.py "$ckpt" "$RUNS"/tune/*/"$name+checked-low"
-  fi
-  threshold=$("$PY" -c "import sys
-from miscgrasp_drake.learning.checkpoint import checkpoint_threshold
-print('%.2f' % checkpoint_threshold(sys.argv[1], checks=True)[0])" "$ckpt")
+  tune_checked_threshold "$name" "$ckpt" "$RUNS/tune" "${LOW[@]}"
+  threshold=$(checked_threshold "$ckpt")
   for exp in $EXPERIMENTS; do
     echo "== $exp / $name at 0.05 (read at $threshold)"
     # shellcheck disable=SC2046

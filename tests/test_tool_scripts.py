@@ -291,3 +291,44 @@ def test_a_calibrated_benchmarks_unfinished_rounds_continue_on_another_machine(t
     empty = subprocess.run(["bash", str(script), "snapshot"], capture_output=True, text=True,
                            timeout=60, env={**env, "RUNS": str(tmp_path / "none")})
     assert empty.returncode == 2 and "no rounds under" in empty.stderr
+
+
+def test_a_validation_pair_plays_only_the_validation_seed_and_tunes_what_lacks_a_threshold(
+        tmp_path):
+    script = ROOT / "benchmarks" / "run_validation_pair.sh"
+    log = tmp_path / "calls"
+    # The fake interpreter logs each call; asked about a checkpoint's header, it says the
+    # release holds a threshold (0.10) and the candidate none yet.
+    fake_python = tmp_path / "python"
+    fake_python.write_text(f'''#!/bin/sh
+if [ "$1" = -c ]; then
+  case "$2" in
+    *detection_calibration*) case "$3" in *cand*) echo 0 ;; *) echo 1 ;; esac ;;
+    *) echo 0.10 ;;
+  esac
+  exit 0
+fi
+echo "$@" >> {log}
+''')
+    fake_python.chmod(0o755)
+    for name in ("cand.safetensors", "release.safetensors"):
+        (tmp_path / name).write_bytes(b"w")
+    done = subprocess.run(
+        ["bash", str(script), f"candidate={tmp_path}/cand.safetensors",
+         f"release={tmp_path}/release.safetensors"], capture_output=True, text=True, timeout=60,
+        env={"PATH": "/usr/bin:/bin", "PY": str(fake_python), "RUNS": str(tmp_path / "runs"),
+             "OUT": str(tmp_path / "out")})
+    assert done.returncode == 0, done.stderr
+    calls = log.read_text().splitlines()
+    evaluates = [c for c in calls if "evaluate" in c]
+    assert evaluates and all("--seed 11" in c for c in evaluates)  # never the test seed
+    tuning = [c for c in evaluates if "/runs/tune" in c]
+    assert len(tuning) == 2 and all("--name candidate+checked-low" in c for c in tuning)
+    assert any("record_checked_threshold.py" in c and "cand.safetensors" in c for c in calls)
+    for name in ("candidate", "release"):
+        for exp in ("pile-pile-val", "packed-packed-val"):
+            assert any(f"--experiment {exp}" in c and f"--name {name}+checked-low" in c
+                       and "--rounds 100" in c for c in evaluates), (name, exp)
+    assert calls[-1].endswith("--pairs candidate+checked:release+checked")
+    usage = subprocess.run(["bash", str(script)], capture_output=True, text=True, timeout=60)
+    assert usage.returncode == 2 and "validation seed" in usage.stdout
