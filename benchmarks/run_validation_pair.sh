@@ -13,11 +13,11 @@
 #     release=models/checkpoints/miscgrasp_skip_infonce_all_40.safetensors
 #
 # Environment: RUNS (out/validation_pair), OUT (benchmarks/results/validation_pair), TUNE_SEED
-# (11), ROUNDS (100 a experiment), EXPERIMENTS (pile-pile-val packed-packed-val), WORKERS
-# (1: run the two checkpoints' rounds side by side with PARALLEL=1 instead, one core each),
-# PARALLEL (0), PY, MISCGRASP_OBJECTS_ROOT.
-# Cost on this 2-core machine: tuning ≈ 10 core-minutes a checkpoint, 100 rounds ≈ 17
-# core-minutes (pile) and ≈ 25 (packed) a checkpoint.
+# (11), ROUNDS (100 an experiment), EXPERIMENTS (pile-pile-val packed-packed-val), WORKERS
+# (1 a run), PARALLEL (0; 1: the experiments side by side, one process each, logs in RUNS),
+# PY, MISCGRASP_OBJECTS_ROOT.
+# Cost on this 2-core machine, a checkpoint: tuning ≈ 10 core-minutes; 100 rounds at 0.05
+# ≈ 17 core-minutes of pile-pile-val and ≈ 15 of packed-packed-val (the skip ablation).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 # shellcheck source=benchmarks/_runs.sh
@@ -34,28 +34,36 @@ export MISCGRASP_OBJECTS_ROOT=${MISCGRASP_OBJECTS_ROOT:-../shared/objects}
 [ $# -eq 2 ] || { sed -n '2,/^set -euo/p' "$0" | sed '$d'; exit 2; }
 LOW=(--detection checked --threshold 0.05 --max-grasps 1 --workers "$WORKERS")
 
-play() {  # $1 = NAME=CHECKPOINT: tuning, then the validation rounds at 0.05
-  local name=${1%%=*} ckpt=${1#*=} exp
-  tune_checked_threshold "$name" "$ckpt" "$RUNS/tune" "${LOW[@]}"
-  for exp in $EXPERIMENTS; do
-    echo "== $exp / $name at 0.05 (read at $(checked_threshold "$ckpt"))"
-    "$PY" -m miscgrasp_drake.cli evaluate --experiment "$exp" --checkpoint "$ckpt" \
-      --name "$name+checked-low" "${LOW[@]}" --seed "$TUNE_SEED" --out "$RUNS" \
+for spec in "$@"; do
+  [ -f "${spec#*=}" ] || { echo "no checkpoint ${spec#*=} (argument $spec)" >&2; exit 2; }
+done
+for spec in "$@"; do
+  tune_checked_threshold "${spec%%=*}" "${spec#*=}" "$RUNS/tune" "${LOW[@]}"
+done
+
+play() {  # $1 = experiment, $2 $3 = NAME=CHECKPOINT: both rows' rounds at 0.05
+  local exp=$1 spec
+  shift
+  for spec in "$@"; do
+    echo "== $exp / ${spec%%=*} at 0.05 (read at $(checked_threshold "${spec#*=}"))"
+    "$PY" -m miscgrasp_drake.cli evaluate --experiment "$exp" --checkpoint "${spec#*=}" \
+      --name "${spec%%=*}+checked-low" "${LOW[@]}" --seed "$TUNE_SEED" --out "$RUNS" \
       --rounds "$ROUNDS"
   done
 }
 
-for spec in "$@"; do
-  [ -f "${spec#*=}" ] || { echo "no checkpoint ${spec#*=} (argument $spec)" >&2; exit 2; }
-done
 if [ "$PARALLEL" = 1 ]; then
   mkdir -p "$RUNS"
-  log="$RUNS/${1%%=*}.log"
-  play "$1" > "$log" 2>&1 & first=$!
-  play "$2"
-  wait "$first" || { echo "the rounds of ${1%%=*} failed: $log" >&2; exit 1; }
+  pids=()
+  for exp in $EXPERIMENTS; do
+    play "$exp" "$@" > "$RUNS/$exp.log" 2>&1 &
+    pids+=($!)
+  done
+  for pid in "${pids[@]}"; do
+    wait "$pid" || { echo "rounds failed: see $RUNS/*.log" >&2; exit 1; }
+  done
 else
-  play "$1"; play "$2"
+  for exp in $EXPERIMENTS; do play "$exp" "$@"; done
 fi
 for spec in "$@"; do
   name=${spec%%=*}; threshold=$(checked_threshold "${spec#*=}")

@@ -293,8 +293,9 @@ def test_a_calibrated_benchmarks_unfinished_rounds_continue_on_another_machine(t
     assert empty.returncode == 2 and "no rounds under" in empty.stderr
 
 
+@pytest.mark.parametrize("parallel", ["0", "1"])
 def test_a_validation_pair_plays_only_the_validation_seed_and_tunes_what_lacks_a_threshold(
-        tmp_path):
+        parallel, tmp_path):
     script = ROOT / "benchmarks" / "run_validation_pair.sh"
     log = tmp_path / "calls"
     # The fake interpreter logs each call; asked about a checkpoint's header, it says the
@@ -317,7 +318,7 @@ echo "$@" >> {log}
         ["bash", str(script), f"candidate={tmp_path}/cand.safetensors",
          f"release={tmp_path}/release.safetensors"], capture_output=True, text=True, timeout=60,
         env={"PATH": "/usr/bin:/bin", "PY": str(fake_python), "RUNS": str(tmp_path / "runs"),
-             "OUT": str(tmp_path / "out")})
+             "OUT": str(tmp_path / "out"), "PARALLEL": parallel})
     assert done.returncode == 0, done.stderr
     calls = log.read_text().splitlines()
     evaluates = [c for c in calls if "evaluate" in c]
