@@ -146,3 +146,23 @@ def test_a_run_from_before_the_approach_rule_resumes_only_under_the_strict_rule(
     with pytest.raises(RunMismatchError, match="allow_approach_contact"):
         run_experiment(TopDownPlanner(), strict.replace(trial=benchmark_grasp_protocol()),
                        tmp_path, progress=False)
+
+
+def test_a_run_from_before_a_nested_field_resumes_with_it_at_its_default(tmp_path):
+    """``EvalRig.radius`` came after runs that recorded the rig without it: such a run resumes
+    (None is the distance it ran at); a run of another radius does not."""
+    import json
+
+    from miscgrasp_drake.evaluation.clutter_removal import RunMismatchError, run_experiment
+    from miscgrasp_drake.planning import TopDownPlanner
+
+    experiment = ExperimentConfig("pile", ("procedural",), object_count=3, rounds=0)
+    run_experiment(TopDownPlanner(), experiment, tmp_path, progress=False)
+    meta = json.loads((tmp_path / "run.json").read_text())
+    assert meta["experiment"]["rig"]["radius"] is None
+    del meta["experiment"]["rig"]["radius"]  # as an older run wrote it
+    (tmp_path / "run.json").write_text(json.dumps(meta))
+    run_experiment(TopDownPlanner(), experiment, tmp_path, progress=False)
+    farther = experiment.replace(rig=dc.replace(experiment.rig, radius=0.8))
+    with pytest.raises(RunMismatchError, match="radius"):
+        run_experiment(TopDownPlanner(), farther, tmp_path, progress=False)

@@ -495,6 +495,17 @@ def _differences(old: dict, new: dict, keys: list[str]) -> str:
     return ", ".join(diffs[:4]) + (", …" if len(diffs) > 4 else "")
 
 
+def _with_defaults(old: dict, defaults: dict) -> dict:
+    """``old`` with every key of ``defaults`` it lacks, nested dicts merged the same way."""
+    out = dict(old)
+    for key, default in defaults.items():
+        if key not in out:
+            out[key] = default
+        elif isinstance(out[key], dict) and isinstance(default, dict):
+            out[key] = _with_defaults(out[key], default)
+    return out
+
+
 def _upgrade_experiment(old: dict, defaults: dict) -> dict:
     """An experiment dict of an earlier run in today's shape: the failure limit moved into
     the grasp protocol (``trial``), protocol fields added since compare at their defaults,
@@ -561,11 +572,12 @@ def run_experiment(planner, experiment: ExperimentConfig, out_dir: str | Path, *
     wrote_meta = False
     if meta_file.is_file():
         old = json.loads(meta_file.read_text())
-        # Fields added to ExperimentConfig since the run began compare at their defaults.
+        # Fields added to ExperimentConfig (or to its nested configs, e.g. EvalRig.radius)
+        # since the run began compare at their defaults.
         defaults = json.loads(json.dumps(dc.asdict(ExperimentConfig("x", ("x",)))))
-        old["experiment"] = _upgrade_experiment({**{k: v for k, v in defaults.items()
-                                                    if k != "name"},
-                                                 **old.get("experiment", {})}, defaults)
+        defaults.pop("name")
+        old["experiment"] = _with_defaults(
+            _upgrade_experiment(old.get("experiment", {}), defaults), defaults)
         keys = ["experiment", "seed", "planner"]
         if "planner_config" in old and "planner_config" in meta:
             keys.append("planner_config")
