@@ -55,18 +55,14 @@ def approach_negatives(root: Path, scenes: int, per_scene: int) -> list[dict]:
 def replay(root: Path, rows: list[dict], objects_root: str | None) -> list[dict]:
     """Each row's grasp in a fresh world of its scene, under the strict and the clutter-removal
     rule: ``{"height", "strict", "allow", "allow_outcome"}`` per row."""
-    from scipy.spatial.transform import Rotation
-
     from miscgrasp_drake.datagen.compact import _world_for
     from miscgrasp_drake.datagen.config import DataGenConfig
+    from miscgrasp_drake.datagen.relabel import replay_grasps
     from miscgrasp_drake.dataset_format import read_metadata, scene_path
     from miscgrasp_drake.evaluation.experiments import benchmark_grasp_protocol
-    from miscgrasp_drake.geometry import Grasp
     from miscgrasp_drake.sim.scene import SceneDescription
-    from miscgrasp_drake.sim.trial import execute_grasp
 
     config = DataGenConfig.from_dict(read_metadata(root)["config"])
-    rules = {"strict": benchmark_grasp_protocol(False), "allow": benchmark_grasp_protocol(True)}
     out = []
     by_scene: dict[str, list[dict]] = {}
     for r in rows:
@@ -74,17 +70,12 @@ def replay(root: Path, rows: list[dict], objects_root: str | None) -> list[dict]
     for n, (sid, items) in enumerate(sorted(by_scene.items())):
         scene = SceneDescription.load(scene_path(root, sid, ".json"))
         world, _ = _world_for(scene, config, objects_root, renderer=False)
-        for r in items:
-            R = Rotation.from_quat([float(r[k]) for k in ("qx", "qy", "qz", "qw")]).as_matrix()
-            p = np.array([float(r["x"]), float(r["y"]), float(r["z"])])
-            res = {}
-            for name, rule in rules.items():
-                world.set_object_poses(scene)  # every trial from the settled scene
-                res[name] = execute_grasp(world, Grasp(R, p), rule)
-            out.append({"height": float(p[2]), "strict": res["strict"].success,
-                        "strict_outcome": res["strict"].outcome.value,
-                        "allow": res["allow"].success,
-                        "allow_outcome": res["allow"].outcome.value})
+        strict = replay_grasps(world, scene, items, benchmark_grasp_protocol(False))
+        allow = replay_grasps(world, scene, items, benchmark_grasp_protocol(True))
+        for r, s, a in zip(items, strict, allow, strict=True):
+            out.append({"height": float(r["z"]), "strict": s.success,
+                        "strict_outcome": s.outcome.value, "allow": a.success,
+                        "allow_outcome": a.outcome.value})
         print(f"{root.name} {n + 1}/{len(by_scene)} scenes, {len(out)} grasps", flush=True)
     return out
 

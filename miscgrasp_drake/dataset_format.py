@@ -292,7 +292,7 @@ def write_head_view(src: str | Path, dst: str | Path, scenes: int, *,
     keep = set(sorted({r["scene_id"] for r in rows})[:scenes])
     if exact and len(keep) < scenes:
         raise DatasetError(f"{src} has {len(keep)} scenes, fewer than the {scenes} asked for")
-    _write_view(src, Path(dst), [r for r in rows if r["scene_id"] in keep], keep)
+    write_linked_view(src, dst, [r for r in rows if r["scene_id"] in keep], keep)
     return len(keep)
 
 
@@ -313,16 +313,18 @@ def write_outcome_view(src: str | Path, dst: str | Path, drop_outcomes: Sequence
         raise DatasetError(f"{src}/{GRASPS_FILE} has no outcome column (a VGN-layout dataset?)")
     rows = parse_label_rows((src / GRASPS_FILE).read_text(), src / GRASPS_FILE)
     kept = [r for r in rows if not (int(r["label"]) == 0 and r["outcome"] in drop_outcomes)]
-    _write_view(src, Path(dst), kept, {r["scene_id"] for r in rows})
+    write_linked_view(src, dst, kept, {r["scene_id"] for r in rows})
     return len(kept), len(rows) - len(kept)
 
 
-def _write_view(src: Path, dst: Path, rows: list[dict], scene_ids: set[str]) -> None:
-    """``dst`` holds ``src``'s metadata, ``rows`` as its ``grasps.csv`` and links to the files
-    of ``scene_ids``."""
+def write_linked_view(src: str | Path, dst: str | Path, rows: list[dict], scene_ids: set[str],
+                      *, meta: Mapping | None = None) -> None:
+    """``dst``: ``src``'s metadata (or ``meta``), ``rows`` as its ``grasps.csv`` and links to
+    the files of ``scene_ids`` in ``src`` (a view: nothing is copied, so ``src`` must stay)."""
+    src, dst = Path(src), Path(dst)
     if dst.resolve() == src.resolve():
         raise DatasetError(f"a view cannot be written over its dataset ({src})")
-    meta = read_metadata(src)
+    meta = read_metadata(src) if meta is None else meta
     (dst / SCENES_DIR).mkdir(parents=True, exist_ok=True)
     write_metadata(dst, meta)
     write_grasps_csv(dst, rows, columns=meta.get("csv_columns") or ALL_COLUMNS)

@@ -6,6 +6,8 @@
     miscgrasp dataset head data/ap_pile data/ap_pile_150 --scenes 150   # a nested subset
     miscgrasp dataset drop data/ap_pile data/ap_pile_touch --outcome collision_approach
                                             # without the negatives of one trial outcome
+    miscgrasp dataset relabel data/ap_pile data/benchmark_rule/ap_pile --workers 2
+                                            # those negatives replayed under the benchmark's rule
 """
 
 from __future__ import annotations
@@ -64,12 +66,30 @@ def _drop(args) -> int:
     return 0
 
 
+def _relabel(args) -> int:
+    from miscgrasp_drake.datagen.relabel import relabel
+
+    r = relabel(args.dataset, args.out, outcomes=args.outcome or ["collision_approach"],
+                objects_root=args.objects_root, workers=args.workers,
+                worker_scenes=args.worker_scenes, scenes=args.scenes,
+                progress=not args.no_progress)
+    done = f"{r['replayed_scenes']} scenes replayed, {r['skipped_existing']} done before"
+    if r["view"]:
+        print(f"wrote {args.out}: {args.dataset} with {r['rows']} negatives of "
+              f"{r['scenes']} scenes replayed under the benchmark's rule, {r['now_positive']} "
+              f"now positives ({done})")
+    else:
+        print(f"{args.out}: {done}, {r['remaining']} of {r['scenes']} scenes to go (rerun to "
+              f"continue; the view is written when all are done)")
+    return 0
+
+
 def register_cli(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    p = subparsers.add_parser("dataset", help="compact datasets: export, rebuild, merge; views: head, drop",
+    p = subparsers.add_parser("dataset", help="compact datasets: export, rebuild, merge; views: head, drop, relabel",
                               description=__doc__,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="dataset_command", required=True,
-                           metavar="{export,rebuild,merge,head,drop}", help="what to do")
+                           metavar="{export,rebuild,merge,head,drop,relabel}", help="what to do")
     e = sub.add_parser("export", help="write the compact form of a generated dataset")
     e.add_argument("dataset", help="a generated dataset (grasps.csv + scenes/)")
     e.add_argument("out", help="folder of its compact form")
@@ -114,4 +134,23 @@ def register_cli(subparsers: argparse._SubParsersAction) -> argparse.ArgumentPar
     d.add_argument("--outcome", action="append", required=True, choices=sorted(OUTCOME_CODES),
                    help="a trial outcome whose negatives the view leaves out (repeatable)")
     d.set_defaults(func=_drop)
+    rl = sub.add_parser("relabel", help="a view of a generated dataset whose trialled negatives "
+                                       "of given outcomes are replayed under the benchmark's rule")
+    rl.add_argument("dataset", help="a generated dataset (grasps.csv, scenes/ with descriptions)")
+    rl.add_argument("out", help="folder of the replays and the view (links into the dataset)")
+    rl.add_argument("--outcome", action="append", default=None,
+                   choices=sorted(set(OUTCOME_CODES) - {"pruned", "success"}),
+                   help="a trial outcome whose negatives are replayed (repeatable; default "
+                        "collision_approach)")
+    rl.add_argument("--objects-root", dest="objects_root",
+                   help="root of the object sets (default: $MISCGRASP_OBJECTS_ROOT)")
+    rl.add_argument("--workers", type=int_at_least(1), default=1,
+                   help="processes replaying in parallel (one a core)")
+    rl.add_argument("--worker-scenes", dest="worker_scenes", type=int_at_least(0),
+                   help="scenes a worker replays before a fresh process replaces it (0: never; "
+                        "default as generate-data's)")
+    rl.add_argument("--scenes", type=int_at_least(1), default=None,
+                   help="replay at most N scenes not done yet, then stop (default: all)")
+    rl.add_argument("--no-progress", action="store_true", help="no progress bar")
+    rl.set_defaults(func=_relabel)
     return p
