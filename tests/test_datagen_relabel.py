@@ -105,3 +105,36 @@ def test_a_relabelling_resumes_and_its_view_changes_only_the_replayed_negatives(
     (out / "grasps.csv").unlink()
     with pytest.raises(DatasetError, match="does not match"):
         relabel(src, out, progress=False)
+
+
+def test_a_diverged_replay_is_none_and_the_next_rows_use_a_fresh_world(monkeypatch):
+    import miscgrasp_drake.sim.trial as trial
+
+    class World:
+        def set_object_poses(self, scene):
+            pass
+
+    worlds, seen = [World()], []
+
+    def execute(world, grasp, protocol):
+        seen.append(worlds.index(world))
+        if len(seen) == 2:
+            raise RuntimeError("SceneGraph encountered a non-finite value (e.g., NaN or "
+                               "infinity) on a pose input port.")
+        return "result"
+
+    def rebuild():
+        worlds.append(World())
+        return worlds[-1]
+
+    monkeypatch.setattr(trial, "execute_grasp", execute)
+    row = {"qx": 0.0, "qy": 0.0, "qz": 0.0, "qw": 1.0, "x": 0.1, "y": 0.1, "z": 0.05}
+    results = replay_grasps(worlds[0], None, [row] * 3, None, rebuild=rebuild)
+    assert results == ["result", None, "result"] and seen == [0, 0, 1]
+    with pytest.raises(RuntimeError, match="non-finite"):  # without rebuild: raised
+        seen.clear()
+        replay_grasps(worlds[0], None, [row] * 3, None)
+    monkeypatch.setattr(trial, "execute_grasp", lambda *a: (_ for _ in ()).throw(
+        RuntimeError("a bug, not physics")))
+    with pytest.raises(RuntimeError, match="a bug"):
+        replay_grasps(worlds[0], None, [row], None, rebuild=rebuild)

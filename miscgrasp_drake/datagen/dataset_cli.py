@@ -77,7 +77,7 @@ def _relabel(args) -> int:
     if r["view"]:
         print(f"wrote {args.out}: {args.dataset} with {r['rows']} negatives of "
               f"{r['scenes']} scenes replayed under the benchmark's rule, {r['now_positive']} "
-              f"now positives ({done})")
+              f"now positives, {r['diverged']} kept as the replay diverged ({done})")
     else:
         print(f"{args.out}: {done}, {r['remaining']} of {r['scenes']} scenes to go (rerun to "
               f"continue; the view is written when all are done)")

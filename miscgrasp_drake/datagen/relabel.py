@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import csv
 import io
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -52,14 +52,20 @@ RELABEL_FILE = "relabel.yaml"
 #: The columns of a scene's replay file: the row's index among its scene's rows in
 #: ``grasps.csv``, its position (checked when the view is written), the labels before and after.
 REPLAY_COLUMNS = ("row", "x", "y", "z", "outcome_before", "outcome", "label")
+#: The replay outcome of a trial whose contact simulation diverged: the row keeps its label.
+DIVERGED = "diverged"
 
 
-def replay_grasps(world, scene, rows: Sequence[dict], protocol) -> list:
+def replay_grasps(world, scene, rows: Sequence[dict], protocol,
+                  rebuild: Callable[[], object] | None = None) -> list:
     """Each row's grasp executed in ``world`` from the settled ``scene`` under ``protocol``;
-    the ``TrialResult`` of each."""
+    the ``TrialResult`` of each, or None where Drake's contact diverged (non-finite poses):
+    then ``rebuild()`` makes the world the next rows use (the diverged one keeps NaN in its
+    state), and without it the error is raised."""
     from scipy.spatial.transform import Rotation
 
     from miscgrasp_drake.geometry import Grasp
+    from miscgrasp_drake.grasp_protocol import is_physics_failure
     from miscgrasp_drake.sim.trial import execute_grasp
 
     results = []
@@ -67,7 +73,13 @@ def replay_grasps(world, scene, rows: Sequence[dict], protocol) -> list:
         R = Rotation.from_quat([float(r[k]) for k in ("qx", "qy", "qz", "qw")]).as_matrix()
         p = np.array([float(r["x"]), float(r["y"]), float(r["z"])])
         world.set_object_poses(scene)  # every trial from the settled scene
-        results.append(execute_grasp(world, Grasp(R, p), protocol))
+        try:
+            results.append(execute_grasp(world, Grasp(R, p), protocol))
+        except RuntimeError as e:
+            if rebuild is None or not is_physics_failure(e):
+                raise
+            results.append(None)
+            world = rebuild()
     return results
 
 
@@ -82,16 +94,22 @@ def _relabel_scene(root: Path, config_dict: dict, scene_id: str, items: list[tup
 
     config = DataGenConfig.from_dict(config_dict)
     scene = SceneDescription.load(scene_path(root, scene_id, ".json"))
-    world, _ = _world_for(scene, config, objects_root, renderer=False)
-    results = replay_grasps(world, scene, [r for _, r in items], benchmark_grasp_protocol(True))
+
+    def world():
+        return _world_for(scene, config, objects_root, renderer=False)[0]
+
+    results = replay_grasps(world(), scene, [r for _, r in items],
+                            benchmark_grasp_protocol(True), rebuild=world)
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(REPLAY_COLUMNS)
     for (i, r), res in zip(items, results, strict=True):
-        writer.writerow([i, r["x"], r["y"], r["z"], r["outcome"], res.outcome.value,
-                         int(res.success)])
+        # A diverged replay keeps the stored label (its outcome written as "diverged").
+        writer.writerow([i, r["x"], r["y"], r["z"], r["outcome"],
+                         DIVERGED if res is None else res.outcome.value,
+                         r["label"] if res is None else int(res.success)])
     atomic_write_text(target, buf.getvalue())
-    return sum(res.success for res in results)
+    return sum(res is not None and res.success for res in results)
 
 
 def relabel(src: str | Path, out: str | Path, *, outcomes: Sequence[str] = ("collision_approach",),
@@ -100,7 +118,8 @@ def relabel(src: str | Path, out: str | Path, *, outcomes: Sequence[str] = ("col
     """Replays ``src``'s trialled negatives of ``outcomes`` under the benchmark's rule into
     ``out`` (see the module's docstring); ``scenes`` replays at most that many scenes not
     done yet. Returns ``{"scenes", "replayed_scenes", "skipped_existing", "remaining",
-    "rows", "now_positive", "view"}`` (``view``: whether ``out`` holds the finished view)."""
+    "rows", "now_positive", "diverged", "view"}`` (``view``: whether ``out`` holds the
+    finished view; ``diverged``: rows whose replay diverged, which keep their label)."""
     from tqdm.auto import tqdm
 
     from miscgrasp_drake.datagen.config import DataGenConfig
@@ -162,18 +181,21 @@ def relabel(src: str | Path, out: str | Path, *, outcomes: Sequence[str] = ("col
     result = {"scenes": len(by_scene), "replayed_scenes": len(tasks),
               "skipped_existing": existing, "remaining": remaining,
               "rows": sum(len(v) for v in by_scene.values()), "now_positive": None,
-              "view": False}
+              "diverged": None, "view": False}
     if remaining == 0:
-        result["now_positive"] = _write_relabelled_view(src, out, meta, rows, by_scene, record)
+        result["now_positive"], result["diverged"] = _write_relabelled_view(
+            src, out, meta, rows, by_scene, record)
         result["view"] = True
     return result
 
 
 def _write_relabelled_view(src: Path, out: Path, meta: dict, rows: list[dict],
-                           by_scene: dict[str, list[tuple[int, dict]]], record: dict) -> int:
+                           by_scene: dict[str, list[tuple[int, dict]]], record: dict
+                           ) -> tuple[int, int]:
     """``out``'s ``grasps.csv`` and ``metadata.yaml`` from the replay files; returns the rows
-    that became positives."""
+    that became positives and those whose replay diverged (they keep their label)."""
     replaced: dict[tuple[str, int], dict] = {}
+    diverged = 0
     for sid, items in by_scene.items():
         path = out / RELABELS_DIR / f"{sid}.csv"
         with open(path, newline="") as f:
@@ -184,7 +206,11 @@ def _write_relabelled_view(src: Path, out: Path, meta: dict, rows: list[dict],
                                               [float(row[k]) for k in "xyz"], atol=1e-6):
                 raise DatasetError(f"{path} does not match {src}/{GRASPS_FILE} (row {i} of "
                                    f"{sid}): the source changed since; delete {out}")
-            replaced[(sid, i)] = {**row, "label": int(rep["label"]), "outcome": rep["outcome"]}
+            if rep["outcome"] == DIVERGED:
+                diverged += 1
+            else:
+                replaced[(sid, i)] = {**row, "label": int(rep["label"]),
+                                      "outcome": rep["outcome"]}
     index: dict[str, int] = {}
     new_rows = []
     for r in rows:
@@ -192,6 +218,7 @@ def _write_relabelled_view(src: Path, out: Path, meta: dict, rows: list[dict],
         new_rows.append(replaced.get((r["scene_id"], i), r))
     now_positive = sum(int(r["label"]) for r in replaced.values())
     write_linked_view(src, out, new_rows, set(index),
-                meta={**meta, "relabelled": {**record, "rows": len(replaced),
-                                             "now_positive": now_positive}})
-    return now_positive
+                      meta={**meta, "relabelled": {**record, "rows": len(replaced) + diverged,
+                                                   "now_positive": now_positive,
+                                                   "diverged_kept": diverged}})
+    return now_positive, diverged
