@@ -309,12 +309,16 @@ def write_outcome_view(src: str | Path, dst: str | Path, drop_outcomes: Sequence
     if unknown or not drop_outcomes:
         raise DatasetError(f"outcomes to drop must be some of {', '.join(OUTCOME_CODES)}; "
                            f"got {', '.join(unknown) or 'none'}")
-    if "outcome" not in (read_metadata(src).get("csv_columns") or ALL_COLUMNS):
+    meta = read_metadata(src)
+    if "outcome" not in (meta.get("csv_columns") or ALL_COLUMNS):
         raise DatasetError(f"{src}/{GRASPS_FILE} has no outcome column (a VGN-layout dataset?)")
     rows = parse_label_rows((src / GRASPS_FILE).read_text(), src / GRASPS_FILE)
     kept = [r for r in rows if not (int(r["label"]) == 0 and r["outcome"] in drop_outcomes)]
-    write_linked_view(src, dst, kept, {r["scene_id"] for r in rows})
-    return len(kept), len(rows) - len(kept)
+    dropped = len(rows) - len(kept)
+    write_linked_view(src, dst, kept, {r["scene_id"] for r in rows}, meta={
+        **meta, "dropped_negatives": {"source": str(Path(src).resolve()),
+                                      "outcomes": sorted(drop_outcomes), "rows": dropped}})
+    return len(kept), dropped
 
 
 def write_linked_view(src: str | Path, dst: str | Path, rows: list[dict], scene_ids: set[str],

@@ -70,6 +70,7 @@ def test_an_outcome_view_drops_only_the_negatives_of_those_outcomes(tmp_path):
     view = tmp_path / "view"
     # Labels 0..4 alternate 0/1: the negative approach collision goes, the positive one stays.
     assert fmt.write_outcome_view(root, view, ["collision_approach"]) == (4, 1)
+    assert fmt.read_metadata(view)["dropped_negatives"]["rows"] == 1
     kept = fmt.read_labels(view)
     assert [(r["label"], r["outcome"]) for r in kept] == [
         (1, "collision_approach"), (0, "slipped"), (1, "success"), (0, "pruned")]
