@@ -101,9 +101,17 @@ def test_a_relabelling_resumes_and_its_view_changes_only_the_replayed_negatives(
         relabel(src, src, progress=False)
     with pytest.raises(DatasetError, match="trial failures"):
         relabel(src, tmp_path / "x", outcomes=["pruned"], progress=False)
-    write_grasps_csv(src, [{**r, "x": r["x"] + 0.01} for r in read_labels(src)])
-    (out / "grasps.csv").unlink()
+    # A replay file that is not of the source's rows (copied from elsewhere), then a source
+    # whose labels changed since the replays began.
+    replay = next((out / RELABELS_DIR).glob("*.csv"))
+    lines = replay.read_text().splitlines()
+    cells = lines[1].split(",")
+    cells[1] = str(float(cells[1]) + 0.01)
+    replay.write_text("\n".join([lines[0], ",".join(cells), *lines[2:]]) + "\n")
     with pytest.raises(DatasetError, match="does not match"):
+        relabel(src, out, progress=False)
+    write_grasps_csv(src, [{**r, "x": r["x"] + 0.01} for r in read_labels(src)])
+    with pytest.raises(DatasetError, match="another dataset or outcomes"):
         relabel(src, out, progress=False)
 
 

@@ -19,7 +19,8 @@ either rule.
 
 Each scene's replays go to ``OUT/relabels/<scene_id>.csv`` (atomically); a rerun skips the
 scenes it finds, so a killed run resumes, and ``scenes`` bounds how many one call does, so the
-work can be spread over sessions or machines (copy the ``relabels/`` files between them). The
+work can be spread over sessions or machines (copy ``relabels/`` and ``relabel.yaml`` between
+them: the record names the source by its labels' SHA-256, so a rebuild of it qualifies). The
 view — ``OUT/grasps.csv`` with the replayed rows changed, ``metadata.yaml`` with a
 ``relabelled`` record, ``scenes/`` linked to the source's files — is written once every scene
 is done.
@@ -28,6 +29,7 @@ is done.
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -137,7 +139,11 @@ def relabel(src: str | Path, out: str | Path, *, outcomes: Sequence[str] = ("col
     if "config" not in meta or "outcome" not in (meta.get("csv_columns") or ALL_COLUMNS):
         raise DatasetError(f"{src} is not a dataset of this package's generator (no config or "
                            f"outcome column in its metadata.yaml)")
-    record = {"source": str(src.resolve()), "outcomes": sorted(outcomes),
+    # The source by its labels' bytes, not its path: replays copied to another machine
+    # continue there on a rebuild of the same dataset.
+    grasps_text = (src / GRASPS_FILE).read_bytes()
+    record = {"source_grasps_sha256": hashlib.sha256(grasps_text).hexdigest(),
+              "outcomes": sorted(outcomes),
               "rule": "benchmark (VGN's clutter removal: a touched approach closes the gripper)"}
     held = out / RELABEL_FILE
     if held.is_file():
@@ -148,7 +154,7 @@ def relabel(src: str | Path, out: str | Path, *, outcomes: Sequence[str] = ("col
     else:
         out.mkdir(parents=True, exist_ok=True)
         atomic_write_text(held, yaml.safe_dump(record, sort_keys=False))
-    rows = parse_label_rows((src / GRASPS_FILE).read_text(), src / GRASPS_FILE)
+    rows = parse_label_rows(grasps_text.decode(), src / GRASPS_FILE)
     by_scene: dict[str, list[tuple[int, dict]]] = {}
     index: dict[str, int] = {}
     for r in rows:
