@@ -1,8 +1,9 @@
 """Training labels under the benchmark's grasp rule: the generator's approach-collision
-negatives replayed with VGN's clutter-removal rule.
+negatives (or its pruned ones) replayed with VGN's clutter-removal rule.
 
     .venv/bin/python benchmarks/label_rule_probe.py --data data/ap_pile,data/ap_packed \
         --scenes 20 --per-scene 10
+    .venv/bin/python benchmarks/label_rule_probe.py --outcome pruned --name label_rule_probe_pruned
 
 Data generation labels a grasp whose approach touches anything a failure (VGN's generator,
 ``GraspProtocol(allow_approach_contact=False)``); the benchmark closes the gripper where the
@@ -10,7 +11,8 @@ contact stopped the approach and judges the lift (VGN's clutter removal,
 ``evaluation.experiments.benchmark_grasp_protocol``). A network trained on the first rule
 learns to score low every grasp the second would still win that way — for a flat object on
 the table that is most of them, since its fingertips reach the table. This script replays a
-sample of the stored ``collision_approach`` negatives (the first scenes of each dataset that
+sample of the stored ``collision_approach`` negatives (``--outcome``; ``pruned``: the negatives
+never trialled because the TSDF predicts the gripper to collide) (the first scenes of each dataset that
 hold one, evenly spaced, a fixed sample per scene) in a fresh world of their scene under both
 rules: the strict replay checks the sample against its stored label, the other says what
 share of those labels the benchmark's rule would call a success, by the height of the grasp
@@ -36,13 +38,14 @@ from miscgrasp_drake.errors import UserError  # noqa: E402
 HEIGHT_BINS = ((0.0, 0.02), (0.02, 0.04), (0.04, 0.4))
 
 
-def approach_negatives(root: Path, scenes: int, per_scene: int) -> list[dict]:
-    """The sample: up to ``per_scene`` evenly spaced ``collision_approach`` rows from each of
+def stored_negatives(root: Path, scenes: int, per_scene: int,
+                     outcome: str = "collision_approach") -> list[dict]:
+    """The sample: up to ``per_scene`` evenly spaced negatives of ``outcome`` from each of
     the first ``scenes`` scenes of ``root`` that hold one (``grasps.csv`` order)."""
     by_scene: dict[str, list[dict]] = {}
     with open(root / "grasps.csv", newline="") as f:
         for row in csv.DictReader(f):
-            if row["outcome"] == "collision_approach":
+            if row["outcome"] == outcome and row["label"] == "0":
                 by_scene.setdefault(row["scene_id"], []).append(row)
     out = []
     for sid in sorted(by_scene)[:scenes]:
@@ -87,6 +90,10 @@ def main(argv=None) -> int:
     p.add_argument("--scenes", type=int, default=20, help="scenes per dataset")
     p.add_argument("--per-scene", type=int, default=10, help="negatives per scene")
     p.add_argument("--objects-root", default=None, help="object meshes (MISCGRASP_OBJECTS_ROOT)")
+    p.add_argument("--outcome", default="collision_approach",
+                   choices=("collision_approach", "collision_pregrasp", "nothing_grasped",
+                            "slipped", "pruned"),
+                   help="the stored outcome of the negatives replayed")
     p.add_argument("--name", default="label_rule_probe")
     args = p.parse_args(argv)
     results, started = [], time.perf_counter()
@@ -94,7 +101,7 @@ def main(argv=None) -> int:
         root = Path(d)
         if not (root / "grasps.csv").is_file():
             raise UserError(f"--data: {root} holds no grasps.csv (a generated dataset folder)")
-        rows = approach_negatives(root, args.scenes, args.per_scene)
+        rows = stored_negatives(root, args.scenes, args.per_scene, args.outcome)
         results += [dict(r, dataset=root.name) for r in replay(root, rows, args.objects_root)]
     table = []
     for ds in sorted({r["dataset"] for r in results}) + ["all"]:
@@ -112,16 +119,23 @@ def main(argv=None) -> int:
                     [not r["strict"] for r in sel])), 1),
                 "succeed under the benchmark's rule (%)": round(100 * float(np.mean(
                     [r["allow"] for r in sel])), 1)})
-    notes = (f"The first {args.scenes} scenes of each dataset that hold a `collision_approach` "
+    notes = (f"The first {args.scenes} scenes of each dataset that hold a `{args.outcome}` "
              f"negative, up to {args.per_scene} of them a scene, each replayed from the settled "
              "scene under the generator's rule (a touched approach fails) and the benchmark's "
              "(it closes where contact stopped it). Heights are of the grasp centre above the "
              "workspace floor (the table top). "
              f"{len(results)} grasps in {time.perf_counter() - started:.0f} s. Reproduce: "
              f"`.venv/bin/python benchmarks/label_rule_probe.py --data {args.data} "
-             f"--scenes {args.scenes} --per-scene {args.per_scene}`.")
-    path = write_table(args.name, "Approach-collision labels under the benchmark's grasp rule",
-                       table, notes)
+             f"--scenes {args.scenes} --per-scene {args.per_scene}"
+             + ("" if args.outcome == "collision_approach" else f" --outcome {args.outcome}")
+             + ("" if args.name == "label_rule_probe" else f" --name {args.name}") + "`.")
+    if args.outcome == "pruned":
+        notes += (" Pruned negatives were never trialled (the TSDF predicts the gripper to "
+                  "collide at the grasp or along its approach): the strict column says how "
+                  "often that prediction is a failure when trialled.")
+    what = ("Approach-collision" if args.outcome == "collision_approach"
+            else f"`{args.outcome}`")
+    path = write_table(args.name, f"{what} labels under the benchmark's grasp rule", table, notes)
     print(f"wrote {path}")
     return 0
 
