@@ -57,12 +57,18 @@ def stored_negatives(root: Path, scenes: int, per_scene: int,
 
 def replay(root: Path, rows: list[dict], objects_root: str | None) -> list[dict]:
     """Each row's grasp in a fresh world of its scene, under the strict and the clutter-removal
-    rule: ``{"height", "strict", "allow", "allow_outcome"}`` per row."""
+    rule, and whether the TSDF check at the grasp pose alone collides: ``{"height", "strict",
+    "allow", "allow_outcome", "tsdf_at_grasp"}`` per row."""
+    from scipy.spatial.transform import Rotation
+
     from miscgrasp_drake.datagen.compact import _world_for
     from miscgrasp_drake.datagen.config import DataGenConfig
+    from miscgrasp_drake.datagen.pipeline import scene_config
     from miscgrasp_drake.datagen.relabel import replay_grasps
     from miscgrasp_drake.dataset_format import read_metadata, scene_path
     from miscgrasp_drake.evaluation.experiments import benchmark_grasp_protocol
+    from miscgrasp_drake.geometry import Workspace
+    from miscgrasp_drake.geometry.keypoints import tsdf_collision_mask
     from miscgrasp_drake.sim.scene import SceneDescription
 
     config = DataGenConfig.from_dict(read_metadata(root)["config"])
@@ -70,15 +76,26 @@ def replay(root: Path, rows: list[dict], objects_root: str | None) -> list[dict]
     by_scene: dict[str, list[dict]] = {}
     for r in rows:
         by_scene.setdefault(r["scene_id"], []).append(r)
+    spec = scene_config(config).world.gripper_spec
+    workspace = Workspace(size=config.workspace_size, resolution=config.resolution)
     for n, (sid, items) in enumerate(sorted(by_scene.items())):
         scene = SceneDescription.load(scene_path(root, sid, ".json"))
         world, _ = _world_for(scene, config, objects_root, renderer=False)
         strict = replay_grasps(world, scene, items, benchmark_grasp_protocol(False))
         allow = replay_grasps(world, scene, items, benchmark_grasp_protocol(True))
-        for r, s, a in zip(items, strict, allow, strict=True):
+        # The generator's pruning check at the grasp pose alone (no pre-grasp, no sweep), on
+        # the volume it pruned with: a prune that this clears came from the approach.
+        with np.load(scene_path(root, sid, ".npz")) as z:
+            grid = np.asarray(z["tsdf"])
+        R = Rotation.from_quat([[float(r[k]) for k in ("qx", "qy", "qz", "qw")]
+                                for r in items]).as_matrix()
+        p = np.array([[float(r[k]) for k in "xyz"] for r in items])
+        at_grasp = tsdf_collision_mask(R, p, grid, workspace, spec, check_pregrasp=False,
+                                       finger_samples=config.prune_finger_samples)
+        for r, s, a, g in zip(items, strict, allow, at_grasp, strict=True):
             out.append({"height": float(r["z"]), "strict": s.success,
                         "strict_outcome": s.outcome.value, "allow": a.success,
-                        "allow_outcome": a.outcome.value})
+                        "allow_outcome": a.outcome.value, "tsdf_at_grasp": bool(g)})
         print(f"{root.name} {n + 1}/{len(by_scene)} scenes, {len(out)} grasps", flush=True)
     return out
 
@@ -104,16 +121,20 @@ def main(argv=None) -> int:
         rows = stored_negatives(root, args.scenes, args.per_scene, args.outcome)
         results += [dict(r, dataset=root.name) for r in replay(root, rows, args.objects_root)]
     table = []
-    for ds in sorted({r["dataset"] for r in results}) + ["all"]:
-        for lo, hi in HEIGHT_BINS + ((0.0, 0.4),):
-            sel = [r for r in results if (ds == "all" or r["dataset"] == ds)
-                   and lo <= r["height"] < hi]
-            if not sel:
-                continue
+    groups = [(ds, lo, hi, None) for ds in sorted({r["dataset"] for r in results}) + ["all"]
+              for lo, hi in HEIGHT_BINS + ((0.0, 0.4),)]
+    groups += [("all", 0.0, 0.4, True), ("all", 0.0, 0.4, False)]
+    for ds, lo, hi, at_grasp in groups:
+        sel = [r for r in results if (ds == "all" or r["dataset"] == ds)
+               and lo <= r["height"] < hi
+               and (at_grasp is None or r["tsdf_at_grasp"] == at_grasp)]
+        if sel:
             table.append({
                 "dataset": ds,
                 "grasp centre above table (cm)": ("all" if (lo, hi) == (0.0, 0.4)
                                                   else f"{100 * lo:g}–{100 * hi:g}"),
+                "TSDF collision at the grasp pose": {None: "either", True: "yes",
+                                                     False: "no"}[at_grasp],
                 "negatives replayed": len(sel),
                 "still fail, strict rule (%)": round(100 * float(np.mean(
                     [not r["strict"] for r in sel])), 1),
@@ -123,7 +144,9 @@ def main(argv=None) -> int:
              f"negative, up to {args.per_scene} of them a scene, each replayed from the settled "
              "scene under the generator's rule (a touched approach fails) and the benchmark's "
              "(it closes where contact stopped it). Heights are of the grasp centre above the "
-             "workspace floor (the table top). "
+             "workspace floor (the table top). TSDF collision at the grasp pose: the "
+             "generator's pruning check of the stored volume at the grasp alone (no pre-grasp "
+             "or sweep poses). "
              f"{len(results)} grasps in {time.perf_counter() - started:.0f} s. Reproduce: "
              f"`.venv/bin/python benchmarks/label_rule_probe.py --data {args.data} "
              f"--scenes {args.scenes} --per-scene {args.per_scene}"
