@@ -171,17 +171,15 @@ def relabel(src: str | Path, out: str | Path, *, outcomes: Sequence[str] = ("col
         worker_scenes = DataGenConfig.worker_scenes
     tasks = [(src, meta["config"], sid, items, objects_root, out / RELABELS_DIR / f"{sid}.csv")
              for sid, items in todo]
-    positives = 0
     bar = tqdm(total=len(by_scene), initial=existing, desc=f"relabel {src.name}",
                disable=not progress, unit="scene")
     with bar:
         if runs_in_process(workers, worker_scenes, len(tasks)):
             for t in tasks:
-                positives += _relabel_scene(*t)
+                _relabel_scene(*t)
                 bar.update(1)
         else:
-            for n in RecyclingPool(_relabel_scene, workers, worker_scenes).map_unordered(tasks):
-                positives += n
+            for _ in RecyclingPool(_relabel_scene, workers, worker_scenes).map_unordered(tasks):
                 bar.update(1)
     remaining = len(by_scene) - existing - len(tasks)
     result = {"scenes": len(by_scene), "replayed_scenes": len(tasks),
