@@ -84,6 +84,14 @@ def _relabel(args) -> int:
     return 0
 
 
+def _view_parser(sub, name: str, help_text: str) -> argparse.ArgumentParser:
+    """A subcommand that writes a linked view of a generated dataset into a folder."""
+    p = sub.add_parser(name, help=help_text)
+    p.add_argument("dataset", help="a generated dataset (grasps.csv, scenes/)")
+    p.add_argument("out", help="folder of the view (links into the dataset)")
+    return p
+
+
 def register_cli(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = subparsers.add_parser("dataset", help="compact datasets: export, rebuild, merge; views: head, drop, relabel",
                               description=__doc__,
@@ -119,25 +127,19 @@ def register_cli(subparsers: argparse._SubParsersAction) -> argparse.ArgumentPar
     m.add_argument("out", help="folder of the merged compact dataset")
     m.add_argument("shards", nargs="+", help="compact shards of one data-generation config")
     m.set_defaults(func=_merge)
-    h = sub.add_parser("head", help="a view of a generated dataset's first N scenes")
-    h.add_argument("dataset", help="a generated dataset")
-    h.add_argument("out", help="folder of the view (links into the dataset)")
+    h = _view_parser(sub, "head", "a view of a generated dataset's first N scenes")
     h.add_argument("--scenes", type=int_at_least(1), required=True,
                    help="scenes in the view, the first N")
     h.add_argument("--exact", action="store_true",
                    help="fail if the dataset has fewer scenes than --scenes")
     h.set_defaults(func=_head)
-    d = sub.add_parser("drop", help="a view of a generated dataset without the negatives of "
-                                    "given trial outcomes")
-    d.add_argument("dataset", help="a generated dataset")
-    d.add_argument("out", help="folder of the view (links into the dataset)")
+    d = _view_parser(sub, "drop", "a view of a generated dataset without the negatives of "
+                                  "given trial outcomes")
     d.add_argument("--outcome", action="append", required=True, choices=sorted(OUTCOME_CODES),
                    help="a trial outcome whose negatives the view leaves out (repeatable)")
     d.set_defaults(func=_drop)
-    rl = sub.add_parser("relabel", help="a view of a generated dataset whose trialled negatives "
-                                       "of given outcomes are replayed under the benchmark's rule")
-    rl.add_argument("dataset", help="a generated dataset (grasps.csv, scenes/ with descriptions)")
-    rl.add_argument("out", help="folder of the replays and the view (links into the dataset)")
+    rl = _view_parser(sub, "relabel", "a view of a generated dataset whose trialled negatives "
+                                      "of given outcomes are replayed under the benchmark's rule")
     rl.add_argument("--outcome", action="append", default=None,
                    choices=sorted(set(OUTCOME_CODES) - {"pruned", "success"}),
                    help="a trial outcome whose negatives are replayed (repeatable; default "
