@@ -16,6 +16,12 @@
 #                                              # benchmark's closes the gripper there)
 #   models/tools/train_paper_cells.sh skip-drop-approach-release  # it as RUNS/
 #                                              # miscgrasp_skip_infonce_drop_approach_40.safetensors
+#   models/tools/train_paper_cells.sh skip-benchmark-rule  # the same skip run on the shipped
+#                                              # sets with their approach-collision negatives
+#                                              # replayed under the benchmark's rule (the
+#                                              # replays continue from datasets/benchmark_rule/)
+#   models/tools/train_paper_cells.sh skip-benchmark-rule-release  # it as RUNS/
+#                                              # miscgrasp_skip_infonce_benchmark_rule_40.safetensors
 #   models/tools/train_paper_cells.sh vgn      # VGN on the same data and steps (its own recipe,
 #                                              # train_cpu_40.yaml with channels-last)
 #   models/tools/train_paper_cells.sh vgn-release   # the finished VGN run as RUNS/
@@ -178,6 +184,20 @@ case "${1:-}" in
   skip-drop-approach-release)
     release "skip_infonce_drop_approach_$STEPS$SUFFIX" \
       "$RUNS/miscgrasp_skip_infonce_drop_approach_40$SUFFIX.safetensors" ;;
+  skip-benchmark-rule)
+    for t in pile packed; do
+      mkdir -p "$DATA/benchmark_rule/ap_$t"
+      # The committed replays first: the relabel then plays only the scenes they lack.
+      tar xzf "datasets/benchmark_rule/ap_$t.relabels.tar.gz" --skip-old-files \
+        -C "$DATA/benchmark_rule/ap_$t"
+      cli dataset relabel "$DATA/ap_$t" "$DATA/benchmark_rule/ap_$t" --workers 2 --no-progress
+    done
+    CONFIG=models/tools/train_paper_lr_40.yaml
+    train miscgrasp-skip-infonce "$DATA/benchmark_rule/ap_pile,$DATA/benchmark_rule/ap_packed" \
+      "skip_infonce_benchmark_rule_$STEPS$SUFFIX" ;;
+  skip-benchmark-rule-release)
+    release "skip_infonce_benchmark_rule_$STEPS$SUFFIX" \
+      "$RUNS/miscgrasp_skip_infonce_benchmark_rule_40$SUFFIX.safetensors" ;;
   views)
     # The generator fused six views at random poses; the benchmark fuses six on a circle at
     # polar π/4. The same scenes and labels, volumes from the benchmark's cameras.
