@@ -66,9 +66,9 @@ def replay(root: Path, rows: list[dict], objects_root: str | None) -> list[dict]
     from miscgrasp_drake.datagen.pipeline import scene_config
     from miscgrasp_drake.datagen.relabel import replay_grasps
     from miscgrasp_drake.dataset_format import read_metadata, scene_path
-    from miscgrasp_drake.evaluation.experiments import benchmark_grasp_protocol
     from miscgrasp_drake.geometry import Workspace
     from miscgrasp_drake.geometry.keypoints import tsdf_collision_mask
+    from miscgrasp_drake.grasp_protocol import benchmark_grasp_protocol
     from miscgrasp_drake.sim.scene import SceneDescription
 
     config = DataGenConfig.from_dict(read_metadata(root)["config"])

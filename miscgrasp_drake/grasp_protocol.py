@@ -240,3 +240,13 @@ class RoundPolicy:
     @property
     def done(self) -> bool:
         return self.stop_reason is not StopReason.RUNNING
+
+
+def benchmark_grasp_protocol(allow_approach_contact: bool = True) -> GraspProtocol:
+    """The grasp protocol of the clutter-removal benchmark: VGN's ``clutter_removal``
+    experiment (which the MISCGrasp and GIGA authors ran) calls ``execute_grasp(grasp,
+    allow_contact=True)``: contact at the pre-grasp fails, an approach stopped by contact
+    closes there and is judged by the lift. ``False`` is the stricter rule of data
+    generation (``evaluate --approach-contact fail``). Defined here, below both, so that data
+    generation's relabelling (``datagen.relabel``) and the benchmark share it."""
+    return GraspProtocol(allow_approach_contact=allow_approach_contact)

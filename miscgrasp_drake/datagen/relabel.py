@@ -91,7 +91,7 @@ def _relabel_scene(root: Path, config_dict: dict, scene_id: str, items: list[tup
     ``target``; returns how many became positives."""
     from miscgrasp_drake.datagen.compact import _world_for
     from miscgrasp_drake.datagen.config import DataGenConfig
-    from miscgrasp_drake.evaluation.experiments import benchmark_grasp_protocol
+    from miscgrasp_drake.grasp_protocol import benchmark_grasp_protocol
     from miscgrasp_drake.sim.scene import SceneDescription
 
     config = DataGenConfig.from_dict(config_dict)

@@ -43,7 +43,10 @@ import dataclasses as dc
 import logging
 from pathlib import Path
 
-from miscgrasp_drake.grasp_protocol import GraspProtocol
+from miscgrasp_drake.grasp_protocol import (  # noqa: F401  (benchmark_grasp_protocol: re-exported)
+    GraspProtocol,
+    benchmark_grasp_protocol,
+)
 from miscgrasp_drake.objects.registry import ObjectSet, load_object_set
 from miscgrasp_drake.perception.rigs import (  # noqa: F401  (GIGA_SIDE_VIEW: re-exported)
     GIGA_SIDE_VIEW,
@@ -58,15 +61,6 @@ logger = logging.getLogger(__name__)
 
 PAPER_EXPERIMENTS = ("egad-single", "pile-pile", "packed-packed", "egad-adv-pile")
 EGAD_ADV_SET = "egad+adv"  # a merged set built by ``resolve_object_set``
-
-
-def benchmark_grasp_protocol(allow_approach_contact: bool = True) -> GraspProtocol:
-    """The grasp protocol of the clutter-removal benchmark: VGN's ``clutter_removal``
-    experiment (which the MISCGrasp and GIGA authors ran) calls ``execute_grasp(grasp,
-    allow_contact=True)``: contact at the pre-grasp fails, an approach stopped by contact
-    closes there and is judged by the lift. ``False`` is the stricter rule of data
-    generation (``evaluate --approach-contact fail``)."""
-    return GraspProtocol(allow_approach_contact=allow_approach_contact)
 
 
 @dc.dataclass
