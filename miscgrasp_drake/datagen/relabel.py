@@ -19,7 +19,7 @@ either rule.
 
 Each scene's replays go to ``OUT/relabels/<scene_id>.csv`` (atomically); a rerun skips the
 scenes it finds, so a killed run resumes, and ``scenes`` bounds how many one call does, so the
-work can be spread over sessions or machines (copy ``relabels/`` and ``relabel.yaml`` between
+work can be split in parts or over machines (copy ``relabels/`` and ``relabel.yaml`` between
 them: the record names the source by its labels' SHA-256, so a rebuild of it qualifies). The
 view — ``OUT/grasps.csv`` with the replayed rows changed, ``metadata.yaml`` with a
 ``relabelled`` record, ``scenes/`` linked to the source's files — is written once every scene
